@@ -1,0 +1,1 @@
+"""Planning: the plan DAG, cost model, solvers, replanning and plan validation."""

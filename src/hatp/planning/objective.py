@@ -1,0 +1,128 @@
+"""Objectives and cost terms.
+
+Effort follows Eq. (1) of the reference paper: ``C = sum of human weights + sum of joint weights -
+sum of robot weights``, where a task's weight in a lane is its effort in the chosen mode plus the
+agent's transition effort into it. Makespan is the end of the last task, human and robot working
+in parallel.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import TYPE_CHECKING
+
+from hatp.planning.problem import INITIAL, Agent, Mode, SchedulingProblem
+
+if TYPE_CHECKING:
+    from hatp.planning.plan import PlannedTask
+
+
+class ObjectiveKind(StrEnum):
+    """What a plan minimises."""
+
+    EFFORT = "effort"
+    """Eq. (1): human + joint - robot effort (transitions included)."""
+    MAKESPAN = "makespan"
+    """End time of the last task."""
+    WEIGHTED = "weighted"
+    """``effort_weight * effort + makespan_weight * makespan``."""
+    LEXICOGRAPHIC = "lexicographic"
+    """Effort first; among plans of equal effort, the shortest makespan."""
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """The cost terms of a schedule.
+
+    Attributes:
+        human_effort: Efforts of human-mode tasks plus the human's transitions.
+        robot_effort: Efforts of robot-mode tasks plus the robot's transitions.
+        joint_effort: Efforts of joint (both) tasks.
+        makespan: End of the last task, seconds (relative to time 0, not to the plan start).
+        human_time: Seconds the human is busy (human and joint tasks).
+    """
+
+    human_effort: float
+    robot_effort: float
+    joint_effort: float
+    makespan: float
+    human_time: float
+
+    @property
+    def effort(self) -> float:
+        """Eq. (1) of the paper."""
+        return self.human_effort + self.joint_effort - self.robot_effort
+
+    def as_dict(self) -> dict[str, float]:
+        """The terms and the Eq. (1) effort, for JSON."""
+        return {
+            "effort": self.effort,
+            "human_effort": self.human_effort,
+            "robot_effort": self.robot_effort,
+            "joint_effort": self.joint_effort,
+            "makespan": self.makespan,
+            "human_time": self.human_time,
+        }
+
+
+@dataclass(frozen=True)
+class Objective:
+    """A selectable objective.
+
+    Attributes:
+        kind: Which objective.
+        effort_weight: ``a`` of the weighted objective.
+        makespan_weight: ``b`` of the weighted objective (per second).
+    """
+
+    kind: ObjectiveKind = ObjectiveKind.EFFORT
+    effort_weight: float = 1.0
+    makespan_weight: float = 1.0
+
+    def value(self, terms: CostTerms) -> float:
+        """The scalar cost reported as ``cost`` (for lexicographic: the effort)."""
+        if self.kind is ObjectiveKind.MAKESPAN:
+            return terms.makespan
+        if self.kind is ObjectiveKind.WEIGHTED:
+            return self.effort_weight * terms.effort + self.makespan_weight * terms.makespan
+        return terms.effort
+
+    def key(self, terms: CostTerms) -> tuple[float, float]:
+        """Sort key: smaller is better; ties of the first element broken by the second."""
+        if self.kind is ObjectiveKind.LEXICOGRAPHIC:
+            return (terms.effort, terms.makespan)
+        if self.kind is ObjectiveKind.EFFORT:
+            return (terms.effort, 0.0)
+        return (self.value(terms), 0.0)
+
+
+def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> CostTerms:
+    """Cost terms of a schedule of (some of) the problem's tasks.
+
+    Lanes are ordered by start time; each agent's transitions follow its own lane.
+    """
+    ordered = sorted(entries, key=lambda e: (e.start, e.end, e.task))
+    effort = {Mode.HUMAN: 0.0, Mode.ROBOT: 0.0, Mode.BOTH: 0.0}
+    trans = {Agent.HUMAN: 0.0, Agent.ROBOT: 0.0}
+    last = {Agent.HUMAN: INITIAL, Agent.ROBOT: INITIAL}
+    makespan = problem.start
+    human_time = 0.0
+    for e in ordered:
+        k = problem.index[e.task]
+        opt = problem.tasks[k].option(e.mode)
+        effort[e.mode] += opt.effort
+        for agent in e.mode.agents:
+            trans[agent] += problem.transition(agent, last[agent], k)
+            last[agent] = k
+        if Agent.HUMAN in e.mode.agents:
+            human_time += e.end - e.start
+        makespan = max(makespan, e.end)
+    return CostTerms(
+        human_effort=effort[Mode.HUMAN] + trans[Agent.HUMAN],
+        robot_effort=effort[Mode.ROBOT] + trans[Agent.ROBOT],
+        joint_effort=effort[Mode.BOTH],
+        makespan=makespan,
+        human_time=human_time,
+    )

@@ -1,0 +1,1 @@
+"""Gesture recognition: skeleton layouts, ST-GCN, datasets, training, streaming recogniser."""
