@@ -101,9 +101,12 @@ class Objective:
 def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> CostTerms:
     """Cost terms of a schedule of (some of) the problem's tasks.
 
-    Lanes are ordered by start time; each agent's transitions follow its own lane.
+    Lanes are ordered by start time; each agent's transitions follow its own lane. Entries with
+    the same start and end (zero-duration tasks at one instant) keep their given order, which is
+    the decoding order for a decoded schedule and the plan's order for a :class:`Plan`: sorting
+    them by name could put a task before its predecessor and change the transitions.
     """
-    ordered = sorted(entries, key=lambda e: (e.start, e.end, e.task))
+    ordered = sorted(entries, key=lambda e: (e.start, e.end))
     effort = {Mode.HUMAN: 0.0, Mode.ROBOT: 0.0, Mode.BOTH: 0.0}
     trans = {Agent.HUMAN: 0.0, Agent.ROBOT: 0.0}
     last = {Agent.HUMAN: INITIAL, Agent.ROBOT: INITIAL}

@@ -76,7 +76,7 @@ class Plan:
     """A schedule with its cost and proof status.
 
     Attributes:
-        tasks: The planned tasks, ordered by start time.
+        tasks: The planned tasks, ordered by start time (then end time, then as given).
         objective: What was minimised.
         terms: The cost terms (None for a plan read without them).
         status: Proof status.
@@ -96,9 +96,9 @@ class Plan:
     info: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "tasks", tuple(sorted(self.tasks, key=lambda t: (t.start, t.end, t.task)))
-        )
+        # Stable: tasks with the same start and end (zero-duration ones at one instant) keep the
+        # given order, the lane order that :func:`cost_terms` then charges transitions along.
+        object.__setattr__(self, "tasks", tuple(sorted(self.tasks, key=lambda t: (t.start, t.end))))
 
     @property
     def cost(self) -> float | None:
@@ -189,7 +189,9 @@ class Plan:
         """Parse the documented format; every problem is a :class:`ModelError` issue."""
         issues: list[Issue] = []
         if not isinstance(data, dict) or not isinstance(data.get("tasks"), list):
-            raise ModelError(Issue("a plan is an object with a 'tasks' list", source, None, "tasks"))
+            raise ModelError(
+                Issue("a plan is an object with a 'tasks' list", source, None, "tasks")
+            )
         tasks: list[PlannedTask] = []
         for k, raw in enumerate(data["tasks"]):
             where = f"tasks[{k}]"
@@ -207,7 +209,9 @@ class Plan:
                 continue
             assert isinstance(start, int | float) and isinstance(end, int | float)
             if end < start:
-                issues.append(Issue(f"ends ({end}) before it starts ({start})", source, None, where))
+                issues.append(
+                    Issue(f"ends ({end}) before it starts ({start})", source, None, where)
+                )
                 continue
             if mode is not None:
                 tasks.append(PlannedTask(name, mode, float(start), float(end)))
@@ -327,4 +331,3 @@ def plans_equal_cost(a: Plan, b: Plan, tol: float = 1e-6) -> bool:
         return False
     ka, kb = a.objective.key(a.terms), b.objective.key(b.terms)
     return all(math.isclose(x, y, abs_tol=tol) for x, y in zip(ka, kb, strict=True))
-

@@ -1,0 +1,522 @@
+"""The action library of a cell: primitives (PDDL schema + agents, costs, recovery, executor) and
+composites (ordered primitive steps), read from ``actions.yaml``.
+
+Units: ``duration`` in seconds; ``effort`` in effort points, one scale for human and robot
+(documented per cell; the draping cell uses Borg CR-10 exertion x minutes for the operator and
+the same number scale for the robot's load).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hatp.errors import Issue, ModelError
+from hatp.model.domain import Domain, Parameter
+from hatp.model.refs import ActionRef, parse_ref
+from hatp.model.yamlio import YDict, YList, line_of, load_yaml
+from hatp.planning.problem import Mode
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Duration (seconds) and effort (effort points) of an action for one mode."""
+
+    duration: float
+    effort: float
+
+
+@dataclass(frozen=True)
+class Step:
+    """A step of a composite or a recovery behaviour: a primitive with argument bindings."""
+
+    ref: ActionRef
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """A recovery behaviour, tried in order when its action fails.
+
+    Attributes:
+        name: Label for the journal.
+        steps: Primitives to run, bound to the failed action's parameters and constants.
+        postpone: After the steps (if any), give up on the action for now and ask for a new plan
+            that postpones it as far as precedence allows (e.g. move on to the next ply).
+        after: For a composite: the step after which the transition failed (None: any step).
+        line: Where it is defined.
+    """
+
+    name: str
+    steps: tuple[Step, ...] = ()
+    postpone: bool = False
+    after: str | None = None
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class ExecutorBinding:
+    """Which executor runs a primitive and with which parameters."""
+
+    name: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PrimitiveSpec:
+    """A primitive action: its PDDL schema and its YAML annotations."""
+
+    name: str
+    parameters: tuple[Parameter, ...]
+    costs: Mapping[Mode, Cost]
+    recovery: tuple[Recovery, ...]
+    executor: ExecutorBinding
+    line: int | None = None
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        """Allowed modes."""
+        return tuple(self.costs)
+
+
+@dataclass(frozen=True)
+class CompositeSpec:
+    """A composite action: an ordered sequence of primitive steps.
+
+    Attributes:
+        name: Composite name.
+        parameters: Typed parameters the steps refer to.
+        steps: The primitives, in order.
+        modes: Allowed modes (those all steps allow, restricted by ``agents``).
+        costs: Per mode: the sums over steps unless overridden.
+        recovery: Behaviours for a failed transition between steps.
+        line: Where it is defined.
+    """
+
+    name: str
+    parameters: tuple[Parameter, ...]
+    steps: tuple[Step, ...]
+    modes: tuple[Mode, ...]
+    costs: Mapping[Mode, Cost]
+    recovery: tuple[Recovery, ...]
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class ActionLibrary:
+    """Primitives and composites of a cell."""
+
+    domain: Domain
+    path: Path
+    primitives: Mapping[str, PrimitiveSpec]
+    composites: Mapping[str, CompositeSpec]
+
+    def parameters(self, action: str) -> tuple[Parameter, ...]:
+        """Parameters of a primitive or composite; KeyError when unknown."""
+        if action in self.primitives:
+            return self.primitives[action].parameters
+        return self.composites[action].parameters
+
+    def knows(self, action: str) -> bool:
+        """Whether ``action`` is a primitive or composite."""
+        return action in self.primitives or action in self.composites
+
+    def costs(self, action: str) -> Mapping[Mode, Cost]:
+        """Per-mode costs of a primitive or composite."""
+        if action in self.primitives:
+            return self.primitives[action].costs
+        return self.composites[action].costs
+
+
+_MODE_NAMES = {m.value: m for m in Mode}
+
+
+class _Reader:
+    """Collects every issue while reading one file."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.issues: list[Issue] = []
+
+    def error(self, message: str, container: Any, key: str | int | None, fieldname: str) -> None:
+        line = line_of(container, key) if key is not None else getattr(container, "line", None)
+        self.issues.append(Issue(message, self.path, line, fieldname))
+
+    def modes(self, raw: Any, container: Any, key: str, fieldname: str) -> list[Mode] | None:
+        if not isinstance(raw, list) or not raw:
+            self.error("expected a list of agents (human, robot, both)", container, key, fieldname)
+            return None
+        out: list[Mode] = []
+        for k, name in enumerate(raw):
+            mode = _MODE_NAMES.get(str(name))
+            if mode is None:
+                self.error(
+                    f"unknown agent {name!r} (human, robot, both)", raw, k, f"{fieldname}[{k}]"
+                )
+            elif mode in out:
+                self.error(f"agent {name!r} listed twice", raw, k, f"{fieldname}[{k}]")
+            else:
+                out.append(mode)
+        return out
+
+    def number(self, raw: Any, container: Any, key: str, fieldname: str, *, signed: bool) -> float:
+        if isinstance(raw, bool) or not isinstance(raw, int | float):
+            self.error(f"expected a number, got {raw!r}", container, key, fieldname)
+            return 0.0
+        value = float(raw)
+        if math.isnan(value) or math.isinf(value):
+            self.error(f"must be a finite number, got {raw}", container, key, fieldname)
+            return 0.0
+        if value < 0 and not signed:
+            self.error(f"must not be negative, got {raw}", container, key, fieldname)
+            return 0.0
+        return value
+
+    def values(
+        self, node: YDict, modes: list[Mode], fieldname: str, *, required: bool
+    ) -> tuple[dict[Mode, float], dict[Mode, float]]:
+        """Read ``duration`` and ``effort``, each a number or a per-agent mapping."""
+        out: list[dict[Mode, float]] = []
+        for what, signed in (("duration", False), ("effort", True)):
+            raw = node.get(what)
+            vals: dict[Mode, float] = {}
+            if raw is None:
+                if required:
+                    self.error(f"missing {what}", node, None, f"{fieldname}.{what}")
+            elif isinstance(raw, dict):
+                for agent, v in raw.items():
+                    mode = _MODE_NAMES.get(agent)
+                    f = f"{fieldname}.{what}.{agent}"
+                    if mode is None:
+                        self.error(f"unknown agent {agent!r} (human, robot, both)", raw, agent, f)
+                    elif mode not in modes:
+                        self.error(
+                            f"agent {agent!r} is not among the allowed agents", raw, agent, f
+                        )
+                    else:
+                        vals[mode] = self.number(v, raw, agent, f, signed=signed)
+                for m in modes if required else ():
+                    if m not in vals:
+                        self.error(
+                            f"missing {what} for agent {m.value}", node, what, f"{fieldname}.{what}"
+                        )
+            else:
+                v = self.number(raw, node, what, f"{fieldname}.{what}", signed=signed)
+                vals = dict.fromkeys(modes, v)
+            out.append(vals)
+        return out[0], out[1]
+
+    def step(self, raw: Any, container: Any, key: int, fieldname: str) -> Step | None:
+        ref = parse_ref(raw)
+        if ref is None:
+            self.error(
+                f"expected an action like 'move(?p, table, mould)', got {raw!r}",
+                container,
+                key,
+                fieldname,
+            )
+            return None
+        return Step(ref, line_of(container, key))
+
+    def recoveries(self, raw: Any, container: Any, key: str, fieldname: str) -> list[Recovery]:
+        if raw is None:
+            return []
+        if not isinstance(raw, list):
+            self.error("expected a list of recovery behaviours", container, key, fieldname)
+            return []
+        out: list[Recovery] = []
+        for k, item in enumerate(raw):
+            f = f"{fieldname}[{k}]"
+            if not isinstance(item, dict):
+                self.error("expected a mapping with name and steps", raw, k, f)
+                continue
+            unknown = set(item) - {"name", "steps", "postpone", "after"}
+            for u in sorted(unknown):
+                self.error(f"unknown key {u!r}", item, u, f"{f}.{u}")
+            steps_raw = item.get("steps", [])
+            steps: list[Step] = []
+            if not isinstance(steps_raw, list):
+                self.error("steps must be a list", item, "steps", f"{f}.steps")
+            else:
+                for j, s in enumerate(steps_raw):
+                    st = self.step(s, steps_raw, j, f"{f}.steps[{j}]")
+                    if st:
+                        steps.append(st)
+            postpone = item.get("postpone", False)
+            if not isinstance(postpone, bool):
+                self.error("postpone must be true or false", item, "postpone", f"{f}.postpone")
+                postpone = False
+            if not steps and not postpone:
+                self.error("a recovery needs steps or postpone: true", raw, k, f)
+            after = item.get("after")
+            out.append(
+                Recovery(
+                    str(item.get("name", f"recovery-{k + 1}")),
+                    tuple(steps),
+                    postpone,
+                    None if after is None else str(after),
+                    line_of(raw, k),
+                )
+            )
+        return out
+
+
+def _params(raw: Any, reader: _Reader, container: Any, key: str, fieldname: str) -> list[Parameter]:
+    """``parameters: {?p: ply}`` or ``["?p - ply"]``."""
+    out: list[Parameter] = []
+    if raw is None:
+        return out
+    items: list[tuple[str, str]] = []
+    if isinstance(raw, dict):
+        items = [(str(k), str(v)) for k, v in raw.items()]
+    elif isinstance(raw, list):
+        for k, item in enumerate(raw):
+            parts = str(item).split("-", 1) if " - " in str(item) else [str(item), "object"]
+            if len(parts) != 2:
+                reader.error(f"expected '?name - type', got {item!r}", raw, k, f"{fieldname}[{k}]")
+                continue
+            items.append((parts[0].strip(), parts[1].strip()))
+    else:
+        reader.error("expected a mapping ?name: type", container, key, fieldname)
+    for name, typ in items:
+        if not name.startswith("?"):
+            name = "?" + name
+        out.append(Parameter(name, typ))
+    return out
+
+
+def load_actions(path: Path, domain: Domain) -> ActionLibrary:
+    """Read ``actions.yaml`` against a domain.
+
+    Raises:
+        ModelError: every issue found (unknown actions, agents, bad costs, bad steps, ...).
+    """
+    data = load_yaml(path)
+    r = _Reader(path)
+    if not isinstance(data, YDict):
+        raise ModelError(Issue("expected a mapping with primitives and composites", path, 1))
+    for key in sorted(set(data) - {"primitives", "composites", "units"}):
+        r.error(f"unknown section {key!r} (primitives, composites, units)", data, key, key)
+
+    prims_raw = data.get("primitives") or YDict()
+    primitives: dict[str, PrimitiveSpec] = {}
+    if not isinstance(prims_raw, dict):
+        r.error(
+            "expected a mapping of primitive name -> settings", data, "primitives", "primitives"
+        )
+        prims_raw = YDict()
+    for name, node in prims_raw.items():
+        f = f"primitives.{name}"
+        if name not in domain.actions:
+            r.error(
+                f"unknown primitive {name!r}: not an action of domain {domain.name!r} "
+                f"({', '.join(sorted(domain.actions))})",
+                prims_raw,
+                name,
+                f,
+            )
+            continue
+        if not isinstance(node, YDict):
+            r.error("expected a mapping with agents, duration, effort", prims_raw, name, f)
+            continue
+        for u in sorted(
+            set(node) - {"agents", "duration", "effort", "recovery", "executor", "source"}
+        ):
+            r.error(f"unknown key {u!r}", node, u, f"{f}.{u}")
+        modes = r.modes(node.get("agents"), node, "agents", f"{f}.agents") or []
+        durations, efforts = r.values(node, modes, f, required=True)
+        costs = {
+            m: Cost(durations[m], efforts[m]) for m in modes if m in durations and m in efforts
+        }
+        executor = ExecutorBinding("sim")
+        ex = node.get("executor")
+        if isinstance(ex, str):
+            executor = ExecutorBinding(ex)
+        elif isinstance(ex, dict) and isinstance(ex.get("name"), str):
+            params = ex.get("params", {})
+            if not isinstance(params, dict):
+                r.error("executor params must be a mapping", ex, "params", f"{f}.executor.params")
+                params = {}
+            executor = ExecutorBinding(ex["name"], dict(params))
+        elif ex is not None:
+            r.error("executor is a name or {name, params}", node, "executor", f"{f}.executor")
+        schema = domain.actions[name]
+        primitives[name] = PrimitiveSpec(
+            name,
+            schema.parameters,
+            costs,
+            tuple(r.recoveries(node.get("recovery"), node, "recovery", f"{f}.recovery")),
+            executor,
+            line_of(prims_raw, name),
+        )
+    for name in sorted(set(domain.actions) - set(primitives)):
+        r.issues.append(
+            Issue(
+                f"domain action {name!r} has no entry in primitives (agents, duration, effort)",
+                path,
+                getattr(prims_raw, "line", None),
+                "primitives",
+            )
+        )
+
+    comps_raw = data.get("composites") or YDict()
+    composites: dict[str, CompositeSpec] = {}
+    if not isinstance(comps_raw, dict):
+        r.error(
+            "expected a mapping of composite name -> settings", data, "composites", "composites"
+        )
+        comps_raw = YDict()
+    for name, node in comps_raw.items():
+        f = f"composites.{name}"
+        if name in domain.actions:
+            r.error(f"composite {name!r} has the name of a primitive", comps_raw, name, f)
+            continue
+        if not isinstance(node, YDict):
+            r.error("expected a mapping with parameters and steps", comps_raw, name, f)
+            continue
+        for u in sorted(
+            set(node)
+            - {"parameters", "steps", "agents", "duration", "effort", "recovery", "source"}
+        ):
+            r.error(f"unknown key {u!r}", node, u, f"{f}.{u}")
+        params = _params(node.get("parameters"), r, node, "parameters", f"{f}.parameters")
+        for p in params:
+            if p.type != "object" and p.type not in domain.types:
+                r.error(f"unknown type {p.type!r}", node, "parameters", f"{f}.parameters.{p.name}")
+        steps_raw = node.get("steps")
+        steps: list[Step] = []
+        if not isinstance(steps_raw, list) or not steps_raw:
+            r.error("a composite needs a non-empty list of steps", node, "steps", f"{f}.steps")
+        else:
+            for k, s in enumerate(steps_raw):
+                st = r.step(s, steps_raw, k, f"{f}.steps[{k}]")
+                if st is not None:
+                    steps.append(st)
+        modes = [m for m in Mode]
+        for st in steps:
+            if st.ref.action in primitives:
+                modes = [m for m in modes if m in primitives[st.ref.action].costs]
+        if "agents" in node:
+            allowed = r.modes(node["agents"], node, "agents", f"{f}.agents") or []
+            for m in allowed:
+                if m not in modes:
+                    r.error(
+                        f"agent {m.value!r} is not allowed by every step",
+                        node,
+                        "agents",
+                        f"{f}.agents",
+                    )
+            modes = [m for m in modes if m in allowed]
+        if not modes and steps:
+            r.error("no agent can do every step", node, "steps", f"{f}.steps")
+        costs = {
+            m: Cost(
+                sum(
+                    primitives[s.ref.action].costs[m].duration
+                    for s in steps
+                    if s.ref.action in primitives
+                ),
+                sum(
+                    primitives[s.ref.action].costs[m].effort
+                    for s in steps
+                    if s.ref.action in primitives
+                ),
+            )
+            for m in modes
+        }
+        durations, efforts = r.values(node, modes, f, required=False)
+        costs = {
+            m: Cost(durations.get(m, c.duration), efforts.get(m, c.effort))
+            for m, c in costs.items()
+        }
+        composites[name] = CompositeSpec(
+            name,
+            tuple(params),
+            tuple(steps),
+            tuple(modes),
+            costs,
+            tuple(r.recoveries(node.get("recovery"), node, "recovery", f"{f}.recovery")),
+            line_of(comps_raw, name),
+        )
+    lib = ActionLibrary(domain, path, primitives, composites)
+    _check_refs(lib, r)
+    if r.issues:
+        raise ModelError(r.issues)
+    return lib
+
+
+def _check_refs(lib: ActionLibrary, r: _Reader) -> None:
+    """Steps and recoveries name known primitives with the right number of arguments, and use
+    only their owner's parameters and the domain's constants."""
+
+    def check(step: Step, owner_params: tuple[Parameter, ...], where: str) -> None:
+        ref = step.ref
+        if ref.action not in lib.primitives:
+            r.issues.append(Issue(f"unknown primitive {ref.action!r}", lib.path, step.line, where))
+            return
+        params = lib.primitives[ref.action].parameters
+        if len(params) != len(ref.args):
+            r.issues.append(
+                Issue(
+                    f"{ref.action} takes {len(params)} arguments, got {len(ref.args)}",
+                    lib.path,
+                    step.line,
+                    where,
+                )
+            )
+            return
+        owner = {p.name: p.type for p in owner_params}
+        for arg, param in zip(ref.args, params, strict=True):
+            if arg.startswith("?"):
+                if arg not in owner:
+                    r.issues.append(
+                        Issue(f"{arg} is not a parameter here", lib.path, step.line, where)
+                    )
+                    continue
+                typ = owner[arg]
+            elif arg in lib.domain.constants:
+                typ = lib.domain.constants[arg]
+            else:
+                r.issues.append(
+                    Issue(
+                        f"unknown constant {arg!r} (domain constants: "
+                        f"{', '.join(sorted(lib.domain.constants)) or 'none'})",
+                        lib.path,
+                        step.line,
+                        where,
+                    )
+                )
+                continue
+            if not lib.domain.is_subtype(typ, param.type):
+                r.issues.append(
+                    Issue(
+                        f"argument {arg} of {ref.action} has type {typ}, expected {param.type}",
+                        lib.path,
+                        step.line,
+                        where,
+                    )
+                )
+
+    for p in lib.primitives.values():
+        for rec in p.recovery:
+            for st in rec.steps:
+                check(st, p.parameters, f"primitives.{p.name}.recovery.{rec.name}")
+    for c in lib.composites.values():
+        names = [s.ref.action for s in c.steps]
+        for k, st in enumerate(c.steps):
+            check(st, c.parameters, f"composites.{c.name}.steps[{k}]")
+        for rec in c.recovery:
+            if rec.after is not None and rec.after not in names:
+                r.issues.append(
+                    Issue(
+                        f"recovery {rec.name!r}: 'after: {rec.after}' is not a step of {c.name}",
+                        lib.path,
+                        rec.line,
+                        f"composites.{c.name}.recovery",
+                    )
+                )
+            for st in rec.steps:
+                check(st, c.parameters, f"composites.{c.name}.recovery.{rec.name}")

@@ -1,0 +1,555 @@
+"""A cell: domain, action library, process and gestures, grounded once and checked together.
+
+``load_cell(dir)`` reads ``domain.pddl``, ``actions.yaml``, ``process.yaml`` and (optionally)
+``gestures.yaml`` and returns a :class:`Cell` whose tasks are ground action instances with their
+derived preconditions and net effects. Every user error in any file is collected and raised as one
+:class:`~hatp.errors.ModelError`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import networkx as nx
+
+from hatp.errors import Issue, ModelError
+from hatp.model.actions import ActionLibrary, Cost, load_actions
+from hatp.model.conditions import (
+    TRUE,
+    Atom,
+    Cond,
+    Lit,
+    atom_str,
+    conj,
+    forbidden_atoms,
+    regress,
+    required_atoms,
+)
+from hatp.model.domain import Domain, ground_atom, ground_cond, load_domain
+from hatp.model.gestures import GestureCommand, load_gestures
+from hatp.model.process import AtomSpec, Process, load_process
+from hatp.model.refs import ActionRef, task_name
+from hatp.model.state import WorldState
+from hatp.planning.problem import Agent, Mode
+
+
+@dataclass(frozen=True)
+class GroundPrimitive:
+    """A primitive applied to objects."""
+
+    name: str
+    action: str
+    args: tuple[str, ...]
+    pre: Cond
+    add: frozenset[Atom]
+    delete: frozenset[Atom]
+
+
+@dataclass(frozen=True)
+class GroundAction:
+    """A primitive or composite applied to objects.
+
+    Attributes:
+        name: ``transport(ply1)``.
+        action: Action name.
+        args: Objects.
+        steps: The primitives it runs, in order (a primitive: itself).
+        pre: What must hold before it starts (for a composite: regressed through its steps).
+        add: Net atoms made true.
+        delete: Net atoms made false.
+        costs: Per-mode duration and effort.
+        composite: Whether it is a composite.
+    """
+
+    name: str
+    action: str
+    args: tuple[str, ...]
+    steps: tuple[GroundPrimitive, ...]
+    pre: Cond
+    add: frozenset[Atom]
+    delete: frozenset[Atom]
+    costs: Mapping[Mode, Cost]
+    composite: bool
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        """Allowed modes."""
+        return tuple(self.costs)
+
+
+@dataclass(frozen=True)
+class Task:
+    """A task of the process: a ground action with the process's overrides applied."""
+
+    name: str
+    action: GroundAction
+    costs: Mapping[Mode, Cost]
+    line: int | None = None
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        """Allowed modes."""
+        return tuple(self.costs)
+
+
+@dataclass
+class Cell:
+    """Everything hatp knows about one cell.
+
+    Attributes:
+        path: The cell directory.
+        domain: PDDL domain.
+        library: Primitives and composites.
+        process: The process file as read.
+        objects: Object -> type, the domain's constants included.
+        init: Initial world state.
+        goal: Goal condition.
+        tasks: Task name -> task, in process order.
+        precedence: Explicit ``(before, after)`` pairs by task name.
+        transitions: ``(agent, from task or None, to task) -> effort``.
+        gestures: Gesture label -> command.
+    """
+
+    path: Path
+    domain: Domain
+    library: ActionLibrary
+    process: Process
+    objects: Mapping[str, str]
+    init: WorldState
+    goal: Cond
+    tasks: Mapping[str, Task]
+    precedence: tuple[tuple[str, str], ...]
+    transitions: Mapping[tuple[Agent, str | None, str], float]
+    gestures: Mapping[str, GestureCommand] = field(default_factory=dict)
+    _cache: dict[tuple[str, tuple[str, ...]], GroundAction] = field(
+        default_factory=dict, repr=False
+    )
+
+    @property
+    def name(self) -> str:
+        """The process name."""
+        return self.process.name
+
+    def ground(self, ref: ActionRef) -> GroundAction:
+        """Ground a primitive or composite on objects (cached).
+
+        Raises:
+            ModelError: unknown action or object, wrong arity or type, steps that cannot run.
+        """
+        key = (ref.action, ref.args)
+        if key not in self._cache:
+            issues: list[Issue] = []
+            g = _ground(self.library, self.objects, ref, issues, str(ref), None)
+            if g is None or issues:
+                raise ModelError(issues or [Issue(f"cannot ground {ref}")])
+            self._cache[key] = g
+        return self._cache[key]
+
+    def ground_primitive(self, ref: ActionRef) -> GroundPrimitive:
+        """Ground one primitive (e.g. a recovery step)."""
+        action = self.ground(ref)
+        if action.composite:
+            raise ModelError(Issue(f"{ref.action} is a composite, expected a primitive"))
+        return action.steps[0]
+
+    def task_graph(self) -> nx.DiGraph:
+        """The explicit precedence as a networkx graph over task names."""
+        g = nx.DiGraph()
+        g.add_nodes_from(self.tasks)
+        g.add_edges_from(self.precedence)
+        return g
+
+
+def _type_ok(domain: Domain, objects: Mapping[str, str], obj: str, typ: str) -> str | None:
+    """None when ``obj`` fits ``typ``, else the reason."""
+    if obj not in objects:
+        return f"unknown object {obj!r}"
+    if not domain.is_subtype(objects[obj], typ):
+        return f"object {obj} has type {objects[obj]}, expected {typ}"
+    return None
+
+
+def _ground_primitive(
+    lib: ActionLibrary,
+    objects: Mapping[str, str],
+    ref: ActionRef,
+    issues: list[Issue],
+    where: str,
+    line: int | None,
+) -> GroundPrimitive | None:
+    schema = lib.domain.actions.get(ref.action)
+    if schema is None:
+        issues.append(Issue(f"unknown primitive {ref.action!r}", lib.path, line, where))
+        return None
+    if len(schema.parameters) != len(ref.args):
+        issues.append(
+            Issue(
+                f"{ref.action} takes {len(schema.parameters)} arguments, got {len(ref.args)}",
+                None,
+                line,
+                where,
+            )
+        )
+        return None
+    bad = [
+        reason
+        for p, a in zip(schema.parameters, ref.args, strict=True)
+        if (reason := _type_ok(lib.domain, objects, a, p.type))
+    ]
+    if bad:
+        issues.extend(Issue(f"{ref}: {b}", None, line, where) for b in bad)
+        return None
+    binding = {p.name: a for p, a in zip(schema.parameters, ref.args, strict=True)}
+    return GroundPrimitive(
+        task_name(ref.action, ref.args),
+        ref.action,
+        ref.args,
+        ground_cond(schema.precondition, binding),
+        frozenset(ground_atom(a, binding) for a in schema.add),
+        frozenset(ground_atom(a, binding) for a in schema.delete),
+    )
+
+
+def _ground(
+    lib: ActionLibrary,
+    objects: Mapping[str, str],
+    ref: ActionRef,
+    issues: list[Issue],
+    where: str,
+    line: int | None,
+) -> GroundAction | None:
+    if ref.action in lib.primitives:
+        p = _ground_primitive(lib, objects, ref, issues, where, line)
+        if p is None:
+            return None
+        return GroundAction(
+            p.name,
+            p.action,
+            p.args,
+            (p,),
+            p.pre,
+            p.add,
+            p.delete,
+            lib.primitives[ref.action].costs,
+            False,
+        )
+    comp = lib.composites.get(ref.action)
+    if comp is None:
+        known = sorted(set(lib.primitives) | set(lib.composites))
+        issues.append(
+            Issue(f"unknown action {ref.action!r} (known: {', '.join(known)})", None, line, where)
+        )
+        return None
+    if len(comp.parameters) != len(ref.args):
+        issues.append(
+            Issue(
+                f"{ref.action} takes {len(comp.parameters)} arguments, got {len(ref.args)}",
+                None,
+                line,
+                where,
+            )
+        )
+        return None
+    bad = [
+        reason
+        for p, a in zip(comp.parameters, ref.args, strict=True)
+        if (reason := _type_ok(lib.domain, objects, a, p.type))
+    ]
+    if bad:
+        issues.extend(Issue(f"{ref}: {b}", None, line, where) for b in bad)
+        return None
+    binding = {p.name: a for p, a in zip(comp.parameters, ref.args, strict=True)}
+    steps: list[GroundPrimitive] = []
+    for st in comp.steps:
+        g = _ground_primitive(
+            lib, objects, st.ref.bind(binding), issues, f"composites.{comp.name}", st.line
+        )
+        if g is None:
+            return None
+        steps.append(g)
+    # Net effect and the check that the steps can run in order: a step may not need a fact that
+    # an earlier step deleted (or forbid one an earlier step added).
+    add: frozenset[Atom] = frozenset()
+    delete: frozenset[Atom] = frozenset()
+    ok = True
+    for k, s in enumerate(steps):
+        for atom in sorted(required_atoms(s.pre) & delete):
+            issues.append(
+                Issue(
+                    f"{ref}: step {k + 1} ({s.name}) needs {atom_str(atom)}, which an earlier step deletes",
+                    lib.path,
+                    comp.steps[k].line,
+                    f"composites.{comp.name}.steps[{k}]",
+                )
+            )
+            ok = False
+        for atom in sorted(forbidden_atoms(s.pre) & add):
+            issues.append(
+                Issue(
+                    f"{ref}: step {k + 1} ({s.name}) needs not {atom_str(atom)}, which an earlier step adds",
+                    lib.path,
+                    comp.steps[k].line,
+                    f"composites.{comp.name}.steps[{k}]",
+                )
+            )
+            ok = False
+        add, delete = (add - s.delete) | s.add, (delete - s.add) | s.delete
+    if not ok:
+        return None
+    pre: Cond = TRUE
+    for s in reversed(steps):
+        pre = conj(s.pre, regress(pre, s.add, s.delete))
+    if pre == conj():  # pragma: no branch - TRUE stays TRUE
+        pre = TRUE
+    name = task_name(ref.action, ref.args)
+    if isinstance(pre, type(TRUE)) and not pre.value:
+        issues.append(
+            Issue(
+                f"{name}: its steps cannot run in order",
+                lib.path,
+                comp.line,
+                f"composites.{comp.name}",
+            )
+        )
+        return None
+    return GroundAction(name, comp.name, ref.args, tuple(steps), pre, add, delete, comp.costs, True)
+
+
+def _atom_of(
+    spec: AtomSpec,
+    domain: Domain,
+    objects: Mapping[str, str],
+    path: Path,
+    where: str,
+    issues: list[Issue],
+) -> Atom | None:
+    pred = spec.ref.action
+    if pred not in domain.predicates:
+        issues.append(
+            Issue(
+                f"unknown predicate {pred!r} (known: {', '.join(sorted(domain.predicates))})",
+                path,
+                spec.line,
+                where,
+            )
+        )
+        return None
+    types = domain.predicates[pred]
+    if len(types) != len(spec.ref.args):
+        issues.append(
+            Issue(
+                f"{pred} takes {len(types)} arguments, got {len(spec.ref.args)}",
+                path,
+                spec.line,
+                where,
+            )
+        )
+        return None
+    bad = [
+        r
+        for a, t in zip(spec.ref.args, types, strict=True)
+        if (r := _type_ok(domain, objects, a, t))
+    ]
+    if bad:
+        issues.extend(Issue(f"{spec.ref}: {b}", path, spec.line, where) for b in bad)
+        return None
+    return (pred, *spec.ref.args)
+
+
+def load_cell(path: Path | str) -> Cell:
+    """Load and check a cell directory.
+
+    Raises:
+        ModelError: every issue found across the cell's files.
+    """
+    root = Path(path)
+    if not root.is_dir():
+        raise ModelError(Issue("not a cell directory", root))
+    for needed in ("domain.pddl", "actions.yaml", "process.yaml"):
+        if not (root / needed).is_file():
+            raise ModelError(Issue(f"missing {needed}", root / needed))
+    domain = load_domain(root / "domain.pddl")
+    library = load_actions(root / "actions.yaml", domain)
+    process = load_process(root / "process.yaml")
+    ppath = process.path
+    issues: list[Issue] = []
+
+    objects: dict[str, str] = dict(domain.constants)
+    for obj, typ in process.objects.items():
+        if obj in domain.constants:
+            issues.append(
+                Issue(f"object {obj!r} is already a domain constant", ppath, None, f"objects.{typ}")
+            )
+        if typ != "object" and typ not in domain.types:
+            issues.append(
+                Issue(
+                    f"unknown type {typ!r} (types: {', '.join(sorted(domain.types))})",
+                    ppath,
+                    None,
+                    f"objects.{typ}",
+                )
+            )
+        objects[obj] = typ
+
+    init = {a for s in process.init if (a := _atom_of(s, domain, objects, ppath, "init", issues))}
+    goal_parts: list[Cond] = []
+    for spec, positive in process.goal:
+        atom = _atom_of(spec, domain, objects, ppath, "goal", issues)
+        if atom is not None:
+            goal_parts.append(Lit(atom, positive))
+
+    tasks: dict[str, Task] = {}
+    for t in process.tasks:
+        where = f"tasks.{t.name}"
+        g = _ground(library, objects, t.ref, issues, where, t.line)
+        if g is None:
+            continue
+        for i in issues:
+            if i.file is None and i.line == t.line:
+                object.__setattr__(i, "file", ppath)
+        costs = dict(g.costs)
+        if t.modes is not None:
+            for m in t.modes:
+                if m not in costs:
+                    issues.append(
+                        Issue(
+                            f"agent {m.value!r} cannot do {g.action} "
+                            f"(allowed: {', '.join(x.value for x in g.modes)})",
+                            ppath,
+                            t.line,
+                            f"{where}.agents",
+                        )
+                    )
+            costs = {m: c for m, c in costs.items() if m in t.modes}
+        for what, over in (("duration", t.durations), ("effort", t.efforts)):
+            for m, v in over.items():
+                if m not in costs:
+                    issues.append(
+                        Issue(
+                            f"agent {m.value!r} is not allowed for this task",
+                            ppath,
+                            t.line,
+                            f"{where}.{what}",
+                        )
+                    )
+                    continue
+                c = costs[m]
+                costs[m] = Cost(v, c.effort) if what == "duration" else Cost(c.duration, v)
+        if costs:
+            tasks[t.name] = Task(t.name, g, costs, t.line)
+        elif t.modes is not None:
+            issues.append(Issue("no agent left for this task", ppath, t.line, where))
+    # File-less issues come from grounding process entries; they belong to the process file.
+    issues = [Issue(i.message, i.file or ppath, i.line, i.field) for i in issues]
+
+    known_names = {t.name for t in process.tasks}
+    precedence: list[tuple[str, str]] = []
+    for a, b, line in process.precedence:
+        for n in (a, b):
+            if n not in known_names:
+                issues.append(Issue(f"unknown task {n!r} in precedence", ppath, line, "precedence"))
+        if a in known_names and b in known_names:
+            if a == b:
+                issues.append(Issue(f"task {a} cannot precede itself", ppath, line, "precedence"))
+            elif (a, b) not in precedence:
+                precedence.append((a, b))
+    g = nx.DiGraph()
+    g.add_nodes_from(known_names)
+    g.add_edges_from(precedence)
+    try:
+        cycle = nx.find_cycle(g)
+        names = [u for u, _ in cycle] + [cycle[0][0]]
+        line = next((ln for a, b, ln in process.precedence if (a, b) == cycle[0]), None)
+        issues.append(Issue(f"precedence cycle: {' -> '.join(names)}", ppath, line, "precedence"))
+    except nx.NetworkXNoCycle:
+        pass
+
+    for agent, a, b in process.transitions:
+        for n in (a, b):
+            if n is not None and n not in known_names:
+                issues.append(
+                    Issue(f"unknown task {n!r}", ppath, None, f"transitions.{agent.value}")
+                )
+
+    gestures: Mapping[str, GestureCommand] = {}
+    if (root / "gestures.yaml").is_file():
+        try:
+            gestures = load_gestures(
+                root / "gestures.yaml", set(library.primitives) | set(library.composites)
+            )
+        except ModelError as exc:
+            issues.extend(exc.issues)
+
+    cell = Cell(
+        root,
+        domain,
+        library,
+        process,
+        objects,
+        WorldState.of(init),
+        conj(*goal_parts),
+        tasks,
+        tuple(precedence),
+        dict(process.transitions),
+    )
+    cell.gestures = gestures
+    if not issues:
+        issues.extend(check_reachability(cell))
+    if issues:
+        raise ModelError(issues)
+    return cell
+
+
+def check_reachability(cell: Cell) -> list[Issue]:
+    """Whether the tasks can reach the goal from the initial state.
+
+    Runs the tasks one at a time, each time the first one (in file order) whose predecessors are
+    done and whose precondition holds; reports the blocked tasks with their missing facts, or the
+    goal facts that still fail at the end.
+    """
+    path = cell.process.path
+    preds: dict[str, set[str]] = {n: set() for n in cell.tasks}
+    for a, b in cell.precedence:
+        preds[b].add(a)
+    state = cell.init
+    done: set[str] = set()
+    pending = list(cell.tasks)
+    while pending:
+        for name in pending:
+            task = cell.tasks[name]
+            if preds[name] <= done and state.holds(task.action.pre):
+                state = state.apply(task.action.add, task.action.delete)
+                done.add(name)
+                pending.remove(name)
+                break
+        else:
+            issues = []
+            for name in pending:
+                if preds[name] <= done:
+                    missing = "; ".join(str(u) for u in state.unmet(cell.tasks[name].action.pre))
+                    issues.append(
+                        Issue(
+                            f"the goal cannot be reached: task {name} needs {missing}, "
+                            "which no other task provides",
+                            path,
+                            cell.tasks[name].line,
+                            "tasks",
+                        )
+                    )
+            return issues or [
+                Issue("the goal cannot be reached: the tasks block each other", path, None, "tasks")
+            ]
+    missing_goal = state.unmet(cell.goal)
+    if missing_goal:
+        return [
+            Issue(
+                f"the goal cannot be reached: {'; '.join(str(m) for m in missing_goal)} "
+                "does not hold after all tasks",
+                path,
+                None,
+                "goal",
+            )
+        ]
+    return []

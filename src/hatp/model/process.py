@@ -1,0 +1,384 @@
+"""The process of a cell (``process.yaml``): objects, initial state, goal, the work as tasks,
+precedence between tasks, per-task overrides, sequence-dependent transition efforts.
+
+Shorthands: ``foreach: {?p: ply}`` expands a list of atoms or tasks over every object of a type;
+precedence takes pairs ``[a, b]``, chains ``{chain: [a, b, c]}`` and complete orders
+``{before: [a, b], after: [c, d]}`` (each of ``before`` precedes each of ``after``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hatp.errors import Issue, ModelError
+from hatp.model.refs import ActionRef, parse_ref, task_name
+from hatp.model.yamlio import YDict, line_of, load_yaml
+from hatp.planning.problem import Agent, Mode
+
+_MODES = {m.value: m for m in Mode}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A task of the process: one action instance, with optional overrides.
+
+    Attributes:
+        name: Canonical name, ``transport(ply3)``.
+        ref: The action and its arguments.
+        modes: Allowed modes override (None: the action's).
+        durations: Per-mode duration overrides (seconds).
+        efforts: Per-mode effort overrides.
+        line: Where it is defined.
+    """
+
+    name: str
+    ref: ActionRef
+    modes: tuple[Mode, ...] | None = None
+    durations: Mapping[Mode, float] = field(default_factory=dict)
+    efforts: Mapping[Mode, float] = field(default_factory=dict)
+    line: int | None = None
+
+
+@dataclass(frozen=True)
+class AtomSpec:
+    """An atom as written (``ply-at(ply1, table)``), before it is checked against the domain."""
+
+    ref: ActionRef
+    line: int | None
+
+
+@dataclass(frozen=True)
+class Process:
+    """A parsed process file (names not yet checked against the domain; see ``cell``).
+
+    Attributes:
+        name: The process name.
+        path: The file.
+        objects: Object -> type (the domain's constants are added by the cell).
+        init: Atoms true at the start.
+        goal: Atoms (positive) or ``not`` atoms that must hold at the end.
+        tasks: The work.
+        precedence: ``(before, after, line)`` by task name.
+        transitions: ``(agent, from task or None for the start, to task) -> effort``.
+    """
+
+    name: str
+    path: Path
+    objects: Mapping[str, str]
+    init: tuple[AtomSpec, ...]
+    goal: tuple[tuple[AtomSpec, bool], ...]
+    tasks: tuple[TaskSpec, ...]
+    precedence: tuple[tuple[str, str, int | None], ...]
+    transitions: Mapping[tuple[Agent, str | None, str], float]
+
+
+class _Reader:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.issues: list[Issue] = []
+
+    def error(self, message: str, container: Any, key: str | int | None, fieldname: str) -> None:
+        line = line_of(container, key) if key is not None else getattr(container, "line", None)
+        self.issues.append(Issue(message, self.path, line, fieldname))
+
+
+def _expand(
+    raw: Any,
+    inner_key: str,
+    objects: Mapping[str, str],
+    r: _Reader,
+    section: str,
+    container: Any,
+) -> list[tuple[Any, int | None, str]]:
+    """Flatten a list whose items may be ``{foreach: {?v: type}, <inner_key>: [...]}``.
+
+    Returns ``(item, line, field)`` with variables substituted in string items."""
+    out: list[tuple[Any, int | None, str]] = []
+    if raw is None:
+        return out
+    if not isinstance(raw, list):
+        r.error("expected a list", container, section, section)
+        return out
+    for k, item in enumerate(raw):
+        f = f"{section}[{k}]"
+        if isinstance(item, dict) and "foreach" in item:
+            spec = item["foreach"]
+            body = item.get(inner_key)
+            if not isinstance(spec, dict) or not spec or not isinstance(body, list):
+                r.error(
+                    f"foreach needs a mapping {{?var: type}} and a list '{inner_key}'", raw, k, f
+                )
+                continue
+            domains: list[list[str]] = []
+            variables: list[str] = []
+            for var, typ in spec.items():
+                v = var if var.startswith("?") else "?" + var
+                members = [o for o, t in objects.items() if t == typ]
+                if not members:
+                    r.error(f"no object of type {typ!r} for {v}", spec, var, f"{f}.foreach.{var}")
+                variables.append(v)
+                domains.append(members)
+            for combo in itertools.product(*domains):
+                binding = dict(zip(variables, combo, strict=True))
+                for j, entry in enumerate(body):
+                    out.append(
+                        (_substitute(entry, binding), line_of(body, j), f"{f}.{inner_key}[{j}]")
+                    )
+        else:
+            out.append((item, line_of(raw, k), f))
+    return out
+
+
+def _substitute(entry: Any, binding: Mapping[str, str]) -> Any:
+    if isinstance(entry, str):
+        ref = parse_ref(entry)
+        return str(ref.bind(dict(binding))) if ref else entry
+    if isinstance(entry, dict):
+        out = YDict({k: _substitute(v, binding) for k, v in entry.items()})
+        out.line = getattr(entry, "line", 0)
+        out.lines = getattr(entry, "lines", {})
+        return out
+    return entry
+
+
+def _number(raw: Any, r: _Reader, container: Any, key: str, f: str, signed: bool) -> float | None:
+    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
+        r.error(f"must be a finite number, got {raw!r}", container, key, f)
+        return None
+    if raw < 0 and not signed:
+        r.error(f"must not be negative, got {raw}", container, key, f)
+        return None
+    return float(raw)
+
+
+def _task(item: Any, line: int | None, f: str, r: _Reader) -> TaskSpec | None:
+    if isinstance(item, str):
+        ref = parse_ref(item)
+        if ref is None:
+            r.issues.append(
+                Issue(f"expected a task like 'transport(ply1)', got {item!r}", r.path, line, f)
+            )
+            return None
+        return TaskSpec(task_name(ref.action, ref.args), ref, line=line)
+    if not isinstance(item, dict) or "task" not in item:
+        r.issues.append(
+            Issue("expected 'action(args)' or {task: ..., agents: ...}", r.path, line, f)
+        )
+        return None
+    ref = parse_ref(item["task"])
+    if ref is None:
+        r.error(
+            f"expected a task like 'transport(ply1)', got {item['task']!r}",
+            item,
+            "task",
+            f"{f}.task",
+        )
+        return None
+    for u in sorted(set(item) - {"task", "agents", "duration", "effort"}):
+        r.error(f"unknown key {u!r}", item, u, f"{f}.{u}")
+    modes: tuple[Mode, ...] | None = None
+    if "agents" in item:
+        raw = item["agents"]
+        if not isinstance(raw, list) or not raw or any(a not in _MODES for a in raw):
+            r.error("agents must be a list of human, robot, both", item, "agents", f"{f}.agents")
+        else:
+            modes = tuple(_MODES[a] for a in raw)
+    per: list[dict[Mode, float]] = []
+    for what, signed in (("duration", False), ("effort", True)):
+        vals: dict[Mode, float] = {}
+        raw = item.get(what)
+        if isinstance(raw, dict):
+            for agent, v in raw.items():
+                if agent not in _MODES:
+                    r.error(f"unknown agent {agent!r}", raw, agent, f"{f}.{what}.{agent}")
+                    continue
+                x = _number(v, r, raw, agent, f"{f}.{what}.{agent}", signed)
+                if x is not None:
+                    vals[_MODES[agent]] = x
+        elif raw is not None:
+            r.error("expected a mapping agent -> number", item, what, f"{f}.{what}")
+        per.append(vals)
+    return TaskSpec(task_name(ref.action, ref.args), ref, modes, per[0], per[1], line)
+
+
+def _name_of(raw: Any) -> str | None:
+    ref = parse_ref(raw)
+    return None if ref is None else task_name(ref.action, ref.args)
+
+
+def load_process(path: Path) -> Process:
+    """Read ``process.yaml``.
+
+    Raises:
+        ModelError: every issue found in the file's structure. Names are checked by the cell.
+    """
+    data = load_yaml(path)
+    r = _Reader(path)
+    if not isinstance(data, YDict):
+        raise ModelError(Issue("expected a mapping", path, 1))
+    allowed = {
+        "name",
+        "objects",
+        "init",
+        "goal",
+        "overrides",
+        "tasks",
+        "precedence",
+        "transitions",
+        "description",
+    }
+    for key in sorted(set(data) - allowed):
+        r.error(f"unknown section {key!r} ({', '.join(sorted(allowed))})", data, key, key)
+
+    objects: dict[str, str] = {}
+    raw_objects = data.get("objects") or {}
+    if not isinstance(raw_objects, dict):
+        r.error("expected a mapping type -> list of objects", data, "objects", "objects")
+        raw_objects = {}
+    for typ, names in raw_objects.items():
+        if not isinstance(names, list):
+            r.error("expected a list of object names", raw_objects, typ, f"objects.{typ}")
+            continue
+        for k, obj in enumerate(names):
+            obj = str(obj)
+            if obj in objects:
+                r.error(f"duplicate object {obj!r}", names, k, f"objects.{typ}[{k}]")
+            objects[obj] = str(typ)
+
+    init: list[AtomSpec] = []
+    for item, line, f in _expand(data.get("init"), "atoms", objects, r, "init", data):
+        ref = parse_ref(item)
+        if ref is None:
+            r.issues.append(
+                Issue(f"expected an atom like 'ply-at(ply1, table)', got {item!r}", path, line, f)
+            )
+        else:
+            init.append(AtomSpec(ref, line))
+
+    goal: list[tuple[AtomSpec, bool]] = []
+    for item, line, f in _expand(data.get("goal"), "atoms", objects, r, "goal", data):
+        text = item
+        positive = True
+        if isinstance(text, str) and text.strip().startswith("not "):
+            positive, text = False, text.strip()[4:]
+        ref = parse_ref(text)
+        if ref is None:
+            r.issues.append(
+                Issue(f"expected an atom like 'draped(ply1)', got {item!r}", path, line, f)
+            )
+        else:
+            goal.append((AtomSpec(ref, line), positive))
+
+    tasks: list[TaskSpec] = []
+    seen: dict[str, int | None] = {}
+    for item, line, f in _expand(data.get("tasks"), "tasks", objects, r, "tasks", data):
+        t = _task(item, line, f, r)
+        if t is None:
+            continue
+        if t.name in seen:
+            r.issues.append(
+                Issue(f"duplicate task {t.name!r} (first at line {seen[t.name]})", path, line, f)
+            )
+            continue
+        seen[t.name] = line
+        tasks.append(t)
+
+    for item, line, f in _expand(data.get("overrides"), "overrides", objects, r, "overrides", data):
+        o = _task(item, line, f, r)
+        if o is None:
+            continue
+        k = next((k for k, t in enumerate(tasks) if t.name == o.name), None)
+        if k is None:
+            r.issues.append(Issue(f"override of unknown task {o.name!r}", path, line, f))
+            continue
+        base = tasks[k]
+        tasks[k] = TaskSpec(
+            base.name,
+            base.ref,
+            o.modes if o.modes is not None else base.modes,
+            {**base.durations, **o.durations},
+            {**base.efforts, **o.efforts},
+            base.line,
+        )
+
+    precedence: list[tuple[str, str, int | None]] = []
+    for item, line, f in _expand(
+        data.get("precedence"), "precedence", objects, r, "precedence", data
+    ):
+        pairs: list[tuple[Any, Any]] = []
+        if isinstance(item, list) and len(item) == 2:
+            pairs = [(item[0], item[1])]
+        elif isinstance(item, dict) and "chain" in item and isinstance(item["chain"], list):
+            chain = item["chain"]
+            pairs = list(itertools.pairwise(chain))
+        elif (
+            isinstance(item, dict)
+            and isinstance(item.get("before"), list)
+            and isinstance(item.get("after"), list)
+        ):
+            pairs = [(a, b) for a in item["before"] for b in item["after"]]
+        else:
+            r.issues.append(
+                Issue(
+                    "expected [a, b], {chain: [...]} or {before: [...], after: [...]}",
+                    path,
+                    line,
+                    f,
+                )
+            )
+            continue
+        for a, b in pairs:
+            na, nb = _name_of(a), _name_of(b)
+            if na is None or nb is None:
+                r.issues.append(Issue(f"expected task names, got {a!r} and {b!r}", path, line, f))
+                continue
+            precedence.append((na, nb, line))
+
+    transitions: dict[tuple[Agent, str | None, str], float] = {}
+    raw_tr = data.get("transitions") or {}
+    if not isinstance(raw_tr, dict):
+        r.error(
+            "expected a mapping agent -> list of {from, to, effort}",
+            data,
+            "transitions",
+            "transitions",
+        )
+        raw_tr = {}
+    for agent_name, entries in raw_tr.items():
+        f0 = f"transitions.{agent_name}"
+        if agent_name not in {a.value for a in Agent}:
+            r.error(f"unknown agent {agent_name!r} (human, robot)", raw_tr, agent_name, f0)
+            continue
+        agent = Agent(agent_name)
+        for item, line, f in _expand(entries, "transitions", objects, r, f0, raw_tr):
+            if not isinstance(item, dict) or not {"from", "to", "effort"} <= set(item):
+                r.issues.append(Issue("expected {from, to, effort}", path, line, f))
+                continue
+            src = None if item["from"] == "start" else _name_of(item["from"])
+            dst = _name_of(item["to"])
+            eff = _number(item["effort"], r, item, "effort", f"{f}.effort", True)
+            if (src is None and item["from"] != "start") or dst is None or eff is None:
+                if eff is not None:
+                    r.issues.append(
+                        Issue("from/to must be task names (or from: start)", path, line, f)
+                    )
+                continue
+            transitions[(agent, src, dst)] = eff
+
+    if r.issues:
+        raise ModelError(r.issues)
+    return Process(
+        str(data.get("name", path.parent.name)),
+        path,
+        objects,
+        tuple(init),
+        tuple(goal),
+        tuple(tasks),
+        tuple(precedence),
+        transitions,
+    )
