@@ -5,12 +5,14 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from functools import wraps
-from typing import Any, TypeVar
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
 
 from hatp.errors import ModelError, PlanningError
+from hatp.planning.objective import ObjectiveKind
 
 app = typer.Typer(
     name="hatp",
@@ -44,6 +46,71 @@ def user_errors(fn: F) -> F:
             raise typer.Exit(2) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+@app.command("show")
+@user_errors
+def show_cmd(
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
+    dot: Annotated[
+        Path | None, typer.Option(help="Write the precedence DAG in Graphviz dot.")
+    ] = None,
+) -> None:
+    """Show a cell: actions, composites, tasks and precedence as tables."""
+    from hatp.cli_model import show
+
+    show(console, cell, dot)
+
+
+@app.command("validate")
+@user_errors
+def validate_cmd(
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
+    plan: Annotated[
+        Path | None, typer.Option(help="A plan JSON file to validate against the cell.")
+    ] = None,
+    durations: Annotated[bool, typer.Option(help="Require the model's durations.")] = True,
+) -> None:
+    """Check a cell's files (and a plan): every error found, one line each."""
+    from hatp.cli_model import validate
+
+    validate(console, cell, plan, durations)
+
+
+@app.command("plan")
+@user_errors
+def plan_cmd(
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
+    objective: Annotated[
+        ObjectiveKind, typer.Option(help="What to minimise.")
+    ] = ObjectiveKind.EFFORT,
+    solver: Annotated[
+        str, typer.Option(help="Solver name (auto, exact, cpsat, greedy, enumerate).")
+    ] = "auto",
+    time_limit: Annotated[float, typer.Option(help="Seconds.")] = 10.0,
+    json: Annotated[Path | None, typer.Option("--json", help="Write the plan as JSON.")] = None,
+    gantt: Annotated[Path | None, typer.Option(help="Write a Gantt chart (.png or .svg).")] = None,
+    pareto: Annotated[
+        bool, typer.Option(help="List the Pareto front of effort against makespan.")
+    ] = False,
+    effort_weight: Annotated[float, typer.Option(help="a of the weighted objective.")] = 1.0,
+    makespan_weight: Annotated[float, typer.Option(help="b of the weighted objective.")] = 1.0,
+) -> None:
+    """Plan a cell: the plan as a table, cost terms, proof status; JSON and Gantt on request."""
+    from hatp.cli_model import plan as run_plan
+
+    run_plan(
+        console,
+        cell,
+        objective,
+        solver,
+        time_limit,
+        json,
+        gantt,
+        pareto,
+        effort_weight,
+        makespan_weight,
+    )
 
 
 def _register_parts() -> None:
