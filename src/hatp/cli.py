@@ -126,3 +126,7 @@ _register_parts()
 def main() -> None:
     """Entry point of the ``hatp`` script."""
     sys.exit(app())
+
+
+if __name__ == "__main__":
+    main()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated
 
@@ -11,10 +12,12 @@ from rich.console import Console
 from rich.table import Table
 
 from hatp.errors import Issue, ModelError, PlanningError
+from hatp.model.actions import Cost
 from hatp.model.cell import Cell, load_cell
 from hatp.planning.dag import PlanDAG
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
+from hatp.planning.problem import Mode
 from hatp.planning.validate import validate_plan
 
 CellDir = Annotated[
@@ -22,8 +25,7 @@ CellDir = Annotated[
 ]
 
 
-def _modes_text(costs: dict[object, object] | object) -> str:
-    assert isinstance(costs, dict)
+def _modes_text(costs: Mapping[Mode, Cost]) -> str:
     return ", ".join(f"{m.value} {c.duration:g}s/{c.effort:g}" for m, c in costs.items())
 
 
@@ -37,7 +39,7 @@ def show(console: Console, cell_dir: Path, dot: Path | None) -> None:
         t.add_row(
             p.name,
             " ".join(f"{x.name}-{x.type}" for x in p.parameters),
-            _modes_text(dict(p.costs)),
+            _modes_text(p.costs),
             "; ".join(r.name for r in p.recovery) or "-",
             p.executor.name,
         )
@@ -49,7 +51,7 @@ def show(console: Console, cell_dir: Path, dot: Path | None) -> None:
         t.add_row(
             c.name,
             " -> ".join(str(s.ref) for s in c.steps),
-            _modes_text(dict(c.costs)),
+            _modes_text(c.costs),
             "; ".join(r.name for r in c.recovery) or "-",
         )
     console.print(t)
@@ -62,7 +64,7 @@ def show(console: Console, cell_dir: Path, dot: Path | None) -> None:
         t.add_row(
             name,
             "composite" if task.action.composite else "primitive",
-            _modes_text(dict(task.costs)),
+            _modes_text(task.costs),
             ", ".join(preds) or "-",
         )
     console.print(t)
@@ -129,7 +131,6 @@ def plan(
     makespan_weight: float,
 ) -> None:
     """Plan a cell and print the plan, its cost terms and proof status."""
-    from hatp.planning.pareto import pareto_front
     from hatp.planning.solvers.base import SolveOptions
     from hatp.planning.solvers.registry import get_solver
 
@@ -139,6 +140,8 @@ def plan(
         objective=Objective(objective, effort_weight, makespan_weight), time_limit=time_limit
     )
     if pareto:
+        from hatp.planning.pareto import pareto_front
+
         front = pareto_front(problem, options)
         t = Table(title=f"Pareto front of effort against makespan ({len(front)} plans)")
         for col in ("#", "effort (Eq. 1)", "makespan [s]", "human effort", "human time [s]"):

@@ -17,7 +17,7 @@ from typing import Any
 from hatp.errors import Issue, ModelError
 from hatp.model.domain import Domain, Parameter
 from hatp.model.refs import ActionRef, parse_ref
-from hatp.model.yamlio import YDict, YList, line_of, load_yaml
+from hatp.model.yamlio import YDict, line_of, load_yaml
 from hatp.planning.problem import Mode
 
 

@@ -278,7 +278,8 @@ def _ground(
         for atom in sorted(required_atoms(s.pre) & delete):
             issues.append(
                 Issue(
-                    f"{ref}: step {k + 1} ({s.name}) needs {atom_str(atom)}, which an earlier step deletes",
+                    f"{ref}: step {k + 1} ({s.name}) needs {atom_str(atom)}, "
+                    "which an earlier step deletes",
                     lib.path,
                     comp.steps[k].line,
                     f"composites.{comp.name}.steps[{k}]",
@@ -288,13 +289,27 @@ def _ground(
         for atom in sorted(forbidden_atoms(s.pre) & add):
             issues.append(
                 Issue(
-                    f"{ref}: step {k + 1} ({s.name}) needs not {atom_str(atom)}, which an earlier step adds",
+                    f"{ref}: step {k + 1} ({s.name}) needs not {atom_str(atom)}, "
+                    "which an earlier step adds",
                     lib.path,
                     comp.steps[k].line,
                     f"composites.{comp.name}.steps[{k}]",
                 )
             )
             ok = False
+        for atom in sorted(required_atoms(s.pre) - add):
+            later = next((t for t in steps[k + 1 :] if atom in t.add), None)
+            if later is not None:
+                issues.append(
+                    Issue(
+                        f"{ref}: step {k + 1} ({s.name}) needs {atom_str(atom)}, "
+                        f"which only a later step ({later.name}) provides",
+                        lib.path,
+                        comp.steps[k].line,
+                        f"composites.{comp.name}.steps[{k}]",
+                    )
+                )
+                ok = False
         add, delete = (add - s.delete) | s.add, (delete - s.add) | s.delete
     if not ok:
         return None
@@ -446,31 +461,35 @@ def load_cell(path: Path | str) -> Cell:
 
     known_names = {t.name for t in process.tasks}
     precedence: list[tuple[str, str]] = []
-    for a, b, line in process.precedence:
-        for n in (a, b):
+    for before, after, pline in process.precedence:
+        for n in (before, after):
             if n not in known_names:
-                issues.append(Issue(f"unknown task {n!r} in precedence", ppath, line, "precedence"))
-        if a in known_names and b in known_names:
-            if a == b:
-                issues.append(Issue(f"task {a} cannot precede itself", ppath, line, "precedence"))
-            elif (a, b) not in precedence:
-                precedence.append((a, b))
+                issues.append(
+                    Issue(f"unknown task {n!r} in precedence", ppath, pline, "precedence")
+                )
+        if before in known_names and after in known_names:
+            if before == after:
+                issues.append(
+                    Issue(f"task {before} cannot precede itself", ppath, pline, "precedence")
+                )
+            elif (before, after) not in precedence:
+                precedence.append((before, after))
     g = nx.DiGraph()
     g.add_nodes_from(known_names)
     g.add_edges_from(precedence)
     try:
         cycle = nx.find_cycle(g)
         names = [u for u, _ in cycle] + [cycle[0][0]]
-        line = next((ln for a, b, ln in process.precedence if (a, b) == cycle[0]), None)
-        issues.append(Issue(f"precedence cycle: {' -> '.join(names)}", ppath, line, "precedence"))
+        cline = next((ln for x, y, ln in process.precedence if (x, y) == cycle[0]), None)
+        issues.append(Issue(f"precedence cycle: {' -> '.join(names)}", ppath, cline, "precedence"))
     except nx.NetworkXNoCycle:
         pass
 
-    for agent, a, b in process.transitions:
-        for n in (a, b):
-            if n is not None and n not in known_names:
+    for agent, src, dst in process.transitions:
+        for tn in (src, dst):
+            if tn is not None and tn not in known_names:
                 issues.append(
-                    Issue(f"unknown task {n!r}", ppath, None, f"transitions.{agent.value}")
+                    Issue(f"unknown task {tn!r}", ppath, None, f"transitions.{agent.value}")
                 )
 
     gestures: Mapping[str, GestureCommand] = {}

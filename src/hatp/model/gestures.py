@@ -88,17 +88,18 @@ def load_gestures(path: Path, known_actions: set[str]) -> Mapping[str, GestureCo
         for u in sorted(set(spec) - {"command", "action", "bind", "mode", "stop_robot", "meaning"}):
             issues.append(Issue(f"unknown key {u!r}", path, line_of(spec, u), f"{f}.{u}"))
         action = spec.get("action")
-        if kind is CommandKind.REQUEST:
-            if not isinstance(action, str) or action not in known_actions:
-                issues.append(
-                    Issue(
-                        f"unknown action {action!r} (known: {', '.join(sorted(known_actions))})",
-                        path,
-                        line_of(spec, "action"),
-                        f"{f}.action",
-                    )
+        if kind is CommandKind.REQUEST and (
+            not isinstance(action, str) or action not in known_actions
+        ):
+            issues.append(
+                Issue(
+                    f"unknown action {action!r} (known: {', '.join(sorted(known_actions))})",
+                    path,
+                    line_of(spec, "action"),
+                    f"{f}.action",
                 )
-                continue
+            )
+            continue
         try:
             bind = Binding(spec.get("bind", "current"))
             mode = Mode(spec["mode"]) if spec.get("mode") is not None else None

@@ -292,12 +292,12 @@ def load_process(path: Path) -> Process:
         o = _task(item, line, f, r)
         if o is None:
             continue
-        k = next((k for k, t in enumerate(tasks) if t.name == o.name), None)
-        if k is None:
+        pos = next((k for k, t in enumerate(tasks) if t.name == o.name), None)
+        if pos is None:
             r.issues.append(Issue(f"override of unknown task {o.name!r}", path, line, f))
             continue
-        base = tasks[k]
-        tasks[k] = TaskSpec(
+        base = tasks[pos]
+        tasks[pos] = TaskSpec(
             base.name,
             base.ref,
             o.modes if o.modes is not None else base.modes,

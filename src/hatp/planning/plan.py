@@ -18,6 +18,7 @@ where no two tasks overlap.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Sequence
@@ -143,7 +144,7 @@ class Plan:
             g.add_node(t.task, mode=t.mode.value, start=t.start, end=t.end)
         for agent in Agent:
             lane = self.lane(agent)
-            for a, b in zip(lane, lane[1:], strict=False):
+            for a, b in itertools.pairwise(lane):
                 g.add_edge(a.task, b.task, agent=agent.value)
         return g
 
@@ -253,7 +254,7 @@ class Plan:
             objective=objective,
             terms=terms,
             status=status,
-            bound=float(bound) if _is_time(bound) else None,
+            bound=float(bound) if isinstance(bound, int | float) and _is_time(bound) else None,
             solver=str(data.get("solver", "")),
             solve_time=float(data.get("solve_time", 0.0) or 0.0),
         )

@@ -14,6 +14,7 @@ Checks, each violation naming the task, the time and the fact:
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
@@ -189,7 +190,7 @@ def validate_plan(
 
     for agent in Agent:
         lane = plan.lane(agent)
-        for x, y in zip(lane, lane[1:], strict=False):
+        for x, y in itertools.pairwise(lane):
             if y.start < x.end - EPS:
                 out.append(
                     Violation(

@@ -1,0 +1,177 @@
+"""The action model: both cells load; every user error kind gives its message."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from hatp.errors import ModelError
+from hatp.model.cell import load_cell
+from hatp.model.conditions import Lit
+from hatp.planning.problem import Mode
+from tests.conftest import EXAMPLES, edit
+
+
+def test_draping_cell_loads_with_derived_composite_semantics() -> None:
+    cell = load_cell(EXAMPLES / "draping")
+    assert len(cell.tasks) == 20
+    transport = cell.tasks["transport(ply1)"].action
+    assert transport.composite and [s.action for s in transport.steps] == [
+        "move",
+        "piece-detection",
+        "gripper-activation",
+        "move",
+        "gripper-deactivation",
+    ]
+    # Regression through the steps: detection provides `detected`, so the composite does not
+    # need it; the net effect moves the ply and forgets the intermediate carrier position.
+    assert ("detected", "ply1") not in {lit.atom for lit in _lits(transport.pre)}
+    assert ("ply-at", "ply1", "mould") in transport.add
+    assert ("ply-at", "ply1", "table") in transport.delete
+    assert ("carrier-at", "ply1", "table") not in transport.add
+    # Composite costs are sums over steps; the process override removes robot-only transport.
+    steps_robot = sum(
+        cell.library.primitives[s.action].costs[Mode.ROBOT].duration for s in transport.steps
+    )
+    assert cell.tasks["transport(ply1)"].costs[Mode.ROBOT].duration == pytest.approx(steps_robot)
+    assert set(cell.tasks["transport(ply5)"].modes) == {Mode.HUMAN, Mode.BOTH}
+    assert cell.gestures["DrapeNext"].kind.value == "done"
+
+
+def _lits(cond: object) -> list[Lit]:
+    from hatp.model.conditions import literals
+
+    return list(literals(cond))  # type: ignore[arg-type]
+
+
+def test_kitting_cell_loads_with_disjunction_and_subtypes() -> None:
+    cell = load_cell(EXAMPLES / "kitting")
+    assert "fit-cover(lid, base, tray1)" in cell.tasks
+    # `screw` is a subtype of `part`: pick-place(?p - part) accepts a screw.
+    assert cell.objects["s1"] == "screw"
+    assert cell.domain.is_subtype("screw", "part")
+
+
+def _messages(cell_dir: Path) -> list[str]:
+    with pytest.raises(ModelError) as exc:
+        load_cell(cell_dir)
+    return [str(i) for i in exc.value.issues]
+
+
+def test_yaml_syntax_error_names_file_and_line(draping_copy: Path) -> None:
+    edit(draping_copy / "actions.yaml", "  move:\n", "  move: [\n")
+    (msg,) = _messages(draping_copy)
+    assert "actions.yaml:" in msg and "YAML syntax" in msg
+
+
+def test_pddl_syntax_error_names_line(draping_copy: Path) -> None:
+    edit(draping_copy / "domain.pddl", "(:action draping", "(:action")
+    (msg,) = _messages(draping_copy)
+    assert "domain.pddl:" in msg and "PDDL syntax" in msg
+
+
+def test_refused_requirement_is_named(draping_copy: Path) -> None:
+    edit(draping_copy / "domain.pddl", ":equality)", ":equality :conditional-effects)")
+    msgs = _messages(draping_copy)
+    assert any(":conditional-effects is not supported" in m for m in msgs)
+
+
+def test_unknown_predicate_in_domain(draping_copy: Path) -> None:
+    edit(draping_copy / "domain.pddl", ":effect (draped ?p))", ":effect (drapped ?p))")
+    msgs = _messages(draping_copy)
+    assert any("unknown predicate 'drapped'" in m and "action draping" in m for m in msgs)
+
+
+def test_unknown_action_in_process(draping_copy: Path) -> None:
+    edit(draping_copy / "process.yaml", '"annotation(?p)"]', '"annotate(?p)"]')
+    msgs = _messages(draping_copy)
+    assert any("unknown action 'annotate'" in m and "process.yaml" in m for m in msgs)
+
+
+def test_unknown_object_and_wrong_type(draping_copy: Path) -> None:
+    edit(
+        draping_copy / "process.yaml",
+        "- camera-at(cam-top)",
+        "- camera-at(ply9)\n  - ply-at(cam-top, table)",
+    )
+    msgs = _messages(draping_copy)
+    assert any("unknown object 'ply9'" in m for m in msgs)
+    assert any("cam-top has type campose, expected ply" in m for m in msgs)
+
+
+def test_wrong_arity_in_composite_step(draping_copy: Path) -> None:
+    edit(
+        draping_copy / "actions.yaml",
+        "- gripper-activation(?p)\n",
+        "- gripper-activation(?p, table)\n",
+    )
+    msgs = _messages(draping_copy)
+    assert any(
+        "gripper-activation takes 1 arguments, got 2" in m and "actions.yaml:" in m for m in msgs
+    )
+
+
+@pytest.mark.parametrize("bad", ["-5.0", ".nan"])
+def test_negative_or_nan_duration(draping_copy: Path, bad: str) -> None:
+    edit(draping_copy / "actions.yaml", "duration: {human: 90.0}", f"duration: {{human: {bad}}}")
+    msgs = _messages(draping_copy)
+    assert any("primitives.draping.duration.human" in m for m in msgs)
+
+
+def test_precedence_cycle_names_the_tasks(draping_copy: Path) -> None:
+    edit(
+        draping_copy / "process.yaml",
+        "precedence:\n",
+        "precedence:\n  - [transport(ply3), inspection(ply1)]\n",
+    )
+    msgs = _messages(draping_copy)
+    (cycle,) = [m for m in msgs if "precedence cycle" in m]
+    assert "transport(ply3)" in cycle and "inspection(ply1)" in cycle
+
+
+def test_unreachable_goal_names_the_fact(draping_copy: Path) -> None:
+    edit(
+        draping_copy / "process.yaml",
+        'atoms: ["draped(?p)",',
+        'atoms: ["pictured(?p)", "draped(?p)",',
+    )
+    msgs = _messages(draping_copy)
+    assert any("goal cannot be reached" in m and "pictured(ply1)" in m for m in msgs)
+
+
+def test_duplicate_task_and_object(draping_copy: Path) -> None:
+    edit(draping_copy / "process.yaml", "ply: [ply1, ply2,", "ply: [ply1, ply1, ply2,")
+    msgs = _messages(draping_copy)
+    assert any("duplicate object 'ply1'" in m for m in msgs)
+
+
+def test_composite_steps_out_of_order_name_step_and_fact(draping_copy: Path) -> None:
+    edit(
+        draping_copy / "actions.yaml",
+        "      - move(?p, table, mould)\n      - gripper-deactivation(?p)\n",
+        "      - gripper-deactivation(?p)\n      - move(?p, table, mould)\n",
+    )
+    msgs = _messages(draping_copy)
+    assert len(msgs) == 5, msgs  # one per ply the composite is grounded on
+    assert "step 4 (gripper-deactivation(ply1))" in msgs[0]
+    assert "carrier-at(ply1, mould)" in msgs[0] and "actions.yaml:" in msgs[0]
+    assert "only a later step (move(ply1, table, mould))" in msgs[0]
+
+
+def test_every_error_is_reported_not_only_the_first(draping_copy: Path) -> None:
+    edit(draping_copy / "actions.yaml", "duration: {human: 90.0}", "duration: {human: -1}")
+    edit(
+        draping_copy / "actions.yaml",
+        "agents: [human]\n    duration: {human: 15.0}",
+        "agents: [droid]\n    duration: {human: 15.0}",
+    )
+    msgs = _messages(draping_copy)
+    assert len(msgs) >= 2
+    assert any("unknown agent 'droid'" in m for m in msgs)
+
+
+def test_unknown_gesture_action(draping_copy: Path) -> None:
+    edit(draping_copy / "gestures.yaml", "action: take-picture", "action: take-selfie")
+    msgs = _messages(draping_copy)
+    assert any("gestures.yaml" in m and "unknown action 'take-selfie'" in m for m in msgs)
