@@ -1,0 +1,113 @@
+"""Replanning (Alg. 1 with state): finished and running tasks are kept, failed tasks change
+agent or are postponed, requested actions come first, and every plan validates."""
+
+from __future__ import annotations
+
+import networkx as nx
+import pytest
+
+from hatp.errors import PlanningError
+from hatp.model.cell import Cell, load_cell
+from hatp.model.refs import parse_ref
+from hatp.model.state import WorldState
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.plan import Plan
+from hatp.planning.problem import Mode
+from hatp.planning.replan import Failure, Planner, Request, Running
+from hatp.planning.solvers.base import SolveOptions
+from hatp.planning.solvers.exact import ExactSolver
+from tests.conftest import EXAMPLES
+
+
+@pytest.fixture(scope="module")
+def cell() -> Cell:
+    return load_cell(EXAMPLES / "draping")
+
+
+@pytest.fixture(scope="module")
+def planner(cell: Cell) -> Planner:
+    return Planner(cell, ExactSolver(), SolveOptions(Objective(ObjectiveKind.LEXICOGRAPHIC), 10.0))
+
+
+def _execute(cell: Cell, plan: Plan, n: int) -> tuple[WorldState, list[str], float]:
+    """Apply the first ``n`` tasks of ``plan``: the state, the finished tasks and the time."""
+    state, done = cell.init, []
+    for e in plan.tasks[:n]:
+        action = cell.tasks[e.task].action
+        state = state.apply(action.add, action.delete)
+        done.append(e.task)
+    return state, done, max(e.end for e in plan.tasks[:n])
+
+
+def test_first_plan_is_optimal_and_covers_every_task(cell: Cell, planner: Planner) -> None:
+    plan = planner.plan()
+    assert plan.status.value == "optimal"
+    assert sorted(e.task for e in plan.tasks) == sorted(cell.tasks)
+
+
+def test_requested_action_outside_the_process_is_inserted_first(cell: Cell, planner: Planner) -> None:
+    plan = planner.plan()
+    k = next(i for i, e in enumerate(plan.tasks) if e.task.startswith("inspection"))
+    state, done, now = _execute(cell, plan, k + 1)
+    ply = plan.tasks[k].task[len("inspection(") : -1]
+    picture = f"take-picture({ply})"
+    new = planner.replan(state, done, now=now, requested=Request(parse_ref(picture)))
+    assert new.tasks[0].task == picture
+    assert all(e.start >= now for e in new.tasks)
+    assert {e.task for e in new.tasks} == (set(cell.tasks) - set(done)) | {picture}
+    # It comes before every task not started, and the rest wait for it.
+    first = new.tasks[0]
+    assert all(e.start >= first.start for e in new.tasks)
+
+
+def test_requested_process_task_comes_first_with_the_asked_mode(cell: Cell, planner: Planner) -> None:
+    plan = planner.plan()
+    state, done, now = _execute(cell, plan, 2)
+    pending = [e.task for e in plan.tasks[2:] if e.task.startswith("transport")]
+    target = pending[-1] if pending else "transport(ply5)"
+    new = planner.replan(state, done, now=now, requested=Request(parse_ref(target), Mode.BOTH))
+    entry = new.entry(target)
+    assert entry.mode is Mode.BOTH
+    # Nothing that does not feed it starts before it.
+    ancestors = nx.ancestors(planner.dag.graph, target)
+    for e in new.tasks:
+        if e.task != target and e.task not in ancestors:
+            assert e.start >= entry.start
+
+
+def test_failed_task_is_replanned_without_the_failed_mode(cell: Cell, planner: Planner) -> None:
+    plan = planner.plan()
+    robot_transports = [e for e in plan.tasks if e.task.startswith("transport") and e.mode is Mode.ROBOT]
+    assert robot_transports, "the effort-optimal plan lets the robot carry plies"
+    target = robot_transports[-1].task
+    k = next(i for i, e in enumerate(plan.tasks) if e.task == target)
+    state, done, now = _execute(cell, plan, k)
+    new = planner.replan(state, done, now=now, failed=Failure(target, Mode.ROBOT))
+    assert new.entry(target).mode in {Mode.HUMAN, Mode.BOTH}
+
+
+def test_failed_task_can_be_postponed(cell: Cell, planner: Planner) -> None:
+    new = planner.replan(cell.init, [], now=0.0, failed=Failure("transport(ply1)", postpone=True))
+    t1 = new.entry("transport(ply1)")
+    below = {"draping(ply1)", "inspection(ply1)", "annotation(ply1)", "transport(ply3)",
+             "draping(ply3)", "inspection(ply3)", "annotation(ply3)", "transport(ply5)",
+             "draping(ply5)", "inspection(ply5)", "annotation(ply5)"}
+    for e in new.tasks:
+        if e.task not in below and e.task != "transport(ply1)":
+            assert e.end <= t1.start + 1e-9, e.task
+
+
+def test_running_tasks_are_kept_and_block_their_agents(cell: Cell, planner: Planner) -> None:
+    plan = planner.plan()
+    state, done, _ = _execute(cell, plan, 1)
+    run = plan.tasks[1]
+    new = planner.replan(state, done, {run.task: Running(run.mode, run.end)}, now=run.start)
+    assert run.task not in {e.task for e in new.tasks}
+    for e in new.tasks:
+        if set(e.agents) & set(run.agents):
+            assert e.start >= run.end - 1e-9
+
+
+def test_no_mode_left_is_a_planning_error(cell: Cell, planner: Planner) -> None:
+    with pytest.raises(PlanningError, match="no other agent"):
+        planner.replan(cell.init, [], failed=Failure("draping(ply1)", Mode.HUMAN))
