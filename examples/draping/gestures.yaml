@@ -10,6 +10,7 @@ gestures:
     command: request
     action: inspection
     bind: current
+    mode: human
     stop_robot: true
   Transport:
     meaning: "Collaborative transport (move while holding one side of the ply)"
@@ -29,6 +30,6 @@ gestures:
     meaning: "Take a photo of the ply status (point at the location to frame)"
     command: request
     action: take-picture
-    bind: current
+    bind: last
   unknown:
     command: ignore

@@ -9,7 +9,7 @@ derived preconditions and net effects. Every user error in any file is collected
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import networkx as nx
@@ -572,3 +572,43 @@ def check_reachability(cell: Cell) -> list[Issue]:
             )
         ]
     return []
+
+
+def residual(task: Task, done_steps: int, cell: Cell) -> GroundAction:
+    """What is left of a task after its first ``done_steps`` primitive steps ran.
+
+    The precondition is regressed through the remaining steps; per-mode costs are the task's,
+    scaled by the share of nominal duration (and effort) the remaining steps carry.
+
+    Raises:
+        ValueError: ``done_steps`` is not between 0 and the number of steps - 1.
+    """
+    action = task.action
+    if not 0 <= done_steps < len(action.steps):
+        raise ValueError(f"{task.name}: cannot skip {done_steps} of {len(action.steps)} steps")
+    if done_steps == 0:
+        return replace(action, costs=dict(task.costs))
+    steps = action.steps[done_steps:]
+    add: frozenset[Atom] = frozenset()
+    delete: frozenset[Atom] = frozenset()
+    for s in steps:
+        add, delete = (add - s.delete) | s.add, (delete - s.add) | s.delete
+    pre: Cond = TRUE
+    for s in reversed(steps):
+        pre = conj(s.pre, regress(pre, s.add, s.delete))
+    costs: dict[Mode, Cost] = {}
+    for mode, cost in task.costs.items():
+        nominal = [
+            cell.library.primitives[s.action].costs.get(mode, Cost(0.0, 0.0)) for s in action.steps
+        ]
+        total_d = sum(c.duration for c in nominal)
+        total_e = sum(c.effort for c in nominal)
+        left_d = sum(c.duration for c in nominal[done_steps:])
+        left_e = sum(c.effort for c in nominal[done_steps:])
+        costs[mode] = Cost(
+            cost.duration * (left_d / total_d if total_d else 1.0),
+            cost.effort * (left_e / total_e if total_e else 1.0),
+        )
+    return GroundAction(
+        action.name, action.action, action.args, steps, pre, add, delete, costs, True
+    )

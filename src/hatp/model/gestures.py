@@ -20,7 +20,9 @@ class CommandKind(StrEnum):
     DONE = "done"
     """The current human action is finished (e.g. DrapeNext after draping)."""
     STOP = "stop"
-    """Pause the robot lane safely."""
+    """Pause the robot lane safely (its current primitive is cancelled; done steps are kept)."""
+    RESUME = "resume"
+    """Let the robot lane go on after a stop."""
     IGNORE = "ignore"
     """No command (the "unknown" class)."""
 
@@ -30,6 +32,8 @@ class Binding(StrEnum):
 
     CURRENT = "current"
     """From the human's current or last task (the ply being worked on)."""
+    LAST = "last"
+    """From the task that finished last, whoever did it (TakePicture after an Inspection)."""
     NEXT = "next"
     """From the next task of the plan not yet started."""
 
@@ -78,7 +82,7 @@ def load_gestures(path: Path, known_actions: set[str]) -> Mapping[str, GestureCo
         except ValueError:
             issues.append(
                 Issue(
-                    f"unknown command {spec['command']!r} (request, done, stop, ignore)",
+                    f"unknown command {spec['command']!r} (request, done, stop, resume, ignore)",
                     path,
                     line_of(spec, "command"),
                     f"{f}.command",

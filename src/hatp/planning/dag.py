@@ -118,6 +118,7 @@ class PlanDAG:
         first: str | None = None,
         modes: Mapping[str, Iterable[Mode]] | None = None,
         last: Iterable[str] = (),
+        residual: Mapping[str, GroundAction] | None = None,
         name: str | None = None,
     ) -> SchedulingProblem:
         """The scheduling problem of the work not yet done.
@@ -133,6 +134,8 @@ class PlanDAG:
             modes: Per task, the modes still possible (e.g. after the robot failed a grasp).
             last: Tasks postponed as far as precedence allows: every other task that does not
                 depend on them comes first.
+            residual: Partly executed tasks -> what is left of them (their remaining steps and
+                costs).
             name: Problem label.
 
         Raises:
@@ -157,7 +160,10 @@ class PlanDAG:
                     release[succ] = max(release[succ], end)
         nodes: list[TaskNode] = []
         for n in names:
-            costs = cell.tasks[n].costs if n in cell.tasks else extra[n].costs
+            if residual and n in residual:
+                costs = residual[n].costs
+            else:
+                costs = cell.tasks[n].costs if n in cell.tasks else extra[n].costs
             allowed = restrict.get(n)
             opts = tuple(
                 ModeOption(m, c.duration, c.effort)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 
 from hatp.errors import PlanningError
 from hatp.model.cell import Cell, GroundAction
+from hatp.model.cell import residual as residual_of
 from hatp.model.refs import ActionRef, parse_ref, task_name
 from hatp.model.state import WorldState
 from hatp.planning.dag import PlanDAG
@@ -92,6 +93,8 @@ class Planner:
         self.dag = PlanDAG(cell)
         self.solver = solver
         self.options = options or SolveOptions()
+        self.last_problem: SchedulingProblem | None = None
+        """The problem of the last plan (its precedence is what the executor must respect)."""
 
     def plan(self) -> Plan:
         """The first plan, from the initial state."""
@@ -107,6 +110,7 @@ class Planner:
         failed: Failure | None = None,
         requested: Request | None = None,
         last_task: Mapping[Agent, str] | None = None,
+        partial: Mapping[str, int] | None = None,
     ) -> Plan:
         """A new plan for the work left.
 
@@ -119,6 +123,8 @@ class Planner:
             failed: A task whose recovery failed.
             requested: An action the operator asked for; it comes first.
             last_task: Each agent's last task (for transition efforts).
+            partial: Tasks interrupted part-way -> primitive steps already done; only the rest
+                is planned.
 
         Raises:
             PlanningError: nothing feasible is left (e.g. no mode left for the failed task), or
@@ -163,8 +169,14 @@ class Planner:
             if first is not None and first in done_set and first in self.cell.tasks:
                 # Asked again after it was done: a fresh instance of it is inserted.
                 extra[first] = self.cell.tasks[first].action
+        residual = {
+            name: residual_of(self.cell.tasks[name], k, self.cell)
+            for name, k in (partial or {}).items()
+            if k > 0
+        }
         try:
             problem = self.dag.problem(
+                residual=residual,
                 done=done_set - set(extra),
                 running={k: (r.mode, r.end) for k, r in running.items()},
                 now=now,
@@ -180,7 +192,7 @@ class Planner:
         for name in running:
             action = self._action(name, extra)
             start_state = start_state.apply(action.add, action.delete)
-        return self._solve(problem, start_state, [t.name for t in problem.tasks])
+        return self._solve(problem, start_state, [t.name for t in problem.tasks], residual)
 
     def _action(self, name: str, extra: Mapping[str, GroundAction]) -> GroundAction:
         if name in self.cell.tasks:
@@ -197,13 +209,15 @@ class Planner:
         problem: SchedulingProblem,
         state: WorldState,
         tasks: list[str],
+        residual: Mapping[str, GroundAction] | None = None,
     ) -> Plan:
+        self.last_problem = problem
         t0 = time.perf_counter()
         plan = self.solver.solve(problem, self.options)
         elapsed = time.perf_counter() - t0
         plan = replace(plan, solver=plan.solver or self.solver.name, solve_time=elapsed)
         violations = validate_plan(
-            self.cell, plan, tasks=tasks, initial=state, check_durations=True
+            self.cell, plan, tasks=tasks, initial=state, check_durations=True, residual=residual
         )
         if violations:
             raise InvalidPlanError(violations)

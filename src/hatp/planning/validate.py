@@ -106,6 +106,7 @@ def validate_plan(
     tasks: Iterable[str] | None = None,
     initial: WorldState | None = None,
     allow_extra: bool = True,
+    residual: Mapping[str, GroundAction] | None = None,
 ) -> list[Violation]:
     """Every violation of ``plan`` against ``cell`` (empty: the plan is valid).
 
@@ -125,7 +126,10 @@ def validate_plan(
     actions: dict[str, GroundAction] = {}
     for e in plan.tasks:
         seen[e.task] = seen.get(e.task, 0) + 1
-        if e.task in cell.tasks:
+        if residual and e.task in residual:
+            actions[e.task] = residual[e.task]
+            allowed = residual[e.task].costs
+        elif e.task in cell.tasks:
             actions[e.task] = cell.tasks[e.task].action
             allowed = cell.tasks[e.task].costs
         else:

@@ -1,0 +1,627 @@
+"""The central node (Alg. 2 of the reference paper), on asyncio.
+
+Per agent lane and in parallel where the plan allows, it takes the next task of the plan, and for
+each primitive step: evaluates its precondition on the world state; executes it through its
+executor; on a failed precondition or a failed execution runs the primitive's (and, between the
+steps of a composite, the composite's) recovery behaviours in order, re-checks and re-executes;
+when no recovery restores a valid state it asks the planner for a new plan from the current state
+with the failed task. Operator commands arrive at any time: a requested action is planned first,
+``done`` ends the current human action, ``stop`` pauses the robot lane.
+
+It never dispatches a primitive whose precondition fails, and every plan it uses was validated by
+the planner against the current state.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+from hatp.errors import ModelError, PlanningError
+from hatp.execution.commands import OperatorCommand
+from hatp.execution.events import Event, EventKind
+from hatp.execution.executor import ExecutionRequest, ExecutionStatus, Executor, SensorEvent
+from hatp.execution.journal import Journal, ResumePoint
+from hatp.model.actions import Recovery
+from hatp.model.cell import Cell, GroundAction, GroundPrimitive
+from hatp.model.conditions import atom_str, required_atoms
+from hatp.model.gestures import Binding, CommandKind
+from hatp.model.refs import ActionRef, parse_ref
+from hatp.model.state import WorldState
+from hatp.planning.plan import Plan, PlannedTask
+from hatp.planning.problem import Agent, Mode
+from hatp.planning.replan import Failure, Planner, Request, Running
+
+
+class Outcome(StrEnum):
+    """How a task's execution ended."""
+
+    DONE = "done"
+    """Every step succeeded."""
+    FAILED = "failed"
+    """A step failed and its recoveries did not restore a valid state."""
+    INTERRUPTED = "interrupted"
+    """Stopped by an operator command; the steps done so far are kept."""
+
+
+@dataclass
+class _Active:
+    name: str
+    mode: Mode
+    start: float
+    expected_end: float
+    steps_done: int
+    runner: asyncio.Task[tuple[Outcome, int, bool]] | None = None
+    handle: int | None = None
+
+
+@dataclass
+class RunResult:
+    """What a run did.
+
+    Attributes:
+        reached_goal: Every task done and the goal holds.
+        reason: Why the run ended.
+        first_plan: The first plan.
+        executed: What was executed (one entry per executed segment of a task).
+        events: Every event, in order.
+        planning_ms: Time of each plan (first plan first), milliseconds.
+        unmet_dispatches: Primitives started while their precondition failed (must be 0).
+        invalid_plans: Plans refused by validation (never executed).
+        human_effort: Effort of the human and joint work done (effort points).
+        makespan: Time of the end of the run.
+    """
+
+    reached_goal: bool
+    reason: str
+    first_plan: Plan | None
+    executed: Plan
+    events: list[Event]
+    planning_ms: list[float]
+    unmet_dispatches: int
+    invalid_plans: int
+    human_effort: float
+    makespan: float
+
+    def count(self, kind: EventKind) -> int:
+        """Number of events of ``kind``."""
+        return sum(1 for e in self.events if e.kind is kind)
+
+
+@dataclass
+class CentralNode:
+    """Executes a cell's plan through an executor, reacting to failures and commands.
+
+    Args:
+        cell: The cell.
+        planner: Plans and replans (holds the grounded model and DAG).
+        executor: Runs primitives.
+        journal: Where events are appended (None: kept in memory only).
+        listener: Called with every event (the live view, scripted commands).
+        timeout_factor: An execution taking longer than this times its nominal duration (plus
+            ``timeout_margin`` seconds) is cancelled and counts as failed.
+        resume: Where a crashed run stood (from its journal).
+    """
+
+    cell: Cell
+    planner: Planner
+    executor: Executor
+    journal: Journal | None = None
+    listener: Callable[[Event], None] | None = None
+    timeout_factor: float = 3.0
+    timeout_margin: float = 10.0
+    resume: ResumePoint | None = None
+    state: WorldState = field(init=False)
+    events: list[Event] = field(init=False, default_factory=list)
+    _inbox: asyncio.Queue[OperatorCommand] = field(init=False)
+    _t0: float = field(init=False, default=0.0)
+    _offset: float = field(init=False, default=0.0)
+
+    def __post_init__(self) -> None:
+        self.state = self.cell.init
+        self.done: list[str] = []
+        self.partial: dict[str, int] = {}
+        self.running: dict[str, _Active] = {}
+        self.robot_paused = False
+        self.last_task: dict[Agent, str] = {}
+        self.plan: Plan | None = None
+        self.first_plan: Plan | None = None
+        self.preds: dict[str, set[str]] = {}
+        self.segments: list[PlannedTask] = []
+        self.planning_ms: list[float] = []
+        self.unmet_dispatches = 0
+        self.invalid_plans = 0
+        self.human_effort = 0.0
+        if self.resume is not None:
+            self._offset = self.resume.time
+            self.done = list(self.resume.done)
+            self.partial = dict(self.resume.partial)
+            if self.resume.atoms is not None:
+                self.state = WorldState(self.resume.atoms)
+
+    # --- time, events -------------------------------------------------------------------------
+
+    def now(self) -> float:
+        """Cell time in seconds."""
+        return self._offset + asyncio.get_running_loop().time() - self._t0
+
+    def _emit(self, kind: EventKind, task: str | None = None, **data: Any) -> Event:
+        event = Event(self.now(), kind, task, data)
+        if self.journal is not None:
+            event = self.journal.append(event)
+        self.events.append(event)
+        if self.listener is not None:
+            self.listener(event)
+        return event
+
+    # --- entry points -------------------------------------------------------------------------
+
+    def command(self, cmd: OperatorCommand) -> None:
+        """Queue an operator command (from the recogniser, a script or a button)."""
+        self._inbox.put_nowait(cmd)
+
+    def sensor(self, event: SensorEvent) -> None:
+        """Apply a sensor event to the world state."""
+        if event.add or event.delete:
+            self.state = self.state.apply(event.add, event.delete)
+        self._emit(
+            EventKind.SENSOR,
+            None,
+            name=event.name,
+            add=[atom_str(a) for a in sorted(event.add)],
+            delete=[atom_str(a) for a in sorted(event.delete)],
+            state=sorted(list(a) for a in self.state.atoms),
+        )
+
+    async def run(self) -> RunResult:
+        """Execute until the goal is reached or a safe stop."""
+        self._inbox = asyncio.Queue()
+        self._t0 = asyncio.get_running_loop().time()
+        reason = ""
+        reached = False
+        try:
+            if self.resume is not None and self.resume.finished:
+                raise _Stop("the journal's run had already ended")
+            self._replan(first=self.resume is None and not self.done)
+            inbox_get: asyncio.Task[OperatorCommand] | None = None
+            while True:
+                if self._all_done():
+                    if self.state.holds(self.cell.goal):
+                        reached, reason = True, "goal reached"
+                        self._emit(EventKind.GOAL, reason=reason)
+                        break
+                    raise _Stop(
+                        "every task is done but the goal does not hold: "
+                        + "; ".join(str(u) for u in self.state.unmet(self.cell.goal))
+                    )
+                self._dispatch()
+                if not self.running and not self._dispatchable() and not self.robot_paused:
+                    self._replan(reason="no task can start")
+                    self._dispatch()
+                    if not self.running:
+                        raise _Stop("no task can start after replanning")
+                if inbox_get is None:
+                    inbox_get = asyncio.ensure_future(self._inbox.get())
+                waiting: set[asyncio.Future[Any]] = {inbox_get}
+                waiting |= {a.runner for a in self.running.values() if a.runner is not None}
+                timeout = None if self.running else 600.0
+                finished, _ = await asyncio.wait(
+                    waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED
+                )
+                if not finished:
+                    raise _Stop("the robot lane is stopped and no command came to resume it")
+                for fut in finished:
+                    if fut is inbox_get:
+                        inbox_get = None
+                        await self._on_command(fut.result())
+                for fut in finished:
+                    if fut is not inbox_get:
+                        self._on_runner_done(fut)
+        except _Stop as stop:
+            reason = str(stop)
+            await self._cancel_all()
+            self._emit(EventKind.SAFE_STOP, reason=reason)
+        finally:
+            with contextlib.suppress(Exception):
+                if "inbox_get" in locals() and inbox_get is not None:
+                    inbox_get.cancel()
+        return RunResult(
+            reached,
+            reason,
+            self.first_plan,
+            Plan(tuple(self.segments)),
+            list(self.events),
+            list(self.planning_ms),
+            self.unmet_dispatches,
+            self.invalid_plans,
+            self.human_effort,
+            self.now(),
+        )
+
+    # --- planning -----------------------------------------------------------------------------
+
+    def _process_done(self) -> list[str]:
+        return [t for t in self.done if t in self.cell.tasks]
+
+    def _all_done(self) -> bool:
+        if self.running or self.plan is None:
+            return False
+        done = set(self.done)
+        return all(e.task in done for e in self.plan.tasks) and set(self.cell.tasks) <= done
+
+    def _replan(
+        self,
+        *,
+        first: bool = False,
+        failed: Failure | None = None,
+        requested: Request | None = None,
+        reason: str = "",
+    ) -> None:
+        t0 = time.perf_counter()
+        try:
+            if first:
+                plan = self.planner.plan()
+            else:
+                now = self.now()
+                running = {
+                    n: Running(a.mode, max(now, a.expected_end)) for n, a in self.running.items()
+                }
+                partial = {n: k for n, k in self.partial.items() if n in self.cell.tasks and k > 0}
+                plan = self.planner.replan(
+                    self.state,
+                    self._process_done(),
+                    running,
+                    now=now,
+                    failed=failed,
+                    requested=requested,
+                    last_task=self.last_task,
+                    partial=partial,
+                )
+        except PlanningError as exc:
+            if "invalid plan" in str(exc):
+                self.invalid_plans += 1
+            raise _Stop(f"no valid plan: {exc}") from None
+        except ModelError as exc:
+            raise _Stop(f"no valid plan: {exc}") from None
+        ms = (time.perf_counter() - t0) * 1e3
+        self.planning_ms.append(ms)
+        self.plan = plan
+        if self.first_plan is None:
+            self.first_plan = plan
+        problem = self.planner.last_problem
+        assert problem is not None
+        self.preds = {
+            t.name: {problem.tasks[p].name for p in problem.predecessors[k]}
+            for k, t in enumerate(problem.tasks)
+        }
+        # Running tasks are not in the problem: a task waits for any running one that feeds it.
+        for name, deps in self.preds.items():
+            needs = required_atoms(self._action(name).pre) - self.state.atoms
+            for r in self.running:
+                if needs & self._action(r).add:
+                    deps.add(r)
+        self._emit(
+            EventKind.PLAN,
+            None,
+            replan=not first,
+            reason=reason or ("first plan" if first else ""),
+            planning_ms=ms,
+            status=plan.status.value,
+            cost=plan.cost,
+            tasks=[[e.task, e.mode.value, e.start, e.end] for e in plan.tasks],
+        )
+
+    # --- dispatch -----------------------------------------------------------------------------
+
+    def _lane_next(self, agent: Agent) -> str | None:
+        assert self.plan is not None
+        done = set(self.done)
+        for e in self.plan.lane(agent):
+            if e.task not in done and e.task not in self.running:
+                return e.task
+        return None
+
+    def _dispatchable(self) -> list[PlannedTask]:
+        if self.plan is None:
+            return []
+        busy = {a for act in self.running.values() for a in act.mode.agents}
+        done = set(self.done)
+        out = []
+        for e in self.plan.tasks:
+            if e.task in done or e.task in self.running:
+                continue
+            if busy & set(e.agents):
+                continue
+            if Agent.ROBOT in e.agents and self.robot_paused:
+                continue
+            if any(self._lane_next(a) != e.task for a in e.agents):
+                continue
+            if not self.preds.get(e.task, set()) <= done:
+                continue
+            out.append(e)
+            busy |= set(e.agents)
+        return out
+
+    def _dispatch(self) -> None:
+        for e in self._dispatchable():
+            now = self.now()
+            act = _Active(e.task, e.mode, now, now + e.duration, self.partial.get(e.task, 0))
+            self.running[e.task] = act
+            self._emit(EventKind.DISPATCH, e.task, mode=e.mode.value, from_step=act.steps_done)
+            act.runner = asyncio.ensure_future(self._run_task(act))
+
+    def _action(self, name: str) -> GroundAction:
+        if name in self.cell.tasks:
+            return self.cell.tasks[name].action
+        ref = parse_ref(name)
+        assert ref is not None
+        return self.cell.ground(ref)
+
+    def _on_runner_done(self, fut: asyncio.Future[Any]) -> None:
+        act = next((a for a in self.running.values() if a.runner is fut), None)
+        if act is None:
+            return
+        outcome, steps_done, postpone = fut.result()
+        del self.running[act.name]
+        end = self.now()
+        if steps_done > act.steps_done or outcome is Outcome.DONE:
+            self.segments.append(PlannedTask(act.name, act.mode, act.start, end))
+        if outcome is Outcome.DONE:
+            self.done.append(act.name)
+            self.partial.pop(act.name, None)
+            for a in act.mode.agents:
+                self.last_task[a] = act.name
+            cost = self._costs(act.name).get(act.mode)
+            if cost is not None and Agent.HUMAN in act.mode.agents:
+                self.human_effort += cost.effort
+            self._emit(EventKind.TASK_DONE, act.name, mode=act.mode.value)
+            return
+        self.partial[act.name] = steps_done
+        if outcome is Outcome.INTERRUPTED:
+            self._emit(EventKind.INTERRUPTED, act.name, steps_done=steps_done)
+            return
+        self._emit(EventKind.TASK_FAILED, act.name, steps_done=steps_done, postpone=postpone)
+        if act.name in self.cell.tasks:
+            self._replan(
+                failed=Failure(act.name, None if postpone else act.mode, postpone),
+                reason=f"{act.name} failed",
+            )
+        else:
+            # An inserted task that failed is dropped: the process does not need it.
+            self.done.append(act.name)
+            self._replan(reason=f"{act.name} failed and was dropped")
+
+    def _costs(self, name: str) -> dict[Mode, Any]:
+        if name in self.cell.tasks:
+            return dict(self.cell.tasks[name].costs)
+        return dict(self._action(name).costs)
+
+    # --- executing a task ---------------------------------------------------------------------
+
+    async def _run_task(self, act: _Active) -> tuple[Outcome, int, bool]:
+        action = self._action(act.name)
+        comp = self.cell.library.composites.get(action.action) if action.composite else None
+        task_binding = {}
+        if comp is not None:
+            task_binding = {p.name: a for p, a in zip(comp.parameters, action.args, strict=True)}
+        k = act.steps_done
+        try:
+            while k < len(action.steps):
+                prim = action.steps[k]
+                recoveries: list[tuple[Recovery, dict[str, str]]] = []
+                if comp is not None and k > 0:
+                    prev = action.steps[k - 1].action
+                    recoveries += [
+                        (r, task_binding) for r in comp.recovery if r.after in (None, prev)
+                    ]
+                spec = self.cell.library.primitives[prim.action]
+                own = {p.name: a for p, a in zip(spec.parameters, prim.args, strict=True)}
+                recoveries += [(r, own) for r in spec.recovery]
+                ok, postpone = await self._run_primitive(act, prim, k, recoveries)
+                if not ok:
+                    return Outcome.FAILED, k, postpone
+                k += 1
+                act.steps_done = k
+            return Outcome.DONE, k, False
+        except _Interrupted:
+            return Outcome.INTERRUPTED, k, False
+
+    async def _run_primitive(
+        self,
+        act: _Active,
+        prim: GroundPrimitive,
+        index: int,
+        recoveries: list[tuple[Recovery, dict[str, str]]],
+    ) -> tuple[bool, bool]:
+        tried = 0
+        while True:
+            unmet = self.state.unmet(prim.pre)
+            if unmet:
+                self._emit(
+                    EventKind.PRECONDITION,
+                    act.name,
+                    step=prim.name,
+                    unmet="; ".join(str(u) for u in unmet),
+                )
+            else:
+                status = await self._execute(act, prim, act.mode, index)
+                if status is ExecutionStatus.SUCCEEDED:
+                    return True, False
+                if status is ExecutionStatus.CANCELLED:
+                    raise _Interrupted
+            if tried >= len(recoveries):
+                return False, False
+            rec, binding = recoveries[tried]
+            tried += 1
+            if rec.postpone:
+                self._emit(EventKind.RECOVERY, act.name, name=rec.name, outcome="postpone")
+                return False, True
+            ok = True
+            for st in rec.steps:
+                try:
+                    rp = self.cell.ground_primitive(st.ref.bind(binding))
+                except ModelError:
+                    ok = False
+                    break
+                if not self.state.holds(rp.pre):
+                    ok = False
+                    break
+                spec = self.cell.library.primitives[rp.action]
+                mode = act.mode if act.mode in spec.costs else next(iter(spec.costs))
+                status = await self._execute(act, rp, mode, None)
+                if status is ExecutionStatus.CANCELLED:
+                    raise _Interrupted
+                if status is not ExecutionStatus.SUCCEEDED:
+                    ok = False
+                    break
+            self._emit(EventKind.RECOVERY, act.name, name=rec.name, outcome="ok" if ok else "failed")
+            if ok and prim.add <= self.state.atoms and not (prim.delete & self.state.atoms):
+                # The recovery itself achieved the step (a rescan detected the ply).
+                self._emit(
+                    EventKind.STEP,
+                    act.name,
+                    step=prim.name,
+                    index=index,
+                    by="recovery",
+                    state=sorted(list(a) for a in self.state.atoms),
+                )
+                return True, False
+
+    async def _execute(
+        self, act: _Active, prim: GroundPrimitive, mode: Mode, index: int | None
+    ) -> ExecutionStatus:
+        spec = self.cell.library.primitives[prim.action]
+        nominal = spec.costs[mode].duration if mode in spec.costs else 0.0
+        if not self.state.holds(prim.pre):
+            self.unmet_dispatches += 1  # a guard: by construction this never happens
+        request = ExecutionRequest(act.name, prim, mode, spec.executor, nominal)
+        handle = await self.executor.start(request)
+        act.handle = handle
+        limit = self.timeout_factor * nominal + self.timeout_margin
+        try:
+            result = await asyncio.wait_for(self.executor.result(handle), timeout=limit)
+        except TimeoutError:
+            await self.executor.cancel(handle)
+            self._emit(EventKind.FAILURE, act.name, step=prim.name, reason=f"timeout after {limit:.0f}s")
+            return ExecutionStatus.FAILED
+        except asyncio.CancelledError:
+            await self.executor.cancel(handle)
+            raise
+        finally:
+            act.handle = None
+        for s in result.sensors:
+            self.sensor(s)
+        if result.status is ExecutionStatus.SUCCEEDED:
+            self.state = self.state.apply(prim.add, prim.delete)
+            self._emit(
+                EventKind.STEP,
+                act.name,
+                step=prim.name,
+                index=index if index is not None else -1,
+                state=sorted(list(a) for a in self.state.atoms),
+            )
+        elif result.status is ExecutionStatus.FAILED:
+            self._emit(EventKind.FAILURE, act.name, step=prim.name, reason=result.message)
+        return result.status
+
+    # --- commands -----------------------------------------------------------------------------
+
+    async def _on_command(self, cmd: OperatorCommand) -> None:
+        spec = self.cell.gestures.get(cmd.gesture)
+        if spec is None or spec.kind is CommandKind.IGNORE:
+            self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="ignore")
+            return
+        if spec.kind is CommandKind.DONE:
+            humans = [a for a in self.running.values() if Agent.HUMAN in a.mode.agents]
+            finished = [a.name for a in humans if a.handle is not None and self.executor.finish(a.handle)]
+            self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="done", ended=finished)
+            return
+        if spec.kind is CommandKind.STOP:
+            self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="stop")
+            await self._interrupt(Agent.ROBOT)
+            self.robot_paused = True
+            self._emit(EventKind.STOP, None, reason="operator")
+            return
+        if spec.kind is CommandKind.RESUME:
+            self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="resume")
+            self.robot_paused = False
+            self._emit(EventKind.RESUME, None)
+            return
+        assert spec.action is not None
+        ref = self._bind(spec.action, spec.bind)
+        if ref is None:
+            self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="request", action=spec.action, ignored="nothing to bind it to")
+            return
+        name = str(ref)
+        if name in self.running or (name in self.cell.tasks and name in self.done):
+            self._emit(EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored="already running or done")
+            return
+        self._emit(EventKind.COMMAND, name, gesture=cmd.gesture, command="request", action=spec.action)
+        if spec.stop_robot:
+            await self._interrupt(Agent.ROBOT)
+        try:
+            self._replan(requested=Request(ref, spec.mode), reason=f"{cmd.gesture}: {name}")
+        except _Stop as stop:
+            # A request the cell cannot fit is refused; the current plan stays.
+            self._emit(EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored=str(stop))
+
+    def _bind(self, action: str, bind: Binding) -> ActionRef | None:
+        params = self.cell.library.parameters(action)
+        candidates: Iterable[str]
+        if bind is Binding.CURRENT:
+            human = [a.name for a in self.running.values() if Agent.HUMAN in a.mode.agents]
+            last = [self.last_task[Agent.HUMAN]] if Agent.HUMAN in self.last_task else []
+            candidates = human + last + list(reversed(self.done))
+        elif bind is Binding.LAST:
+            candidates = list(reversed(self.done))
+        else:
+            assert self.plan is not None
+            candidates = [e.task for e in self.plan.tasks if e.task not in self.done and e.task not in self.running]
+        for name in candidates:
+            ref = parse_ref(name)
+            if ref is None:
+                continue
+            args: list[str] = []
+            for p in params:
+                match = next(
+                    (a for a in ref.args if self.cell.domain.is_subtype(self.cell.objects.get(a, ""), p.type)),
+                    None,
+                )
+                if match is None:
+                    break
+                args.append(match)
+            else:
+                return ActionRef(action, tuple(args))
+        return None
+
+    async def _interrupt(self, agent: Agent) -> None:
+        targets = [a for a in self.running.values() if agent in a.mode.agents]
+        for act in targets:
+            if act.handle is not None:
+                await self.executor.cancel(act.handle)
+        for act in targets:
+            if act.runner is not None:
+                with contextlib.suppress(asyncio.CancelledError):
+                    await act.runner
+                self._on_runner_done(act.runner)
+
+    async def _cancel_all(self) -> None:
+        for act in list(self.running.values()):
+            if act.runner is not None and not act.runner.done():
+                act.runner.cancel()
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await act.runner
+        self.running.clear()
+
+
+class _Stop(Exception):
+    """End the run safely."""
+
+
+class _Interrupted(Exception):
+    """A running execution was cancelled by an operator command."""

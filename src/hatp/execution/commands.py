@@ -1,0 +1,95 @@
+"""Operator commands and scripted scenarios (``scenario.yaml``): gestures at given times or
+relative to events, and scripted faults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from hatp.errors import Issue, ModelError
+from hatp.execution.sim import ScriptedFault
+from hatp.model.yamlio import YDict, line_of, load_yaml
+
+
+@dataclass(frozen=True)
+class OperatorCommand:
+    """A gesture the cell should react to (from the recogniser, a button or a script)."""
+
+    gesture: str
+    confidence: float = 1.0
+
+
+@dataclass(frozen=True)
+class ScriptEntry:
+    """When to issue a gesture.
+
+    Attributes:
+        gesture: The label (a key of ``gestures.yaml``).
+        at: Absolute time (seconds), or
+        on: an event trigger ``start:TASK`` or ``done:TASK`` (key ``when`` in the file),
+        delay: seconds after the trigger.
+    """
+
+    gesture: str
+    at: float | None = None
+    on: str | None = None
+    delay: float = 0.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A scripted scenario: commands and faults."""
+
+    commands: tuple[ScriptEntry, ...] = ()
+    faults: tuple[ScriptedFault, ...] = ()
+
+
+def load_scenario(path: Path, gestures: set[str]) -> Scenario:
+    """Read a scenario file.
+
+    Raises:
+        ModelError: unknown gestures, bad triggers or numbers; every issue found.
+    """
+    data = load_yaml(path)
+    if not isinstance(data, YDict):
+        raise ModelError(Issue("expected a mapping with commands and faults", path, 1))
+    issues: list[Issue] = []
+    commands: list[ScriptEntry] = []
+    raw = data.get("commands") or []
+    for k, item in enumerate(raw if isinstance(raw, list) else []):
+        f = f"commands[{k}]"
+        line = line_of(raw, k)
+        if not isinstance(item, dict) or "gesture" not in item:
+            issues.append(Issue("expected {gesture, at} or {gesture, when, delay}", path, line, f))
+            continue
+        if item["gesture"] not in gestures:
+            issues.append(
+                Issue(f"unknown gesture {item['gesture']!r} ({', '.join(sorted(gestures))})", path, line, f)
+            )
+            continue
+        on = item.get("when")
+        if on is not None and (not isinstance(on, str) or on.split(":", 1)[0] not in {"start", "done"}):
+            issues.append(Issue("when: must be 'start:TASK' or 'done:TASK'", path, line, f"{f}.when"))
+            continue
+        at, delay = item.get("at"), item.get("delay", 0.0)
+        if (at is None) == (on is None):
+            issues.append(Issue("give exactly one of 'at' and 'when'", path, line, f))
+            continue
+        if not all(isinstance(x, int | float) and x >= 0 for x in (delay, *( [at] if at is not None else []))):
+            issues.append(Issue("at and delay must be numbers >= 0", path, line, f))
+            continue
+        commands.append(ScriptEntry(str(item["gesture"]), None if at is None else float(at), on, float(delay)))
+    faults: list[ScriptedFault] = []
+    rawf = data.get("faults") or []
+    for k, item in enumerate(rawf if isinstance(rawf, list) else []):
+        if not isinstance(item, dict) or not isinstance(item.get("primitive"), str):
+            issues.append(Issue("expected {primitive: name(args), times: N}", path, line_of(rawf, k), f"faults[{k}]"))
+            continue
+        times = item.get("times", 1)
+        if not isinstance(times, int) or times < 1:
+            issues.append(Issue("times must be a whole number >= 1", path, line_of(rawf, k), f"faults[{k}]"))
+            continue
+        faults.append(ScriptedFault(item["primitive"].replace(" ", "").replace(",", ", "), times))
+    if issues:
+        raise ModelError(issues)
+    return Scenario(tuple(commands), tuple(faults))

@@ -1,0 +1,72 @@
+"""Events of an execution: what the central node journals and shows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+
+class EventKind(StrEnum):
+    """What happened."""
+
+    PLAN = "plan"
+    """A plan was made (first plan or replan); data: tasks, cost, status, planning_ms."""
+    DISPATCH = "dispatch"
+    """A task was dispatched to its agent(s)."""
+    STEP = "step"
+    """A primitive step finished and its effects were applied; data: state atoms."""
+    TASK_DONE = "task-done"
+    """A task finished."""
+    PRECONDITION = "precondition"
+    """A primitive's precondition failed before dispatch; data: unmet facts."""
+    FAILURE = "failure"
+    """A primitive's execution failed (executor result or timeout)."""
+    RECOVERY = "recovery"
+    """A recovery behaviour ran; data: name, outcome."""
+    TASK_FAILED = "task-failed"
+    """A task failed after its recoveries; a replan follows."""
+    INTERRUPTED = "interrupted"
+    """A running task was stopped (operator command); its done steps are kept."""
+    COMMAND = "command"
+    """An operator command arrived; data: gesture, kind, action."""
+    SENSOR = "sensor"
+    """A sensor event changed the world state; data: name, add, delete."""
+    STOP = "stop"
+    """The robot lane was paused."""
+    RESUME = "resume"
+    """The robot lane was resumed."""
+    GOAL = "goal"
+    """Every task is done and the goal holds."""
+    SAFE_STOP = "safe-stop"
+    """The run ended safely without reaching the goal; data: reason."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """One journal entry.
+
+    Attributes:
+        time: Cell time (seconds; simulated or wall-clock from the start).
+        kind: What happened.
+        task: The task concerned, if any.
+        data: Details (JSON-serialisable).
+        seq: Position in the journal (0 until journaled).
+    """
+
+    time: float
+    kind: EventKind
+    task: str | None = None
+    data: dict[str, Any] = field(default_factory=dict)
+    seq: int = 0
+
+    def describe(self) -> str:
+        """One line for the live view."""
+        bits = [f"{self.time:8.1f}s", self.kind.value]
+        if self.task:
+            bits.append(self.task)
+        for key in ("mode", "step", "reason", "name", "gesture", "planning_ms", "outcome", "unmet"):
+            if key in self.data:
+                val = self.data[key]
+                bits.append(f"{key}={val:.2f}" if isinstance(val, float) else f"{key}={val}")
+        return " ".join(bits)
