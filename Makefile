@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/hatp show examples/draping
 	$(BIN)/hatp validate examples/draping
+	$(BIN)/hatp plan examples/draping --gantt out/plan-gantt.png --json out/plan.json
+	$(BIN)/hatp validate examples/draping --plan out/plan.json
+	$(BIN)/hatp run examples/draping --commands examples/draping/scenario.yaml --gantt out/run-gantt.png
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

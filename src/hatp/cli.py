@@ -113,6 +113,56 @@ def plan_cmd(
     )
 
 
+@app.command("run")
+@user_errors
+def run_cmd(
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
+    seed: Annotated[int, typer.Option(help="Seed of the simulated cell.")] = 0,
+    faults: Annotated[
+        str, typer.Option(help="Fault rates, e.g. grasp=0.1,detect=0.2,human_slow=1.3,timeout=0.01")
+    ] = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
+    ] = None,
+    realtime: Annotated[bool, typer.Option(help="Run on the wall clock (a demo).")] = False,
+    speed: Annotated[float, typer.Option(help="Real-time factor with --realtime.")] = 1.0,
+    journal: Annotated[Path | None, typer.Option(help="SQLite journal file.")] = None,
+    resume: Annotated[bool, typer.Option(help="Resume the run recorded in --journal.")] = False,
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    objective: Annotated[
+        ObjectiveKind, typer.Option(help="What plans minimise.")
+    ] = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
+    gantt: Annotated[
+        Path | None, typer.Option(help="Gantt picture of planned against executed.")
+    ] = Path("out/run-gantt.png"),
+    live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
+) -> None:
+    """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
+    from hatp.cli_run import run
+
+    if resume and journal is None:
+        raise ModelError("--resume needs --journal FILE")
+    result = run(
+        console,
+        cell,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        realtime=realtime,
+        speed=speed,
+        journal=journal,
+        resume=resume,
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+        gantt=gantt,
+        live=live,
+    )
+    if not result.reached_goal:
+        raise typer.Exit(1)
+
+
 def _register_parts() -> None:
     # Each part adds its own commands; imports stay light so `hatp --help` is fast.
     from hatp.recognition.cli import register as register_recognition

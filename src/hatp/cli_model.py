@@ -144,7 +144,7 @@ def plan(
 
         front = pareto_front(problem, options)
         t = Table(title=f"Pareto front of effort against makespan ({len(front)} plans)")
-        for col in ("#", "effort (Eq. 1)", "makespan [s]", "human effort", "human time [s]"):
+        for col in ("#", "effort (Eq. 1)", "makespan (s)", "human effort", "human time (s)"):
             t.add_column(col, justify="right")
         for k, p in enumerate(front, 1):
             assert p.terms is not None
@@ -167,8 +167,8 @@ def plan(
             f"solver {solver} returned an invalid plan: " + "; ".join(map(str, violations[:5]))
         )
     t = Table(title=f"Plan for {cell.name} ({len(result.tasks)} tasks)", title_justify="left")
-    for col in ("start [s]", "end [s]", "task", "agents"):
-        t.add_column(col, justify="right" if "[s]" in col else "left")
+    for col in ("start (s)", "end (s)", "task", "agents"):
+        t.add_column(col, justify="right" if "(s)" in col else "left")
     for e in result.tasks:
         t.add_row(f"{e.start:.1f}", f"{e.end:.1f}", e.task, e.mode.value)
     console.print(t)

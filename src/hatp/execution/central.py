@@ -106,6 +106,7 @@ class CentralNode:
         timeout_factor: An execution taking longer than this times its nominal duration (plus
             ``timeout_margin`` seconds) is cancelled and counts as failed.
         resume: Where a crashed run stood (from its journal).
+        time_scale: Cell seconds per loop second (the speed-up of a real-time demo).
     """
 
     cell: Cell
@@ -116,6 +117,7 @@ class CentralNode:
     timeout_factor: float = 3.0
     timeout_margin: float = 10.0
     resume: ResumePoint | None = None
+    time_scale: float = 1.0
     state: WorldState = field(init=False)
     events: list[Event] = field(init=False, default_factory=list)
     _inbox: asyncio.Queue[OperatorCommand] = field(init=False)
@@ -148,7 +150,7 @@ class CentralNode:
 
     def now(self) -> float:
         """Cell time in seconds."""
-        return self._offset + asyncio.get_running_loop().time() - self._t0
+        return self._offset + (asyncio.get_running_loop().time() - self._t0) * self.time_scale
 
     def _emit(self, kind: EventKind, task: str | None = None, **data: Any) -> Event:
         event = Event(self.now(), kind, task, data)
@@ -504,7 +506,9 @@ class CentralNode:
         act.handle = handle
         limit = self.timeout_factor * nominal + self.timeout_margin
         try:
-            result = await asyncio.wait_for(self.executor.result(handle), timeout=limit)
+            result = await asyncio.wait_for(
+                self.executor.result(handle), timeout=limit / self.time_scale
+            )
         except TimeoutError:
             await self.executor.cancel(handle)
             self._emit(EventKind.FAILURE, act.name, step=prim.name, reason=f"timeout after {limit:.0f}s")

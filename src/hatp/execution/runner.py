@@ -1,0 +1,114 @@
+"""Run a cell end to end: planner, central node, simulated cell, scripted commands, journal."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hatp.execution.central import CentralNode, RunResult
+from hatp.execution.clock import run_simulated
+from hatp.execution.commands import OperatorCommand, Scenario
+from hatp.execution.events import Event, EventKind
+from hatp.execution.journal import Journal, resume_point
+from hatp.execution.sim import Faults, SimulatedCell
+from hatp.model.cell import Cell
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.replan import Planner
+from hatp.planning.solvers.base import Solver, SolveOptions
+
+
+@dataclass
+class RunConfig:
+    """How to run a cell.
+
+    Attributes:
+        solver: The planning engine.
+        objective: What plans minimise.
+        time_limit: Planning budget per plan (seconds).
+        seed: Seed of the simulated cell.
+        faults: Fault injection.
+        scenario: Scripted commands and faults.
+        gestures: Timestamped gestures from a recogniser (``(time, label)``), e.g. from a
+            recorded skeleton stream.
+        realtime: Run on the wall clock instead of simulated time.
+        speed: Real-time factor with ``realtime``.
+        journal: SQLite journal file (None: in memory).
+        resume: Resume the run recorded in ``journal``.
+    """
+
+    solver: Solver
+    objective: Objective = field(default_factory=lambda: Objective(ObjectiveKind.LEXICOGRAPHIC))
+    time_limit: float = 2.0
+    seed: int = 0
+    faults: Faults = field(default_factory=Faults)
+    scenario: Scenario = field(default_factory=Scenario)
+    gestures: tuple[tuple[float, str], ...] = ()
+    realtime: bool = False
+    speed: float = 1.0
+    journal: Path | None = None
+    resume: bool = False
+
+
+def run_cell(cell: Cell, config: RunConfig, listener: Callable[[Event], None] | None = None) -> RunResult:
+    """Execute ``cell`` under ``config`` until the goal or a safe stop."""
+    faults = Faults(
+        config.faults.grasp,
+        config.faults.detect,
+        config.faults.human_slow,
+        config.faults.timeout,
+        config.faults.spread,
+        config.faults.scripted + config.scenario.faults,
+    )
+    sim = SimulatedCell(faults, config.seed, config.speed if config.realtime else 1.0)
+    planner = Planner(cell, config.solver, SolveOptions(config.objective, config.time_limit))
+    journal = Journal(config.journal) if config.journal is not None else None
+    point = resume_point(journal.events()) if journal is not None and config.resume else None
+    if journal is not None and not config.resume and journal.events():
+        raise FileExistsError(f"journal {config.journal} has events: pass resume or a new file")
+    fired: set[int] = set()
+
+    async def main() -> RunResult:
+        loop = asyncio.get_running_loop()
+        scale = 1.0 / config.speed if config.realtime else 1.0
+
+        def on_event(event: Event) -> None:
+            if listener is not None:
+                listener(event)
+            for k, entry in enumerate(config.scenario.commands):
+                if k in fired or entry.on is None:
+                    continue
+                kind, _, task = entry.on.partition(":")
+                hit = (kind == "start" and event.kind is EventKind.DISPATCH) or (
+                    kind == "done" and event.kind is EventKind.TASK_DONE
+                )
+                if hit and event.task == task:
+                    fired.add(k)
+                    loop.call_later(entry.delay * scale, node.command, OperatorCommand(entry.gesture))
+
+        node = CentralNode(
+            cell,
+            planner,
+            sim,
+            journal=journal,
+            listener=on_event,
+            resume=point,
+            time_scale=config.speed if config.realtime else 1.0,
+        )
+        offset = point.time if point is not None else 0.0
+        for entry in config.scenario.commands:
+            if entry.at is not None and entry.at >= offset:
+                loop.call_later((entry.at - offset) * scale, node.command, OperatorCommand(entry.gesture))
+        for at, label in config.gestures:
+            if at >= offset:
+                loop.call_later((at - offset) * scale, node.command, OperatorCommand(label))
+        return await node.run()
+
+    try:
+        if config.realtime:
+            return asyncio.run(main())
+        return run_simulated(main())
+    finally:
+        if journal is not None:
+            journal.close()
