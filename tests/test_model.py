@@ -21,7 +21,7 @@ def test_draping_cell_loads_with_derived_composite_semantics() -> None:
         "move",
         "piece-detection",
         "gripper-activation",
-        "move",
+        "carry",
         "gripper-deactivation",
     ]
     # Regression through the steps: detection provides `detected`, so the composite does not
@@ -92,8 +92,8 @@ def test_unknown_action_in_process(draping_copy: Path) -> None:
 def test_unknown_object_and_wrong_type(draping_copy: Path) -> None:
     edit(
         draping_copy / "process.yaml",
-        "- camera-at(cam-top)",
-        "- camera-at(ply9)\n  - ply-at(cam-top, table)",
+        "init:\n",
+        "init:\n  - draped(ply9)\n  - ply-at(cam-top, table)\n",
     )
     msgs = _messages(draping_copy)
     assert any("unknown object 'ply9'" in m for m in msgs)
@@ -149,14 +149,17 @@ def test_duplicate_task_and_object(draping_copy: Path) -> None:
 def test_composite_steps_out_of_order_name_step_and_fact(draping_copy: Path) -> None:
     edit(
         draping_copy / "actions.yaml",
-        "      - move(?p, table, mould)\n      - gripper-deactivation(?p)\n",
-        "      - gripper-deactivation(?p)\n      - move(?p, table, mould)\n",
+        "      - carry(?p, table, mould)\n      - gripper-deactivation(?p)\n",
+        "      - gripper-deactivation(?p)\n      - carry(?p, table, mould)\n",
     )
     msgs = _messages(draping_copy)
-    assert len(msgs) == 5, msgs  # one per ply the composite is grounded on
+    # Two per ply the composite is grounded on: the release needs the carrier at the mould,
+    # which only the later carry provides; the carry needs the grip the release deleted.
+    assert len(msgs) == 10, msgs
     assert "step 4 (gripper-deactivation(ply1))" in msgs[0]
     assert "carrier-at(ply1, mould)" in msgs[0] and "actions.yaml:" in msgs[0]
-    assert "only a later step (move(ply1, table, mould))" in msgs[0]
+    assert "only a later step (carry(ply1, table, mould))" in msgs[0]
+    assert "step 5 (carry(ply1, table, mould)) needs gripped(ply1)" in msgs[1]
 
 
 def test_every_error_is_reported_not_only_the_first(draping_copy: Path) -> None:

@@ -223,7 +223,7 @@ def test_random_order_validates_iff_it_respects_precedence_and_preconditions(
     prec = "\n".join(f"  - [inspection({plies[a]}), transport({plies[b]})]" for a, b in arcs)
     (d / "process.yaml").write_text(
         f"objects: {{ply: [{', '.join(plies)}]}}\n"
-        "init:\n  - camera-at(cam-top)\n  - foreach: {?p: ply}\n"
+        "init:\n  - foreach: {?p: ply}\n"
         '    atoms: ["ply-at(?p, table)", "carrier-at(?p, home)"]\n'
         'goal:\n  - foreach: {?p: ply}\n    atoms: ["annotated(?p)"]\n'
         "tasks:\n  - foreach: {?p: ply}\n"

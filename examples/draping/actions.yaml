@@ -16,20 +16,22 @@ primitives:
     duration: {robot: 7.0, human: 4.0, both: 8.0}
     effort: {robot: 0.6, human: 0.25, both: 0.3}
     executor: {name: motion, params: {planner: collision-free}}
-  move-camera:
-    agents: [robot]
-    duration: {robot: 3.0}            # estimate: short re-positioning of the wrist camera
-    effort: {robot: 0.2}
-    executor: {name: motion, params: {target: camera}}
+  carry:
+    agents: [robot, human, both]
+    # estimate: as move, slower with a large floppy ply; carrying is the operator's main load.
+    duration: {robot: 7.0, human: 5.0, both: 8.0}
+    effort: {robot: 0.8, human: 0.6, both: 0.35}
+    executor: {name: motion, params: {planner: collision-free, payload: ply}}
   piece-detection:
     agents: [robot, human, both]
-    # estimate: image capture + ply pose estimation ~2 s; an operator finds the ply by eye ~3 s.
+    # estimate: camera to the scan pose + image capture + ply pose estimation ~2 s; an operator
+    # finds the ply by eye ~3 s.
     duration: {robot: 2.0, human: 3.0, both: 2.0}
     effort: {robot: 0.1, human: 0.1, both: 0.1}
     executor: {name: vision, params: {model: ply-detector}}
     recovery:
       - name: rescan-from-second-pose      # paper, section III-A: scan again from another pose
-        steps: ["move-camera(cam-top, cam-side)", "piece-detection(?p, cam-side)", "move-camera(cam-side, cam-top)"]
+        steps: ["piece-detection(?p, cam-side)"]
       - name: next-ply                     # then pick the next ply that precedence allows
         postpone: true
   gripper-activation:
@@ -82,10 +84,10 @@ composites:
       - move(?p, home, table)
       - piece-detection(?p, cam-top)
       - gripper-activation(?p)
-      - move(?p, table, mould)
+      - carry(?p, table, mould)
       - gripper-deactivation(?p)
     recovery:
-      - name: regrasp                               # the ply slipped between table and mould
+      - name: regrasp                               # the ply slipped back onto the table
         after: gripper-activation
         steps: ["gripper-reset(?p)", "piece-detection(?p, cam-top)", "gripper-activation(?p)"]
   inspection:

@@ -13,7 +13,6 @@
   (:predicates
     (ply-at ?p - ply ?l - location)        ; the ply lies at a location
     (carrier-at ?p - ply ?l - location)    ; whoever carries ?p (robot tool or hands) is at ?l
-    (camera-at ?c - campose)               ; pose of the table camera
     (detected ?p - ply)                    ; the ply is localised on the table, grasp point known
     (gripped ?p - ply)                     ; the ply is held
     (draped ?p - ply)                      ; the ply is draped onto the mould
@@ -26,14 +25,16 @@
     :precondition (and (carrier-at ?p ?from) (not (= ?from ?to)))
     :effect (and (carrier-at ?p ?to) (not (carrier-at ?p ?from))))
 
-  (:action move-camera
-    :parameters (?from ?to - campose)
-    :precondition (and (camera-at ?from) (not (= ?from ?to)))
-    :effect (and (camera-at ?to) (not (camera-at ?from))))
+  ; Move while holding the ply (Table I's Move, loaded): only possible while the ply is held.
+  (:action carry
+    :parameters (?p - ply ?from ?to - location)
+    :precondition (and (carrier-at ?p ?from) (gripped ?p) (not (= ?from ?to)))
+    :effect (and (carrier-at ?p ?to) (not (carrier-at ?p ?from))))
 
+  ; Scan the table from camera pose ?c (the wrist camera moves there as part of the scan).
   (:action piece-detection
     :parameters (?p - ply ?c - campose)
-    :precondition (and (ply-at ?p table) (camera-at ?c))
+    :precondition (ply-at ?p table)
     :effect (detected ?p))
 
   (:action gripper-activation

@@ -5,7 +5,6 @@ name: draping-5-plies
 objects:
   ply: [ply1, ply2, ply3, ply4, ply5]
 init:
-  - camera-at(cam-top)
   - foreach: {?p: ply}
     atoms: ["ply-at(?p, table)", "carrier-at(?p, home)"]
 goal:
