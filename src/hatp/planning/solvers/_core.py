@@ -1,0 +1,255 @@
+"""Integer-indexed view of a problem for the solvers' inner loops, and what they share.
+
+The solvers search over (order, modes) pairs and evaluate thousands to millions of them, so they
+work on plain tuples, ints and bitmasks instead of the dataclasses of
+:mod:`hatp.planning.problem`. Every returned plan is rebuilt with :func:`hatp.planning.plan.decode`
+and :func:`hatp.planning.objective.cost_terms`, so the reported times and costs never depend on
+this module's arithmetic.
+
+Effort is kept *signed* here: a human or joint task adds its effort, a robot task subtracts it,
+and so do the robot's transitions, which turns Eq. (1) into a plain sum over the chosen options.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+from hatp.errors import PlanningError
+from hatp.planning.objective import CostTerms, Objective, ObjectiveKind, cost_terms
+from hatp.planning.plan import Plan, ProofStatus, decode
+from hatp.planning.problem import INITIAL, Agent, Mode, SchedulingProblem
+
+MODES: tuple[Mode, Mode, Mode] = (Mode.HUMAN, Mode.ROBOT, Mode.BOTH)
+"""Mode of each mode code (0 human, 1 robot, 2 both)."""
+
+Option = tuple[int, float, float, bool, bool]
+"""``(mode code, duration, signed effort, uses the human, uses the robot)``."""
+
+REL_TOL = 1e-9
+"""Relative tolerance under which two objective values count as equal (float sums differ in
+their last bits depending on the order of addition)."""
+
+
+@dataclass(frozen=True)
+class Compiled:
+    """A problem as tuples indexed by task.
+
+    Attributes:
+        problem: The original problem.
+        n: Number of tasks.
+        pred_mask: Bitmask of the direct predecessors of each task.
+        succ_mask: Bitmask of the direct successors of each task.
+        preds: Direct predecessors of each task.
+        succs: Direct successors of each task.
+        options: The allowed options of each task (see :data:`Option`).
+        release: Earliest start of each task, the plan start included.
+        ready_h: When the human is free.
+        ready_r: When the robot is free.
+        trans_h: ``trans_h[i + 1][j]``: signed human transition effort from ``i`` (``INITIAL`` at
+            index 0) to ``j``; missing keys are 0.
+        trans_r: The same for the robot (negated, as Eq. (1) subtracts the robot's terms).
+        has_trans_h: Whether any human transition is non-zero.
+        has_trans_r: Whether any robot transition is non-zero.
+        min_dur: Shortest duration of each task over its options.
+        tail: Longest path of shortest durations from each task's start to the end of the DAG.
+        topo: A topological order.
+    """
+
+    problem: SchedulingProblem
+    n: int
+    pred_mask: tuple[int, ...]
+    succ_mask: tuple[int, ...]
+    preds: tuple[tuple[int, ...], ...]
+    succs: tuple[tuple[int, ...], ...]
+    options: tuple[tuple[Option, ...], ...]
+    release: tuple[float, ...]
+    ready_h: float
+    ready_r: float
+    trans_h: tuple[dict[int, float], ...]
+    trans_r: tuple[dict[int, float], ...]
+    has_trans_h: bool
+    has_trans_r: bool
+    min_dur: tuple[float, ...]
+    tail: tuple[float, ...]
+    topo: tuple[int, ...]
+
+
+def compile_problem(problem: SchedulingProblem) -> Compiled:
+    """Build the tuple view of ``problem``."""
+    n = len(problem.tasks)
+    code = {m: c for c, m in enumerate(MODES)}
+    options: list[tuple[Option, ...]] = []
+    for t in problem.tasks:
+        opts = []
+        for o in t.options:
+            sign = -1.0 if o.mode is Mode.ROBOT else 1.0
+            uses = o.mode.agents
+            opts.append(
+                (
+                    code[o.mode],
+                    o.duration,
+                    sign * o.effort,
+                    Agent.HUMAN in uses,
+                    Agent.ROBOT in uses,
+                )
+            )
+        options.append(tuple(opts))
+    trans_h: list[dict[int, float]] = [{} for _ in range(n + 1)]
+    trans_r: list[dict[int, float]] = [{} for _ in range(n + 1)]
+    for (agent, i, j), w in problem.transitions.items():
+        if w == 0.0:
+            continue
+        if agent is Agent.HUMAN:
+            trans_h[i + 1][j] = w
+        else:
+            trans_r[i + 1][j] = -w
+    pred_mask = [0] * n
+    succ_mask = [0] * n
+    for i, j in problem.precedence:
+        pred_mask[j] |= 1 << i
+        succ_mask[i] |= 1 << j
+    topo = tuple(problem.topological_order())
+    min_dur, tail = _paths(problem, topo, options)
+    assert INITIAL == -1  # the ``i + 1`` indexing above relies on it
+    return Compiled(
+        problem=problem,
+        n=n,
+        pred_mask=tuple(pred_mask),
+        succ_mask=tuple(succ_mask),
+        preds=problem.predecessors,
+        succs=problem.successors,
+        options=tuple(options),
+        release=tuple(max(problem.start, t.release) for t in problem.tasks),
+        ready_h=problem.ready_time(Agent.HUMAN),
+        ready_r=problem.ready_time(Agent.ROBOT),
+        trans_h=tuple(trans_h),
+        trans_r=tuple(trans_r),
+        has_trans_h=any(trans_h),
+        has_trans_r=any(trans_r),
+        min_dur=min_dur,
+        tail=tail,
+        topo=topo,
+    )
+
+
+def _paths(
+    problem: SchedulingProblem, topo: Sequence[int], options: Sequence[tuple[Option, ...]]
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Shortest duration of each task and the longest path of those from it to the end."""
+    min_dur = tuple(min(o[1] for o in opts) for opts in options)
+    tail = [0.0] * len(options)
+    for k in reversed(topo):
+        tail[k] = min_dur[k] + max((tail[s] for s in problem.successors[k]), default=0.0)
+    return min_dur, tuple(tail)
+
+
+def with_options(c: Compiled, options: Sequence[tuple[Option, ...]]) -> Compiled:
+    """``c`` restricted to ``options`` (each a non-empty subset of the task's options)."""
+    min_dur, tail = _paths(c.problem, c.topo, options)
+    return replace(c, options=tuple(options), min_dur=min_dur, tail=tail)
+
+
+def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[float, float]:
+    """Signed effort and makespan of decoding ``order`` with mode codes ``modes``.
+
+    The time arithmetic is the same as :func:`~hatp.planning.plan.decode` (maxima and one
+    addition per task), so the makespan is bit-identical to the decoded schedule's.
+    """
+    fh, fr = c.ready_h, c.ready_r
+    lh = lr = INITIAL
+    end = [0.0] * c.n
+    effort = 0.0
+    makespan = c.problem.start
+    for k, m in zip(order, modes, strict=True):
+        opt = next(o for o in c.options[k] if o[0] == m)
+        _, dur, eff, uh, ur = opt
+        start = c.release[k]
+        if uh:
+            start = max(start, fh)
+            eff += c.trans_h[lh + 1].get(k, 0.0)
+        if ur:
+            start = max(start, fr)
+            eff += c.trans_r[lr + 1].get(k, 0.0)
+        for p in c.preds[k]:
+            start = max(start, end[p])
+        fin = start + dur
+        end[k] = fin
+        if uh:
+            fh, lh = fin, k
+        if ur:
+            fr, lr = fin, k
+        effort += eff
+        makespan = max(makespan, fin)
+    return effort, makespan
+
+
+def objective_key(objective: Objective, effort: float, makespan: float) -> tuple[float, float]:
+    """:meth:`Objective.key` from just the Eq. (1) effort and the makespan."""
+    return objective.key(CostTerms(effort, 0.0, 0.0, makespan, 0.0))
+
+
+def objective_value(objective: Objective, effort: float, makespan: float) -> float:
+    """:meth:`Objective.value` from just the Eq. (1) effort and the makespan."""
+    return objective.value(CostTerms(effort, 0.0, 0.0, makespan, 0.0))
+
+
+def tol(a: float, b: float) -> float:
+    """Absolute tolerance for comparing ``a`` and ``b``."""
+    return REL_TOL * max(1.0, abs(a), abs(b))
+
+
+def close(a: float, b: float) -> bool:
+    """``a`` and ``b`` are equal up to rounding."""
+    return abs(a - b) <= tol(a, b)
+
+
+def better(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    """Key ``a`` is strictly better than key ``b`` (lexicographic, rounding ignored)."""
+    if not close(a[0], b[0]):
+        return a[0] < b[0]
+    return a[1] < b[1] - tol(a[1], b[1])
+
+
+def check_weights(objective: Objective) -> None:
+    """Bounding needs non-negative weights; negative ones would reward a longer makespan."""
+    if objective.kind is ObjectiveKind.WEIGHTED and (
+        objective.effort_weight < 0 or objective.makespan_weight < 0
+    ):
+        raise PlanningError(
+            "the weighted objective needs effort_weight >= 0 and makespan_weight >= 0, got "
+            f"{objective.effort_weight} and {objective.makespan_weight}"
+        )
+
+
+def make_plan(
+    c: Compiled,
+    order: Sequence[int],
+    modes: Sequence[int],
+    objective: Objective,
+    status: ProofStatus,
+    bound: float | None,
+    info: dict[str, Any] | None = None,
+) -> Plan:
+    """Decode ``order`` with mode codes ``modes`` into a :class:`Plan` with its cost terms.
+
+    For an optimal plan the bound is its own cost as computed from the decoded schedule.
+    """
+    entries = decode(c.problem, order, [MODES[m] for m in modes])
+    terms = cost_terms(c.problem, entries)
+    if status is ProofStatus.OPTIMAL:
+        bound = objective.value(terms)
+    elif bound is not None and math.isfinite(bound):
+        bound = min(bound, objective.value(terms))
+    else:
+        bound = None
+    return Plan(
+        tasks=tuple(entries),
+        objective=objective,
+        terms=terms,
+        status=status,
+        bound=bound,
+        info=dict(info or {}),
+    )

@@ -1,0 +1,381 @@
+"""OR-Tools CP-SAT model of the problem.
+
+Variables: a start and an end per task; per allowed mode a presence literal (exactly one per
+task) and an optional fixed-size interval. Constraints: ``NoOverlap`` per agent over the intervals
+of the modes it takes part in (a joint task's interval is in both lanes), precedence
+``end <= start``, release and agent-ready times as lower bounds on the starts. Zero-duration
+intervals are invisible to ``NoOverlap``, so each zero-duration option also gets an explicit
+"before or after" disjunction with every other option of its lanes: the decoder keeps them in the
+lane order too.
+
+Transitions: when the objective involves effort and an agent has non-zero transition efforts, its
+lane gets an ``AddCircuit`` over a depot node and one node per task (a task outside the lane, i.e.
+in a mode without the agent, loops on itself); an arc ``i -> j`` means ``j`` directly follows
+``i`` and forces ``start_j >= end_i``; its literal carries the transition effort. Arcs into an
+ancestor are not created. Above :data:`CIRCUIT_MAX_TASKS` tasks the circuits are left out (the
+model would need ``n^2`` literals): the plan's reported cost still includes the transitions, but
+it is then only HEURISTIC.
+
+Scaling: CP-SAT works on integers. Times (durations, releases, ready times) are multiplied by the
+smallest power of ten up to ``10^3`` that makes them all integral, efforts likewise by their own;
+values that are not integral even at ``10^3`` are rounded, and the model is then an approximation:
+a plan it proves optimal is reported as HEURISTIC. The weighted objective uses the floating-point
+weights on the scaled terms; the lexicographic one solves for effort, then fixes it and minimises
+the makespan (two solves sharing the time limit).
+
+Whatever the model's solution, the returned plan is its (start, end, lane position) order with its
+modes re-decoded by :func:`~hatp.planning.plan.decode`, so times and costs are exact and consistent
+and never worse than the model's.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar, cast
+
+from ortools.sat.python import cp_model
+
+from hatp.errors import PlanningError
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.plan import Plan, ProofStatus
+from hatp.planning.problem import Agent, SchedulingProblem
+from hatp.planning.solvers._core import MODES, Compiled, compile_problem, make_plan
+from hatp.planning.solvers.base import SolveOptions, Solver
+
+CIRCUIT_MAX_TASKS = 150
+"""Largest instance whose transition efforts are modelled with circuits."""
+
+_MAX_DECIMALS = 3
+
+
+def _scale(values: Sequence[float]) -> tuple[int, bool]:
+    """Smallest ``10^d`` (``d <= 3``) making every value integral, and whether one exists."""
+    for d in range(_MAX_DECIMALS + 1):
+        f = 10**d
+        if all(abs(v * f - round(v * f)) <= 1e-9 * max(1.0, abs(v * f)) for v in values):
+            return f, True
+    return 10**_MAX_DECIMALS, False
+
+
+@dataclass
+class _Model:
+    """The CP-SAT model and the handles needed to read a solution."""
+
+    model: cp_model.CpModel
+    start: list[cp_model.IntVar]
+    end: list[cp_model.IntVar]
+    lits: list[dict[int, cp_model.IntVar]]
+    arcs: dict[Agent, dict[tuple[int, int], cp_model.IntVar]]
+    effort: cp_model.LinearExpr
+    makespan: cp_model.IntVar
+    time_scale: int
+    effort_scale: int
+    exact: bool
+
+
+def _build(c: Compiled, objective: Objective) -> _Model:
+    """The model without an objective."""
+    p = c.problem
+    n = c.n
+    times = [o[1] for opts in c.options for o in opts]
+    times += [*c.release, c.ready_h, c.ready_r, p.start]
+    ts, t_exact = _scale(times)
+    efforts = [o[2] for opts in c.options for o in opts]
+    efforts += [w for row in (*c.trans_h, *c.trans_r) for w in row.values()]
+    es, e_exact = _scale(efforts)
+
+    def t(x: float) -> int:
+        return round(x * ts)
+
+    horizon = t(max((*c.release, c.ready_h, c.ready_r, p.start))) + sum(
+        t(max(o[1] for o in opts)) for opts in c.options
+    )
+    m = cp_model.CpModel()
+    start = [m.new_int_var(t(c.release[k]), horizon, f"s{k}") for k in range(n)]
+    end = [m.new_int_var(t(c.release[k]), horizon, f"e{k}") for k in range(n)]
+    lits: list[dict[int, cp_model.IntVar]] = []
+    lane: dict[Agent, list[tuple[int, int, cp_model.IntVar, Any]]] = {a: [] for a in Agent}
+    effort_terms: list[Any] = []
+    for k in range(n):
+        mine: dict[int, cp_model.IntVar] = {}
+        for code, dur, eff, uh, ur in c.options[k]:
+            lit = m.new_bool_var(f"x{k}_{MODES[code].value}")
+            mine[code] = lit
+            d = t(dur)
+            iv = m.new_optional_fixed_size_interval_var(start[k], d, lit, f"i{k}_{code}")
+            m.add(end[k] == start[k] + d).only_enforce_if(lit)
+            if uh:
+                lane[Agent.HUMAN].append((k, d, lit, iv))
+                m.add(start[k] >= t(c.ready_h)).only_enforce_if(lit)
+            if ur:
+                lane[Agent.ROBOT].append((k, d, lit, iv))
+                m.add(start[k] >= t(c.ready_r)).only_enforce_if(lit)
+            effort_terms.append(round(eff * es) * lit)
+        m.add_exactly_one(mine.values())
+        lits.append(mine)
+    for i, j in p.precedence:
+        m.add(end[i] <= start[j])
+    for entries in lane.values():
+        m.add_no_overlap([iv for *_, iv in entries])
+        for a, (k, d, lit, _) in enumerate(entries):
+            if d:
+                continue
+            for b, (k2, _, lit2, _) in enumerate(entries):
+                if b == a or k2 == k:
+                    continue
+                before = m.new_bool_var(f"z{k}_{k2}_{a}_{b}")
+                m.add(end[k] <= start[k2]).only_enforce_if(before, lit, lit2)
+                m.add(end[k2] <= start[k]).only_enforce_if(~before, lit, lit2)
+    makespan = m.new_int_var(t(p.start), horizon, "makespan")
+    m.add_max_equality(makespan, [*end, t(p.start)])
+    # redundant: each lane's work fits between its ready time and the makespan; this gives the
+    # LP relaxation the two-lane load bound (an agent that may stay idle counts from the start)
+    for agent, ready in ((Agent.HUMAN, c.ready_h), (Agent.ROBOT, c.ready_r)):
+        forced = any(all(agent in MODES[o[0]].agents for o in opts) for opts in c.options)
+        work = [d * lit for _, d, lit, _ in lane[agent] if d]
+        if work:
+            m.add(sum(work) <= makespan - t(ready if forced else p.start))
+    uses_effort = objective.kind is not ObjectiveKind.MAKESPAN
+    arcs: dict[Agent, dict[tuple[int, int], cp_model.IntVar]] = {}
+    exact = t_exact and (e_exact or not uses_effort)
+    for agent, trans in ((Agent.HUMAN, c.trans_h), (Agent.ROBOT, c.trans_r)):
+        if not uses_effort or not any(trans):
+            continue
+        if n > CIRCUIT_MAX_TASKS:
+            exact = False
+            continue
+        arcs[agent] = _circuit(m, c, agent, lits, start, end)
+        for (i, j), lit in arcs[agent].items():
+            w = trans[i + 1].get(j, 0.0)
+            if w:
+                effort_terms.append(round(w * es) * lit)
+    return _Model(m, start, end, lits, arcs, sum(effort_terms), makespan, ts, es, exact)
+
+
+def _circuit(
+    m: cp_model.CpModel,
+    c: Compiled,
+    agent: Agent,
+    lits: list[dict[int, cp_model.IntVar]],
+    start: list[cp_model.IntVar],
+    end: list[cp_model.IntVar],
+) -> dict[tuple[int, int], cp_model.IntVar]:
+    """The lane of ``agent`` as a circuit; returns the arc literals keyed ``(i, j)`` with
+    ``i = -1`` for the depot (the agent's initial position)."""
+    n = c.n
+    ancestors = [0] * n
+    for k in c.topo:
+        for p in c.preds[k]:
+            ancestors[k] |= ancestors[p] | 1 << p
+    present: list[cp_model.IntVar | None] = []
+    for k in range(n):
+        inside = [lit for code, lit in lits[k].items() if agent in MODES[code].agents]
+        if not inside:
+            present.append(None)
+            continue
+        pres = m.new_bool_var(f"in_{agent.value}_{k}")
+        m.add(sum(inside) == pres)
+        present.append(pres)
+    arcs: dict[tuple[int, int], cp_model.IntVar] = {}
+    triples: list[tuple[int, int, Any]] = []
+    empty = m.new_bool_var(f"empty_{agent.value}")
+    triples.append((0, 0, empty))
+    for k, inside_k in enumerate(present):
+        if inside_k is None:
+            continue
+        m.add_implication(inside_k, ~empty)
+        triples.append((k + 1, k + 1, ~inside_k))
+        for i in (-1, *range(n)):
+            if i == k or (i >= 0 and (present[i] is None or ancestors[i] >> k & 1)):
+                continue
+            lit = m.new_bool_var(f"a_{agent.value}_{i}_{k}")
+            arcs[(i, k)] = lit
+            triples.append((i + 1, k + 1, lit))
+            if i >= 0:
+                m.add(start[k] >= end[i]).only_enforce_if(lit)
+        last = m.new_bool_var(f"last_{agent.value}_{k}")
+        triples.append((k + 1, 0, last))
+    m.add_circuit(triples)
+    return arcs
+
+
+def _order(c: Compiled, mdl: _Model, solver: cp_model.CpSolver) -> tuple[list[int], list[int]]:
+    """The solution's tasks by (start, end) and their mode codes.
+
+    Tasks with the same start and end (zero-duration ones at one instant) are put in an order
+    that respects precedence and each lane's circuit order, so that decoding keeps the model's
+    lanes.
+    """
+    times = {k: (solver.value(mdl.start[k]), solver.value(mdl.end[k])) for k in range(c.n)}
+    after: dict[int, set[int]] = {k: set() for k in range(c.n)}
+    for i, j in c.problem.precedence:
+        after[i].add(j)
+    for arcs in mdl.arcs.values():
+        for (i, j), lit in arcs.items():
+            if i >= 0 and solver.boolean_value(lit):
+                after[i].add(j)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for k in range(c.n):
+        groups.setdefault(times[k], []).append(k)
+    order: list[int] = []
+    for key in sorted(groups):
+        group = set(groups[key])
+        indeg = {k: 0 for k in group}
+        for k in group:
+            for j in after[k] & group:
+                indeg[j] += 1
+        ready = sorted(k for k in group if indeg[k] == 0)
+        while ready:
+            k = ready.pop(0)
+            order.append(k)
+            for j in sorted(after[k] & group):
+                indeg[j] -= 1
+                if indeg[j] == 0:
+                    ready.append(j)
+            ready.sort()
+        # a cycle (two joint tasks in opposite lane orders) cannot be decoded as modelled;
+        # its tasks go in precedence order
+        order += [k for k in c.topo if k in group and indeg[k] > 0]
+    modes = [
+        next(code for code, lit in mdl.lits[k].items() if solver.boolean_value(lit)) for k in order
+    ]
+    return order, modes
+
+
+class CpSatSolver(Solver):
+    """CP-SAT: OPTIMAL when proven, else FEASIBLE with CP-SAT's bound.
+
+    Args:
+        hint: A plan of the same problem to warm-start from (its modes and starts).
+        lower_bound: A proven lower bound on the objective value (for the lexicographic
+            objective: on the effort), e.g. from the exact search. It is added as a constraint,
+            so a solution that reaches it is proven optimal at once. Ignored for the weighted
+            objective.
+    """
+
+    name: ClassVar[str] = "cpsat"
+
+    def __init__(self, hint: Plan | None = None, lower_bound: float | None = None) -> None:
+        self.hint = hint
+        self.lower_bound = lower_bound
+
+    def solve(self, problem: SchedulingProblem, options: SolveOptions) -> Plan:
+        """Build the model, solve it within ``options.time_limit`` and decode the answer.
+
+        Raises:
+            PlanningError: no solution found within the time limit.
+        """
+        deadline = time.perf_counter() + options.time_limit
+        c = compile_problem(problem)
+        objective = options.objective
+        if c.n == 0:
+            return make_plan(c, [], [], objective, ProofStatus.OPTIMAL, None, {})
+        mdl = _build(c, objective)
+        self._add_hint(c, mdl)
+        self._add_bound(mdl, objective)
+        ts, es = mdl.time_scale, mdl.effort_scale
+        kind = objective.kind
+        info: dict[str, Any] = {
+            "time_scale": ts,
+            "effort_scale": es,
+            "exact_model": mdl.exact,
+            "circuits": sorted(a.value for a in mdl.arcs),
+        }
+        if kind is ObjectiveKind.LEXICOGRAPHIC:
+            solver, status = self._run(mdl, mdl.effort, options, deadline)
+            if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+                raise PlanningError(f"cpsat found no plan for {problem.name!r} within the limit")
+            bound = solver.best_objective_bound / es
+            if status == cp_model.OPTIMAL:
+                # fix the effort optimum, start from the plan found, minimise the makespan
+                best = round(solver.objective_value)
+                bound = best / es
+                self._hint_from(mdl, solver)
+                mdl.model.add(mdl.effort <= best)
+                second, status = self._run(mdl, mdl.makespan, options, deadline)
+                if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+                    solver = second
+                else:
+                    status = cp_model.FEASIBLE
+        else:
+            if kind is ObjectiveKind.MAKESPAN:
+                expr: Any = mdl.makespan
+                unit = 1.0 / ts
+            elif kind is ObjectiveKind.EFFORT:
+                expr, unit = mdl.effort, 1.0 / es
+            else:
+                expr = (objective.effort_weight / es) * mdl.effort + (
+                    objective.makespan_weight / ts
+                ) * mdl.makespan
+                unit = 1.0
+            solver, status = self._run(mdl, expr, options, deadline)
+            if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+                raise PlanningError(f"cpsat found no plan for {problem.name!r} within the limit")
+            bound = solver.best_objective_bound * unit
+        order, modes = _order(c, mdl, solver)
+        info["cp_status"] = solver.status_name(status)
+        info["wall_time"] = solver.wall_time
+        if not mdl.exact:
+            return make_plan(c, order, modes, objective, ProofStatus.HEURISTIC, None, info)
+        st = ProofStatus.OPTIMAL if status == cp_model.OPTIMAL else ProofStatus.FEASIBLE
+        # integer model: its bound rounds up to the scaled grid, minus rounding of the weights
+        return make_plan(c, order, modes, objective, st, bound - 1e-9 * max(1.0, abs(bound)), info)
+
+    @staticmethod
+    def _run(
+        mdl: _Model, expr: Any, options: SolveOptions, deadline: float
+    ) -> tuple[cp_model.CpSolver, Any]:
+        mdl.model.minimize(expr)
+        solver = cp_model.CpSolver()
+        params = solver.parameters
+        params.max_time_in_seconds = max(0.01, deadline - time.perf_counter())
+        params.num_workers = max(1, options.threads)
+        params.random_seed = options.seed
+        return solver, solver.solve(mdl.model)
+
+    def _add_hint(self, c: Compiled, mdl: _Model) -> None:
+        """Warm start from ``self.hint`` (ignored when it is not a plan of this problem)."""
+        if self.hint is None:
+            return
+        index = c.problem.index
+        entries = {}
+        for t in self.hint.tasks:
+            k = index.get(t.task)
+            if k is None:
+                return
+            entries[k] = t
+        if len(entries) != c.n:
+            return
+        code = {mode: i for i, mode in enumerate(MODES)}
+        for k, t in entries.items():
+            if code[t.mode] not in mdl.lits[k]:
+                return
+        for k, t in entries.items():
+            chosen = code[t.mode]
+            for m, lit in mdl.lits[k].items():
+                mdl.model.add_hint(lit, m == chosen)
+            mdl.model.add_hint(mdl.start[k], round(t.start * mdl.time_scale))
+            mdl.model.add_hint(mdl.end[k], round(t.end * mdl.time_scale))
+
+    def _add_bound(self, mdl: _Model, objective: Objective) -> None:
+        """Constrain the objective to ``self.lower_bound`` or more, on the scaled grid."""
+        lb = self.lower_bound
+        if lb is None or not math.isfinite(lb) or objective.kind is ObjectiveKind.WEIGHTED:
+            return
+        if objective.kind is ObjectiveKind.MAKESPAN:
+            mdl.model.add(mdl.makespan >= math.ceil(lb * mdl.time_scale - 1e-6))
+        else:
+            mdl.model.add(mdl.effort >= math.ceil(lb * mdl.effort_scale - 1e-6))
+
+    @staticmethod
+    def _hint_from(mdl: _Model, solver: cp_model.CpSolver) -> None:
+        """Replace the hint by ``solver``'s solution."""
+        cast(Any, mdl.model).clear_hints()  # untyped in ortools' stubs
+        for var in (*mdl.start, *mdl.end):
+            mdl.model.add_hint(var, solver.value(var))
+        for lits in mdl.lits:
+            for lit in lits.values():
+                mdl.model.add_hint(lit, solver.boolean_value(lit))

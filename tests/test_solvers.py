@@ -1,0 +1,390 @@
+"""Solvers: exact == enumerate on random instances for every objective, every plan valid.
+
+The strategies and the plan checker here are also used by ``test_pareto.py``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Iterable
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hatp.bench.instances import draping_instance, layered_instance
+from hatp.errors import PlanningError
+from hatp.planning.objective import Objective, ObjectiveKind, cost_terms
+from hatp.planning.plan import Plan, ProofStatus, decode
+from hatp.planning.problem import (
+    INITIAL,
+    Agent,
+    Mode,
+    ModeOption,
+    SchedulingProblem,
+    TaskNode,
+    make_problem,
+)
+from hatp.planning.solvers.base import SolveOptions
+from hatp.planning.solvers.enumerate import EnumerateSolver
+from hatp.planning.solvers.exact import ExactSolver
+from hatp.planning.solvers.greedy import GreedySolver
+from hatp.planning.solvers.registry import SOLVERS, get_solver
+
+OBJECTIVES = (
+    Objective(ObjectiveKind.EFFORT),
+    Objective(ObjectiveKind.MAKESPAN),
+    Objective(ObjectiveKind.WEIGHTED, 1.0, 0.5),
+    Objective(ObjectiveKind.LEXICOGRAPHIC),
+)
+"""One objective of each kind."""
+
+MODE_SETS = (
+    (Mode.HUMAN,),
+    (Mode.ROBOT,),
+    (Mode.BOTH,),
+    (Mode.HUMAN, Mode.ROBOT),
+    (Mode.HUMAN, Mode.BOTH),
+    (Mode.ROBOT, Mode.BOTH),
+    (Mode.HUMAN, Mode.ROBOT, Mode.BOTH),
+)
+
+
+def leaves(problem: SchedulingProblem) -> int:
+    """(topological order, mode assignment) pairs: what enumerate visits."""
+    n = len(problem)
+    pred = [0] * n
+    for i, j in problem.precedence:
+        pred[j] |= 1 << i
+    ways = {0: 1}
+    for _ in range(n):
+        nxt: dict[int, int] = {}
+        for s, w in ways.items():
+            for k in range(n):
+                if not s >> k & 1 and not pred[k] & ~s:
+                    nxt[s | 1 << k] = nxt.get(s | 1 << k, 0) + w
+        ways = nxt
+    return sum(ways.values()) * math.prod(len(t.options) for t in problem.tasks)
+
+
+# Values are multiples of 0.5 so that sums are exact and "equal effort" means equal: the
+# lexicographic objective breaks effort ties by makespan, and float noise would make the
+# reference answer depend on the order of addition.
+_half = st.integers(-6, 18).map(lambda x: x / 2)
+_duration = st.integers(0, 12).map(lambda x: x / 2)
+
+
+@st.composite
+def problems(draw: st.DrawFn, max_tasks: int = 7, max_leaves: int = 20_000) -> SchedulingProblem:
+    """Random small problems: a DAG, allowed modes, durations (some 0), efforts (some < 0),
+    release times, agent ready times and sequence-dependent transitions of both agents.
+
+    Above ``max_leaves`` enumeration leaves, tasks lose modes and then gain arcs until the
+    instance is small enough to enumerate quickly.
+    """
+    n = draw(st.integers(1, max_tasks))
+    tasks = []
+    for k in range(n):
+        modes = draw(st.sampled_from(MODE_SETS))
+        options = tuple(ModeOption(m, draw(_duration), draw(_half)) for m in modes)
+        release = draw(st.sampled_from((0.0, 0.0, 0.0, 1.5, 4.0)))
+        tasks.append(TaskNode(f"t{k}", options, release))
+    density = draw(st.sampled_from((0.0, 0.2, 0.4, 0.7)))
+    arcs = {(i, j) for i in range(n) for j in range(i + 1, n) if draw(st.floats(0, 1)) < density}
+    trans: dict[tuple[Agent, int, int], float] = {}
+    for _ in range(draw(st.integers(0, 2 * n))):
+        agent = draw(st.sampled_from(list(Agent)))
+        i = draw(st.integers(INITIAL, n - 1))
+        j = draw(st.integers(0, n - 1))
+        if i != j:
+            trans[(agent, i, j)] = draw(_half)
+    ready = {
+        Agent.HUMAN: draw(st.sampled_from((0.0, 0.0, 2.0))),
+        Agent.ROBOT: draw(st.sampled_from((0.0, 0.0, 3.5))),
+    }
+    start = draw(st.sampled_from((0.0, 0.0, 1.0)))
+    problem = SchedulingProblem(tuple(tasks), tuple(sorted(arcs)), trans, ready, start)
+    while leaves(problem) > max_leaves:
+        problem = _shrink(problem)
+    return problem
+
+
+def _shrink(problem: SchedulingProblem) -> SchedulingProblem:
+    """Drop a mode of the task with most modes, or else chain two unordered tasks."""
+    tasks = list(problem.tasks)
+    widest = max(range(len(tasks)), key=lambda k: len(tasks[k].options))
+    if len(tasks[widest].options) > 1:
+        t = tasks[widest]
+        tasks[widest] = TaskNode(t.name, t.options[:-1], t.release)
+        return SchedulingProblem(
+            tuple(tasks),
+            problem.precedence,
+            problem.transitions,
+            problem.agent_ready,
+            problem.start,
+        )
+    arcs = set(problem.precedence)
+    for i in range(len(tasks)):
+        for j in range(i + 1, len(tasks)):
+            if (i, j) not in arcs:
+                arcs.add((i, j))
+                return SchedulingProblem(
+                    problem.tasks,
+                    tuple(sorted(arcs)),
+                    problem.transitions,
+                    problem.agent_ready,
+                    problem.start,
+                )
+    raise AssertionError("a total order with single modes is always small enough")
+
+
+def check_plan(problem: SchedulingProblem, plan: Plan, eps: float = 1e-9) -> None:
+    """Assert that ``plan`` is a valid schedule of ``problem`` and its terms are right.
+
+    Written independently of the solvers and of :func:`hatp.planning.objective.cost_terms`.
+    """
+    names = [t.task for t in plan.tasks]
+    assert sorted(names) == sorted(t.name for t in problem.tasks), "each task exactly once"
+    by_name = {t.task: t for t in plan.tasks}
+    for k, node in enumerate(problem.tasks):
+        entry = by_name[node.name]
+        option = next((o for o in node.options if o.mode is entry.mode), None)
+        assert option is not None, f"{node.name}: mode {entry.mode} not allowed"
+        assert math.isclose(entry.end - entry.start, option.duration, abs_tol=eps)
+        assert entry.start >= max(problem.start, node.release) - eps
+        for agent in entry.mode.agents:
+            assert entry.start >= problem.agent_ready.get(agent, 0.0) - eps
+        for p in problem.predecessors[k]:
+            assert by_name[problem.tasks[p].name].end <= entry.start + eps, "precedence"
+    effort = 0.0
+    for agent in Agent:
+        lane = [t for t in plan.tasks if agent in t.mode.agents]  # plan order = lane order
+        for a, b in itertools.pairwise(lane):
+            assert a.end <= b.start + eps, f"{agent} overlaps {a.task} and {b.task}"
+        sign = 1.0 if agent is Agent.HUMAN else -1.0
+        prev = INITIAL
+        for t in lane:
+            k = problem.index[t.task]
+            effort += sign * problem.transitions.get((agent, prev, k), 0.0)
+            prev = k
+    for t in plan.tasks:
+        node = problem.tasks[problem.index[t.task]]
+        e = node.option(t.mode).effort
+        effort += -e if t.mode is Mode.ROBOT else e
+    assert plan.terms is not None
+    assert math.isclose(plan.terms.effort, effort, abs_tol=1e-6)
+    makespan = max([problem.start, *(t.end for t in plan.tasks)])
+    assert math.isclose(plan.terms.makespan, makespan, abs_tol=1e-9)
+
+
+def keys_equal(a: Iterable[float], b: Iterable[float], tol: float = 1e-6) -> bool:
+    """Two objective keys agree."""
+    return all(math.isclose(x, y, abs_tol=tol) for x, y in zip(a, b, strict=True))
+
+
+def key_at_least(a: tuple[float, float], b: tuple[float, float], tol: float = 1e-6) -> bool:
+    """Key ``a`` is no better than key ``b``."""
+    if not math.isclose(a[0], b[0], abs_tol=tol):
+        return a[0] > b[0]
+    return a[1] >= b[1] - tol
+
+
+def _key(plan: Plan) -> tuple[float, float]:
+    assert plan.terms is not None
+    return plan.objective.key(plan.terms)
+
+
+WEIGHTS = st.sampled_from(((1.0, 0.5), (0.0, 1.0), (1.0, 0.0), (2.0, 3.0), (0.25, 1.0)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(problems(), WEIGHTS)
+def test_exact_equals_enumerate_for_every_objective(
+    problem: SchedulingProblem, weights: tuple[float, float]
+) -> None:
+    objectives = [*OBJECTIVES, Objective(ObjectiveKind.WEIGHTED, *weights)]
+    for objective in objectives:
+        options = SolveOptions(objective=objective, time_limit=60.0)
+        reference = EnumerateSolver().solve(problem, options)
+        exact = ExactSolver().solve(problem, options)
+        greedy = GreedySolver().solve(problem, options)
+        assert reference.status is ProofStatus.OPTIMAL
+        assert exact.status is ProofStatus.OPTIMAL
+        assert keys_equal(_key(exact), _key(reference)), objective
+        assert key_at_least(_key(greedy), _key(exact))
+        assert exact.bound == pytest.approx(exact.cost)
+        assert greedy.status is ProofStatus.HEURISTIC
+        for plan in (reference, exact, greedy):
+            check_plan(problem, plan)
+
+
+@settings(max_examples=40, deadline=None)
+@given(problems(max_leaves=5_000))
+def test_cpsat_equals_exact(problem: SchedulingProblem) -> None:
+    for objective in OBJECTIVES:
+        options = SolveOptions(objective=objective, time_limit=20.0)
+        exact = ExactSolver().solve(problem, options)
+        cpsat = get_solver("cpsat").solve(problem, options)
+        check_plan(problem, cpsat)
+        assert cpsat.status is ProofStatus.OPTIMAL, cpsat.info
+        assert keys_equal(_key(cpsat), _key(exact)), objective
+
+
+@settings(max_examples=25, deadline=None)
+@given(problems(max_leaves=5_000), st.sampled_from(OBJECTIVES))
+def test_every_solver_returns_a_valid_plan(
+    problem: SchedulingProblem, objective: Objective
+) -> None:
+    options = SolveOptions(objective=objective, time_limit=10.0)
+    best = ExactSolver().solve(problem, options)
+    for name in SOLVERS:
+        plan = get_solver(name).solve(problem, options)
+        check_plan(problem, plan)
+        assert key_at_least(_key(plan), _key(best))
+        if plan.status is ProofStatus.OPTIMAL:
+            assert keys_equal(_key(plan), _key(best)), name
+        if plan.bound is not None:
+            assert plan.cost is not None and plan.bound <= plan.cost + 1e-6
+
+
+def test_decimal_values_are_scaled_for_cpsat() -> None:
+    problem = make_problem(
+        [
+            TaskNode("a", (ModeOption(Mode.HUMAN, 1.25, 0.3), ModeOption(Mode.ROBOT, 2.5, 0.1))),
+            TaskNode("b", (ModeOption(Mode.HUMAN, 0.75, 0.2), ModeOption(Mode.BOTH, 0.5, 0.45))),
+            TaskNode("c", (ModeOption(Mode.ROBOT, 1.05, 0.05),)),
+        ],
+        [("a", "c")],
+        {(Agent.ROBOT, "a", "c"): 0.15},
+    )
+    for objective in OBJECTIVES:
+        options = SolveOptions(objective=objective)
+        cpsat = get_solver("cpsat").solve(problem, options)
+        exact = ExactSolver().solve(problem, options)
+        check_plan(problem, cpsat)
+        assert cpsat.status is ProofStatus.OPTIMAL
+        assert keys_equal(_key(cpsat), _key(exact))
+    assert cpsat.info["time_scale"] == 100 and cpsat.info["effort_scale"] == 100
+
+
+def test_cpsat_uses_a_warm_start_and_is_deterministic() -> None:
+    problem = layered_instance(30, width=6, seed=3)
+    options = SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=1.0, seed=7)
+    hint = GreedySolver().solve(problem, options)
+    from hatp.planning.solvers.cpsat import CpSatSolver
+
+    warm = CpSatSolver(hint=hint).solve(problem, options)
+    check_plan(problem, warm)
+    assert key_at_least(_key(hint), _key(warm))
+    small = draping_instance(2)
+    first = CpSatSolver().solve(small, options)
+    second = CpSatSolver().solve(small, options)
+    assert [(t.task, t.mode, t.start) for t in first.tasks] == [
+        (t.task, t.mode, t.start) for t in second.tasks
+    ]
+
+
+def test_enumerate_refuses_large_instances() -> None:
+    tasks = [TaskNode(f"t{k}", (ModeOption(Mode.HUMAN, 1.0, 1.0),)) for k in range(11)]
+    chain = [(f"t{k}", f"t{k + 1}") for k in range(10)]
+    problem = make_problem(tasks, chain)
+    with pytest.raises(PlanningError, match=r"11 tasks.*limit of 10"):
+        EnumerateSolver().solve(problem, SolveOptions())
+    plan = EnumerateSolver().solve(problem, SolveOptions(max_tasks=11))
+    assert plan.status is ProofStatus.OPTIMAL
+    check_plan(problem, plan)
+
+
+def test_enumerate_stops_at_the_time_limit() -> None:
+    tasks = [TaskNode(f"t{k}", tuple(ModeOption(m, 1.0 + k, 1.0) for m in Mode)) for k in range(9)]
+    problem = make_problem(tasks)
+    t0 = time.perf_counter()
+    plan = EnumerateSolver().solve(problem, SolveOptions(time_limit=0.2))
+    assert time.perf_counter() - t0 < 2.0
+    assert plan.status is ProofStatus.HEURISTIC and plan.info["complete"] is False
+    check_plan(problem, plan)
+
+
+def test_exact_out_of_time_returns_a_feasible_plan_with_a_bound() -> None:
+    problem = layered_instance(60, width=12, density=0.2, seed=1)
+    options = SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=0.2)
+    t0 = time.perf_counter()
+    plan = ExactSolver().solve(problem, options)
+    assert time.perf_counter() - t0 < 2.0
+    check_plan(problem, plan)
+    assert plan.status is ProofStatus.FEASIBLE
+    assert plan.bound is not None and plan.cost is not None
+    assert 0 < plan.bound <= plan.cost
+    assert plan.gap is not None and 0 <= plan.gap < 1
+
+
+def test_exact_proves_the_draping_cell_quickly() -> None:
+    problem = draping_instance(5)
+    for kind in (ObjectiveKind.EFFORT, ObjectiveKind.MAKESPAN):
+        options = SolveOptions(objective=Objective(kind))
+        t0 = time.perf_counter()
+        plan = ExactSolver().solve(problem, options)
+        elapsed = time.perf_counter() - t0
+        assert plan.status is ProofStatus.OPTIMAL
+        assert elapsed < 0.5, f"{kind}: {elapsed:.3f} s"
+        check_plan(problem, plan)
+    # the effort optimum lets the robot do everything it can and the operator only drape
+    effort = ExactSolver().solve(problem, SolveOptions(objective=Objective(ObjectiveKind.EFFORT)))
+    assert {t.mode for t in effort.tasks if not t.task.startswith("drape")} == {Mode.ROBOT}
+
+
+def test_weighted_objective_with_negative_weight_is_refused() -> None:
+    problem = draping_instance(1)
+    objective = Objective(ObjectiveKind.WEIGHTED, 1.0, -1.0)
+    with pytest.raises(PlanningError, match="makespan_weight"):
+        ExactSolver().solve(problem, SolveOptions(objective=objective))
+
+
+def test_zero_duration_tasks_keep_their_lane_order() -> None:
+    # "z" must precede "a", both take no time: the lane is z, a although "a" < "z"
+    tasks = [
+        TaskNode("z", (ModeOption(Mode.HUMAN, 0.0, 1.0),)),
+        TaskNode("a", (ModeOption(Mode.HUMAN, 0.0, 1.0),)),
+    ]
+    problem = make_problem(
+        tasks, [("z", "a")], {(Agent.HUMAN, "z", "a"): 5.0, (Agent.HUMAN, "a", "z"): 1.0}
+    )
+    entries = decode(problem, [0, 1], [Mode.HUMAN, Mode.HUMAN])
+    assert cost_terms(problem, entries).human_effort == 7.0
+    plan = Plan(tuple(entries))
+    assert [t.task for t in plan.tasks] == ["z", "a"]
+    for name in SOLVERS:
+        planned = get_solver(name).solve(problem, SolveOptions())
+        assert planned.terms is not None and planned.terms.effort == 7.0, name
+
+
+def test_empty_problem() -> None:
+    problem = SchedulingProblem(())
+    for name in SOLVERS:
+        plan = get_solver(name).solve(problem, SolveOptions())
+        assert plan.tasks == () and plan.cost == 0.0
+
+
+def test_registry() -> None:
+    assert set(SOLVERS) == {"auto", "exact", "cpsat", "greedy", "enumerate"}
+    for name, cls in SOLVERS.items():
+        assert cls.name == name
+        assert isinstance(get_solver(name), cls)
+    assert get_solver("exact") is not get_solver("exact")
+    with pytest.raises(PlanningError, match="auto, cpsat, enumerate, exact, greedy"):
+        get_solver("simplex")
+
+
+def test_facade_stamps_solver_and_time() -> None:
+    from hatp.planning.facade import solve
+
+    problem = draping_instance(2)
+    plan = solve(problem, objective="makespan", time_limit=5.0)
+    assert plan.solver == "auto" and plan.solve_time > 0
+    assert plan.objective.kind is ObjectiveKind.MAKESPAN
+    check_plan(problem, plan)
+    assert solve(problem, solver="greedy", seed=3).solver == "greedy"
+    with pytest.raises(PlanningError, match="unknown solver"):
+        solve(problem, solver="nope")
