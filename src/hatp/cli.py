@@ -163,6 +163,37 @@ def run_cmd(
         raise typer.Exit(1)
 
 
+@bench_app.command("planning")
+@user_errors
+def bench_planning_cmd(
+    cell: Annotated[Path, typer.Option(help="The draping cell for Table III.")] = Path("examples/draping"),
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("benchmarks/results"),
+    quick: Annotated[bool, typer.Option(help="A few small runs (smoke test).")] = False,
+    solver: Annotated[str, typer.Option(help="Solver for Table III.")] = "auto",
+    peers: Annotated[bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")] = True,
+) -> None:
+    """Table III, solver scaling, hrc_alb and Otto instances, peer planners."""
+    from hatp.cli_bench import bench_planning
+
+    bench_planning(console, cell, out, quick, solver, peers)
+
+
+@bench_app.command("cell")
+@user_errors
+def bench_cell_cmd(
+    cell: Annotated[Path, typer.Option(help="The cell.")] = Path("examples/draping"),
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("benchmarks/results"),
+    quick: Annotated[bool, typer.Option(help="A few small runs (smoke test).")] = False,
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    trials: Annotated[int, typer.Option(help="Table III protocol trials.")] = 20,
+    fault_trials: Annotated[int, typer.Option(help="Randomised trials with faults.")] = 1000,
+) -> None:
+    """The central node on the simulated cell: Table III protocol, fault trials, manual vs HRC."""
+    from hatp.cli_bench import bench_cell
+
+    bench_cell(console, cell, out, quick, solver, trials, fault_trials)
+
+
 def _register_parts() -> None:
     # Each part adds its own commands; imports stay light so `hatp --help` is fast.
     from hatp.recognition.cli import register as register_recognition

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections import Counter
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -28,7 +29,7 @@ from hatp.execution.events import Event, EventKind
 from hatp.execution.executor import ExecutionRequest, ExecutionStatus, Executor, SensorEvent
 from hatp.execution.journal import Journal, ResumePoint
 from hatp.model.actions import Recovery
-from hatp.model.cell import Cell, GroundAction, GroundPrimitive
+from hatp.model.cell import Cell, GroundAction, GroundPrimitive, residual
 from hatp.model.conditions import atom_str, required_atoms
 from hatp.model.gestures import Binding, CommandKind
 from hatp.model.refs import ActionRef, parse_ref
@@ -107,6 +108,7 @@ class CentralNode:
             ``timeout_margin`` seconds) is cancelled and counts as failed.
         resume: Where a crashed run stood (from its journal).
         time_scale: Cell seconds per loop second (the speed-up of a real-time demo).
+        max_retries: How often a task that no other agent can do is tried again after failing.
     """
 
     cell: Cell
@@ -118,6 +120,7 @@ class CentralNode:
     timeout_margin: float = 10.0
     resume: ResumePoint | None = None
     time_scale: float = 1.0
+    max_retries: int = 2
     state: WorldState = field(init=False)
     events: list[Event] = field(init=False, default_factory=list)
     _inbox: asyncio.Queue[OperatorCommand] = field(init=False)
@@ -139,6 +142,7 @@ class CentralNode:
         self.unmet_dispatches = 0
         self.invalid_plans = 0
         self.human_effort = 0.0
+        self._failures: Counter[str] = Counter()
         if self.resume is not None:
             self._offset = self.resume.time
             self.done = list(self.resume.done)
@@ -383,20 +387,37 @@ class CentralNode:
                 self.human_effort += cost.effort
             self._emit(EventKind.TASK_DONE, act.name, mode=act.mode.value)
             return
+        if outcome is Outcome.FAILED and act.name in self.cell.tasks:
+            steps_done = self._restart_point(act.name, steps_done)
         self.partial[act.name] = steps_done
         if outcome is Outcome.INTERRUPTED:
             self._emit(EventKind.INTERRUPTED, act.name, steps_done=steps_done)
             return
         self._emit(EventKind.TASK_FAILED, act.name, steps_done=steps_done, postpone=postpone)
         if act.name in self.cell.tasks:
+            self._failures[act.name] += 1
+            others = [m for m in self.cell.tasks[act.name].modes if m is not act.mode]
+            # With no other agent for it, the task is tried again (a few times) as it was.
+            exclude = act.mode if others and not postpone else None
+            if exclude is None and not postpone and self._failures[act.name] > self.max_retries:
+                raise _Stop(f"{act.name} failed {self._failures[act.name]} times and no other agent can do it")
             self._replan(
-                failed=Failure(act.name, None if postpone else act.mode, postpone),
+                failed=Failure(act.name, exclude, postpone),
                 reason=f"{act.name} failed",
             )
         else:
             # An inserted task that failed is dropped: the process does not need it.
             self.done.append(act.name)
             self._replan(reason=f"{act.name} failed and was dropped")
+
+    def _restart_point(self, name: str, failed_step: int) -> int:
+        """The latest step at or before the failed one from which the task can run again in the
+        current state (a failed regrasp forgot the detection: start from the detection)."""
+        task = self.cell.tasks[name]
+        for k in range(min(failed_step, len(task.action.steps) - 1), -1, -1):
+            if self.state.holds(residual(task, k, self.cell).pre):
+                return k
+        return failed_step
 
     def _costs(self, name: str) -> dict[Mode, Any]:
         if name in self.cell.tasks:
@@ -463,13 +484,13 @@ class CentralNode:
             if rec.postpone:
                 self._emit(EventKind.RECOVERY, act.name, name=rec.name, outcome="postpone")
                 return False, True
+            steps = self._applicable(rec, binding)
+            if steps is None:
+                # Its steps cannot run in order from here: trying it would only break the state.
+                self._emit(EventKind.RECOVERY, act.name, name=rec.name, outcome="not applicable")
+                continue
             ok = True
-            for st in rec.steps:
-                try:
-                    rp = self.cell.ground_primitive(st.ref.bind(binding))
-                except ModelError:
-                    ok = False
-                    break
+            for rp in steps:
                 if not self.state.holds(rp.pre):
                     ok = False
                     break
@@ -493,6 +514,23 @@ class CentralNode:
                     state=sorted(list(a) for a in self.state.atoms),
                 )
                 return True, False
+
+    def _applicable(
+        self, rec: Recovery, binding: dict[str, str]
+    ) -> list[GroundPrimitive] | None:
+        """The recovery's ground steps when they can run in order from the current state."""
+        steps = []
+        state = self.state
+        for st in rec.steps:
+            try:
+                rp = self.cell.ground_primitive(st.ref.bind(binding))
+            except ModelError:
+                return None
+            if not state.holds(rp.pre):
+                return None
+            state = state.apply(rp.add, rp.delete)
+            steps.append(rp)
+        return steps
 
     async def _execute(
         self, act: _Active, prim: GroundPrimitive, mode: Mode, index: int | None

@@ -1,0 +1,218 @@
+"""``hatp bench cell``: the central node on the simulated draping cell.
+
+- Table III protocol in execution: 20 trials of 5 plies with operator commands at random times;
+  first-plan time, mean replan time per trial, validity of every plan.
+- Randomised trials with faults: share reaching the goal, share ending in a safe stop (with the
+  reasons), primitives dispatched with unmet preconditions (must be 0), events lost from the
+  journal (must be 0).
+- The HRC plan against the manual process (the same cell, the human does everything): process
+  time and operator effort, as the DrapeBot evaluations report them.
+"""
+
+from __future__ import annotations
+
+import random
+import sqlite3
+import statistics
+import tempfile
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from hatp.bench.common import markdown_table, summarize
+from hatp.bench.table3 import PAPER
+from hatp.bench.variation import vary
+from hatp.execution.commands import Scenario, ScriptEntry
+from hatp.execution.events import EventKind
+from hatp.execution.runner import RunConfig, run_cell
+from hatp.execution.sim import Faults
+from hatp.model.cell import Cell
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.problem import Agent, Mode
+from hatp.planning.solvers.registry import get_solver
+
+_GESTURES = ("DrapeNext", "Inspection", "TakePicture", "Transport", "Detection")
+
+
+def _random_commands(rng: random.Random, horizon: float, count: int) -> Scenario:
+    times = sorted(rng.uniform(0.05, 0.9) * horizon for _ in range(count))
+    return Scenario(tuple(ScriptEntry(rng.choice(_GESTURES), at=t) for t in times))
+
+
+def protocol(
+    cell: Cell, solver: str, trials: int, progress: Callable[[], None] | None = None
+) -> dict[str, Any]:
+    """Table III in execution: commands at random times, every plan validated."""
+    rows = []
+    for trial in range(1, trials + 1):
+        rng = random.Random(trial)
+        varied = vary(cell, trial)
+        config = RunConfig(
+            get_solver(solver),
+            Objective(ObjectiveKind.LEXICOGRAPHIC),
+            seed=trial,
+            faults=Faults(spread=0.1),
+            scenario=_random_commands(rng, 600.0, 3),
+        )
+        result = run_cell(varied, config)
+        ms = result.planning_ms
+        rows.append(
+            {
+                "trial": trial,
+                "first_plan_ms": ms[0] if ms else float("nan"),
+                "replan_ms": statistics.mean(ms[1:]) if len(ms) > 1 else float("nan"),
+                "replans": len(ms) - 1,
+                "valid": result.invalid_plans == 0 and result.reached_goal,
+                "commands": result.count(EventKind.COMMAND),
+            }
+        )
+        if progress:
+            progress()
+    firsts = [r["first_plan_ms"] for r in rows]
+    replans = [r["replan_ms"] for r in rows if r["replans"]]
+    return {
+        "trials": rows,
+        "summary": {
+            "first_plan_ms": summarize(firsts).as_dict(1.0),
+            "replan_ms": summarize(replans).as_dict(1.0) if replans else None,
+            "valid": f"{sum(r['valid'] for r in rows)}/{len(rows)}",
+        },
+    }
+
+
+def faults_trials(
+    cell: Cell, solver: str, trials: int, progress: Callable[[], None] | None = None
+) -> dict[str, Any]:
+    """Randomised faults and commands; every run journaled to SQLite and read back."""
+    goal = safe = unmet = lost = 0
+    reasons: Counter[str] = Counter()
+    makespans = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for trial in range(trials):
+            rng = random.Random(10_000 + trial)
+            faults = Faults(
+                grasp=rng.uniform(0, 0.3),
+                detect=rng.uniform(0, 0.3),
+                human_slow=rng.uniform(1.0, 1.5),
+                timeout=rng.uniform(0, 0.02),
+                spread=0.2,
+            )
+            path = Path(tmp) / f"trial{trial}.sqlite"
+            config = RunConfig(
+                get_solver(solver),
+                Objective(ObjectiveKind.LEXICOGRAPHIC),
+                time_limit=1.0,
+                seed=trial,
+                faults=faults,
+                scenario=_random_commands(rng, 700.0, rng.randint(0, 3)),
+                journal=path,
+            )
+            result = run_cell(cell, config)
+            db = sqlite3.connect(path)
+            stored = db.execute("SELECT COUNT(*) FROM events").fetchone()[0]
+            db.close()
+            lost += len(result.events) - int(stored)
+            unmet += result.unmet_dispatches
+            if result.reached_goal:
+                goal += 1
+                makespans.append(result.makespan)
+            else:
+                safe += 1
+                reasons[result.reason.split(":")[0]] += 1
+            if progress:
+                progress()
+    return {
+        "trials": trials,
+        "reached_goal": goal / trials,
+        "safe_stop": safe / trials,
+        "safe_stop_reasons": dict(reasons),
+        "unmet_precondition_dispatches": unmet,
+        "journal_events_lost": lost,
+        "makespan_s": summarize(makespans).as_dict(1.0) if makespans else None,
+    }
+
+
+def manual_comparison(cell: Cell, solver: str, runs: int) -> dict[str, Any]:
+    """HRC plan against the manual process (every task by the human), same seeds."""
+    manual_tasks = {
+        n: replace(t, costs={Mode.HUMAN: t.costs[Mode.HUMAN]})
+        for n, t in cell.tasks.items()
+        if Mode.HUMAN in t.costs
+    }
+    if len(manual_tasks) != len(cell.tasks):
+        raise ValueError("some task cannot be done by the human alone: no manual process")
+    manual = replace(cell, tasks=manual_tasks, _cache={})
+    out: dict[str, Any] = {}
+    for label, c in (("hrc", cell), ("manual", manual)):
+        spans, efforts, times = [], [], []
+        for seed in range(runs):
+            result = run_cell(c, RunConfig(get_solver(solver), seed=seed, faults=Faults(spread=0.1)))
+            spans.append(result.makespan)
+            efforts.append(result.human_effort)
+            lane = [e for e in result.executed.tasks if Agent.HUMAN in e.mode.agents]
+            times.append(sum(e.duration for e in lane))
+        out[label] = {
+            "process_time_s": statistics.mean(spans),
+            "human_effort": statistics.mean(efforts),
+            "human_busy_s": statistics.mean(times),
+        }
+    out["ratio"] = {
+        k: out["hrc"][k] / out["manual"][k] for k in ("process_time_s", "human_effort", "human_busy_s")
+    }
+    return out
+
+
+def cell_benchmark(
+    cell: Cell,
+    solver: str = "auto",
+    trials: int = 20,
+    fault_trials: int = 1000,
+    manual_runs: int = 10,
+    progress: Callable[[str, int], Callable[[], None]] | None = None,
+) -> tuple[dict[str, Any], str]:
+    """All three experiments; returns JSON-ready data and markdown."""
+    tick = (lambda name, n: progress(name, n)) if progress else (lambda name, n: None)
+    proto = protocol(cell, solver, trials, tick("Table III protocol", trials))
+    faults = faults_trials(cell, solver, fault_trials, tick("fault trials", fault_trials))
+    manual = manual_comparison(cell, solver, manual_runs)
+    data = {"solver": solver, "protocol": proto, "faults": faults, "manual": manual, "paper": PAPER}
+    s = proto["summary"]
+    rp = s["replan_ms"] or {"median": float("nan"), "min": float("nan"), "max": float("nan")}
+    md = ["## Table III protocol in execution (commands at random times)", ""]
+    md.append(
+        markdown_table(
+            ["", "first plan (ms)", "replan (ms)", "valid"],
+            [
+                ["paper", PAPER["first_plan_ms"], PAPER["replan_ms"], PAPER["valid"]],
+                [
+                    "hatp median [min, max]",
+                    f"{s['first_plan_ms']['median']:.3g} [{s['first_plan_ms']['min']:.3g}, {s['first_plan_ms']['max']:.3g}]",
+                    f"{rp['median']:.3g} [{rp['min']:.3g}, {rp['max']:.3g}]",
+                    s["valid"],
+                ],
+            ],
+        )
+    )
+    md += ["", f"## {faults['trials']} randomised trials with faults", ""]
+    md.append(
+        markdown_table(
+            ["reached goal", "safe stop", "safe-stop reasons", "unmet-precondition dispatches", "journal events lost"],
+            [[f"{faults['reached_goal']:.1%}", f"{faults['safe_stop']:.1%}",
+              "; ".join(f"{k} ({v})" for k, v in faults["safe_stop_reasons"].items()) or "-",
+              faults["unmet_precondition_dispatches"], faults["journal_events_lost"]]],
+        )
+    )
+    md += ["", "## HRC against the manual process (same cell, human does everything)", ""]
+    md.append(
+        markdown_table(
+            ["", "process time (s)", "operator effort", "operator busy (s)"],
+            [
+                ["manual", manual["manual"]["process_time_s"], manual["manual"]["human_effort"], manual["manual"]["human_busy_s"]],
+                ["hatp HRC", manual["hrc"]["process_time_s"], manual["hrc"]["human_effort"], manual["hrc"]["human_busy_s"]],
+                ["ratio", manual["ratio"]["process_time_s"], manual["ratio"]["human_effort"], manual["ratio"]["human_busy_s"]],
+            ],
+        )
+    )
+    return data, "\n".join(md) + "\n"

@@ -1,0 +1,153 @@
+"""Table III of the reference paper, on the draping cell: first-plan time and mean replan time
+over 20 trials, every plan validated, side by side with the paper's figures.
+
+Each trial varies the durations and efforts (:mod:`hatp.bench.variation`), plans, then replans at
+several points of the process (after a quarter, half and three quarters of the tasks) with an
+operator request: a TakePicture of the ply just inspected, and an Inspection of the ply being
+draped moved to the front.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+from hatp.bench.common import markdown_table, summarize
+from hatp.bench.variation import SPREAD, vary
+from hatp.errors import PlanningError
+from hatp.model.cell import Cell
+from hatp.model.refs import ActionRef
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.plan import Plan
+from hatp.planning.replan import Planner, Request
+from hatp.planning.solvers.base import SolveOptions
+from hatp.planning.solvers.registry import get_solver
+
+PAPER = {"first_plan_ms": 3.065, "replan_ms": 4.7215, "valid": "19/20", "plies": 5}
+"""Table III of the reference paper (11th-gen Core i7 laptop)."""
+
+POINTS = (0.25, 0.5, 0.75)
+"""Where replans happen, as shares of the tasks finished."""
+
+
+def _requests(cell: Cell, plan: Plan, done: list[str]) -> list[Request]:
+    out = []
+    inspected = [t for t in done if t.startswith("inspection(")]
+    if inspected:
+        out.append(Request(ActionRef("take-picture", (inspected[-1][len("inspection(") : -1],))))
+    pending = [e.task for e in plan.tasks if e.task.startswith("inspection(") and e.task not in done]
+    if pending:
+        out.append(Request(ActionRef("inspection", (pending[-1][len("inspection(") : -1],))))
+    return out
+
+
+def table3(
+    cell: Cell,
+    solver: str = "auto",
+    trials: int = 20,
+    repeats: int = 5,
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: float = 10.0,
+    progress: Callable[[], None] | None = None,
+) -> tuple[dict[str, Any], str]:
+    """Run the protocol; returns the JSON-ready data and a markdown table."""
+    rows = []
+    for trial in range(1, trials + 1):
+        varied = vary(cell, trial)
+        planner = Planner(varied, get_solver(solver), SolveOptions(Objective(objective), time_limit))
+        valid = True
+        firsts = []
+        plan = None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            try:
+                plan = planner.plan()
+            except PlanningError:
+                valid = False
+                break
+            firsts.append(time.perf_counter() - t0)
+        replans: list[float] = []
+        statuses = [] if plan is None else [plan.status.value]
+        if plan is not None:
+            for share in POINTS:
+                k = int(len(plan.tasks) * share)
+                done = [e.task for e in plan.tasks[:k]]
+                state = varied.init
+                for name in done:
+                    a = varied.tasks[name].action
+                    state = state.apply(a.add, a.delete)
+                now = max(e.end for e in plan.tasks[:k])
+                for req in _requests(varied, plan, done):
+                    samples = []
+                    for _ in range(repeats):
+                        t0 = time.perf_counter()
+                        try:
+                            new = planner.replan(state, done, now=now, requested=req)
+                        except PlanningError:
+                            valid = False
+                            break
+                        samples.append(time.perf_counter() - t0)
+                        statuses.append(new.status.value)
+                    if samples:
+                        replans.append(statistics.median(samples))
+        first = summarize(firsts).median * 1e3 if firsts else float("nan")
+        rows.append(
+            {
+                "trial": trial,
+                "first_plan_ms": first,
+                "replan_ms": statistics.mean(replans) * 1e3 if replans else float("nan"),
+                "replans": len(replans),
+                "valid": valid,
+                "optimal": all(s == "optimal" for s in statuses),
+            }
+        )
+        if progress is not None:
+            progress()
+    firsts_all = [r["first_plan_ms"] for r in rows]
+    replans_all = [r["replan_ms"] for r in rows]
+    data = {
+        "protocol": {
+            "trials": trials,
+            "plies": len([o for o, t in cell.objects.items() if t == "ply"]),
+            "tasks": len(cell.tasks),
+            "variation": f"durations and efforts x U[{1 - SPREAD:.1f}, {1 + SPREAD:.1f}] per task",
+            "replan_points": list(POINTS),
+            "requests": "take-picture(last inspected ply), inspection(last pending ply)",
+            "solver": solver,
+            "objective": objective.value,
+            "timing": f"median of {repeats} runs per plan, planning + validation",
+        },
+        "trials": rows,
+        "summary": {
+            "first_plan_ms": summarize(firsts_all).as_dict(1.0),
+            "replan_ms": summarize(replans_all).as_dict(1.0),
+            "valid": f"{sum(r['valid'] for r in rows)}/{len(rows)}",
+            "proven_optimal": f"{sum(r['optimal'] for r in rows)}/{len(rows)}",
+        },
+        "paper": PAPER,
+    }
+    table = markdown_table(
+        ["trial", "first plan (ms)", "replan (ms)", "valid", "optimal"],
+        [
+            [r["trial"], r["first_plan_ms"], r["replan_ms"], "yes" if r["valid"] else "NO", "yes" if r["optimal"] else "no"]
+            for r in rows
+        ],
+    )
+    s = data["summary"]
+    side = markdown_table(
+        ["", "first plan (ms)", "replan (ms)", "valid plans", "proven optimal"],
+        [
+            ["paper (Table III)", PAPER["first_plan_ms"], PAPER["replan_ms"], PAPER["valid"], "-"],
+            ["hatp, median [min, max]",
+             f"{s['first_plan_ms']['median']:.3g} [{s['first_plan_ms']['min']:.3g}, {s['first_plan_ms']['max']:.3g}]",
+             f"{s['replan_ms']['median']:.3g} [{s['replan_ms']['min']:.3g}, {s['replan_ms']['max']:.3g}]",
+             s["valid"], s["proven_optimal"]],
+        ],
+    )
+    md = (
+        f"## Table III on the draping cell ({data['protocol']['plies']} plies, {len(cell.tasks)} tasks,"
+        f" solver {solver}, objective {objective.value})\n\n{side}\n\n{table}\n"
+    )
+    return data, md
