@@ -113,6 +113,32 @@ def plan_cmd(
     )
 
 
+@app.command("export-pddl")
+@user_errors
+def export_pddl_cmd(
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/pddl"),
+) -> None:
+    """Write the cell as PDDL: primitive level (domain + problem) and task level (classical with
+    action costs, temporal with durative actions) for other planners."""
+    import shutil
+
+    from hatp.model.cell import load_cell
+    from hatp.planning.dag import PlanDAG
+    from hatp.planning.export import problem_pddl, task_level_pddl
+
+    loaded = load_cell(cell)
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(loaded.path / "domain.pddl", out / "domain.pddl")
+    (out / "problem.pddl").write_text(problem_pddl(loaded))
+    problem = PlanDAG(loaded).problem()
+    for temporal, stem in ((False, "tasks"), (True, "tasks-temporal")):
+        d, p = task_level_pddl(problem, temporal=temporal)
+        (out / f"{stem}-domain.pddl").write_text(d)
+        (out / f"{stem}-problem.pddl").write_text(p)
+    console.print(f"PDDL written to {out}/ (domain, problem, tasks-*, tasks-temporal-*)")
+
+
 @app.command("run")
 @user_errors
 def run_cmd(
@@ -166,11 +192,15 @@ def run_cmd(
 @bench_app.command("planning")
 @user_errors
 def bench_planning_cmd(
-    cell: Annotated[Path, typer.Option(help="The draping cell for Table III.")] = Path("examples/draping"),
+    cell: Annotated[Path, typer.Option(help="The draping cell for Table III.")] = Path(
+        "examples/draping"
+    ),
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("benchmarks/results"),
     quick: Annotated[bool, typer.Option(help="A few small runs (smoke test).")] = False,
     solver: Annotated[str, typer.Option(help="Solver for Table III.")] = "auto",
-    peers: Annotated[bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")] = True,
+    peers: Annotated[
+        bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")
+    ] = True,
 ) -> None:
     """Table III, solver scaling, hrc_alb and Otto instances, peer planners."""
     from hatp.cli_bench import bench_planning

@@ -1,1 +1,1 @@
-"""Benchmarks run by ``hatp bench ...``: each writes JSON (with machine info) and a markdown table."""
+"""Benchmarks behind ``hatp bench ...``: JSON (with machine info) plus a markdown table."""

@@ -21,7 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from hatp.bench.common import markdown_table, summarize
+from hatp.bench.common import markdown_table, span, summarize
 from hatp.bench.table3 import PAPER
 from hatp.bench.variation import vary
 from hatp.execution.commands import Scenario, ScriptEntry
@@ -148,7 +148,9 @@ def manual_comparison(cell: Cell, solver: str, runs: int) -> dict[str, Any]:
     for label, c in (("hrc", cell), ("manual", manual)):
         spans, efforts, times = [], [], []
         for seed in range(runs):
-            result = run_cell(c, RunConfig(get_solver(solver), seed=seed, faults=Faults(spread=0.1)))
+            result = run_cell(
+                c, RunConfig(get_solver(solver), seed=seed, faults=Faults(spread=0.1))
+            )
             spans.append(result.makespan)
             efforts.append(result.human_effort)
             lane = [e for e in result.executed.tasks if Agent.HUMAN in e.mode.agents]
@@ -159,7 +161,8 @@ def manual_comparison(cell: Cell, solver: str, runs: int) -> dict[str, Any]:
             "human_busy_s": statistics.mean(times),
         }
     out["ratio"] = {
-        k: out["hrc"][k] / out["manual"][k] for k in ("process_time_s", "human_effort", "human_busy_s")
+        k: out["hrc"][k] / out["manual"][k]
+        for k in ("process_time_s", "human_effort", "human_busy_s")
     }
     return out
 
@@ -179,7 +182,6 @@ def cell_benchmark(
     manual = manual_comparison(cell, solver, manual_runs)
     data = {"solver": solver, "protocol": proto, "faults": faults, "manual": manual, "paper": PAPER}
     s = proto["summary"]
-    rp = s["replan_ms"] or {"median": float("nan"), "min": float("nan"), "max": float("nan")}
     md = ["## Table III protocol in execution (commands at random times)", ""]
     md.append(
         markdown_table(
@@ -188,8 +190,8 @@ def cell_benchmark(
                 ["paper", PAPER["first_plan_ms"], PAPER["replan_ms"], PAPER["valid"]],
                 [
                     "hatp median [min, max]",
-                    f"{s['first_plan_ms']['median']:.3g} [{s['first_plan_ms']['min']:.3g}, {s['first_plan_ms']['max']:.3g}]",
-                    f"{rp['median']:.3g} [{rp['min']:.3g}, {rp['max']:.3g}]",
+                    span(s["first_plan_ms"]),
+                    span(s["replan_ms"]),
                     s["valid"],
                 ],
             ],
@@ -198,10 +200,22 @@ def cell_benchmark(
     md += ["", f"## {faults['trials']} randomised trials with faults", ""]
     md.append(
         markdown_table(
-            ["reached goal", "safe stop", "safe-stop reasons", "unmet-precondition dispatches", "journal events lost"],
-            [[f"{faults['reached_goal']:.1%}", f"{faults['safe_stop']:.1%}",
-              "; ".join(f"{k} ({v})" for k, v in faults["safe_stop_reasons"].items()) or "-",
-              faults["unmet_precondition_dispatches"], faults["journal_events_lost"]]],
+            [
+                "reached goal",
+                "safe stop",
+                "safe-stop reasons",
+                "unmet-precondition dispatches",
+                "journal events lost",
+            ],
+            [
+                [
+                    f"{faults['reached_goal']:.1%}",
+                    f"{faults['safe_stop']:.1%}",
+                    "; ".join(f"{k} ({v})" for k, v in faults["safe_stop_reasons"].items()) or "-",
+                    faults["unmet_precondition_dispatches"],
+                    faults["journal_events_lost"],
+                ]
+            ],
         )
     )
     md += ["", "## HRC against the manual process (same cell, human does everything)", ""]
@@ -209,9 +223,24 @@ def cell_benchmark(
         markdown_table(
             ["", "process time (s)", "operator effort", "operator busy (s)"],
             [
-                ["manual", manual["manual"]["process_time_s"], manual["manual"]["human_effort"], manual["manual"]["human_busy_s"]],
-                ["hatp HRC", manual["hrc"]["process_time_s"], manual["hrc"]["human_effort"], manual["hrc"]["human_busy_s"]],
-                ["ratio", manual["ratio"]["process_time_s"], manual["ratio"]["human_effort"], manual["ratio"]["human_busy_s"]],
+                [
+                    "manual",
+                    manual["manual"]["process_time_s"],
+                    manual["manual"]["human_effort"],
+                    manual["manual"]["human_busy_s"],
+                ],
+                [
+                    "hatp HRC",
+                    manual["hrc"]["process_time_s"],
+                    manual["hrc"]["human_effort"],
+                    manual["hrc"]["human_busy_s"],
+                ],
+                [
+                    "ratio",
+                    manual["ratio"]["process_time_s"],
+                    manual["ratio"]["human_effort"],
+                    manual["ratio"]["human_busy_s"],
+                ],
             ],
         )
     )

@@ -93,3 +93,10 @@ def write_results(out_dir: Path, name: str, data: dict[str, Any], markdown: str)
     path.write_text(json.dumps(payload, indent=2, default=str) + "\n")
     (out_dir / f"{name}.md").write_text(markdown.rstrip() + "\n")
     return path
+
+
+def span(stats: dict[str, Any] | None) -> str:
+    """``median [min, max]`` of a :meth:`Timing.as_dict` result ("-" when None)."""
+    if stats is None:
+        return "-"
+    return f"{stats['median']:.3g} [{stats['min']:.3g}, {stats['max']:.3g}]"

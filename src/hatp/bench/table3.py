@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from hatp.bench.common import markdown_table, summarize
+from hatp.bench.common import markdown_table, span, summarize
 from hatp.bench.variation import SPREAD, vary
 from hatp.errors import PlanningError
 from hatp.model.cell import Cell
@@ -37,7 +37,9 @@ def _requests(cell: Cell, plan: Plan, done: list[str]) -> list[Request]:
     inspected = [t for t in done if t.startswith("inspection(")]
     if inspected:
         out.append(Request(ActionRef("take-picture", (inspected[-1][len("inspection(") : -1],))))
-    pending = [e.task for e in plan.tasks if e.task.startswith("inspection(") and e.task not in done]
+    pending = [
+        e.task for e in plan.tasks if e.task.startswith("inspection(") and e.task not in done
+    ]
     if pending:
         out.append(Request(ActionRef("inspection", (pending[-1][len("inspection(") : -1],))))
     return out
@@ -56,7 +58,9 @@ def table3(
     rows = []
     for trial in range(1, trials + 1):
         varied = vary(cell, trial)
-        planner = Planner(varied, get_solver(solver), SolveOptions(Objective(objective), time_limit))
+        planner = Planner(
+            varied, get_solver(solver), SolveOptions(Objective(objective), time_limit)
+        )
         valid = True
         firsts = []
         plan = None
@@ -107,7 +111,7 @@ def table3(
             progress()
     firsts_all = [r["first_plan_ms"] for r in rows]
     replans_all = [r["replan_ms"] for r in rows]
-    data = {
+    data: dict[str, Any] = {
         "protocol": {
             "trials": trials,
             "plies": len([o for o, t in cell.objects.items() if t == "ply"]),
@@ -131,7 +135,13 @@ def table3(
     table = markdown_table(
         ["trial", "first plan (ms)", "replan (ms)", "valid", "optimal"],
         [
-            [r["trial"], r["first_plan_ms"], r["replan_ms"], "yes" if r["valid"] else "NO", "yes" if r["optimal"] else "no"]
+            [
+                r["trial"],
+                r["first_plan_ms"],
+                r["replan_ms"],
+                "yes" if r["valid"] else "NO",
+                "yes" if r["optimal"] else "no",
+            ]
             for r in rows
         ],
     )
@@ -140,14 +150,18 @@ def table3(
         ["", "first plan (ms)", "replan (ms)", "valid plans", "proven optimal"],
         [
             ["paper (Table III)", PAPER["first_plan_ms"], PAPER["replan_ms"], PAPER["valid"], "-"],
-            ["hatp, median [min, max]",
-             f"{s['first_plan_ms']['median']:.3g} [{s['first_plan_ms']['min']:.3g}, {s['first_plan_ms']['max']:.3g}]",
-             f"{s['replan_ms']['median']:.3g} [{s['replan_ms']['min']:.3g}, {s['replan_ms']['max']:.3g}]",
-             s["valid"], s["proven_optimal"]],
+            [
+                "hatp, median [min, max]",
+                span(s["first_plan_ms"]),
+                span(s["replan_ms"]),
+                s["valid"],
+                s["proven_optimal"],
+            ],
         ],
     )
     md = (
-        f"## Table III on the draping cell ({data['protocol']['plies']} plies, {len(cell.tasks)} tasks,"
-        f" solver {solver}, objective {objective.value})\n\n{side}\n\n{table}\n"
+        f"## Table III on the draping cell ({data['protocol']['plies']} plies, "
+        f"{len(cell.tasks)} tasks, solver {solver}, objective {objective.value})\n\n"
+        f"{side}\n\n{table}\n"
     )
     return data, md

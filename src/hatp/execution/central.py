@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-from collections import Counter
 import time
+from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -400,7 +400,8 @@ class CentralNode:
             # With no other agent for it, the task is tried again (a few times) as it was.
             exclude = act.mode if others and not postpone else None
             if exclude is None and not postpone and self._failures[act.name] > self.max_retries:
-                raise _Stop(f"{act.name} failed {self._failures[act.name]} times and no other agent can do it")
+                n = self._failures[act.name]
+                raise _Stop(f"{act.name} failed {n} times and no other agent can do it")
             self._replan(
                 failed=Failure(act.name, exclude, postpone),
                 reason=f"{act.name} failed",
@@ -502,7 +503,9 @@ class CentralNode:
                 if status is not ExecutionStatus.SUCCEEDED:
                     ok = False
                     break
-            self._emit(EventKind.RECOVERY, act.name, name=rec.name, outcome="ok" if ok else "failed")
+            self._emit(
+                EventKind.RECOVERY, act.name, name=rec.name, outcome="ok" if ok else "failed"
+            )
             if ok and prim.add <= self.state.atoms and not (prim.delete & self.state.atoms):
                 # The recovery itself achieved the step (a rescan detected the ply).
                 self._emit(
@@ -515,9 +518,7 @@ class CentralNode:
                 )
                 return True, False
 
-    def _applicable(
-        self, rec: Recovery, binding: dict[str, str]
-    ) -> list[GroundPrimitive] | None:
+    def _applicable(self, rec: Recovery, binding: dict[str, str]) -> list[GroundPrimitive] | None:
         """The recovery's ground steps when they can run in order from the current state."""
         steps = []
         state = self.state
@@ -549,7 +550,9 @@ class CentralNode:
             )
         except TimeoutError:
             await self.executor.cancel(handle)
-            self._emit(EventKind.FAILURE, act.name, step=prim.name, reason=f"timeout after {limit:.0f}s")
+            self._emit(
+                EventKind.FAILURE, act.name, step=prim.name, reason=f"timeout after {limit:.0f}s"
+            )
             return ExecutionStatus.FAILED
         except asyncio.CancelledError:
             await self.executor.cancel(handle)
@@ -580,7 +583,9 @@ class CentralNode:
             return
         if spec.kind is CommandKind.DONE:
             humans = [a for a in self.running.values() if Agent.HUMAN in a.mode.agents]
-            finished = [a.name for a in humans if a.handle is not None and self.executor.finish(a.handle)]
+            finished = [
+                a.name for a in humans if a.handle is not None and self.executor.finish(a.handle)
+            ]
             self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="done", ended=finished)
             return
         if spec.kind is CommandKind.STOP:
@@ -597,20 +602,37 @@ class CentralNode:
         assert spec.action is not None
         ref = self._bind(spec.action, spec.bind)
         if ref is None:
-            self._emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="request", action=spec.action, ignored="nothing to bind it to")
+            self._emit(
+                EventKind.COMMAND,
+                None,
+                gesture=cmd.gesture,
+                command="request",
+                action=spec.action,
+                ignored="nothing to bind it to",
+            )
             return
         name = str(ref)
         if name in self.running or (name in self.cell.tasks and name in self.done):
-            self._emit(EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored="already running or done")
+            self._emit(
+                EventKind.COMMAND,
+                name,
+                gesture=cmd.gesture,
+                command="request",
+                ignored="already running or done",
+            )
             return
-        self._emit(EventKind.COMMAND, name, gesture=cmd.gesture, command="request", action=spec.action)
+        self._emit(
+            EventKind.COMMAND, name, gesture=cmd.gesture, command="request", action=spec.action
+        )
         if spec.stop_robot:
             await self._interrupt(Agent.ROBOT)
         try:
             self._replan(requested=Request(ref, spec.mode), reason=f"{cmd.gesture}: {name}")
         except _Stop as stop:
             # A request the cell cannot fit is refused; the current plan stays.
-            self._emit(EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored=str(stop))
+            self._emit(
+                EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored=str(stop)
+            )
 
     def _bind(self, action: str, bind: Binding) -> ActionRef | None:
         params = self.cell.library.parameters(action)
@@ -623,7 +645,11 @@ class CentralNode:
             candidates = list(reversed(self.done))
         else:
             assert self.plan is not None
-            candidates = [e.task for e in self.plan.tasks if e.task not in self.done and e.task not in self.running]
+            candidates = [
+                e.task
+                for e in self.plan.tasks
+                if e.task not in self.done and e.task not in self.running
+            ]
         for name in candidates:
             ref = parse_ref(name)
             if ref is None:
@@ -631,7 +657,11 @@ class CentralNode:
             args: list[str] = []
             for p in params:
                 match = next(
-                    (a for a in ref.args if self.cell.domain.is_subtype(self.cell.objects.get(a, ""), p.type)),
+                    (
+                        a
+                        for a in ref.args
+                        if self.cell.domain.is_subtype(self.cell.objects.get(a, ""), p.type)
+                    ),
                     None,
                 )
                 if match is None:

@@ -64,30 +64,53 @@ def load_scenario(path: Path, gestures: set[str]) -> Scenario:
             continue
         if item["gesture"] not in gestures:
             issues.append(
-                Issue(f"unknown gesture {item['gesture']!r} ({', '.join(sorted(gestures))})", path, line, f)
+                Issue(
+                    f"unknown gesture {item['gesture']!r} ({', '.join(sorted(gestures))})",
+                    path,
+                    line,
+                    f,
+                )
             )
             continue
         on = item.get("when")
-        if on is not None and (not isinstance(on, str) or on.split(":", 1)[0] not in {"start", "done"}):
-            issues.append(Issue("when: must be 'start:TASK' or 'done:TASK'", path, line, f"{f}.when"))
+        if on is not None and (
+            not isinstance(on, str) or on.split(":", 1)[0] not in {"start", "done"}
+        ):
+            issues.append(
+                Issue("when: must be 'start:TASK' or 'done:TASK'", path, line, f"{f}.when")
+            )
             continue
         at, delay = item.get("at"), item.get("delay", 0.0)
         if (at is None) == (on is None):
             issues.append(Issue("give exactly one of 'at' and 'when'", path, line, f))
             continue
-        if not all(isinstance(x, int | float) and x >= 0 for x in (delay, *( [at] if at is not None else []))):
+        if not all(
+            isinstance(x, int | float) and x >= 0
+            for x in (delay, *([at] if at is not None else []))
+        ):
             issues.append(Issue("at and delay must be numbers >= 0", path, line, f))
             continue
-        commands.append(ScriptEntry(str(item["gesture"]), None if at is None else float(at), on, float(delay)))
+        commands.append(
+            ScriptEntry(str(item["gesture"]), None if at is None else float(at), on, float(delay))
+        )
     faults: list[ScriptedFault] = []
     rawf = data.get("faults") or []
     for k, item in enumerate(rawf if isinstance(rawf, list) else []):
         if not isinstance(item, dict) or not isinstance(item.get("primitive"), str):
-            issues.append(Issue("expected {primitive: name(args), times: N}", path, line_of(rawf, k), f"faults[{k}]"))
+            issues.append(
+                Issue(
+                    "expected {primitive: name(args), times: N}",
+                    path,
+                    line_of(rawf, k),
+                    f"faults[{k}]",
+                )
+            )
             continue
         times = item.get("times", 1)
         if not isinstance(times, int) or times < 1:
-            issues.append(Issue("times must be a whole number >= 1", path, line_of(rawf, k), f"faults[{k}]"))
+            issues.append(
+                Issue("times must be a whole number >= 1", path, line_of(rawf, k), f"faults[{k}]")
+            )
             continue
         faults.append(ScriptedFault(item["primitive"].replace(" ", "").replace(",", ", "), times))
     if issues:

@@ -16,7 +16,7 @@ from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.cell import Cell
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.replan import Planner
-from hatp.planning.solvers.base import Solver, SolveOptions
+from hatp.planning.solvers.base import SolveOptions, Solver
 
 
 @dataclass
@@ -51,7 +51,9 @@ class RunConfig:
     resume: bool = False
 
 
-def run_cell(cell: Cell, config: RunConfig, listener: Callable[[Event], None] | None = None) -> RunResult:
+def run_cell(
+    cell: Cell, config: RunConfig, listener: Callable[[Event], None] | None = None
+) -> RunResult:
     """Execute ``cell`` under ``config`` until the goal or a safe stop."""
     faults = Faults(
         config.faults.grasp,
@@ -85,7 +87,9 @@ def run_cell(cell: Cell, config: RunConfig, listener: Callable[[Event], None] | 
                 )
                 if hit and event.task == task:
                     fired.add(k)
-                    loop.call_later(entry.delay * scale, node.command, OperatorCommand(entry.gesture))
+                    loop.call_later(
+                        entry.delay * scale, node.command, OperatorCommand(entry.gesture)
+                    )
 
         node = CentralNode(
             cell,
@@ -99,7 +103,9 @@ def run_cell(cell: Cell, config: RunConfig, listener: Callable[[Event], None] | 
         offset = point.time if point is not None else 0.0
         for entry in config.scenario.commands:
             if entry.at is not None and entry.at >= offset:
-                loop.call_later((entry.at - offset) * scale, node.command, OperatorCommand(entry.gesture))
+                loop.call_later(
+                    (entry.at - offset) * scale, node.command, OperatorCommand(entry.gesture)
+                )
         for at, label in config.gestures:
             if at >= offset:
                 loop.call_later((at - offset) * scale, node.command, OperatorCommand(label))

@@ -21,7 +21,7 @@ from hatp.planning.problem import Agent
 
 @dataclass(frozen=True)
 class ScriptedFault:
-    """Fail a primitive instance the first ``times`` times it runs (``gripper-activation(ply4)``)."""
+    """Fail a primitive instance (``gripper-activation(ply4)``) the first ``times`` times."""
 
     primitive: str
     times: int = 1
@@ -68,11 +68,23 @@ class Faults:
             try:
                 value = float(raw)
             except ValueError:
-                raise ModelError(Issue(f"{key}: {raw!r} is not a number", field="--faults")) from None
-            if not math.isfinite(value) or value < 0 or (key in {"grasp", "detect", "timeout"} and value > 1):
+                raise ModelError(
+                    Issue(f"{key}: {raw!r} is not a number", field="--faults")
+                ) from None
+            if (
+                not math.isfinite(value)
+                or value < 0
+                or (key in {"grasp", "detect", "timeout"} and value > 1)
+            ):
                 raise ModelError(Issue(f"{key}: {raw} is out of range", field="--faults"))
             values[key] = value
-        return cls(**values)
+        return cls(
+            grasp=values.get("grasp", 0.0),
+            detect=values.get("detect", 0.0),
+            human_slow=values.get("human_slow", 1.0),
+            timeout=values.get("timeout", 0.0),
+            spread=values.get("spread", 0.1),
+        )
 
 
 @dataclass
@@ -123,12 +135,16 @@ class SimulatedCell(Executor):
         if p.action == "piece-detection":
             if scripted or self._rng.random() < self.faults.detect:
                 return ExecutionResult(
-                    ExecutionStatus.FAILED, "ply not found", (SensorEvent(f"ply not found: {p.args[0]}"),)
+                    ExecutionStatus.FAILED,
+                    "ply not found",
+                    (SensorEvent(f"ply not found: {p.args[0]}"),),
                 )
             return ExecutionResult(
                 ExecutionStatus.SUCCEEDED, "", (SensorEvent(f"ply detected: {p.args[0]}"),)
             )
-        if p.action == "gripper-activation" and (scripted or self._rng.random() < self.faults.grasp):
+        if p.action == "gripper-activation" and (
+            scripted or self._rng.random() < self.faults.grasp
+        ):
             return ExecutionResult(
                 ExecutionStatus.FAILED, "grasp failed", (SensorEvent(f"grasp lost: {p.args[0]}"),)
             )
