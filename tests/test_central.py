@@ -63,9 +63,15 @@ def test_failed_detection_is_recovered_by_rescanning(cell: Cell) -> None:
     assert EventKind.TASK_FAILED not in seq
     assert result.count(EventKind.PLAN) == 1  # recovered: no replan
     # The rescan ran from the second pose, and achieved the step: no second scan from the first.
-    steps = [e.data["step"] for e in result.events if e.kind is EventKind.STEP and e.task == "transport(ply2)"]
+    steps = [
+        e.data["step"]
+        for e in result.events
+        if e.kind is EventKind.STEP and e.task == "transport(ply2)"
+    ]
     assert steps[:3] == [
-        "move(ply2, home, table)", "piece-detection(ply2, cam-side)", "piece-detection(ply2, cam-top)",
+        "move(ply2, home, table)",
+        "piece-detection(ply2, cam-side)",
+        "piece-detection(ply2, cam-top)",
     ]
 
 
@@ -78,7 +84,9 @@ def test_recovery_that_fails_leads_to_a_replan_without_the_failed_mode(cell: Cel
     assert EventKind.RECOVERY in seq and EventKind.TASK_FAILED in seq
     replans = [e for e in result.events if e.kind is EventKind.PLAN and e.data["replan"]]
     assert replans and replans[0].data["reason"] == "transport(ply1) failed"
-    redo = [e for e in result.events if e.kind is EventKind.DISPATCH and e.task == "transport(ply1)"]
+    redo = [
+        e for e in result.events if e.kind is EventKind.DISPATCH and e.task == "transport(ply1)"
+    ]
     assert redo[0].data["mode"] == "robot" and redo[-1].data["mode"] != "robot"
     # The retry continues from the step that failed, not from the start.
     assert redo[-1].data["from_step"] == 2
@@ -115,7 +123,11 @@ def test_precondition_failure_then_recovery_then_reexecution(cell: Cell) -> None
     node.listener = listener
     res = run_simulated(node.run())
     assert res.reached_goal
-    seq = [(e.kind, e.data.get("step"), e.data.get("name")) for e in res.events if e.task == "transport(ply1)"]
+    seq = [
+        (e.kind, e.data.get("step"), e.data.get("name"))
+        for e in res.events
+        if e.task == "transport(ply1)"
+    ]
     kinds = [k for k, _, _ in seq]
     p = kinds.index(EventKind.PRECONDITION)
     assert seq[p][1] == "carry(ply1, table, mould)"
@@ -129,11 +141,19 @@ def test_precondition_failure_then_recovery_then_reexecution(cell: Cell) -> None
 
 def test_done_command_ends_the_human_action(cell: Cell) -> None:
     base = _run(cell, faults=Faults(spread=0.0))
-    first_drape = next(e for e in base.events if e.kind is EventKind.DISPATCH and e.task.startswith("draping"))
+    first_drape = next(
+        e for e in base.events if e.kind is EventKind.DISPATCH and e.task.startswith("draping")
+    )
     scenario = Scenario((ScriptEntry("DrapeNext", on=f"start:{first_drape.task}", delay=10.0),))
     result = _run(cell, faults=Faults(spread=0.0), scenario=scenario)
-    start = next(e.time for e in result.events if e.kind is EventKind.DISPATCH and e.task == first_drape.task)
-    end = next(e.time for e in result.events if e.kind is EventKind.TASK_DONE and e.task == first_drape.task)
+    start = next(
+        e.time for e in result.events if e.kind is EventKind.DISPATCH and e.task == first_drape.task
+    )
+    end = next(
+        e.time
+        for e in result.events
+        if e.kind is EventKind.TASK_DONE and e.task == first_drape.task
+    )
     assert end - start == pytest.approx(10.0)
     assert result.makespan < base.makespan
 
@@ -146,7 +166,9 @@ def test_requested_action_is_planned_first_and_inserted(cell: Cell) -> None:
     assert cmd.task == "take-picture(ply2)"
     plan = next(e for e in result.events if e.kind is EventKind.PLAN and e.data["replan"])
     assert plan.data["tasks"][0][0] == "take-picture(ply2)"
-    assert any(e.kind is EventKind.TASK_DONE and e.task == "take-picture(ply2)" for e in result.events)
+    assert any(
+        e.kind is EventKind.TASK_DONE and e.task == "take-picture(ply2)" for e in result.events
+    )
 
 
 def test_stop_pauses_the_robot_and_resume_lets_it_go_on(cell: Cell) -> None:
@@ -162,7 +184,8 @@ def test_stop_pauses_the_robot_and_resume_lets_it_go_on(cell: Cell) -> None:
     resume = next(e.time for e in result.events if e.kind is EventKind.RESUME)
     assert (stop, resume) == (pytest.approx(5.0), pytest.approx(100.0))
     robot_starts = [
-        e.time for e in result.events
+        e.time
+        for e in result.events
         if e.kind is EventKind.DISPATCH and e.data["mode"] in ("robot", "both")
     ]
     assert not any(stop < t < resume for t in robot_starts)
@@ -207,7 +230,9 @@ def test_random_faults_never_dispatch_with_unmet_preconditions(
     # The greedy solver keeps the many replans cheap; its plans are validated like any other.
     from hatp.planning.solvers.greedy import GreedySolver
 
-    result = run_cell(cell, RunConfig(GreedySolver(), seed=seed, faults=Faults(grasp, detect, slow, timeout, 0.2)))
+    result = run_cell(
+        cell, RunConfig(GreedySolver(), seed=seed, faults=Faults(grasp, detect, slow, timeout, 0.2))
+    )
     assert result.unmet_dispatches == 0
     # Every run ends: at the goal, or in a safe stop that says why.
     assert result.reached_goal or result.reason
@@ -225,10 +250,28 @@ def _journal_events(path: Path) -> list[tuple[str, str | None]]:
 @pytest.mark.slow
 def test_resume_after_kill_9_runs_no_task_twice_and_loses_none(tmp_path: Path) -> None:
     journal = tmp_path / "run.sqlite"
-    cmd = [sys.executable, "-m", "hatp.cli", "run", str(EXAMPLES / "draping"), "--journal", str(journal),
-           "--solver", "exact", "--no-live", "--gantt", str(tmp_path / "g.png"), "--seed", "3"]
-    proc = subprocess.Popen([*cmd, "--realtime", "--speed", "60"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    cmd = [
+        sys.executable,
+        "-m",
+        "hatp.cli",
+        "run",
+        str(EXAMPLES / "draping"),
+        "--journal",
+        str(journal),
+        "--solver",
+        "exact",
+        "--no-live",
+        "--gantt",
+        str(tmp_path / "g.png"),
+        "--seed",
+        "3",
+    ]
+    proc = subprocess.Popen(
+        [*cmd, "--realtime", "--speed", "60"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         time.sleep(0.2)
@@ -253,6 +296,6 @@ def test_resume_after_kill_9_runs_no_task_twice_and_loses_none(tmp_path: Path) -
     assert all(n == 1 for n in done.values()), done
     assert events[-1][0] == "goal"
     j = Journal(journal)
-    assert any(e.kind is EventKind.PLAN and e.data["replan"] for e in j.events()[len(before):])
+    assert any(e.kind is EventKind.PLAN and e.data["replan"] for e in j.events()[len(before) :])
     j.close()
     _ = Mode

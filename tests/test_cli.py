@@ -72,3 +72,59 @@ def test_missing_cell_dir_is_a_user_error(tmp_path: Path) -> None:
     result = runner.invoke(app, ["validate", str(tmp_path / "nope")])
     assert result.exit_code == 2
     assert "not a cell directory" in result.output
+
+
+def test_plan_writes_a_valid_plan_json_and_a_gantt(tmp_path: Path) -> None:
+    out, png = tmp_path / "plan.json", tmp_path / "plan.png"
+    result = runner.invoke(
+        app,
+        [
+            "plan",
+            str(EXAMPLES / "kitting"),
+            "--solver",
+            "exact",
+            "--json",
+            str(out),
+            "--gantt",
+            str(png),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert data["status"] == "optimal" and data["cost"] == data["terms"]["effort"]
+    assert png.stat().st_size > 1000 and png.read_bytes()[:4] == b"\x89PNG"
+    check = runner.invoke(app, ["validate", str(EXAMPLES / "kitting"), "--plan", str(out)])
+    assert check.exit_code == 0, check.output
+
+
+def test_unknown_solver_is_a_user_error() -> None:
+    result = runner.invoke(app, ["plan", str(EXAMPLES / "kitting"), "--solver", "magic"])
+    assert result.exit_code == 2
+    assert "unknown solver 'magic'" in result.output
+
+
+def test_run_scenario_ends_with_summary_and_gantt(tmp_path: Path) -> None:
+    png = tmp_path / "run.png"
+    result = runner.invoke(
+        app,
+        [
+            "run",
+            str(EXAMPLES / "draping"),
+            "--commands",
+            str(EXAMPLES / "draping" / "scenario.yaml"),
+            "--solver",
+            "exact",
+            "--no-live",
+            "--gantt",
+            str(png),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "goal reached" in result.output and str(png) in result.output.replace("\n", "")
+    assert png.exists()
+
+
+def test_bad_faults_spec_is_a_user_error() -> None:
+    result = runner.invoke(app, ["run", str(EXAMPLES / "draping"), "--faults", "grasp=2"])
+    assert result.exit_code == 2
+    assert "grasp: 2 is out of range" in result.output
