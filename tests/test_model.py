@@ -178,3 +178,14 @@ def test_unknown_gesture_action(draping_copy: Path) -> None:
     edit(draping_copy / "gestures.yaml", "action: take-picture", "action: take-selfie")
     msgs = _messages(draping_copy)
     assert any("gestures.yaml" in m and "unknown action 'take-selfie'" in m for m in msgs)
+
+
+def test_unknown_type_and_bad_spread(draping_copy: Path) -> None:
+    edit(draping_copy / "process.yaml", "  ply: [ply1,", "  sheet: [ply0]\n  ply: [ply1,")
+    edit(draping_copy / "actions.yaml", "spread: 0.25", "spread: -0.25")
+    msgs = _messages(draping_copy)
+    assert any("primitives.draping.spread" in m and "must not be negative" in m for m in msgs)
+    with pytest.raises(ModelError) as exc:
+        edit(draping_copy / "actions.yaml", "spread: -0.25", "spread: 0.25")
+        load_cell(draping_copy)
+    assert any("unknown type 'sheet'" in str(i) for i in exc.value.issues)

@@ -58,6 +58,7 @@ primitives:
     # estimate: manual draping of a ~0.6 m^2 ply over a curved mould, 90 s at CR-10 level 5.
     duration: {human: 90.0}
     effort: {human: 7.5}
+    spread: 0.25                    # estimate: manual draping time varies a lot between plies
     executor: {name: operator, params: {instruction: "Drape the ply onto the mould"}}
   visual-check:
     agents: [human, robot]

@@ -53,7 +53,7 @@ def protocol(
             get_solver(solver),
             Objective(ObjectiveKind.LEXICOGRAPHIC),
             seed=trial,
-            faults=Faults(spread=0.1),
+            faults=Faults(),
             scenario=_random_commands(rng, 600.0, 3),
         )
         result = run_cell(varied, config)
@@ -97,7 +97,7 @@ def faults_trials(
                 detect=rng.uniform(0, 0.3),
                 human_slow=rng.uniform(1.0, 1.5),
                 timeout=rng.uniform(0, 0.02),
-                spread=0.2,
+                spread=None,
             )
             path = Path(tmp) / f"trial{trial}.sqlite"
             config = RunConfig(
@@ -149,7 +149,7 @@ def manual_comparison(cell: Cell, solver: str, runs: int) -> dict[str, Any]:
         spans, efforts, times = [], [], []
         for seed in range(runs):
             result = run_cell(
-                c, RunConfig(get_solver(solver), seed=seed, faults=Faults(spread=0.1))
+                c, RunConfig(get_solver(solver), seed=seed, faults=Faults())
             )
             spans.append(result.makespan)
             efforts.append(result.human_effort)

@@ -540,7 +540,7 @@ class CentralNode:
         nominal = spec.costs[mode].duration if mode in spec.costs else 0.0
         if not self.state.holds(prim.pre):
             self.unmet_dispatches += 1  # a guard: by construction this never happens
-        request = ExecutionRequest(act.name, prim, mode, spec.executor, nominal)
+        request = ExecutionRequest(act.name, prim, mode, spec.executor, nominal, spec.spread)
         handle = await self.executor.start(request)
         act.handle = handle
         limit = self.timeout_factor * nominal + self.timeout_margin

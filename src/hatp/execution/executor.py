@@ -65,6 +65,7 @@ class ExecutionRequest:
         mode: Who executes it.
         binding: The executor binding from ``actions.yaml``.
         nominal: The model's duration (seconds).
+        spread: The cell file's coefficient of variation of the duration, if it gives one.
     """
 
     task: str
@@ -72,6 +73,7 @@ class ExecutionRequest:
     mode: Mode
     binding: ExecutorBinding
     nominal: float
+    spread: float | None = None
 
 
 @dataclass(frozen=True)

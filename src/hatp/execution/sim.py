@@ -19,6 +19,10 @@ from hatp.execution.executor import (
 from hatp.planning.problem import Agent
 
 
+DEFAULT_SPREAD = 0.1
+"""Coefficient of variation of a duration when neither the run nor the cell gives one."""
+
+
 @dataclass(frozen=True)
 class ScriptedFault:
     """Fail a primitive instance (``gripper-activation(ply4)``) the first ``times`` times."""
@@ -36,7 +40,8 @@ class Faults:
         detect: Probability that a ``piece-detection`` finds nothing.
         human_slow: Mean factor on human durations (1.0: as planned).
         timeout: Probability that an executor never answers (the node's timeout catches it).
-        spread: Coefficient of variation of every duration (log-normal).
+        spread: Coefficient of variation of every duration (log-normal); None: each primitive's
+            ``spread:`` from ``actions.yaml``, else ``DEFAULT_SPREAD``.
         scripted: Faults on named primitive instances.
     """
 
@@ -44,7 +49,7 @@ class Faults:
     detect: float = 0.0
     human_slow: float = 1.0
     timeout: float = 0.0
-    spread: float = 0.1
+    spread: float | None = None
     scripted: tuple[ScriptedFault, ...] = ()
 
     @classmethod
@@ -83,7 +88,7 @@ class Faults:
             detect=values.get("detect", 0.0),
             human_slow=values.get("human_slow", 1.0),
             timeout=values.get("timeout", 0.0),
-            spread=values.get("spread", 0.1),
+            spread=values.get("spread"),
         )
 
 
@@ -119,8 +124,11 @@ class SimulatedCell(Executor):
 
     def _duration(self, request: ExecutionRequest) -> float:
         d = request.nominal
-        if self.faults.spread > 0 and d > 0:
-            sigma = math.sqrt(math.log1p(self.faults.spread**2))
+        spread = self.faults.spread
+        if spread is None:
+            spread = DEFAULT_SPREAD if request.spread is None else request.spread
+        if spread > 0 and d > 0:
+            sigma = math.sqrt(math.log1p(spread**2))
             d *= math.exp(self._rng.gauss(-sigma * sigma / 2, sigma))
         if Agent.HUMAN in request.mode.agents and request.mode.agents == (Agent.HUMAN,):
             d *= self.faults.human_slow

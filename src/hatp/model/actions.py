@@ -75,6 +75,8 @@ class PrimitiveSpec:
     recovery: tuple[Recovery, ...]
     executor: ExecutorBinding
     line: int | None = None
+    spread: float | None = None
+    """Coefficient of variation of the duration (simulation); None: the run's default."""
 
     @property
     def modes(self) -> tuple[Mode, ...]:
@@ -323,7 +325,7 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
             r.error("expected a mapping with agents, duration, effort", prims_raw, name, f)
             continue
         for u in sorted(
-            set(node) - {"agents", "duration", "effort", "recovery", "executor", "source"}
+            set(node) - {"agents", "duration", "effort", "recovery", "executor", "source", "spread"}
         ):
             r.error(f"unknown key {u!r}", node, u, f"{f}.{u}")
         modes = r.modes(node.get("agents"), node, "agents", f"{f}.agents") or []
@@ -343,6 +345,9 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
             executor = ExecutorBinding(ex["name"], dict(params))
         elif ex is not None:
             r.error("executor is a name or {name, params}", node, "executor", f"{f}.executor")
+        spread = None
+        if "spread" in node:
+            spread = r.number(node["spread"], node, "spread", f"{f}.spread", signed=False)
         schema = domain.actions[name]
         primitives[name] = PrimitiveSpec(
             name,
@@ -351,6 +356,7 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
             tuple(r.recoveries(node.get("recovery"), node, "recovery", f"{f}.recovery")),
             executor,
             line_of(prims_raw, name),
+            spread,
         )
     for name in sorted(set(domain.actions) - set(primitives)):
         r.issues.append(
