@@ -18,7 +18,6 @@ from hatp.execution.executor import (
 )
 from hatp.planning.problem import Agent
 
-
 DEFAULT_SPREAD = 0.1
 """Coefficient of variation of a duration when neither the run nor the cell gives one."""
 
