@@ -163,6 +163,13 @@ def run_cmd(
         Path | None, typer.Option(help="Gantt picture of planned against executed.")
     ] = Path("out/run-gantt.png"),
     live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
+    skeletons: Annotated[
+        Path | None,
+        typer.Option(help="A recorded skeleton stream (.npz): its gestures drive the cell."),
+    ] = None,
+    model: Annotated[
+        Path | None, typer.Option(help="Gesture model for --skeletons (default: the shipped one).")
+    ] = None,
 ) -> None:
     """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
     from hatp.cli_run import run
@@ -184,6 +191,8 @@ def run_cmd(
         time_limit=time_limit,
         gantt=gantt,
         live=live,
+        skeletons=skeletons,
+        model=model,
     )
     if not result.reached_goal:
         raise typer.Exit(1)

@@ -84,7 +84,9 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
     t.add_row("human effort (done work)", f"{result.human_effort:.2f}")
     t.add_row("plans (first + replans)", f"1 + {max(0, len(ms) - 1)}")
     t.add_row("recoveries", str(result.count(EventKind.RECOVERY)))
-    t.add_row("failures", str(result.count(EventKind.FAILURE) + result.count(EventKind.PRECONDITION)))
+    t.add_row(
+        "failures", str(result.count(EventKind.FAILURE) + result.count(EventKind.PRECONDITION))
+    )
     t.add_row("operator commands", str(result.count(EventKind.COMMAND)))
     if ms:
         t.add_row("first plan (ms)", f"{ms[0]:.2f}")
@@ -104,6 +106,20 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
         console.print(f"Gantt chart (planned against executed): {gantt}")
 
 
+def gestures_from_skeletons(
+    path: Path, model_path: Path | None, known: set[str]
+) -> tuple[tuple[float, str], ...]:
+    """Recognise the gestures of a recorded skeleton stream: ``(time, label)`` for every event
+    whose label the cell's ``gestures.yaml`` knows (the stream's clock is the cell's)."""
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamingRecogniser, load_recording
+
+    model = GestureModel.load(model_path or DRAPING_MODEL)
+    recording = load_recording(path)
+    events = StreamingRecogniser(model).run(recording.frames())
+    return tuple((e.time, e.label) for e in events if e.label in known)
+
+
 def run(
     console: Console,
     cell_dir: Path,
@@ -120,10 +136,18 @@ def run(
     time_limit: float,
     gantt: Path | None,
     live: bool,
-    gestures: tuple[tuple[float, str], ...] = (),
+    skeletons: Path | None = None,
+    model: Path | None = None,
 ) -> RunResult:
     """Run the cell and print the summary; returns the result."""
     cell = load_cell(cell_dir)
+    gestures: tuple[tuple[float, str], ...] = ()
+    if skeletons is not None:
+        gestures = gestures_from_skeletons(skeletons, model, set(cell.gestures))
+        console.print(
+            f"{len(gestures)} gestures recognised in {skeletons}: "
+            + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
+        )
     scenario = load_scenario(commands, set(cell.gestures)) if commands else Scenario()
     config = RunConfig(
         get_solver(solver),
