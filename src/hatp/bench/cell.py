@@ -66,6 +66,7 @@ def protocol(
                 "replans": len(ms) - 1,
                 "valid": result.invalid_plans == 0 and result.reached_goal,
                 "commands": result.count(EventKind.COMMAND),
+                "refused_requests": result.refused_requests,
             }
         )
         if progress:

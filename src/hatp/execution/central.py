@@ -31,6 +31,7 @@ from hatp.execution.journal import Journal, ResumePoint
 from hatp.model.actions import Recovery
 from hatp.model.cell import Cell, GroundAction, GroundPrimitive, residual
 from hatp.model.conditions import atom_str, required_atoms
+from hatp.model.domain import Parameter
 from hatp.model.gestures import Binding, CommandKind
 from hatp.model.refs import ActionRef, parse_ref
 from hatp.model.state import WorldState
@@ -73,7 +74,8 @@ class RunResult:
         events: Every event, in order.
         planning_ms: Time of each plan (first plan first), milliseconds.
         unmet_dispatches: Primitives started while their precondition failed (must be 0).
-        invalid_plans: Plans refused by validation (never executed).
+        invalid_plans: Plans refused by validation (never executed), requests aside.
+        refused_requests: Operator requests that no valid plan could fit (the plan stayed).
         human_effort: Effort of the human and joint work done (effort points).
         makespan: Time of the end of the run.
     """
@@ -86,6 +88,7 @@ class RunResult:
     planning_ms: list[float]
     unmet_dispatches: int
     invalid_plans: int
+    refused_requests: int
     human_effort: float
     makespan: float
 
@@ -141,6 +144,7 @@ class CentralNode:
         self.planning_ms: list[float] = []
         self.unmet_dispatches = 0
         self.invalid_plans = 0
+        self.refused_requests = 0
         self.human_effort = 0.0
         self._failures: Counter[str] = Counter()
         if self.resume is not None:
@@ -245,6 +249,7 @@ class CentralNode:
             list(self.planning_ms),
             self.unmet_dispatches,
             self.invalid_plans,
+            self.refused_requests,
             self.human_effort,
             self.now(),
         )
@@ -268,6 +273,7 @@ class CentralNode:
         requested: Request | None = None,
         reason: str = "",
     ) -> None:
+        """Plan or replan; a plan the validator refuses ends the run (raises _Stop)."""
         t0 = time.perf_counter()
         try:
             if first:
@@ -289,7 +295,7 @@ class CentralNode:
                     partial=partial,
                 )
         except PlanningError as exc:
-            if "invalid plan" in str(exc):
+            if "invalid plan" in str(exc) and requested is None:
                 self.invalid_plans += 1
             raise _Stop(f"no valid plan: {exc}") from None
         except ModelError as exc:
@@ -630,6 +636,7 @@ class CentralNode:
             self._replan(requested=Request(ref, spec.mode), reason=f"{cmd.gesture}: {name}")
         except _Stop as stop:
             # A request the cell cannot fit is refused; the current plan stays.
+            self.refused_requests += 1
             self._emit(
                 EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored=str(stop)
             )
@@ -650,26 +657,41 @@ class CentralNode:
                 for e in self.plan.tasks
                 if e.task not in self.done and e.task not in self.running
             ]
-        for name in candidates:
-            ref = parse_ref(name)
-            if ref is None:
-                continue
-            args: list[str] = []
-            for p in params:
-                match = next(
-                    (
-                        a
-                        for a in ref.args
-                        if self.cell.domain.is_subtype(self.cell.objects.get(a, ""), p.type)
-                    ),
-                    None,
-                )
-                if match is None:
-                    break
-                args.append(match)
-            else:
-                return ActionRef(action, tuple(args))
-        return None
+        refs = [r for name in candidates if (r := self._bind_to(action, params, name))]
+        if bind is Binding.NEXT:
+            # The next object the action can be done on now (the next ply still on the table).
+            refs = [r for r in refs if self._can_start(r)]
+        return refs[0] if refs else None
+
+    def _bind_to(self, action: str, params: Iterable[Parameter], name: str) -> ActionRef | None:
+        """``action`` with its parameters taken, by type, from the arguments of task ``name``."""
+        ref = parse_ref(name)
+        if ref is None:
+            return None
+        args: list[str] = []
+        for p in params:
+            match = next(
+                (
+                    a
+                    for a in ref.args
+                    if self.cell.domain.is_subtype(self.cell.objects.get(a, ""), p.type)
+                ),
+                None,
+            )
+            if match is None:
+                return None
+            args.append(match)
+        return ActionRef(action, tuple(args))
+
+    def _can_start(self, ref: ActionRef) -> bool:
+        """Whether the action instance is neither done nor running and could start now."""
+        name = str(ref)
+        if name in self.done or name in self.running:
+            return False
+        try:
+            return self.state.holds(self.cell.ground(ref).pre)
+        except ModelError:
+            return False
 
     async def _interrupt(self, agent: Agent) -> None:
         targets = [a for a in self.running.values() if agent in a.mode.agents]
