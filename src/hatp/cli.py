@@ -170,12 +170,39 @@ def run_cmd(
     model: Annotated[
         Path | None, typer.Option(help="Gesture model for --skeletons (default: the shipped one).")
     ] = None,
+    dashboard: Annotated[
+        bool,
+        typer.Option(help="Serve the web dashboard on 127.0.0.1:8765 (web extra) until Ctrl-C."),
+    ] = False,
 ) -> None:
     """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
     from hatp.cli_run import run
 
     if resume and journal is None:
         raise ModelError("--resume needs --journal FILE")
+    if dashboard:
+        from hatp.web.serve import run_with_dashboard
+
+        if skeletons is not None:
+            raise ModelError("--dashboard does not take --skeletons: use the dashboard's buttons")
+        dashboard_result = run_with_dashboard(
+            console,
+            cell,
+            seed=seed,
+            faults=faults,
+            commands=commands,
+            realtime=realtime,
+            speed=speed,
+            journal=journal,
+            resume=resume,
+            solver=solver,
+            objective=objective,
+            time_limit=time_limit,
+            gantt=gantt,
+        )
+        if not dashboard_result.reached_goal:
+            raise typer.Exit(1)
+        return
     result = run(
         console,
         cell,
@@ -196,6 +223,84 @@ def run_cmd(
     )
     if not result.reached_goal:
         raise typer.Exit(1)
+
+
+@app.command("serve")
+@user_errors
+def serve_cmd(
+    cell: Annotated[
+        Path | None, typer.Argument(help="Cell directory (its gestures are the buttons).")
+    ] = None,
+    journal: Annotated[
+        Path | None, typer.Option(help="Replay this SQLite journal instead of following a run.")
+    ] = None,
+    connect: Annotated[
+        list[str] | None,
+        typer.Option(help="Zenoh endpoint of the run to follow (default tcp/127.0.0.1:7447)."),
+    ] = None,
+    host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="Port.")] = 8765,
+) -> None:
+    """The web dashboard: replay a journal, or follow a live distributed run (web extra)."""
+    from hatp.web.serve import serve
+
+    if cell is None and journal is None:
+        raise ModelError("give a CELL directory to follow, or --journal FILE to replay")
+    serve(console, cell, journal, connect or [], host, port)
+
+
+@app.command("node")
+@user_errors
+def node_cmd(
+    role: Annotated[str, typer.Argument(help="The node to run: central.")],
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
+    listen: Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to listen on.")] = None,
+    connect: Annotated[
+        list[str] | None, typer.Option(help="Zenoh endpoints to connect to.")
+    ] = None,
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    speed: Annotated[float, typer.Option(help="Real-time factor.")] = 1.0,
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
+    ] = None,
+) -> None:
+    """A node of a distributed cell as a process on Zenoh (distributed extra)."""
+    from hatp.execution.commands import Scenario, load_scenario
+    from hatp.execution.runner import RunConfig
+    from hatp.model.cell import load_cell
+    from hatp.nodes.central import serve_node
+    from hatp.planning.solvers.registry import get_solver
+    from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT
+
+    if role != "central":
+        raise ModelError(f"unknown node {role!r} (central; planner, sim-cell, pose: not yet)")
+    loaded = load_cell(cell)
+    scenario = load_scenario(commands, set(loaded.gestures)) if commands else Scenario()
+    config = RunConfig(get_solver(solver), scenario=scenario, realtime=True, speed=speed)
+    result = serve_node(
+        loaded,
+        config,
+        tuple(listen or [DEFAULT_ENDPOINT]),
+        tuple(connect or []),
+        lambda e: console.print(e.describe(), highlight=False),
+    )
+    if not result.reached_goal:
+        raise typer.Exit(1)
+
+
+@bench_app.command("transport")
+@user_errors
+def bench_transport_cmd(
+    cell: Annotated[Path, typer.Option(help="The cell.")] = Path("examples/draping"),
+    out: Annotated[Path, typer.Option(help="Results folder.")] = Path("benchmarks/results"),
+    samples: Annotated[int, typer.Option(help="Gestures timed per transport.")] = 100,
+    solver: Annotated[str, typer.Option(help="Solver of the replans.")] = "greedy",
+    zenoh: Annotated[bool, typer.Option(help="Also over Zenoh, two processes.")] = True,
+) -> None:
+    """Gesture -> new plan latency in-process and over Zenoh; messages/s the central node takes."""
+    from hatp.bench.transport import bench_transport
+
+    bench_transport(console, cell, out, samples, solver, zenoh)
 
 
 @bench_app.command("planning")

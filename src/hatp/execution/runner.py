@@ -51,10 +51,21 @@ class RunConfig:
     resume: bool = False
 
 
-def run_cell(
-    cell: Cell, config: RunConfig, listener: Callable[[Event], None] | None = None
+async def run_node(
+    cell: Cell,
+    config: RunConfig,
+    listener: Callable[[Event], None] | None = None,
+    on_node: Callable[[CentralNode], None] | None = None,
 ) -> RunResult:
-    """Execute ``cell`` under ``config`` until the goal or a safe stop."""
+    """Execute ``cell`` under ``config`` in the running event loop.
+
+    Args:
+        cell: The cell.
+        config: How to run it.
+        listener: Called with every event.
+        on_node: Called with the central node before it starts (to connect it to a bus, a
+            dashboard, a recogniser: anything that calls ``node.command``).
+    """
     faults = Faults(
         config.faults.grasp,
         config.faults.detect,
@@ -66,14 +77,13 @@ def run_cell(
     sim = SimulatedCell(faults, config.seed, config.speed if config.realtime else 1.0)
     planner = Planner(cell, config.solver, SolveOptions(config.objective, config.time_limit))
     journal = Journal(config.journal) if config.journal is not None else None
-    point = resume_point(journal.events()) if journal is not None and config.resume else None
-    if journal is not None and not config.resume and journal.events():
-        raise FileExistsError(f"journal {config.journal} has events: pass resume or a new file")
-    fired: set[int] = set()
-
-    async def main() -> RunResult:
+    try:
+        point = resume_point(journal.events()) if journal is not None and config.resume else None
+        if journal is not None and not config.resume and journal.events():
+            raise FileExistsError(f"journal {config.journal} has events: pass resume or a new file")
         loop = asyncio.get_running_loop()
         scale = 1.0 / config.speed if config.realtime else 1.0
+        fired: set[int] = set()
 
         def on_event(event: Event) -> None:
             if listener is not None:
@@ -109,12 +119,21 @@ def run_cell(
         for at, label in config.gestures:
             if at >= offset:
                 loop.call_later((at - offset) * scale, node.command, OperatorCommand(label))
+        if on_node is not None:
+            on_node(node)
         return await node.run()
-
-    try:
-        if config.realtime:
-            return asyncio.run(main())
-        return run_simulated(main())
     finally:
         if journal is not None:
             journal.close()
+
+
+def run_cell(
+    cell: Cell,
+    config: RunConfig,
+    listener: Callable[[Event], None] | None = None,
+    on_node: Callable[[CentralNode], None] | None = None,
+) -> RunResult:
+    """Execute ``cell`` until the goal or a safe stop: on simulated time, or on the wall clock
+    with ``config.realtime``."""
+    coro = run_node(cell, config, listener, on_node)
+    return asyncio.run(coro) if config.realtime else run_simulated(coro)

@@ -1,0 +1,287 @@
+"""``hatp bench transport``: gesture event -> new plan dispatched, in-process and over Zenoh
+(the central node in a second process on loopback), and the messages per second the central
+node takes.
+
+Latency is timed at the gesture's sender: from publishing a ``Detection`` gesture to receiving
+the replan it causes (``hatp/<cell>/plan``), so over Zenoh it is a full round trip. It includes
+the replan itself, reported apart as the node's own planning time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from hatp.bench.common import markdown_table, write_results
+from hatp.execution.runner import RunConfig
+from hatp.model.cell import Cell, load_cell
+from hatp.planning.solvers.registry import get_solver
+from hatp.transport.bus import Bus
+from hatp.transport.inproc import InProcBus
+from hatp.transport.keys import CellKeys
+from hatp.transport.messages import GestureEvent, JournalEvent, Message, PlanMessage
+
+GESTURE = "Detection"
+"""A request every press of which the draping cell replans for."""
+IGNORED = "unknown"
+"""A gesture the node takes and ignores: the throughput probe."""
+
+
+class _Probe:
+    """The sender's side: publishes gestures and waits for what they cause."""
+
+    def __init__(self, bus: Bus, keys: CellKeys) -> None:
+        self.bus = bus
+        self.keys = keys
+        self._plan = threading.Condition()
+        self.plans: list[PlanMessage] = []
+        self.commands = 0
+        self._commands = threading.Condition()
+        bus.subscribe(keys.plan, self._on_plan)
+        bus.subscribe(keys.event, self._on_event)
+
+    def _on_plan(self, _key: str, message: Message) -> None:
+        if isinstance(message, PlanMessage):
+            with self._plan:
+                self.plans.append(message)
+                self._plan.notify_all()
+
+    def _on_event(self, _key: str, message: Message) -> None:
+        if isinstance(message, JournalEvent) and message.kind == "command":
+            with self._commands:
+                self.commands += 1
+                self._commands.notify_all()
+
+    def wait_plans(self, count: int, timeout: float) -> bool:
+        with self._plan:
+            return self._plan.wait_for(lambda: len(self.plans) >= count, timeout)
+
+    def latencies(self, samples: int) -> tuple[list[float], list[float], int]:
+        """Gesture -> replan round trips (ms), the node's planning times (ms), misses."""
+        out: list[float] = []
+        planning: list[float] = []
+        missed = 0
+        for _ in range(samples):
+            n = len(self.plans)
+            t0 = time.perf_counter()
+            self.bus.publish(self.keys.gesture, GestureEvent(time.time(), GESTURE, 1.0, "bench"))
+            if self.wait_plans(n + 1, 2.0):
+                out.append((time.perf_counter() - t0) * 1e3)
+                planning.append(self.plans[n].planning_ms)
+            else:
+                missed += 1
+            # Lets the cell go on between presses, as an operator's gestures would.
+            time.sleep(0.01)
+        return out, planning, missed
+
+    def throughput(self, count: int) -> float:
+        """Messages per second the node took (``count`` gestures sent back to back)."""
+        with self._commands:
+            start = self.commands
+        t0 = time.perf_counter()
+        for _ in range(count):
+            self.bus.publish(self.keys.gesture, GestureEvent(0.0, IGNORED, 1.0, "bench"))
+        with self._commands:
+            self._commands.wait_for(lambda: self.commands - start >= count, 30.0)
+            got = self.commands - start
+        return got / (time.perf_counter() - t0)
+
+
+def _stats(samples: list[float]) -> dict[str, float] | None:
+    if not samples:
+        return None
+    ordered = sorted(samples)
+    p99 = ordered[min(len(ordered) - 1, round(0.99 * (len(ordered) - 1)))]
+    return {"median": statistics.median(ordered), "p99": p99, "min": ordered[0], "n": len(ordered)}
+
+
+def _measure(probe: _Probe, samples: int, messages: int) -> dict[str, Any]:
+    lat, planning, missed = probe.latencies(samples)
+    return {
+        "latency_ms": _stats(lat),
+        "planning_ms": _stats(planning),
+        "missed": missed,
+        "messages_per_s": probe.throughput(messages),
+    }
+
+
+def inprocess(cell: Cell, solver: str, samples: int, messages: int) -> dict[str, Any]:
+    """Central node and sender as tasks of one asyncio loop on the in-process bus (a sender on
+    another thread would time the interpreter's thread switching instead)."""
+    from hatp.nodes.central import run_central
+
+    keys = CellKeys(cell.path.name)
+    plans: list[PlanMessage] = []
+    commands = [0]
+
+    async def main() -> dict[str, Any]:
+        bus = InProcBus()
+        changed = asyncio.Event()
+
+        def on_message(_key: str, message: Message) -> None:
+            if isinstance(message, PlanMessage):
+                plans.append(message)
+            elif isinstance(message, JournalEvent) and message.kind == "command":
+                commands[0] += 1
+            changed.set()
+
+        async def until(test: Callable[[], bool], timeout: float) -> bool:
+            deadline = time.perf_counter() + timeout
+            while not test():
+                changed.clear()
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    return False
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(changed.wait(), left)
+            return True
+
+        bus.subscribe(keys.plan, on_message)
+        bus.subscribe(keys.event, on_message)
+        config = RunConfig(get_solver(solver), realtime=True, speed=1.0)
+        node = asyncio.ensure_future(run_central(cell, config, bus, keys))
+        try:
+            if not await until(lambda: bool(plans), 30.0):
+                raise RuntimeError("the central node made no first plan")
+            lat: list[float] = []
+            planning: list[float] = []
+            missed = 0
+            for _ in range(samples):
+                n = len(plans)
+                t0 = time.perf_counter()
+                bus.publish(keys.gesture, GestureEvent(time.time(), GESTURE, 1.0, "bench"))
+                if await until(lambda n=n: len(plans) > n, 2.0):  # type: ignore[misc]
+                    lat.append((time.perf_counter() - t0) * 1e3)
+                    planning.append(plans[n].planning_ms)
+                else:
+                    missed += 1
+                await asyncio.sleep(0.01)
+            start = commands[0]
+            t0 = time.perf_counter()
+            for _ in range(messages):
+                bus.publish(keys.gesture, GestureEvent(0.0, IGNORED, 1.0, "bench"))
+            await until(lambda: commands[0] - start >= messages, 30.0)
+            rate = (commands[0] - start) / (time.perf_counter() - t0)
+        finally:
+            node.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await node
+            bus.close()
+        return {
+            "latency_ms": _stats(lat),
+            "planning_ms": _stats(planning),
+            "missed": missed,
+            "messages_per_s": rate,
+        }
+
+    return asyncio.run(main())
+
+
+@contextlib.contextmanager
+def _central_process(cell_dir: Path, endpoint: str, solver: str) -> Iterator[subprocess.Popen[str]]:
+    cmd = [sys.executable, "-m", "hatp.cli", "node", "central", str(cell_dir)]
+    cmd += ["--listen", endpoint, "--solver", solver]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def over_zenoh(cell: Cell, solver: str, samples: int, messages: int) -> dict[str, Any]:
+    """The central node in a second process; the sender connects to it on 127.0.0.1."""
+    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    endpoint = f"tcp/127.0.0.1:{port}"
+    keys = CellKeys(cell.path.name)
+    with _central_process(cell.path, endpoint, solver) as proc:
+        # The node listens only once it has loaded the cell: connect when the port answers.
+        deadline = time.monotonic() + 60
+        while not _port_open(port):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError(f"the central node did not start: {proc.stderr}")
+            time.sleep(0.05)
+        with ZenohBus(ZenohConfig(listen=(), connect=(endpoint,))) as bus:
+            probe = _Probe(bus, keys)
+            # Its first plan may have gone before we connected: a first press shows it is there.
+            _warm_up(probe, bus, keys)
+            return _measure(probe, samples, messages)
+
+
+def _port_open(port: int) -> bool:
+    with socket.socket() as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def _warm_up(probe: _Probe, bus: Bus, keys: CellKeys) -> None:
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        n = len(probe.plans)
+        bus.publish(keys.gesture, GestureEvent(0.0, GESTURE, 1.0, "bench"))
+        if probe.wait_plans(n + 1, 0.5):
+            return
+    raise RuntimeError("the central node answers no gesture over Zenoh")
+
+
+def bench_transport(
+    console: Console, cell_dir: Path, out: Path, samples: int, solver: str, zenoh: bool
+) -> None:
+    """Run the benchmark and write ``transport.json`` and ``transport.md``."""
+    cell = load_cell(cell_dir)
+    messages = max(200, samples * 10)
+    runs: dict[str, Callable[[Cell, str, int, int], dict[str, Any]]] = {"in-process": inprocess}
+    if zenoh:
+        runs["zenoh (2 processes, loopback)"] = over_zenoh
+    results = {}
+    for name, fn in runs.items():
+        console.print(f"{name}: {samples} gestures, {messages} messages ...")
+        results[name] = fn(cell, solver, samples, messages)
+    rows = []
+    for name, r in results.items():
+        lat, plan = r["latency_ms"] or {}, r["planning_ms"] or {}
+        rows.append(
+            [
+                name,
+                lat.get("median", float("nan")),
+                lat.get("p99", float("nan")),
+                plan.get("median", float("nan")),
+                r["missed"],
+                r["messages_per_s"],
+            ]
+        )
+    headers = [
+        "transport",
+        "gesture->plan median (ms)",
+        "p99 (ms)",
+        "of which planning, median (ms)",
+        "missed",
+        "messages/s",
+    ]
+    table = markdown_table(headers, rows)
+    md = (
+        f"# Transport: gesture -> new plan, {cell.path.name}, solver {solver}\n\n{table}\n"
+        "\nLatency: from publishing a gesture to receiving the replan it causes (round trip).\n"
+    )
+    path = write_results(out, "transport", {"solver": solver, "results": results}, md)
+    console.print(table)
+    console.print(f"results: {path}")

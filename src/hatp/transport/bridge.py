@@ -1,0 +1,127 @@
+"""Between the central node and the bus: its events out as typed messages, gestures and operator
+commands in."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+
+from hatp.execution.commands import OperatorCommand
+from hatp.execution.events import Event, EventKind
+from hatp.transport.bus import Bus, Subscription, on_loop
+from hatp.transport.keys import CellKeys
+from hatp.transport.messages import (
+    ActionStatus,
+    Command,
+    Dispatch,
+    GestureEvent,
+    JournalEvent,
+    Message,
+    PlanEntry,
+    PlanMessage,
+    WorldChange,
+)
+
+_STATUS_KINDS = frozenset(
+    {
+        EventKind.STEP,
+        EventKind.TASK_DONE,
+        EventKind.TASK_FAILED,
+        EventKind.INTERRUPTED,
+        EventKind.FAILURE,
+        EventKind.PRECONDITION,
+        EventKind.RECOVERY,
+    }
+)
+
+
+def event_messages(event: Event, keys: CellKeys) -> list[tuple[str, Message]]:
+    """The ``(key, message)`` pairs an event is published as: always the journal event, and the
+    typed message of its kind (plan, dispatch, status, world change) where it has one."""
+    out: list[tuple[str, Message]] = [(keys.event, JournalEvent.from_event(event))]
+    d = event.data
+    if event.kind is EventKind.PLAN:
+        tasks = tuple(PlanEntry(str(t), str(m), float(s), float(e)) for t, m, s, e in d["tasks"])
+        out.append(
+            (
+                keys.plan,
+                PlanMessage(
+                    event.time,
+                    bool(d.get("replan")),
+                    str(d.get("reason", "")),
+                    float(d.get("planning_ms", 0.0)),
+                    str(d.get("status", "")),
+                    None if d.get("cost") is None else float(d["cost"]),
+                    tasks,
+                ),
+            )
+        )
+    elif event.kind is EventKind.DISPATCH and event.task:
+        out.append(
+            (
+                keys.dispatch,
+                Dispatch(
+                    event.time, event.task, str(d.get("mode", "")), int(d.get("from_step", 0))
+                ),
+            )
+        )
+    elif event.kind in _STATUS_KINDS and event.task:
+        out.append((keys.status, ActionStatus(event.time, event.task, event.kind.value, dict(d))))
+    if event.kind in (EventKind.STEP, EventKind.SENSOR) and "state" in d:
+        source = str(d.get("step") or d.get("name") or "")
+        out.append(
+            (
+                keys.world,
+                WorldChange(
+                    event.time,
+                    source,
+                    tuple(d.get("add", ())),
+                    tuple(d.get("delete", ())),
+                    tuple(tuple(str(x) for x in a) for a in d["state"]),
+                ),
+            )
+        )
+    return out
+
+
+class EventPublisher:
+    """A central-node listener that publishes every event on the bus.
+
+    Args:
+        bus: Where to publish.
+        keys: The cell's keys.
+        then: Also called with every event (the scenario triggers, a live view).
+    """
+
+    def __init__(
+        self, bus: Bus, keys: CellKeys, then: Callable[[Event], None] | None = None
+    ) -> None:
+        self.bus = bus
+        self.keys = keys
+        self.then = then
+
+    def __call__(self, event: Event) -> None:
+        """Publish ``event``."""
+        for key, message in event_messages(event, self.keys):
+            self.bus.publish(key, message)
+        if self.then is not None:
+            self.then(event)
+
+
+def attach_commands(
+    bus: Bus,
+    keys: CellKeys,
+    loop: asyncio.AbstractEventLoop,
+    command: Callable[[OperatorCommand], None],
+) -> list[Subscription]:
+    """Feed gestures and operator commands from the bus to ``command`` (``CentralNode.command``)
+    on ``loop``'s thread; other messages on those keys are ignored."""
+
+    def on_message(_key: str, message: Message) -> None:
+        if isinstance(message, GestureEvent):
+            command(OperatorCommand(message.label, message.confidence))
+        elif isinstance(message, Command):
+            command(OperatorCommand(message.gesture))
+
+    handler = on_loop(loop, on_message)
+    return [bus.subscribe(keys.gesture, handler), bus.subscribe(keys.command, handler)]

@@ -1,0 +1,214 @@
+"""Serving the dashboard: beside a run in this process, following a distributed run over Zenoh,
+or replaying a journal."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from rich.console import Console
+
+from hatp.execution.central import RunResult
+from hatp.execution.commands import Scenario, load_scenario
+from hatp.execution.journal import Journal
+from hatp.execution.runner import RunConfig
+from hatp.execution.sim import Faults
+from hatp.model.cell import load_cell
+from hatp.model.gestures import GestureCommand
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.solvers.registry import get_solver
+from hatp.transport.bus import Bus
+from hatp.transport.keys import CellKeys, check_chunk
+from hatp.transport.messages import Command, JournalEvent, Message
+from hatp.web.app import create_app, new_token
+from hatp.web.hub import DashboardHub
+
+DEFAULT_PORT = 8765
+
+
+@dataclass
+class Server:
+    """A dashboard served by uvicorn on a thread of its own."""
+
+    url: str
+    token: str
+    stop: Callable[[], None]
+
+    @property
+    def command_url(self) -> str:
+        """The page with its buttons enabled."""
+        return f"{self.url}/?token={self.token}"
+
+
+def start_server(hub: DashboardHub, host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> Server:
+    """Serve ``hub`` in the background (port 0: any free port).
+
+    Raises:
+        OSError: the port is taken.
+    """
+    import uvicorn
+
+    token = new_token()
+    config = uvicorn.Config(create_app(hub, token), host=host, port=port, log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name="hatp-dashboard", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 10
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise OSError(f"the dashboard could not listen on {host}:{port}")
+        time.sleep(0.02)
+    bound = port
+    for srv in server.servers:
+        for sock in srv.sockets:
+            bound = int(sock.getsockname()[1])
+
+    def stop() -> None:
+        server.should_exit = True
+        thread.join(5)
+
+    return Server(f"http://{host}:{bound}", token, stop)
+
+
+def _announce(console: Console, server: Server, live: bool) -> None:
+    console.print(f"dashboard: {server.url}/", highlight=False)
+    if live:
+        console.print(f"command token: {server.token}", highlight=False)
+        console.print(f"with commands: {server.command_url}", highlight=False)
+
+
+def _wait_for_ctrl_c(console: Console, server: Server) -> None:
+    console.print("serving until Ctrl-C")
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+
+
+def follow_bus(hub: DashboardHub, bus: Bus, keys: CellKeys) -> None:
+    """Feed ``hub`` with the events on ``bus`` (every event; a replay of none missed is the
+    journal's job)."""
+
+    def on_event(_key: str, message: Message) -> None:
+        if isinstance(message, JournalEvent):
+            hub.push(message.to_event())
+
+    bus.subscribe(keys.event, on_event)
+
+
+def command_sender(bus: Bus, keys: CellKeys) -> Callable[[str], None]:
+    """Send a button's gesture on the command key (the path gestures take)."""
+    return lambda gesture: bus.publish(keys.command, Command(gesture, "dashboard"))
+
+
+def run_with_dashboard(
+    console: Console,
+    cell_dir: Path,
+    *,
+    seed: int,
+    faults: str,
+    commands: Path | None,
+    realtime: bool,
+    speed: float,
+    journal: Path | None,
+    resume: bool,
+    solver: str,
+    objective: ObjectiveKind,
+    time_limit: float,
+    gantt: Path | None,
+    host: str = "127.0.0.1",
+    port: int = DEFAULT_PORT,
+    linger: bool = True,
+) -> RunResult:
+    """``hatp run --dashboard``: the run on an in-process bus that the dashboard watches and
+    sends commands to; the dashboard stays up after the run until Ctrl-C (``linger``)."""
+    from hatp.cli_run import summary
+    from hatp.nodes.central import run_on_bus
+    from hatp.transport.inproc import InProcBus
+
+    cell = load_cell(cell_dir)
+    scenario = load_scenario(commands, set(cell.gestures)) if commands else Scenario()
+    config = RunConfig(
+        get_solver(solver),
+        Objective(objective),
+        time_limit,
+        seed,
+        Faults.parse(faults),
+        scenario,
+        (),
+        realtime,
+        speed,
+        journal,
+        resume,
+    )
+    keys = CellKeys(check_chunk(cell.path.name))
+    with InProcBus() as bus:
+        hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
+        follow_bus(hub, bus, keys)
+        server = start_server(hub, host, port)
+        _announce(console, server, live=True)
+        if not realtime:
+            console.print("simulated time: the run ends at once; --realtime to watch it live")
+        result = run_on_bus(cell, config, bus, keys, lambda e: console.print(e.describe()))
+        summary(console, result, gantt)
+        if linger:
+            _wait_for_ctrl_c(console, server)
+        else:
+            server.stop()
+    return result
+
+
+def replay_hub(journal: Path, cell: str, gestures: Mapping[str, GestureCommand]) -> DashboardHub:
+    """A hub holding every event of ``journal`` (a replay: it takes no commands).
+
+    Raises:
+        FileNotFoundError: no such journal.
+    """
+    if not journal.exists():
+        raise FileNotFoundError(f"no journal {journal}")
+    hub = DashboardHub(cell, gestures)
+    store = Journal(journal)
+    try:
+        for event in store.events():
+            hub.push(event)
+    finally:
+        store.close()
+    return hub
+
+
+def serve(
+    console: Console,
+    cell_dir: Path | None,
+    journal: Path | None,
+    connect: list[str],
+    host: str,
+    port: int,
+) -> None:
+    """``hatp serve``: replay ``journal``, or follow the run of the cell over Zenoh."""
+    cell = load_cell(cell_dir) if cell_dir is not None else None
+    name = cell.path.name if cell is not None else (journal.stem if journal else "cell")
+    keys = CellKeys(check_chunk(name))
+    gestures = cell.gestures if cell is not None else {}
+    if journal is not None:
+        hub = replay_hub(journal, keys.cell, gestures)
+        server = start_server(hub, host, port)
+        _announce(console, server, live=False)
+        _wait_for_ctrl_c(console, server)
+        return
+    from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
+
+    bus = ZenohBus(ZenohConfig(connect=tuple(connect or [DEFAULT_ENDPOINT])))
+    try:
+        hub = DashboardHub(keys.cell, gestures, command_sender(bus, keys))
+        follow_bus(hub, bus, keys)
+        server = start_server(hub, host, port)
+        _announce(console, server, live=True)
+        _wait_for_ctrl_c(console, server)
+    finally:
+        bus.close()
