@@ -141,9 +141,28 @@ class SchedulingProblem:
         for agent, i, j in self.transitions:
             if not (INITIAL <= i < n and 0 <= j < n):
                 raise ValueError(f"bad transition key ({agent}, {i}, {j})")
-        cycle = self.find_cycle()
-        if cycle:
+        if not self._acyclic():
+            cycle = self.find_cycle()
             raise ValueError("precedence cycle: " + " -> ".join(self.tasks[k].name for k in cycle))
+
+    def _acyclic(self) -> bool:
+        # Kahn's algorithm: cheap enough to run on every replan (networkx only to name a cycle).
+        n = len(self.tasks)
+        indeg = [0] * n
+        succ: list[list[int]] = [[] for _ in range(n)]
+        for i, j in set(self.precedence):
+            succ[i].append(j)
+            indeg[j] += 1
+        stack = [k for k in range(n) if indeg[k] == 0]
+        seen = 0
+        while stack:
+            k = stack.pop()
+            seen += 1
+            for j in succ[k]:
+                indeg[j] -= 1
+                if indeg[j] == 0:
+                    stack.append(j)
+        return seen == n
 
     def __len__(self) -> int:
         return len(self.tasks)

@@ -232,6 +232,7 @@ def _symbolic(
     )
     state = initial.atoms
     active: list[int] = []
+    touch = [_touch(st.prim) for st in steps]
     for time, kind, k in events:
         s = steps[k]
         if kind == 0:
@@ -255,7 +256,7 @@ def _symbolic(
                 o = steps[j]
                 if o.task == s.task or o.end <= time + EPS:
                     continue
-                clash = (s.prim.delete & _touch(o.prim)) | (o.prim.delete & _touch(s.prim))
+                clash = (s.prim.delete & touch[j]) | (o.prim.delete & touch[k])
                 for atom in sorted(clash):
                     out.append(
                         Violation(
