@@ -45,7 +45,9 @@ def test_first_plan_is_optimal_and_covers_every_task(cell: Cell, planner: Planne
     assert sorted(e.task for e in plan.tasks) == sorted(cell.tasks)
 
 
-def test_requested_action_outside_the_process_is_inserted_first(cell: Cell, planner: Planner) -> None:
+def test_requested_action_outside_the_process_is_inserted_first(
+    cell: Cell, planner: Planner
+) -> None:
     plan = planner.plan()
     k = next(i for i, e in enumerate(plan.tasks) if e.task.startswith("inspection"))
     state, done, now = _execute(cell, plan, k + 1)
@@ -60,7 +62,9 @@ def test_requested_action_outside_the_process_is_inserted_first(cell: Cell, plan
     assert all(e.start >= first.start for e in new.tasks)
 
 
-def test_requested_process_task_comes_first_with_the_asked_mode(cell: Cell, planner: Planner) -> None:
+def test_requested_process_task_comes_first_with_the_asked_mode(
+    cell: Cell, planner: Planner
+) -> None:
     plan = planner.plan()
     state, done, now = _execute(cell, plan, 2)
     pending = [e.task for e in plan.tasks[2:] if e.task.startswith("transport")]
@@ -77,7 +81,9 @@ def test_requested_process_task_comes_first_with_the_asked_mode(cell: Cell, plan
 
 def test_failed_task_is_replanned_without_the_failed_mode(cell: Cell, planner: Planner) -> None:
     plan = planner.plan()
-    robot_transports = [e for e in plan.tasks if e.task.startswith("transport") and e.mode is Mode.ROBOT]
+    robot_transports = [
+        e for e in plan.tasks if e.task.startswith("transport") and e.mode is Mode.ROBOT
+    ]
     assert robot_transports, "the effort-optimal plan lets the robot carry plies"
     target = robot_transports[-1].task
     k = next(i for i, e in enumerate(plan.tasks) if e.task == target)
@@ -89,9 +95,19 @@ def test_failed_task_is_replanned_without_the_failed_mode(cell: Cell, planner: P
 def test_failed_task_can_be_postponed(cell: Cell, planner: Planner) -> None:
     new = planner.replan(cell.init, [], now=0.0, failed=Failure("transport(ply1)", postpone=True))
     t1 = new.entry("transport(ply1)")
-    below = {"draping(ply1)", "inspection(ply1)", "annotation(ply1)", "transport(ply3)",
-             "draping(ply3)", "inspection(ply3)", "annotation(ply3)", "transport(ply5)",
-             "draping(ply5)", "inspection(ply5)", "annotation(ply5)"}
+    below = {
+        "draping(ply1)",
+        "inspection(ply1)",
+        "annotation(ply1)",
+        "transport(ply3)",
+        "draping(ply3)",
+        "inspection(ply3)",
+        "annotation(ply3)",
+        "transport(ply5)",
+        "draping(ply5)",
+        "inspection(ply5)",
+        "annotation(ply5)",
+    }
     for e in new.tasks:
         if e.task not in below and e.task != "transport(ply1)":
             assert e.end <= t1.start + 1e-9, e.task

@@ -11,7 +11,7 @@ import time
 from collections.abc import Iterable
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hatp.bench.instances import draping_instance, layered_instance
@@ -94,7 +94,7 @@ def problems(draw: st.DrawFn, max_tasks: int = 7, max_leaves: int = 20_000) -> S
     density = draw(st.sampled_from((0.0, 0.2, 0.4, 0.7)))
     arcs = {(i, j) for i in range(n) for j in range(i + 1, n) if draw(st.floats(0, 1)) < density}
     trans: dict[tuple[Agent, int, int], float] = {}
-    for _ in range(draw(st.integers(0, 2 * n))):
+    for _ in range(draw(st.integers(0, 3 * n))):
         agent = draw(st.sampled_from(list(Agent)))
         i = draw(st.integers(INITIAL, n - 1))
         j = draw(st.integers(0, n - 1))
@@ -199,8 +199,27 @@ def _key(plan: Plan) -> tuple[float, float]:
 WEIGHTS = st.sampled_from(((1.0, 0.5), (0.0, 1.0), (1.0, 0.0), (2.0, 3.0), (0.25, 1.0)))
 
 
-@settings(max_examples=200, deadline=None)
+def _ancestor_transition_case() -> SchedulingProblem:
+    """Found by the CP-SAT comparison: t1 and t2 leave the robot with the same transitions
+    towards what can follow them, except t0, which can follow t2 but is t1's ancestor."""
+    tasks = [
+        TaskNode("t0", (ModeOption(Mode.ROBOT, 0.0, -1.0),)),
+        TaskNode("t1", (ModeOption(Mode.HUMAN, 0.0, 0.0), ModeOption(Mode.ROBOT, 0.0, 0.0))),
+        TaskNode("t2", (ModeOption(Mode.HUMAN, 0.0, 0.0), ModeOption(Mode.ROBOT, 0.0, 0.0))),
+        *(TaskNode(f"t{k}", (ModeOption(Mode.HUMAN, 0.0, 0.0),)) for k in (3, 4, 5)),
+    ]
+    arcs = [("t0", "t1"), ("t0", "t3"), ("t1", "t3"), ("t2", "t3"), ("t3", "t4"), ("t4", "t5")]
+    transitions = {
+        (Agent.ROBOT, None, "t0"): 0.5,
+        (Agent.ROBOT, "t0", "t1"): 0.5,
+        (Agent.ROBOT, "t1", "t0"): 1.0,
+    }
+    return make_problem(tasks, arcs, transitions, agent_ready={Agent.HUMAN: 2.0})
+
+
+@settings(max_examples=250, deadline=None)
 @given(problems(), WEIGHTS)
+@example(_ancestor_transition_case(), (1.0, 0.5))
 def test_exact_equals_enumerate_for_every_objective(
     problem: SchedulingProblem, weights: tuple[float, float]
 ) -> None:

@@ -22,7 +22,9 @@ def _progress(console: Console) -> Progress:
     )
 
 
-def bench_planning(console: Console, cell_dir: Path, out: Path, quick: bool, solver: str, peers: bool) -> None:
+def bench_planning(
+    console: Console, cell_dir: Path, out: Path, quick: bool, solver: str, peers: bool
+) -> None:
     """Table III on the draping cell, solver scaling, real instances, peers."""
     from hatp.bench import planning_scaling
     from hatp.bench.table3 import table3
@@ -33,7 +35,11 @@ def bench_planning(console: Console, cell_dir: Path, out: Path, quick: bool, sol
         trials = 3 if quick else 20
         task = progress.add_task("Table III (draping)", total=trials)
         data, md = table3(
-            cell, solver, trials=trials, repeats=2 if quick else 5, progress=lambda: progress.advance(task)
+            cell,
+            solver,
+            trials=trials,
+            repeats=2 if quick else 5,
+            progress=lambda: progress.advance(task),
         )
         write_results(out, "planning_table3", data, md)
         parts.append(md)
@@ -57,7 +63,13 @@ def bench_planning(console: Console, cell_dir: Path, out: Path, quick: bool, sol
 
 
 def bench_cell(
-    console: Console, cell_dir: Path, out: Path, quick: bool, solver: str, trials: int, fault_trials: int
+    console: Console,
+    cell_dir: Path,
+    out: Path,
+    quick: bool,
+    solver: str,
+    trials: int,
+    fault_trials: int,
 ) -> None:
     """The central node on the simulated cell."""
     from hatp.bench.cell import cell_benchmark

@@ -18,7 +18,6 @@ import math
 import os
 import random
 import re
-from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from hatp.planning.problem import Agent, Mode, ModeOption, SchedulingProblem, TaskNode
@@ -292,8 +291,3 @@ def otto_files(n: int = 1000, root: Path | str | None = None) -> list[Path]:
 
 def _natural(path: Path) -> list[object]:
     return [int(x) if x.isdigit() else x for x in re.split(r"(\d+)", path.name)]
-
-
-def take(items: Sequence[Path], count: int | None) -> Iterator[Path]:
-    """The first ``count`` items (all when None)."""
-    yield from items if count is None else items[:count]

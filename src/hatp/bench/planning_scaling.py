@@ -11,6 +11,7 @@ at a time per agent) and counted as valid only when it passes within the budget.
 
 from __future__ import annotations
 
+import itertools
 import statistics
 import time
 from collections.abc import Iterable, Sequence
@@ -64,7 +65,7 @@ def plan_problems(problem: SchedulingProblem, plan: Plan) -> list[str]:
                 issues.append(f"{node.name}: starts before {problem.tasks[p].name} ends")
     for agent in ("human", "robot"):
         lane = [t for t in plan.tasks if agent in (a.value for a in t.agents)]
-        for a, b in zip(lane, lane[1:], strict=False):
+        for a, b in itertools.pairwise(lane):
             if a.end > b.start + _EPS:
                 issues.append(f"{agent} does {a.task} and {b.task} at once")
     return issues
@@ -148,11 +149,11 @@ def scaling_benchmark(
     Args:
         quick: Small sizes and budgets.
         progress: A rich progress display to report to.
-        time_limit: Budget per solve (default 10 s, quick 1 s).
+        time_limit: Budget per solve (default 5 s, quick 1 s).
         enumerate_limit: Budget per enumerate run (default 60 s, quick 5 s).
         runs: Repetitions per measurement (default 5, quick 1).
     """
-    budget = time_limit if time_limit is not None else (1.0 if quick else 10.0)
+    budget = time_limit if time_limit is not None else (1.0 if quick else 5.0)
     enum_budget = enumerate_limit if enumerate_limit is not None else (5.0 if quick else 60.0)
     repeats = runs if runs is not None else (1 if quick else 5)
     plies = [2, 3] if quick else [2, 3, 4, 5, 10, 20, 50, 100]
@@ -306,23 +307,23 @@ def hrc_alb_benchmark(
         progress: A rich progress display to report to.
         root: The shared benchmark folder (:func:`~hatp.bench.instances.shared_dir`).
         sizes: Instance sizes (20, 50, 100).
-        max_instances: At most this many task sets per size (default all; quick 2).
+        max_instances: At most this many task sets per size (default all 100 for n=20 and the
+            first 10 for larger sizes, whose 10 s budgets add up; quick 2).
         time_limits: Budget per solve by size (default 1 s for n=20, 10 s for n=50 and 100).
         solvers: The solvers to run.
 
-    Raises:
-        FileNotFoundError: the data folder is missing.
+    Without the data folder the result only says it was skipped and why.
     """
     folder = shared_dir(root) / "hrc_alb" / "instances"
     if not folder.is_dir():
-        raise FileNotFoundError(f"HRC line-balancing data not found at {folder}")
+        return _skipped("HRC line-balancing instances", f"data not found at {folder}")
     if quick:
         sizes, max_instances = (20,), 2
     limits = {20: 1.0, 50: 10.0, 100: 10.0} | (time_limits or {})
     if quick:
         limits = dict.fromkeys(limits, 0.5)
     objectives = [Objective(ObjectiveKind.MAKESPAN), Objective(ObjectiveKind.LEXICOGRAPHIC)]
-    files = {n: hrc_alb_files(n, root)[:max_instances] for n in sizes}
+    files = {n: hrc_alb_files(n, root)[: max_instances or (None if n == 20 else 10)] for n in sizes}
     total = sum(len(f) for f in files.values()) * len(objectives) * len(solvers)
     ticker = _Ticker(progress, "HRC line balancing", total)
     runs: list[dict[str, Any]] = []
@@ -399,6 +400,11 @@ def hrc_alb_benchmark(
     return data, "\n".join(md)
 
 
+def _skipped(title: str, reason: str) -> tuple[dict[str, Any], str]:
+    """The result of a benchmark whose data is missing."""
+    return {"skipped": reason}, f"# Planning: {title}\n\nSkipped: {reason}."
+
+
 def _summarise(runs: Iterable[dict[str, Any]], keys: Sequence[str]) -> list[dict[str, Any]]:
     """Per group of ``keys``: counts, proven share, time over instances, means, gaps."""
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
@@ -450,12 +456,13 @@ def otto_benchmark(
         time_limit: Budget per solve (default 10 s; quick 2 s).
         solvers: The solvers to run.
 
-    Raises:
-        FileNotFoundError: the data folder is missing.
+    Without the data folder the result only says it was skipped and why.
     """
     paths = otto_files(n, root)
     if not paths:
-        raise FileNotFoundError(f"Otto .alb graphs of size {n} not found under {shared_dir(root)}")
+        return _skipped(
+            f"Otto et al. (2013) graphs, n={n}", f"data not found under {shared_dir(root)}"
+        )
     count = 1 if quick else (max_instances if max_instances is not None else 10)
     budget = time_limit if time_limit is not None else (2.0 if quick else 10.0)
     objective = Objective(ObjectiveKind.MAKESPAN)

@@ -26,7 +26,7 @@ from hatp.model.state import WorldState
 from hatp.planning.dag import PlanDAG
 from hatp.planning.plan import Plan
 from hatp.planning.problem import Agent, Mode, SchedulingProblem
-from hatp.planning.solvers.base import Solver, SolveOptions
+from hatp.planning.solvers.base import SolveOptions, Solver
 from hatp.planning.validate import Violation, validate_plan
 
 

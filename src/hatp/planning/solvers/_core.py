@@ -85,17 +85,8 @@ def compile_problem(problem: SchedulingProblem) -> Compiled:
     for t in problem.tasks:
         opts = []
         for o in t.options:
-            sign = -1.0 if o.mode is Mode.ROBOT else 1.0
-            uses = o.mode.agents
-            opts.append(
-                (
-                    code[o.mode],
-                    o.duration,
-                    sign * o.effort,
-                    Agent.HUMAN in uses,
-                    Agent.ROBOT in uses,
-                )
-            )
+            human, robot = o.mode is not Mode.ROBOT, o.mode is not Mode.HUMAN
+            opts.append((code[o.mode], o.duration, o.effort if human else -o.effort, human, robot))
         options.append(tuple(opts))
     trans_h: list[dict[int, float]] = [{} for _ in range(n + 1)]
     trans_r: list[dict[int, float]] = [{} for _ in range(n + 1)]
@@ -111,7 +102,7 @@ def compile_problem(problem: SchedulingProblem) -> Compiled:
     for i, j in problem.precedence:
         pred_mask[j] |= 1 << i
         succ_mask[i] |= 1 << j
-    topo = tuple(problem.topological_order())
+    topo = _topological(n, problem.predecessors, problem.successors)
     min_dur, tail = _paths(problem, topo, options)
     assert INITIAL == -1  # the ``i + 1`` indexing above relies on it
     return Compiled(
@@ -133,6 +124,20 @@ def compile_problem(problem: SchedulingProblem) -> Compiled:
         tail=tail,
         topo=topo,
     )
+
+
+def _topological(
+    n: int, preds: Sequence[Sequence[int]], succs: Sequence[Sequence[int]]
+) -> tuple[int, ...]:
+    """A topological order (Kahn's algorithm; the problem guarantees there is no cycle)."""
+    indeg = [len(p) for p in preds]
+    order = [k for k in range(n) if not indeg[k]]
+    for k in order:  # the list grows while it is walked
+        for j in succs[k]:
+            indeg[j] -= 1
+            if not indeg[j]:
+                order.append(j)
+    return tuple(order)
 
 
 def _paths(
@@ -189,11 +194,6 @@ def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[f
 def objective_key(objective: Objective, effort: float, makespan: float) -> tuple[float, float]:
     """:meth:`Objective.key` from just the Eq. (1) effort and the makespan."""
     return objective.key(CostTerms(effort, 0.0, 0.0, makespan, 0.0))
-
-
-def objective_value(objective: Objective, effort: float, makespan: float) -> float:
-    """:meth:`Objective.value` from just the Eq. (1) effort and the makespan."""
-    return objective.value(CostTerms(effort, 0.0, 0.0, makespan, 0.0))
 
 
 def tol(a: float, b: float) -> float:

@@ -1,15 +1,17 @@
 """The default solver: the exact search when it can prove quickly, CP-SAT otherwise.
 
 1. :mod:`.greedy` gives a plan at once (the answer if everything else runs out of time).
-2. When the DAG has few order ideals (counted up to :data:`IDEAL_LIMIT`; not tried above
-   :data:`EXACT_MAX_TASKS` tasks), the exact search gets :data:`EXACT_SHARE` of the budget; a
-   proof ends the solve.
+2. The exact search gets :data:`EXACT_SHARE` of the budget when the DAG has few order ideals
+   (counted up to :data:`IDEAL_LIMIT`, on up to :data:`COUNT_MAX_TASKS` tasks), else
+   :data:`EXACT_PROBE_SHARE`: its root bound often proves the greedy plan optimal in
+   milliseconds even on hundreds of tasks. A proof ends the solve.
 3. CP-SAT gets what is left, warm-started from the best plan so far and bounded below by the
    exact search's bound.
 
 The best plan is returned with the best bound either search proved (both are valid lower bounds;
-when the bound meets the cost the plan is OPTIMAL). The answer comes within ``time_limit``, less
-the few milliseconds of model building, which are kept back from CP-SAT's share.
+when the bound meets the cost the plan is OPTIMAL, except for the lexicographic objective, whose
+bounds only cover the effort). The answer comes within ``time_limit``, less the few milliseconds
+of model building, which are kept back from CP-SAT's share.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import time
 from dataclasses import replace
 from typing import ClassVar
 
-from hatp.errors import PlanningError
+from hatp.planning.objective import ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, plans_equal_cost
 from hatp.planning.problem import SchedulingProblem
 from hatp.planning.solvers._core import better, close, compile_problem
@@ -28,13 +30,17 @@ from hatp.planning.solvers.exact import ExactSolver
 from hatp.planning.solvers.greedy import GreedySolver
 
 IDEAL_LIMIT = 20_000
-"""Above this many order ideals the exact search is not tried."""
+"""Up to this many order ideals the exact search gets :data:`EXACT_SHARE` of the budget."""
 
-EXACT_MAX_TASKS = 300
-"""Above this many tasks the exact search is not tried (its states cost O(n) each)."""
+COUNT_MAX_TASKS = 100
+"""Above this many tasks the ideals are not counted (there are almost always too many)."""
 
 EXACT_SHARE = 0.5
-"""Share of the budget the exact search gets before CP-SAT takes over."""
+"""Share of the budget the exact search gets before CP-SAT takes over, on few ideals."""
+
+EXACT_PROBE_SHARE = 0.15
+"""Share it gets on many ideals: enough for a proof at the root (common for the effort
+objective, whose bound is often tight) and for a lower bound to hand over."""
 
 _RESERVE = 0.05
 """Share of the budget kept back for building the CP-SAT model and decoding."""
@@ -85,38 +91,36 @@ class AutoSolver(Solver):
         best = GreedySolver().solve(problem, replace(options, time_limit=GREEDY_SHARE * budget))
         chosen = ["greedy"]
         bounds: list[float] = []
-        ideals = count_ideals(problem, IDEAL_LIMIT) if len(problem) <= EXACT_MAX_TASKS else None
-        if ideals is not None and ideals <= IDEAL_LIMIT:
-            plan = ExactSolver().solve(problem, replace(options, time_limit=EXACT_SHARE * left()))
-            if plan.status is ProofStatus.OPTIMAL:
-                return replace(plan, info={**plan.info, "auto": ["exact"], "ideals": ideals})
-            best, chosen = _pick(best, plan, chosen, "exact")
-            if plan.bound is not None:
-                bounds.append(plan.bound)
+        ideals = count_ideals(problem, IDEAL_LIMIT) if len(problem) <= COUNT_MAX_TASKS else None
+        share = EXACT_SHARE if ideals is not None and ideals <= IDEAL_LIMIT else EXACT_PROBE_SHARE
+        plan = ExactSolver().solve(problem, replace(options, time_limit=share * left()))
+        if plan.status is ProofStatus.OPTIMAL:
+            return replace(plan, info={**plan.info, "auto": ["exact"], "ideals": ideals})
+        best, chosen = _pick(best, plan, chosen, "exact")
+        if plan.bound is not None:
+            bounds.append(plan.bound)
         remaining = left() - _RESERVE * budget
         if remaining > 0.01:
-            try:
-                lower = max(bounds, default=None)
-                plan = CpSatSolver(hint=best, lower_bound=lower).solve(
-                    problem, replace(options, time_limit=remaining)
-                )
-            except PlanningError:
-                pass
-            else:
-                if plan.status is ProofStatus.OPTIMAL:
-                    return replace(plan, info={**plan.info, "auto": [*chosen, "cpsat"]})
-                best, chosen = _pick(best, plan, chosen, "cpsat")
-                if plan.bound is not None and plan.status is ProofStatus.FEASIBLE:
-                    bounds.append(plan.bound)
+            lower = max(bounds, default=None)
+            plan = CpSatSolver(hint=best, lower_bound=lower).solve(
+                problem, replace(options, time_limit=remaining)
+            )
+            if plan.status is ProofStatus.OPTIMAL:
+                return replace(plan, info={**plan.info, "auto": [*chosen, "cpsat"]})
+            best, chosen = _pick(best, plan, chosen, "cpsat")
+            if plan.bound is not None and plan.status is ProofStatus.FEASIBLE:
+                bounds.append(plan.bound)
         info = {**best.info, "auto": chosen, "ideals": ideals}
         if not bounds:
             return replace(best, info=info)
         bound = max(bounds)
         cost = best.cost
         assert cost is not None
-        status = (
-            ProofStatus.OPTIMAL if close(bound, cost) or bound > cost else (ProofStatus.FEASIBLE)
-        )
+        # one search's plan meeting the other's bound is a proof, except for the lexicographic
+        # objective, whose bound is on the effort alone
+        met = close(bound, cost) or bound > cost
+        lex = options.objective.kind is ObjectiveKind.LEXICOGRAPHIC
+        status = ProofStatus.OPTIMAL if met and not lex else ProofStatus.FEASIBLE
         return replace(best, status=status, bound=min(bound, cost), info=info)
 
 

@@ -38,17 +38,20 @@ from typing import Any, ClassVar, cast
 
 from ortools.sat.python import cp_model
 
-from hatp.errors import PlanningError
 from hatp.planning.objective import Objective, ObjectiveKind
-from hatp.planning.plan import Plan, ProofStatus
+from hatp.planning.plan import Plan, ProofStatus, decode
 from hatp.planning.problem import Agent, SchedulingProblem
 from hatp.planning.solvers._core import MODES, Compiled, compile_problem, make_plan
 from hatp.planning.solvers.base import SolveOptions, Solver
+from hatp.planning.solvers.greedy import greedy_schedule
 
 CIRCUIT_MAX_TASKS = 150
 """Largest instance whose transition efforts are modelled with circuits."""
 
 _MAX_DECIMALS = 3
+
+_HINT_SHARE = 0.1
+"""Share of the budget after which no further priority rule runs for the default hint."""
 
 
 def _scale(values: Sequence[float]) -> tuple[int, bool]:
@@ -74,6 +77,7 @@ class _Model:
     time_scale: int
     effort_scale: int
     exact: bool
+    compiled: Compiled
 
 
 def _build(c: Compiled, objective: Objective) -> _Model:
@@ -141,18 +145,25 @@ def _build(c: Compiled, objective: Objective) -> _Model:
     uses_effort = objective.kind is not ObjectiveKind.MAKESPAN
     arcs: dict[Agent, dict[tuple[int, int], cp_model.IntVar]] = {}
     exact = t_exact and (e_exact or not uses_effort)
+    # zero-duration tasks at one instant may sit in any order in time, so the decoding order is
+    # modelled too: one rank per task, increasing along precedence and along each lane
+    rank: list[cp_model.IntVar] | None = None
+    if any(o[1] == 0 for opts in c.options for o in opts):
+        rank = [m.new_int_var(0, n - 1, f"rank{k}") for k in range(n)]
+        for i, j in p.precedence:
+            m.add(rank[j] >= rank[i] + 1)
     for agent, trans in ((Agent.HUMAN, c.trans_h), (Agent.ROBOT, c.trans_r)):
         if not uses_effort or not any(trans):
             continue
         if n > CIRCUIT_MAX_TASKS:
             exact = False
             continue
-        arcs[agent] = _circuit(m, c, agent, lits, start, end)
+        arcs[agent] = _circuit(m, c, agent, lits, start, end, rank)
         for (i, j), lit in arcs[agent].items():
             w = trans[i + 1].get(j, 0.0)
             if w:
                 effort_terms.append(round(w * es) * lit)
-    return _Model(m, start, end, lits, arcs, sum(effort_terms), makespan, ts, es, exact)
+    return _Model(m, start, end, lits, arcs, sum(effort_terms), makespan, ts, es, exact, c)
 
 
 def _circuit(
@@ -162,6 +173,7 @@ def _circuit(
     lits: list[dict[int, cp_model.IntVar]],
     start: list[cp_model.IntVar],
     end: list[cp_model.IntVar],
+    rank: list[cp_model.IntVar] | None,
 ) -> dict[tuple[int, int], cp_model.IntVar]:
     """The lane of ``agent`` as a circuit; returns the arc literals keyed ``(i, j)`` with
     ``i = -1`` for the depot (the agent's initial position)."""
@@ -196,6 +208,8 @@ def _circuit(
             triples.append((i + 1, k + 1, lit))
             if i >= 0:
                 m.add(start[k] >= end[i]).only_enforce_if(lit)
+                if rank is not None:
+                    m.add(rank[k] >= rank[i] + 1).only_enforce_if(lit)
         last = m.new_bool_var(f"last_{agent.value}_{k}")
         triples.append((k + 1, 0, last))
     m.add_circuit(triples)
@@ -245,6 +259,19 @@ def _order(c: Compiled, mdl: _Model, solver: cp_model.CpSolver) -> tuple[list[in
     return order, modes
 
 
+def decode_order(
+    mdl: _Model, order: list[int], modes: list[int]
+) -> list[tuple[int, int, int, int]]:
+    """``(task, mode code, scaled start, scaled end)`` of decoding ``order`` with ``modes``."""
+    c = mdl.compiled
+    entries = decode(c.problem, order, [MODES[m] for m in modes])
+    ts = mdl.time_scale
+    return [
+        (k, m, round(e.start * ts), round(e.end * ts))
+        for k, m, e in zip(order, modes, entries, strict=True)
+    ]
+
+
 class CpSatSolver(Solver):
     """CP-SAT: OPTIMAL when proven, else FEASIBLE with CP-SAT's bound.
 
@@ -265,16 +292,23 @@ class CpSatSolver(Solver):
     def solve(self, problem: SchedulingProblem, options: SolveOptions) -> Plan:
         """Build the model, solve it within ``options.time_limit`` and decode the answer.
 
-        Raises:
-            PlanningError: no solution found within the time limit.
+        Without a usable hint, the priority rules of :mod:`.greedy` provide one (those that
+        start within a tenth of the budget). When
+        CP-SAT finds no solution in time, the hint is returned (status HEURISTIC,
+        ``info["cp_status"]`` says why).
         """
         deadline = time.perf_counter() + options.time_limit
         c = compile_problem(problem)
         objective = options.objective
         if c.n == 0:
             return make_plan(c, [], [], objective, ProofStatus.OPTIMAL, None, {})
+        start = self._hint_order(c)
+        if start is None:
+            rules_until = time.perf_counter() + _HINT_SHARE * options.time_limit
+            _, order, modes, _ = greedy_schedule(c, objective, rules_until)
+            start = order, modes
         mdl = _build(c, objective)
-        self._add_hint(c, mdl)
+        self._add_hint(mdl, *start)
         self._add_bound(mdl, objective)
         ts, es = mdl.time_scale, mdl.effort_scale
         kind = objective.kind
@@ -287,7 +321,7 @@ class CpSatSolver(Solver):
         if kind is ObjectiveKind.LEXICOGRAPHIC:
             solver, status = self._run(mdl, mdl.effort, options, deadline)
             if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-                raise PlanningError(f"cpsat found no plan for {problem.name!r} within the limit")
+                return self._fallback(c, start, objective, info, solver, status)
             bound = solver.best_objective_bound / es
             if status == cp_model.OPTIMAL:
                 # fix the effort optimum, start from the plan found, minimise the makespan
@@ -313,7 +347,7 @@ class CpSatSolver(Solver):
                 unit = 1.0
             solver, status = self._run(mdl, expr, options, deadline)
             if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-                raise PlanningError(f"cpsat found no plan for {problem.name!r} within the limit")
+                return self._fallback(c, start, objective, info, solver, status)
             bound = solver.best_objective_bound * unit
         order, modes = _order(c, mdl, solver)
         info["cp_status"] = solver.status_name(status)
@@ -336,29 +370,47 @@ class CpSatSolver(Solver):
         params.random_seed = options.seed
         return solver, solver.solve(mdl.model)
 
-    def _add_hint(self, c: Compiled, mdl: _Model) -> None:
-        """Warm start from ``self.hint`` (ignored when it is not a plan of this problem)."""
+    def _hint_order(self, c: Compiled) -> tuple[list[int], list[int]] | None:
+        """Order and mode codes of ``self.hint``; None when it is not a plan of this problem."""
         if self.hint is None:
-            return
-        index = c.problem.index
-        entries = {}
-        for t in self.hint.tasks:
-            k = index.get(t.task)
-            if k is None:
-                return
-            entries[k] = t
-        if len(entries) != c.n:
-            return
+            return None
         code = {mode: i for i, mode in enumerate(MODES)}
-        for k, t in entries.items():
-            if code[t.mode] not in mdl.lits[k]:
-                return
-        for k, t in entries.items():
-            chosen = code[t.mode]
-            for m, lit in mdl.lits[k].items():
-                mdl.model.add_hint(lit, m == chosen)
-            mdl.model.add_hint(mdl.start[k], round(t.start * mdl.time_scale))
-            mdl.model.add_hint(mdl.end[k], round(t.end * mdl.time_scale))
+        order, modes = [], []
+        for t in self.hint.tasks:
+            k = c.problem.index.get(t.task)
+            if k is None or all(o[0] != code[t.mode] for o in c.options[k]):
+                return None
+            order.append(k)
+            modes.append(code[t.mode])
+        if sorted(order) != list(range(c.n)):
+            return None
+        position = {k: i for i, k in enumerate(order)}
+        if any(position[i] > position[j] for i, j in c.problem.precedence):
+            return None
+        return order, modes
+
+    @staticmethod
+    def _add_hint(mdl: _Model, order: list[int], modes: list[int]) -> None:
+        """Warm start from the decoding of ``order`` with ``modes``."""
+        entries = decode_order(mdl, order, modes)
+        for k, m, start, end in entries:
+            for code, lit in mdl.lits[k].items():
+                mdl.model.add_hint(lit, code == m)
+            mdl.model.add_hint(mdl.start[k], start)
+            mdl.model.add_hint(mdl.end[k], end)
+
+    @staticmethod
+    def _fallback(
+        c: Compiled,
+        start: tuple[list[int], list[int]],
+        objective: Objective,
+        info: dict[str, Any],
+        solver: cp_model.CpSolver,
+        status: Any,
+    ) -> Plan:
+        """The hint as the answer when CP-SAT found nothing in time."""
+        info = {**info, "cp_status": solver.status_name(status), "fallback": "hint"}
+        return make_plan(c, *start, objective, ProofStatus.HEURISTIC, None, info)
 
     def _add_bound(self, mdl: _Model, objective: Objective) -> None:
         """Constrain the objective to ``self.lower_bound`` or more, on the scaled grid."""

@@ -7,21 +7,32 @@ The search goes layer by layer (``|S| = 0, 1, ..., n``), appends one ready task 
 each state, and keeps only what can still matter:
 
 * **State.** What the rest of the decoding depends on: ``S``; per agent the transition class of
-  its last task (tasks whose outgoing transition efforts agree are interchangeable); the agents'
-  free times; and the end times of the *frontier* (tasks of ``S`` with a successor outside it).
-  The effort objective does not depend on times at all, so for it the state is just ``S`` and
-  the two classes. The makespan objective does not depend on transitions, so its state has no
-  last tasks. Frontier ends that are no later than the earliest moment any agent can start again
-  can no longer delay anything and are clipped to it, which merges states.
+  its last task (tasks whose transition efforts towards what can still follow them agree are
+  interchangeable); the agents' free times; and the end times of the *frontier* (tasks of ``S``
+  with a successor outside it). The effort objective does not depend on times at all, so for it
+  the state is just ``S`` and the two classes. The makespan objective does not depend on
+  transitions, so its state has no last tasks. Frontier ends that are no later than the earliest
+  moment any agent can start again can no longer delay anything and are clipped to it, which
+  merges states.
 * **Dominance.** Among states with the same ``S`` and classes, one whose effort so far, makespan
   so far, free times and frontier ends are all no greater than another's leads to a plan at least
   as good from every continuation, so the other is dropped.
-* **Bounds.** A state is dropped when its lower bound cannot beat the incumbent (first from
-  :mod:`.greedy`). Effort: the effort so far plus, for every remaining task, its cheapest option
-  with the cheapest transition into it that precedence allows. Makespan: the largest of the
-  makespan so far, a frontier end plus the longest remaining path behind it, an agent's free time
-  plus the work only it can do or the longest path of a task only it can do, the two lanes' shared
-  remaining work, and the static release + path bound.
+* **Bounds.** A state is dropped when its lower bound cannot beat the incumbent. Effort: the
+  effort so far plus, for every remaining task, its cheapest option with the cheapest transition
+  into it that precedence allows. Makespan: the largest of the makespan so far, a frontier end
+  plus the longest remaining path behind it, an agent's free time plus the longest path of a
+  task only it can do, the lanes' shared remaining work (for weights ``lam`` of the human lane,
+  ``C >= lam (fh + H) + (1 - lam) (fr + R)`` with each task's cheapest ``lam h + (1 - lam) r``:
+  the LP bound of the mode choice), and the static release + path bound; with integral times
+  bounds round up.
+* **Options.** An option whose best-case plan (every other task at its cheapest) cannot beat the
+  incumbent is removed before the search, which often fixes the modes (e.g. for the
+  lexicographic objective once the effort optimum is known).
+* **Active orders.** Without transition efforts, a child that leaves room for another ready task
+  (in a lane subset of its own, in a least-effort option) to finish before it starts is skipped:
+  doing that task first delays nothing.
+* **Incumbent.** The priority rules of :mod:`.greedy` (stopping early when one meets the root
+  bound), then narrow beam dives of the same search, before the exhaustive one.
 * **Lexicographic.** The effort optimum is found first with the time-free search; the timed
   search then only keeps states that can still reach it.
 
@@ -35,8 +46,8 @@ from __future__ import annotations
 
 import math
 import time
-from operator import le
 from dataclasses import dataclass
+from operator import le
 from typing import Any, ClassVar
 
 from hatp.planning.objective import Objective, ObjectiveKind
@@ -141,8 +152,7 @@ class _Search:
         for k in reversed(c.topo):
             for s in c.succs[k]:
                 desc[k] |= desc[s] | 1 << s
-        self.rep_h = self._classes(c.trans_h, anc)
-        self.rep_r = self._classes(c.trans_r, anc)
+        self.anc, self.desc = anc, desc
         # integral times give integral makespans: bounds round up
         self.integral = all(
             float(x).is_integer()
@@ -154,8 +164,10 @@ class _Search:
                 *(o[1] for opts in c.options for o in opts),
             )
         )
-        self.min_in_h = self._min_incoming(c.trans_h, desc)
-        self.min_in_r = self._min_incoming(c.trans_r, desc)
+        kind = objective.kind
+        self.timed = kind in (ObjectiveKind.MAKESPAN, ObjectiveKind.LEXICOGRAPHIC) or (
+            kind is ObjectiveKind.WEIGHTED and objective.makespan_weight != 0.0
+        )
         self.restrict(c.options)
 
     def restrict(self, options: tuple[tuple[Option, ...], ...]) -> None:
@@ -163,6 +175,16 @@ class _Search:
         option-dependent tables and forget the cached ideals."""
         c = self.c = with_options(self.c, options)
         n = c.n
+        # transitions only count where they can still happen
+        live_h = _live(c.trans_h, [any(o[3] for o in opts) for opts in options], self.anc)
+        live_r = _live(c.trans_r, [any(o[4] for o in opts) for opts in options], self.anc)
+        # the searches look transitions up by class representative, so in these live rows
+        self.live_h, self.live_r = live_h, live_r
+        self.use_h, self.use_r = any(live_h), any(live_r)
+        self.rep_h = self._classes(live_h)
+        self.rep_r = self._classes(live_r)
+        self.min_in_h = self._min_incoming(live_h, self.desc)
+        self.min_in_r = self._min_incoming(live_r, self.desc)
         self.ceff = [min(self.option_effort(k, o) for o in c.options[k]) for k in range(n)]
         self.forced_h = [
             min(o[1] for o in opts) if all(o[3] for o in opts) else None for opts in c.options
@@ -173,37 +195,49 @@ class _Search:
         self.area = [min(o[1] * (o[3] + o[4]) for o in opts) for opts in c.options]
         self.can_h = [any(o[3] for o in opts) for opts in c.options]
         self.can_r = [any(o[4] for o in opts) for opts in c.options]
-        self.lambdas = _lambdas(c)
-        self.lane_work = [
-            tuple(
-                min(lam * o[1] * o[3] + (1.0 - lam) * o[1] * o[4] for o in opts)
-                for lam in self.lambdas
+        # the makespan bounds, only for objectives with a makespan term
+        self.lambdas: tuple[float, ...] = ()
+        self.lane_work: list[tuple[float, ...]] = [() for _ in range(n)]
+        self.head = list(c.release)
+        self.static_lb = c.problem.start
+        if self.timed:
+            self.lambdas = _lambdas(c)
+            self.lane_work = [
+                tuple(
+                    min(lam * o[1] * o[3] + (1.0 - lam) * o[1] * o[4] for o in opts)
+                    for lam in self.lambdas
+                )
+                for opts in c.options
+            ]
+            # earliest start of each task before its own mode is chosen, and earliest finish
+            self.head = [0.0] * n
+            finish = [0.0] * n
+            for k in c.topo:
+                self.head[k] = max((finish[p] for p in c.preds[k]), default=c.release[k])
+                self.head[k] = max(self.head[k], c.release[k])
+                finish[k] = min(self.option_start(k, o) + o[1] for o in c.options[k])
+            self.static_lb = max(
+                (finish[k] + c.tail[k] - c.min_dur[k] for k in range(n)), default=c.problem.start
             )
-            for opts in c.options
-        ]
-        # earliest start of each task before its own mode is chosen, and earliest finish
-        self.head = [0.0] * n
-        finish = [0.0] * n
-        for k in c.topo:
-            self.head[k] = max((finish[p] for p in c.preds[k]), default=c.release[k])
-            self.head[k] = max(self.head[k], c.release[k])
-            finish[k] = min(self.option_start(k, o) + o[1] for o in c.options[k])
-        self.static_lb = max(
-            (finish[k] + c.tail[k] - c.min_dur[k] for k in range(n)), default=c.problem.start
-        )
-        if n:
-            # the lane-work bound of the root state (see :meth:`timed_search`)
-            lo = min(c.ready_h, c.ready_r)
-            fhe = c.ready_h if any(f is not None for f in self.forced_h) else lo
-            fre = c.ready_r if any(f is not None for f in self.forced_r) else lo
-            for j, lam in enumerate(self.lambdas):
-                work = sum(w[j] for w in self.lane_work)
-                self.static_lb = max(self.static_lb, lam * fhe + (1.0 - lam) * fre + work)
-        if self.integral:
-            self.static_lb = math.ceil(self.static_lb - tol(self.static_lb, self.static_lb))
+            if n:
+                # the lane-work bound of the root state (see :meth:`timed_search`)
+                lo = min(c.ready_h, c.ready_r)
+                fhe = c.ready_h if any(f is not None for f in self.forced_h) else lo
+                fre = c.ready_r if any(f is not None for f in self.forced_r) else lo
+                for j, lam in enumerate(self.lambdas):
+                    work = sum(w[j] for w in self.lane_work)
+                    self.static_lb = max(self.static_lb, lam * fhe + (1.0 - lam) * fre + work)
+            if self.integral:
+                self.static_lb = math.ceil(self.static_lb - tol(self.static_lb, self.static_lb))
         self.ideals: dict[int, _Ideal] = {}
         self.moves: dict[int, list[tuple[Any, ...]]] = {}
         self.finals: list[tuple[list[int], list[int]]] = []
+
+    def root_key(self) -> Key:
+        """Lower bound on the objective key of every plan (of the current options)."""
+        if self.objective.kind is ObjectiveKind.LEXICOGRAPHIC:
+            return (sum(self.ceff), -_INF)  # a makespan bound holds only at the optimal effort
+        return (self.root_value(), 0.0)
 
     def root_value(self) -> float:
         """Lower bound on the objective value of every plan (of the current options)."""
@@ -271,21 +305,14 @@ class _Search:
             self.restrict(tuple(options))
 
     @staticmethod
-    def _classes(trans: tuple[dict[int, float], ...], anc: list[int]) -> list[int]:
-        """Representative of each last task's class (index ``i + 1``; ``INITIAL`` included).
-
-        Two last tasks are interchangeable when their transitions into every task that can still
-        follow them agree; the ancestors of ``i`` are done once ``i`` is, so they are ignored.
-        """
+    def _classes(trans: tuple[dict[int, float], ...]) -> list[int]:
+        """Representative of each last task's class (index ``i + 1``; ``INITIAL`` included):
+        two last tasks are interchangeable when their (live) transition rows agree."""
         seen: dict[tuple[tuple[int, float], ...], int] = {}
-        reps = []
-        for i in range(INITIAL, len(anc)):
-            row = trans[i + 1]
-            if i != INITIAL:
-                row = {j: w for j, w in row.items() if not anc[i] >> j & 1}
-            sig = tuple(sorted(row.items()))
-            reps.append(seen.setdefault(sig, i))
-        return reps
+        return [
+            seen.setdefault(tuple(sorted(trans[i + 1].items())), i)
+            for i in range(INITIAL, len(trans) - 1)
+        ]
 
     @staticmethod
     def _min_incoming(trans: tuple[dict[int, float], ...], desc: list[int]) -> list[float]:
@@ -375,8 +402,8 @@ class _Search:
             _OutOfTime: with the effort bound of the open states.
         """
         c = self.c
-        th, tr = c.trans_h, c.trans_r
-        use_h, use_r = c.has_trans_h, c.has_trans_r
+        th, tr = self.live_h, self.live_r
+        use_h, use_r = self.use_h, self.use_r
         rep_h, rep_r = self.rep_h, self.rep_r
         cut = ub - tol(ub, ub)
         root = (0.0, None, -1, -1)
@@ -440,15 +467,17 @@ class _Search:
         weighted = kind is ObjectiveKind.WEIGHTED
         we, wm = (obj.effort_weight, obj.makespan_weight) if weighted else (1.0, 1.0)
         use_eff = lex or (weighted and we != 0.0)
-        th, tr = c.trans_h, c.trans_r
-        use_h, use_r = use_eff and c.has_trans_h, use_eff and c.has_trans_r
+        th, tr = self.live_h, self.live_r
+        use_h, use_r = use_eff and self.use_h, use_eff and self.use_r
         rep_h, rep_r = self.rep_h, self.rep_r
         rel, options = c.release, c.options
         static_lb = self.static_lb
         lambdas = self.lambdas
-        # without transition efforts, moving a task into an earlier idle gap of its lane never
-        # makes a plan worse (same modes, no start later), so only "active" orders are needed
+        # without transition efforts, moving a task into an earlier idle gap (in a mode of no
+        # more effort) never makes a plan worse: no start gets later, so only "active" orders
+        # are needed
         active = not (use_h or use_r)
+        cheapest = [min(o[2] for o in opts) for opts in options] if use_eff else None
         ub0, ub1 = best.key
         # a state survives when its bound key beats the incumbent's, as :func:`better` compares;
         # with integral times a makespan below the incumbent's is at least 1 below it
@@ -498,7 +527,7 @@ class _Search:
                                 (start, start + dur, k, m, e, uh, ur, lh2, lr2, s2, src, nx)
                             )
                     if active:
-                        early = _earliest_finishes(cands)
+                        early = _earliest_finishes(cands, cheapest)
                     for start, fin, k, m, e, uh, ur, lh2, lr2, s2, src, nx in cands:
                         if active and _fits_before(early, k, uh, ur, start):
                             # another ready task fits in this lane before k would start: doing
@@ -625,17 +654,34 @@ class _Search:
         return best
 
 
+def _live(
+    trans: tuple[dict[int, float], ...], able: list[bool], anc: list[int]
+) -> tuple[dict[int, float], ...]:
+    """The transitions that can still happen (row 0: the agent's initial position): between
+    tasks the agent is ``able`` to do, never into an ancestor of the task left (done before it).
+    Class representatives are looked up in these rows, so they must hold only such entries."""
+    rows: list[dict[int, float]] = [{j: w for j, w in trans[0].items() if able[j]}]
+    for i in range(len(anc)):
+        row = trans[i + 1] if able[i] else {}
+        rows.append({j: w for j, w in row.items() if able[j] and not anc[i] >> j & 1})
+    return tuple(rows)
+
+
 _Cand = tuple[float, float, int, int, float, bool, bool, int, int, int, Any, Any]
 """A child of a state: ``(start, finish, task, mode, effort, uses human, uses robot, last
 human class, last robot class, ideal, frontier sources, ideal summary)``."""
 
 
-def _earliest_finishes(cands: list[_Cand]) -> list[list[tuple[float, int]]]:
+def _earliest_finishes(
+    cands: list[_Cand], cheapest: list[float] | None
+) -> list[list[tuple[float, int]]]:
     """Per lane set (human only, robot only, both), the two earliest finishes of
-    positive-duration candidates of different tasks, as ``(finish, task)``."""
+    positive-duration candidates of different tasks, as ``(finish, task)``; with ``cheapest``
+    (each task's least option effort) only candidates in a least-effort option count, as moving
+    a task into an earlier gap in another mode must not add effort."""
     early: list[list[tuple[float, int]]] = [[], [], []]
-    for start, fin, k, _, _, uh, ur, *_ in cands:
-        if fin <= start:
+    for start, fin, k, _, e, uh, ur, *_ in cands:
+        if fin <= start or (cheapest is not None and e > cheapest[k]):
             continue
         slot = early[2 if uh and ur else 0 if uh else 1]
         if not slot or fin < slot[0][0]:
@@ -703,8 +749,8 @@ class ExactSolver(Solver):
         check_weights(objective)
         deadline = time.perf_counter() + options.time_limit
         c = compile_problem(problem)
-        key, order, modes, rule = greedy_schedule(c, objective, deadline)
         search = _Search(c, objective, deadline)
+        key, order, modes, rule = greedy_schedule(c, objective, deadline, search.root_key())
         status, bound = ProofStatus.OPTIMAL, -_INF
         best = _Best(key, order, modes)
         try:

@@ -119,16 +119,28 @@ def _generate(
 
 
 def greedy_schedule(
-    c: Compiled, objective: Objective, deadline: float | None = None
+    c: Compiled,
+    objective: Objective,
+    deadline: float | None = None,
+    bound: tuple[float, float] | None = None,
 ) -> tuple[tuple[float, float], list[int], list[int], str]:
     """Run the rules (at least one, the rest while before ``deadline``) and keep the best.
+
+    Args:
+        c: The problem.
+        objective: What the plans are compared by.
+        deadline: No further rule starts after it.
+        bound: A lower bound on the objective key: once a rule reaches it, the rest are skipped.
 
     Returns:
         ``(objective key, order, mode codes, rule name)`` of the best schedule.
     """
     best: tuple[tuple[float, float], list[int], list[int], str] | None = None
     for name in _rules(objective):
-        if best is not None and deadline is not None and time.perf_counter() > deadline:
+        if best is not None and (
+            (deadline is not None and time.perf_counter() > deadline)
+            or (bound is not None and not better(bound, best[0]))
+        ):
             break
         order, modes, effort, mk = _generate(c, _RULES[name], objective)
         key = objective_key(objective, effort, mk)
