@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 from rich.console import Console
@@ -10,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from hatp.bench.common import write_results
 from hatp.model.cell import load_cell
+from hatp.planning.objective import ObjectiveKind
 
 
 def _progress(console: Console) -> Progress:
@@ -33,16 +35,22 @@ def bench_planning(
     parts: list[str] = []
     with _progress(console) as progress:
         trials = 3 if quick else 20
-        task = progress.add_task("Table III (draping)", total=trials)
-        data, md = table3(
-            cell,
-            solver,
-            trials=trials,
-            repeats=2 if quick else 5,
-            progress=lambda: progress.advance(task),
-        )
-        write_results(out, "planning_table3", data, md)
-        parts.append(md)
+        # Eq. (1) effort is the paper's objective; lexicographic (effort, then makespan) is ours.
+        for objective, name in (
+            (ObjectiveKind.EFFORT, "planning_table3"),
+            (ObjectiveKind.LEXICOGRAPHIC, "planning_table3_lexicographic"),
+        ):
+            task = progress.add_task(f"Table III ({objective.value})", total=trials)
+            data, md = table3(
+                cell,
+                solver,
+                trials=trials,
+                repeats=2 if quick else 5,
+                objective=objective,
+                progress=partial(progress.advance, task),
+            )
+            write_results(out, name, data, md)
+            parts.append(md)
         for name, fn in (
             ("planning_scaling", planning_scaling.scaling_benchmark),
             ("planning_hrc_alb", planning_scaling.hrc_alb_benchmark),

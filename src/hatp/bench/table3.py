@@ -62,7 +62,8 @@ def table3(
             varied, get_solver(solver), SolveOptions(Objective(objective), time_limit)
         )
         valid = True
-        firsts = []
+        firsts: list[float] = []
+        first_solve: list[float] = []
         plan = None
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -72,7 +73,9 @@ def table3(
                 valid = False
                 break
             firsts.append(time.perf_counter() - t0)
+            first_solve.append(plan.solve_time)
         replans: list[float] = []
+        replan_solve: list[float] = []
         statuses = [] if plan is None else [plan.status.value]
         if plan is not None:
             for share in POINTS:
@@ -84,7 +87,8 @@ def table3(
                     state = state.apply(a.add, a.delete)
                 now = max(e.end for e in plan.tasks[:k])
                 for req in _requests(varied, plan, done):
-                    samples = []
+                    samples: list[float] = []
+                    solve_samples: list[float] = []
                     for _ in range(repeats):
                         t0 = time.perf_counter()
                         try:
@@ -93,15 +97,23 @@ def table3(
                             valid = False
                             break
                         samples.append(time.perf_counter() - t0)
+                        solve_samples.append(new.solve_time)
                         statuses.append(new.status.value)
                     if samples:
                         replans.append(statistics.median(samples))
+                        replan_solve.append(statistics.median(solve_samples))
         first = summarize(firsts).median * 1e3 if firsts else float("nan")
         rows.append(
             {
                 "trial": trial,
                 "first_plan_ms": first,
                 "replan_ms": statistics.mean(replans) * 1e3 if replans else float("nan"),
+                "first_solve_ms": summarize(first_solve).median * 1e3
+                if first_solve
+                else float("nan"),
+                "replan_solve_ms": statistics.mean(replan_solve) * 1e3
+                if replan_solve
+                else float("nan"),
                 "replans": len(replans),
                 "valid": valid,
                 "optimal": all(s == "optimal" for s in statuses),
@@ -121,12 +133,15 @@ def table3(
             "requests": "take-picture(last inspected ply), inspection(last pending ply)",
             "solver": solver,
             "objective": objective.value,
-            "timing": f"median of {repeats} runs per plan, planning + validation",
+            "timing": f"median of {repeats} runs per plan; *_ms: planning + validation (what the "
+            "central node waits for), *_solve_ms: the solver alone",
         },
         "trials": rows,
         "summary": {
             "first_plan_ms": summarize(firsts_all).as_dict(1.0),
             "replan_ms": summarize(replans_all).as_dict(1.0),
+            "first_solve_ms": summarize([r["first_solve_ms"] for r in rows]).as_dict(1.0),
+            "replan_solve_ms": summarize([r["replan_solve_ms"] for r in rows]).as_dict(1.0),
             "valid": f"{sum(r['valid'] for r in rows)}/{len(rows)}",
             "proven_optimal": f"{sum(r['optimal'] for r in rows)}/{len(rows)}",
         },
@@ -151,11 +166,18 @@ def table3(
         [
             ["paper (Table III)", PAPER["first_plan_ms"], PAPER["replan_ms"], PAPER["valid"], "-"],
             [
-                "hatp, median [min, max]",
+                "hatp: plan + validation, median [min, max]",
                 span(s["first_plan_ms"]),
                 span(s["replan_ms"]),
                 s["valid"],
                 s["proven_optimal"],
+            ],
+            [
+                "hatp: solver alone",
+                span(s["first_solve_ms"]),
+                span(s["replan_solve_ms"]),
+                "",
+                "",
             ],
         ],
     )
