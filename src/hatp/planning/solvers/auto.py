@@ -20,6 +20,7 @@ import time
 from dataclasses import replace
 from typing import ClassVar
 
+from hatp.errors import PlanningError
 from hatp.planning.objective import ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, plans_equal_cost
 from hatp.planning.problem import SchedulingProblem
@@ -44,6 +45,10 @@ objective, whose bound is often tight) and for a lower bound to hand over."""
 
 _RESERVE = 0.05
 """Share of the budget kept back for building the CP-SAT model and decoding."""
+
+SMALL_TASKS = 30
+"""Up to this many tasks the exact search runs first, on its own (it seeds itself with the
+priority rules), so a cell-sized replan costs one search and no ideal counting."""
 
 GREEDY_SHARE = 0.2
 """Share of the budget after which the priority rules stop (they run at least one)."""
@@ -88,6 +93,15 @@ class AutoSolver(Solver):
         def left() -> float:
             return budget - (time.perf_counter() - t0)
 
+        if len(problem) <= SMALL_TASKS:
+            try:
+                first = ExactSolver().solve(
+                    problem, replace(options, time_limit=EXACT_SHARE * budget)
+                )
+            except PlanningError:
+                first = None
+            if first is not None and first.status is ProofStatus.OPTIMAL:
+                return replace(first, info={**first.info, "auto": ["exact"]})
         best = GreedySolver().solve(problem, replace(options, time_limit=GREEDY_SHARE * budget))
         chosen = ["greedy"]
         bounds: list[float] = []
