@@ -127,3 +127,20 @@ def test_running_tasks_are_kept_and_block_their_agents(cell: Cell, planner: Plan
 def test_no_mode_left_is_a_planning_error(cell: Cell, planner: Planner) -> None:
     with pytest.raises(PlanningError, match="no other agent"):
         planner.replan(cell.init, [], failed=Failure("draping(ply1)", Mode.HUMAN))
+
+
+def test_several_requests_keep_their_order_and_inserted_actions_stay(
+    cell: Cell, planner: Planner
+) -> None:
+    plan = planner.plan()
+    k = next(i for i, e in enumerate(plan.tasks) if e.task.startswith("inspection"))
+    state, done, now = _execute(cell, plan, k + 1)
+    ply = plan.tasks[k].task[len("inspection(") : -1]
+    picture = Request(parse_ref(f"take-picture({ply})"))
+    pending = next(e.task for e in plan.tasks[k + 1 :] if e.task.startswith("inspection"))
+    inspect = Request(parse_ref(pending), Mode.HUMAN)
+    new = planner.replan(state, done, now=now, requested=[picture, inspect])
+    assert new.entry(picture.task).end <= new.entry(pending).start + 1e-9
+    # A later replan for another reason keeps the inserted picture in the plan.
+    later = planner.replan(state, done, now=now, inserted=[picture.action])
+    assert picture.task in {e.task for e in later.tasks}

@@ -145,6 +145,8 @@ class CentralNode:
         self.unmet_dispatches = 0
         self.invalid_plans = 0
         self.refused_requests = 0
+        self.requests: list[Request] = []
+        self.inserted: dict[str, ActionRef] = {}
         self.human_effort = 0.0
         self._failures: Counter[str] = Counter()
         if self.resume is not None:
@@ -284,15 +286,20 @@ class CentralNode:
                     n: Running(a.mode, max(now, a.expected_end)) for n, a in self.running.items()
                 }
                 partial = {n: k for n, k in self.partial.items() if n in self.cell.tasks and k > 0}
+                # Requests not started yet stay first; inserted actions not done stay in.
+                pending = [r for r in self.requests if r.task not in self.running]
+                if requested is not None:
+                    pending.append(requested)
                 plan = self.planner.replan(
                     self.state,
                     self._process_done(),
                     running,
                     now=now,
                     failed=failed,
-                    requested=requested,
+                    requested=pending,
                     last_task=self.last_task,
                     partial=partial,
+                    inserted=list(self.inserted.values()),
                 )
         except PlanningError as exc:
             if "invalid plan" in str(exc) and requested is None:
@@ -301,6 +308,10 @@ class CentralNode:
         except ModelError as exc:
             raise _Stop(f"no valid plan: {exc}") from None
         ms = (time.perf_counter() - t0) * 1e3
+        if requested is not None:
+            self.requests.append(requested)
+            if requested.task not in self.cell.tasks:
+                self.inserted[requested.task] = requested.action
         self.planning_ms.append(ms)
         self.plan = plan
         if self.first_plan is None:
@@ -365,6 +376,7 @@ class CentralNode:
             act = _Active(e.task, e.mode, now, now + e.duration, self.partial.get(e.task, 0))
             self.running[e.task] = act
             self._emit(EventKind.DISPATCH, e.task, mode=e.mode.value, from_step=act.steps_done)
+            self.requests = [r for r in self.requests if r.task != e.task]
             act.runner = asyncio.ensure_future(self._run_task(act))
 
     def _action(self, name: str) -> GroundAction:
@@ -385,6 +397,7 @@ class CentralNode:
             self.segments.append(PlannedTask(act.name, act.mode, act.start, end))
         if outcome is Outcome.DONE:
             self.done.append(act.name)
+            self.inserted.pop(act.name, None)
             self.partial.pop(act.name, None)
             for a in act.mode.agents:
                 self.last_task[a] = act.name
@@ -415,6 +428,7 @@ class CentralNode:
         else:
             # An inserted task that failed is dropped: the process does not need it.
             self.done.append(act.name)
+            self.inserted.pop(act.name, None)
             self._replan(reason=f"{act.name} failed and was dropped")
 
     def _restart_point(self, name: str, failed_step: int) -> int:

@@ -14,7 +14,7 @@ The DAG is built once per cell (:class:`PlanDAG`) and reused for every replan.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import networkx as nx
@@ -115,7 +115,7 @@ class PlanDAG:
         now: float = 0.0,
         last_task: Mapping[Agent, str] | None = None,
         extra: Mapping[str, GroundAction] | None = None,
-        first: str | None = None,
+        first: str | Sequence[str] | None = None,
         modes: Mapping[str, Iterable[Mode]] | None = None,
         last: Iterable[str] = (),
         residual: Mapping[str, GroundAction] | None = None,
@@ -130,7 +130,8 @@ class PlanDAG:
             now: The current time; nothing starts earlier.
             last_task: The task each agent did last (for transition efforts).
             extra: Actions to insert that the process lacks (a requested TakePicture).
-            first: A task (process or extra) that must come before every other task not started.
+            first: A task (process or extra) that must come before every other task not started
+                (but those it needs), or several, each before the ones after it.
             modes: Per task, the modes still possible (e.g. after the robot failed a grasp).
             last: Tasks postponed as far as precedence allows: every other task that does not
                 depend on them comes first.
@@ -146,7 +147,8 @@ class PlanDAG:
         running = dict(running or {})
         extra = dict(extra or {})
         restrict = {k: set(v) for k, v in (modes or {}).items()}
-        for n in [*done_set, *running, *restrict, *([first] if first else []), *last]:
+        firsts = [first] if isinstance(first, str) else list(first or ())
+        for n in [*done_set, *running, *restrict, *firsts, *last]:
             if n not in cell.tasks and n not in extra:
                 raise ValueError(f"unknown task {n!r}")
         names = [n for n in cell.tasks if n not in done_set and n not in running]
@@ -187,12 +189,20 @@ class PlanDAG:
         g = nx.DiGraph()
         g.add_nodes_from(range(len(names)))
         g.add_edges_from(arcs)
-        if first is not None and first in index:
-            # Before every task not started, except what it needs itself (its ancestors).
-            f = index[first]
+        placed: set[int] = set()
+        for name_ in firsts:
+            if name_ not in index:
+                continue
+            # Before every task not started, except what it needs itself (its ancestors) and the
+            # requests placed before it.
+            f = index[name_]
             above = nx.ancestors(g, f)
-            arcs |= {(f, j) for j in range(len(names)) if j != f and j not in above}
-            g.add_edges_from(arcs)
+            new_arcs = {
+                (f, j) for j in range(len(names)) if j != f and j not in above and j not in placed
+            }
+            arcs |= new_arcs
+            g.add_edges_from(new_arcs)
+            placed.add(f)
         for p in last:
             if p not in index:
                 continue

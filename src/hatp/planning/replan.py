@@ -15,7 +15,7 @@ Every plan is validated against the symbolic state before it is returned.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from hatp.errors import PlanningError
@@ -108,9 +108,10 @@ class Planner:
         *,
         now: float = 0.0,
         failed: Failure | None = None,
-        requested: Request | None = None,
+        requested: Request | Sequence[Request] | None = None,
         last_task: Mapping[Agent, str] | None = None,
         partial: Mapping[str, int] | None = None,
+        inserted: Iterable[ActionRef] = (),
     ) -> Plan:
         """A new plan for the work left.
 
@@ -121,10 +122,12 @@ class Planner:
             running: Tasks being executed.
             now: The current time.
             failed: A task whose recovery failed.
-            requested: An action the operator asked for; it comes first.
+            requested: An action the operator asked for; it comes first. Several: in the order
+                given (requests not yet started stay first until they are).
             last_task: Each agent's last task (for transition efforts).
             partial: Tasks interrupted part-way -> primitive steps already done; only the rest
                 is planned.
+            inserted: Actions inserted by earlier requests and not done yet; they stay in.
 
         Raises:
             PlanningError: nothing feasible is left (e.g. no mode left for the failed task), or
@@ -148,27 +151,32 @@ class Planner:
                     )
                 modes[failed.task] = left
         extra: dict[str, GroundAction] = {}
-        first: str | None = None
-        if requested is not None:
-            first = requested.task
-            in_process = first in self.cell.tasks and first not in done_set
-            if first in running:
-                first = None  # already being done: nothing to put first
-            elif not in_process:
-                extra[first] = self.cell.ground(requested.action)
-            if first is not None and requested.mode is not None:
+        for ref in inserted:
+            name = str(ref)
+            if name not in done_set and name not in running and name not in self.cell.tasks:
+                extra[name] = self.cell.ground(ref)
+        requests = [requested] if isinstance(requested, Request) else list(requested or ())
+        firsts: list[str] = []
+        for req in requests:
+            first = req.task
+            if first in running or first in firsts:
+                continue  # already being done: nothing to put first
+            if first in self.cell.tasks and first in done_set:
+                # Asked again after it was done: a fresh instance of it is inserted.
+                extra[first] = self.cell.tasks[first].action
+            elif first not in self.cell.tasks:
+                extra[first] = self.cell.ground(req.action)
+            if req.mode is not None:
                 allowed = (
                     self.cell.tasks[first].modes if first in self.cell.tasks else extra[first].modes
                 )
-                if requested.mode not in allowed:
+                if req.mode not in allowed:
                     raise PlanningError(
-                        f"{first} cannot be done by {requested.mode.value} "
+                        f"{first} cannot be done by {req.mode.value} "
                         f"(allowed: {', '.join(m.value for m in allowed)})"
                     )
-                modes[first] = [requested.mode]
-            if first is not None and first in done_set and first in self.cell.tasks:
-                # Asked again after it was done: a fresh instance of it is inserted.
-                extra[first] = self.cell.tasks[first].action
+                modes[first] = [req.mode]
+            firsts.append(first)
         residual = {
             name: residual_of(self.cell.tasks[name], k, self.cell)
             for name, k in (partial or {}).items()
@@ -182,7 +190,7 @@ class Planner:
                 now=now,
                 last_task=last_task,
                 extra=extra,
-                first=first,
+                first=firsts,
                 modes=modes,
                 last=postpone,
             )
