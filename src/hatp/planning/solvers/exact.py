@@ -408,14 +408,37 @@ class _Search:
         cut = ub - tol(ub, ub)
         root = (0.0, None, -1, -1)
         layer: dict[tuple[int, int, int], tuple[Any, ...]] = {(0, rep_h[0], rep_r[0]): root}
+        # Times play no part here: ideals need only their ready tasks and remaining effort,
+        # kept incrementally (the full summaries of `ideal` cost several times more).
+        ceff = self.ceff
+        ready_of: dict[int, tuple[int, ...]] = {
+            0: tuple(k for k in range(c.n) if not c.pred_mask[k])
+        }
+        rem_of: dict[int, float] = {0: sum(ceff[k] for k in range(c.n))}
+        moves_of: dict[int, list[tuple[int, int, float]]] = {}
+
+        def moves(s: int) -> list[tuple[int, int, float]]:
+            got = moves_of.get(s)
+            if got is None:
+                ready = ready_of[s]
+                got = []
+                for k in ready:
+                    s2 = s | 1 << k
+                    if s2 not in ready_of:
+                        opened = tuple(j for j in c.succs[k] if not c.pred_mask[j] & ~s2)
+                        ready_of[s2] = tuple(j for j in ready if j != k) + opened
+                        rem_of[s2] = rem_of[s] - ceff[k]
+                    got.append((k, s2, rem_of[s2]))
+                moves_of[s] = got
+            return got
+
         for _ in range(c.n):
             nxt: dict[tuple[int, int, int], tuple[Any, ...]] = {}
-            bound = min(e[0] + self.ideal(key[0]).rem_effort for key, e in layer.items())
+            bound = min(e[0] + rem_of[key[0]] for key, e in layer.items())
             for (s, lh, lr), entry in layer.items():
                 self._tick(min(bound, ub))
                 g = entry[0]
-                for k, s2, _, _, nxt_ideal in self._moves(s):
-                    rem2 = nxt_ideal.rem_effort
+                for k, s2, rem2 in moves(s):
                     for m, _, e, uh, ur in c.options[k]:
                         lh2, lr2 = lh, lr
                         if uh and use_h:
