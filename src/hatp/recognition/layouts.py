@@ -1,0 +1,299 @@
+"""Skeleton layouts as data: joint names, bones and the body centre.
+
+A layout says what a pose estimator's keypoint array means. Everything downstream (the graph of the
+network, preprocessing, the bone stream) is derived from it, so supporting a new estimator means
+writing a layout, not code. Users add one in YAML::
+
+    name: my_estimator
+    joints: [pelvis, neck, head, l_shoulder, l_elbow, l_wrist, r_shoulder, r_elbow, r_wrist]
+    bones: [[pelvis, neck], [neck, head], [neck, l_shoulder], [l_shoulder, l_elbow],
+            [l_elbow, l_wrist], [neck, r_shoulder], [r_shoulder, r_elbow], [r_elbow, r_wrist]]
+    centre: pelvis            # one joint, or a list whose mean is the centre
+    lateral: [r_shoulder, l_shoulder]   # optional: right then left, for view normalisation
+    vertical: 1               # optional: index of the "up" axis, default 1 (y)
+
+Coordinates are expected with the ``vertical`` axis pointing up.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import yaml
+
+from hatp.errors import Issue, ModelError
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A skeleton layout.
+
+    Attributes:
+        name: Short identifier (``coco19``).
+        joints: Joint names, in the order of the keypoint array.
+        bones: Undirected edges as pairs of joint indices.
+        centre: Indices of the joints whose mean is the body centre (one joint for most layouts;
+            MediaPipe has no pelvis, so it uses both hips).
+        lateral: ``(right, left)`` joint indices whose difference gives the body's left-right axis,
+            used by view normalisation; ``None`` where the layout has no such pair.
+        vertical: Index of the coordinate axis that points up.
+        description: Where the layout comes from.
+    """
+
+    name: str
+    joints: tuple[str, ...]
+    bones: tuple[tuple[int, int], ...]
+    centre: tuple[int, ...]
+    lateral: tuple[int, int] | None = None
+    vertical: int = 1
+    description: str = field(default="", compare=False)
+
+    @property
+    def num_joints(self) -> int:
+        """Number of keypoints ``V``."""
+        return len(self.joints)
+
+    def index(self, joint: str) -> int:
+        """Index of ``joint``; raises :class:`KeyError` for an unknown name."""
+        return self.joints.index(joint)
+
+    def parents(self) -> tuple[int, ...]:
+        """Parent of every joint in a breadth-first tree from the centre (centre joints: itself).
+
+        The bone stream is ``x[v] - x[parent[v]]``; a tree built here (instead of trusting the order
+        of ``bones``) works for any layout, cycles included.
+        """
+        neighbours = self.neighbours()
+        parent = [-1] * self.num_joints
+        queue = deque(self.centre)
+        for c in self.centre:
+            parent[c] = c
+        while queue:
+            v = queue.popleft()
+            for w in neighbours[v]:
+                if parent[w] < 0:
+                    parent[w] = v
+                    queue.append(w)
+        return tuple(parent)
+
+    def neighbours(self) -> tuple[tuple[int, ...], ...]:
+        """Adjacent joints of every joint."""
+        adj: list[list[int]] = [[] for _ in self.joints]
+        for a, b in self.bones:
+            adj[a].append(b)
+            adj[b].append(a)
+        return tuple(tuple(sorted(n)) for n in adj)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (joint names, not indices), as in a YAML file; stored in model files."""
+        return {
+            "name": self.name,
+            "joints": list(self.joints),
+            "bones": [[self.joints[a], self.joints[b]] for a, b in self.bones],
+            "centre": [self.joints[c] for c in self.centre],
+            "lateral": None if self.lateral is None else [self.joints[i] for i in self.lateral],
+            "vertical": self.vertical,
+            "description": self.description,
+        }
+
+
+def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) -> Layout:
+    """Build and validate a layout from plain data (a parsed YAML file or a model file's entry).
+
+    Args:
+        data: Mapping with ``name``, ``joints``, ``bones``, ``centre`` and optionally ``lateral``,
+            ``vertical``, ``description``.
+        source: File the data came from, named in errors.
+
+    Raises:
+        ModelError: Naming the file and the offending field.
+    """
+
+    def fail(message: str, fld: str) -> ModelError:
+        return ModelError(Issue(message, file=source, field=fld))
+
+    if not isinstance(data, Mapping):
+        raise fail("a layout must be a mapping", "layout")
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise fail("missing or empty layout name", "name")
+    joints = data.get("joints")
+    if not isinstance(joints, list) or not joints or not all(isinstance(j, str) for j in joints):
+        raise fail("must be a non-empty list of joint names", "joints")
+    if len(set(joints)) != len(joints):
+        dup = next(j for j in joints if joints.count(j) > 1)
+        raise fail(f"joint {dup!r} is listed twice", "joints")
+    index = {j: i for i, j in enumerate(joints)}
+
+    def joint_index(value: object, fld: str) -> int:
+        if isinstance(value, str) and value in index:
+            return index[value]
+        if isinstance(value, int) and not isinstance(value, bool) and 0 <= value < len(joints):
+            return value
+        raise fail(f"unknown joint {value!r}", fld)
+
+    raw_bones = data.get("bones")
+    if not isinstance(raw_bones, list):
+        raise fail("must be a list of [joint, joint] pairs", "bones")
+    bones: list[tuple[int, int]] = []
+    for k, bone in enumerate(raw_bones):
+        if not isinstance(bone, list | tuple) or len(bone) != 2:
+            raise fail(f"bone {bone!r} is not a [joint, joint] pair", f"bones[{k}]")
+        a, b = (joint_index(x, f"bones[{k}]") for x in bone)
+        if a == b:
+            raise fail(f"bone joins {joints[a]!r} to itself", f"bones[{k}]")
+        bones.append((a, b))
+    raw_centre = data.get("centre")
+    if raw_centre is None:
+        raise fail("missing centre joint", "centre")
+    centre_list = raw_centre if isinstance(raw_centre, list) else [raw_centre]
+    if not centre_list:
+        raise fail("needs at least one joint", "centre")
+    centre = tuple(joint_index(c, "centre") for c in centre_list)
+    raw_lateral = data.get("lateral")
+    lateral: tuple[int, int] | None = None
+    if raw_lateral is not None:
+        if not isinstance(raw_lateral, list) or len(raw_lateral) != 2:
+            raise fail("must be [right_joint, left_joint]", "lateral")
+        lateral = (joint_index(raw_lateral[0], "lateral"), joint_index(raw_lateral[1], "lateral"))
+    vertical = data.get("vertical", 1)
+    if vertical not in (0, 1, 2) or isinstance(vertical, bool):
+        raise fail(f"must be 0, 1 or 2, not {vertical!r}", "vertical")
+    description = data.get("description", "")
+    layout = Layout(
+        name=name,
+        joints=tuple(joints),
+        bones=tuple(bones),
+        centre=centre,
+        lateral=lateral,
+        vertical=int(vertical),
+        description=str(description),
+    )
+    unreachable = [layout.joints[v] for v, p in enumerate(layout.parents()) if p < 0]
+    if unreachable:
+        raise fail(
+            f"joints not connected to the centre by bones: {', '.join(unreachable)}", "bones"
+        )
+    return layout
+
+
+def load_layout_yaml(path: Path | str) -> Layout:
+    """Read a user layout from a YAML file.
+
+    Raises:
+        ModelError: Unreadable file, not YAML, or an invalid field (file and field named).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ModelError(Issue(f"cannot read layout: {exc.strerror}", file=path)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = mark.line + 1 if mark is not None else None
+        raise ModelError(Issue("not valid YAML", file=path, line=line)) from None
+    return layout_from_dict(data, source=path)
+
+
+def _builtin(
+    name: str, joints: str, bones: str, centre: str, lateral: str | None, description: str
+) -> Layout:
+    """A layout from compact text: joints separated by spaces, bones as ``a-b`` pairs."""
+    return layout_from_dict(
+        {
+            "name": name,
+            "joints": joints.split(),
+            "bones": [b.split("-") for b in bones.split()],
+            "centre": centre.split(),
+            "lateral": None if lateral is None else lateral.split(),
+            "description": description,
+        }
+    )
+
+
+COCO19 = _builtin(
+    "coco19",
+    """neck nose pelvis l_shoulder l_elbow l_wrist l_hip l_knee l_ankle
+    r_shoulder r_elbow r_wrist r_hip r_knee r_ankle l_eye l_ear r_eye r_ear""",
+    """neck-nose neck-pelvis neck-l_shoulder l_shoulder-l_elbow l_elbow-l_wrist
+    pelvis-l_hip l_hip-l_knee l_knee-l_ankle neck-r_shoulder r_shoulder-r_elbow r_elbow-r_wrist
+    pelvis-r_hip r_hip-r_knee r_knee-r_ankle nose-l_eye l_eye-l_ear nose-r_eye r_eye-r_ear""",
+    "pelvis",
+    "r_shoulder l_shoulder",
+    "19 keypoints in CMU Panoptic order (MeTRAbs 'coco_19'), used by the reference paper",
+)
+
+KINECT_V1 = _builtin(
+    "kinect_v1",
+    """hip_centre spine shoulder_centre head l_shoulder l_elbow l_wrist l_hand
+    r_shoulder r_elbow r_wrist r_hand l_hip l_knee l_ankle l_foot r_hip r_knee r_ankle r_foot""",
+    """hip_centre-spine spine-shoulder_centre shoulder_centre-head
+    shoulder_centre-l_shoulder l_shoulder-l_elbow l_elbow-l_wrist l_wrist-l_hand
+    shoulder_centre-r_shoulder r_shoulder-r_elbow r_elbow-r_wrist r_wrist-r_hand
+    hip_centre-l_hip l_hip-l_knee l_knee-l_ankle l_ankle-l_foot
+    hip_centre-r_hip r_hip-r_knee r_knee-r_ankle r_ankle-r_foot""",
+    "hip_centre",
+    "r_shoulder l_shoulder",
+    "Kinect SDK v1, 20 joints (MSRC-12; MSR Action3D is reordered into it by its loader)",
+)
+
+NATOPS8 = _builtin(
+    "natops8",
+    "l_hand_tip r_hand_tip l_elbow r_elbow l_wrist r_wrist l_thumb r_thumb",
+    """l_elbow-l_wrist l_wrist-l_hand_tip l_wrist-l_thumb
+    r_elbow-r_wrist r_wrist-r_hand_tip r_wrist-r_thumb l_elbow-r_elbow""",
+    # No torso: the elbows are the most stable points, and their midpoint stands in for the body.
+    "l_elbow r_elbow",
+    "r_elbow l_elbow",
+    "NATOPS (UEA archive) 8 upper-limb points; the left-right elbow edge joins the two arms",
+)
+
+MEDIAPIPE33 = _builtin(
+    "mediapipe33",
+    """nose l_eye_inner l_eye l_eye_outer r_eye_inner r_eye r_eye_outer l_ear r_ear
+    mouth_l mouth_r l_shoulder r_shoulder l_elbow r_elbow l_wrist r_wrist
+    l_pinky r_pinky l_index r_index l_thumb r_thumb l_hip r_hip l_knee r_knee
+    l_ankle r_ankle l_heel r_heel l_foot_index r_foot_index""",
+    # MediaPipe's drawing list leaves the mouth and the head apart from the body; the four
+    # edges to the nose (first line) are added so every joint has a distance to the centre.
+    """nose-mouth_l nose-mouth_r l_shoulder-nose r_shoulder-nose
+    nose-l_eye_inner l_eye_inner-l_eye l_eye-l_eye_outer l_eye_outer-l_ear
+    nose-r_eye_inner r_eye_inner-r_eye r_eye-r_eye_outer r_eye_outer-r_ear mouth_l-mouth_r
+    l_shoulder-r_shoulder l_shoulder-l_elbow l_elbow-l_wrist
+    l_wrist-l_pinky l_wrist-l_index l_wrist-l_thumb l_pinky-l_index
+    r_shoulder-r_elbow r_elbow-r_wrist r_wrist-r_pinky r_wrist-r_index r_wrist-r_thumb
+    r_pinky-r_index l_shoulder-l_hip r_shoulder-r_hip l_hip-r_hip l_hip-l_knee r_hip-r_knee
+    l_knee-l_ankle r_knee-r_ankle l_ankle-l_heel r_ankle-r_heel l_heel-l_foot_index
+    r_heel-r_foot_index l_ankle-l_foot_index r_ankle-r_foot_index""",
+    "l_hip r_hip",
+    "r_shoulder l_shoulder",
+    "MediaPipe Pose, 33 landmarks (world landmarks; flip y so that it points up)",
+)
+
+BUILTIN_LAYOUTS: Mapping[str, Layout] = MappingProxyType(
+    {lay.name: lay for lay in (COCO19, KINECT_V1, NATOPS8, MEDIAPIPE33)}
+)
+
+
+def get_layout(name_or_path: str | Path) -> Layout:
+    """A built-in layout by name, or a user layout from a ``.yaml``/``.yml`` file.
+
+    Raises:
+        ModelError: Unknown name or invalid file.
+    """
+    key = str(name_or_path)
+    if key in BUILTIN_LAYOUTS:
+        return BUILTIN_LAYOUTS[key]
+    if key.endswith((".yaml", ".yml")):
+        return load_layout_yaml(key)
+    known = ", ".join(BUILTIN_LAYOUTS)
+    raise ModelError(
+        Issue(f"unknown layout {key!r} (built in: {known}; or give a YAML file)", field="layout")
+    )

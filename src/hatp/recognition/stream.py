@@ -1,0 +1,252 @@
+"""Streaming gesture recognition: live skeleton frames in, one :class:`GestureEvent` per gesture.
+
+Frames arrive with timestamps and may miss joints (NaN) or whole frames. Every ``hop_s`` seconds the
+last ``window_s`` seconds are resampled onto a regular time grid and classified; probabilities are
+averaged over the last few windows, and an event is emitted when a gesture class is confident
+enough. Three rules keep one gesture to one command: the ``unknown`` class and low confidence emit
+nothing, a fired class must fall below ``release`` before it can fire again, and no event follows
+another within ``refractory_s``.
+
+Recorded streams (``.npz``): ``times`` (F,) float64 seconds, ``joints`` (F, V, 3) float32 with NaN
+for missing joints, ``layout`` (str), and optionally the script that produced them
+(``segment_names``, ``segment_start``, ``segment_end``, seconds).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hatp.errors import Issue, ModelError
+from hatp.recognition.data import FloatArray, present
+from hatp.recognition.model import GestureModel
+
+DEFAULT_WINDOW_S = 2.6
+
+
+@dataclass(frozen=True)
+class GestureEvent:
+    """A recognised gesture.
+
+    Attributes:
+        label: Class name (``DrapeNext``).
+        confidence: Smoothed probability of the class when it fired, 0..1.
+        time: Timestamp (seconds, the stream's clock) of the frame that completed the decision.
+    """
+
+    label: str
+    confidence: float
+    time: float
+
+
+@dataclass(frozen=True)
+class StreamConfig:
+    """Tuning of the streaming recogniser.
+
+    Attributes:
+        window_s: Seconds classified at once; ``None`` takes the model's training window.
+        hop_s: Seconds between two classifications.
+        smoothing: Number of consecutive windows whose probabilities are averaged.
+        threshold: Smoothed probability a gesture needs to fire.
+        release: A class that fired must drop below this before it can fire again.
+        refractory_s: Seconds after an event during which no other event fires.
+        min_coverage: Share of the window's expected frames that must be present.
+        unknown_label: The rejection class, which never fires.
+    """
+
+    window_s: float | None = None
+    hop_s: float = 0.2
+    smoothing: int = 3
+    threshold: float = 0.6
+    release: float = 0.3
+    refractory_s: float = 1.5
+    min_coverage: float = 0.5
+    unknown_label: str = "unknown"
+
+
+class StreamingRecogniser:
+    """Sliding-window recogniser over a timestamped skeleton stream.
+
+    Args:
+        model: A trained gesture model.
+        config: Tuning; defaults suit the shipped draping model.
+        on_event: Called with every event as it fires (besides being returned by :meth:`push`).
+    """
+
+    def __init__(
+        self,
+        model: GestureModel,
+        config: StreamConfig | None = None,
+        on_event: Callable[[GestureEvent], None] | None = None,
+    ) -> None:
+        self.model = model
+        self.config = config or StreamConfig()
+        self.on_event = on_event
+        window = self.config.window_s or float(model.info.get("window_s", DEFAULT_WINDOW_S))
+        self.window_s = window
+        self.fps = float(model.info.get("fps", 30.0))
+        self._unknown = (
+            model.class_names.index(self.config.unknown_label)
+            if self.config.unknown_label in model.class_names
+            else -1
+        )
+        self._times: deque[float] = deque()
+        self._frames: deque[FloatArray] = deque()
+        self._recent: deque[NDArray[np.float32]] = deque(maxlen=self.config.smoothing)
+        self._armed = np.ones(len(model.class_names), dtype=bool)
+        self._last_event = -np.inf
+        self._last_inference = -np.inf
+
+    def push(self, time: float, joints: ArrayLike) -> list[GestureEvent]:
+        """Add one frame ``(V, 3)`` (NaN = missing joint); returns the events it triggers.
+
+        Frames older than the newest one are ignored (a stream does not go back in time).
+
+        Raises:
+            ModelError: The frame has the wrong number of joints.
+        """
+        frame = np.asarray(joints, dtype=np.float32)
+        v = self.model.layout.num_joints
+        if frame.shape != (v, 3):
+            raise ModelError(
+                Issue(
+                    f"frame of shape {frame.shape}, layout {self.model.layout.name!r} "
+                    f"needs ({v}, 3)",
+                    field="joints",
+                )
+            )
+        if self._times and time <= self._times[-1]:
+            return []
+        self._times.append(time)
+        self._frames.append(frame)
+        while self._times[0] < time - self.window_s:
+            self._times.popleft()
+            self._frames.popleft()
+        if time - self._last_inference < self.config.hop_s:
+            return []
+        self._last_inference = time
+        probs = self._classify(time)
+        if probs is None:
+            return []
+        event = self._decide(probs, time)
+        if event is None:
+            return []
+        if self.on_event is not None:
+            self.on_event(event)
+        return [event]
+
+    def run(self, frames: Iterable[tuple[float, ArrayLike]]) -> Iterator[GestureEvent]:
+        """Events of a whole stream of ``(time, joints)`` frames, as they fire."""
+        for time, joints in frames:
+            yield from self.push(time, joints)
+
+    def _classify(self, now: float) -> NDArray[np.float32] | None:
+        times = np.fromiter(self._times, dtype=np.float64)
+        expected = self.window_s * self.fps
+        if now - times[0] < 0.9 * self.window_s or len(times) < self.config.min_coverage * expected:
+            # After a gap, old windows say nothing about what comes next.
+            self._recent.clear()
+            return None
+        frames = np.stack(self._frames)
+        n = self.model.preprocess.length
+        grid = np.linspace(now - self.window_s, now, n)
+        window = np.full((n, frames.shape[1], 3), np.nan, dtype=np.float32)
+        seen = present(frames)
+        for j in range(frames.shape[1]):
+            ok = seen[:, j]
+            if ok.sum() >= self.config.min_coverage * len(times):
+                for c in range(3):
+                    window[:, j, c] = np.interp(grid, times[ok], frames[ok, j, c])
+        probs = self.model.probabilities(self.model.inputs(window[None]))[0].numpy()
+        self._recent.append(probs)
+        smoothed: NDArray[np.float32] = np.mean(self._recent, axis=0)
+        return smoothed
+
+    def _decide(self, probs: NDArray[np.float32], now: float) -> GestureEvent | None:
+        self._armed |= probs < self.config.release
+        best = int(np.argmax(probs))
+        confidence = float(probs[best])
+        if (
+            best == self._unknown
+            or confidence < self.config.threshold
+            or not self._armed[best]
+            or now - self._last_event < self.config.refractory_s
+        ):
+            return None
+        self._armed[best] = False
+        self._last_event = now
+        return GestureEvent(self.model.class_names[best], confidence, now)
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recorded skeleton stream (see the module docstring for the file format).
+
+    Attributes:
+        times: Frame timestamps, seconds.
+        joints: Keypoints ``(F, V, 3)``, NaN = missing.
+        layout: Layout name.
+        segments: ``(name, start_s, end_s)`` of what was performed, where known.
+    """
+
+    times: NDArray[np.float64]
+    joints: FloatArray
+    layout: str
+    segments: tuple[tuple[str, float, float], ...] = ()
+
+    def frames(self) -> Iterator[tuple[float, FloatArray]]:
+        """``(time, joints)`` pairs in order, as a live source would give them."""
+        for t, x in zip(self.times, self.joints, strict=True):
+            yield float(t), x
+
+    def save(self, path: Path | str) -> None:
+        """Write the compressed ``.npz``."""
+        np.savez_compressed(
+            Path(path),
+            times=self.times.astype(np.float64),
+            joints=self.joints.astype(np.float32),
+            layout=np.array(self.layout),
+            segment_names=np.array([s[0] for s in self.segments], dtype=np.str_),
+            segment_start=np.array([s[1] for s in self.segments], dtype=np.float64),
+            segment_end=np.array([s[2] for s in self.segments], dtype=np.float64),
+        )
+
+
+def load_recording(path: Path | str) -> Recording:
+    """Read a recorded stream.
+
+    Raises:
+        ModelError: Unreadable file or missing/inconsistent arrays (file and key named).
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise ModelError(Issue(f"cannot read skeleton stream: {exc}", file=path)) from None
+    for key in ("times", "joints", "layout"):
+        if key not in arrays:
+            raise ModelError(Issue("missing array", file=path, field=key))
+    times, joints = arrays["times"], arrays["joints"]
+    if joints.ndim != 3 or joints.shape[2] != 3 or times.shape != (len(joints),):
+        raise ModelError(
+            Issue(
+                f"joints {joints.shape} and times {times.shape} do not match (F, V, 3) and (F,)",
+                file=path,
+                field="joints",
+            )
+        )
+    names = arrays.get("segment_names", np.array([], dtype=np.str_))
+    start = arrays.get("segment_start", np.array([]))
+    end = arrays.get("segment_end", np.array([]))
+    segments = tuple(
+        (str(n), float(s), float(e)) for n, s, e in zip(names, start, end, strict=True)
+    )
+    return Recording(
+        times.astype(np.float64), joints.astype(np.float32), str(arrays["layout"]), segments
+    )

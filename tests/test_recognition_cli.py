@@ -1,0 +1,100 @@
+"""``hatp train``, ``hatp evaluate``, ``hatp synth-stream``: outputs, files, user errors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from typer.testing import CliRunner
+
+from hatp.cli import app
+from hatp.recognition.data import SkeletonDataset
+from hatp.recognition.model import GestureModel
+from hatp.recognition.stream import load_recording
+
+runner = CliRunner()
+
+
+def toy_npz(path: Path, subjects: bool = True) -> Path:
+    rng = np.random.default_rng(0)
+    n = 48
+    x = rng.normal(0, 0.3, (n, 12, 8, 3)).astype(np.float32)
+    labels = np.arange(n) % 2
+    x[labels == 1, :, 1, 1] += np.linspace(0, 2, 12, dtype=np.float32)  # class 1 raises a hand
+    SkeletonDataset(
+        X=x,
+        labels=labels,
+        class_names=("still", "raise"),
+        subjects=(np.arange(n) % 6 + 1) if subjects else np.full(n, -1),
+        layout="natops8",
+        mask=np.ones((n, 12), bool),
+        split=np.array(["train", "test"] * (n // 2)),
+    ).save(path)
+    return path
+
+
+def test_help_does_not_import_torch() -> None:
+    code = "import sys, hatp.cli; sys.exit('torch' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_train_then_evaluate(tmp_path: Path) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    model = tmp_path / "toy.pt"
+    png = tmp_path / "cm.png"
+    args = [
+        "train",
+        "--data",
+        str(data),
+        "--split",
+        "subject",
+        "--epochs",
+        "2",
+        "--out",
+        str(model),
+        "--threads",
+        "1",
+        "--confusion",
+        str(png),
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "Top-1" in result.output
+    gm = GestureModel.load(model)
+    assert gm.info["split"] == "subject"
+    assert gm.info["test_subjects"] == [3, 6]
+    assert gm.class_names == ("still", "raise")
+    assert png.exists()
+    result = runner.invoke(app, ["evaluate", str(model), "--data", str(data)])
+    assert result.exit_code == 0, result.output
+    assert "16 sequences" in result.output  # the held-out subjects 3 and 6, 8 each
+    assert "raise" in result.output
+
+
+def test_user_errors_are_one_line_and_exit_2(tmp_path: Path) -> None:
+    result = runner.invoke(app, ["train", "--data", str(tmp_path / "none.npz")])
+    assert result.exit_code == 2
+    assert "error:" in result.output and "none.npz" in result.output
+    assert "Traceback" not in result.output
+    data = toy_npz(tmp_path / "nosub.npz", subjects=False)
+    result = runner.invoke(app, ["train", "--data", str(data), "--split", "subject"])
+    assert result.exit_code == 2
+    assert "no subject ids" in result.output
+    result = runner.invoke(app, ["train", "--data", str(data), "--layout", "nolayout"])
+    assert result.exit_code == 2
+    assert "unknown layout" in result.output
+    result = runner.invoke(app, ["evaluate", str(tmp_path / "none.pt"), "--data", str(data)])
+    assert result.exit_code == 2
+
+
+def test_synth_stream_writes_a_recording(tmp_path: Path) -> None:
+    out = tmp_path / "s.npz"
+    result = runner.invoke(app, ["synth-stream", str(out), "--script", "DrapeNext,walking"])
+    assert result.exit_code == 0, result.output
+    rec = load_recording(out)
+    assert [s[0] for s in rec.segments] == ["DrapeNext", "walking"]
+    assert rec.joints.shape[1:] == (19, 3)
+    result = runner.invoke(app, ["synth-stream", str(out), "--script", "juggling"])
+    assert result.exit_code == 2

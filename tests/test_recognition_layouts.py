@@ -1,0 +1,114 @@
+"""Skeleton layouts: built-ins are consistent, YAML layouts load, bad YAML names file and field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hatp.errors import ModelError
+from hatp.recognition.graph import centre_distance, spatial_partition
+from hatp.recognition.layouts import BUILTIN_LAYOUTS, get_layout, load_layout_yaml
+
+GOOD_YAML = """\
+name: tiny
+joints: [pelvis, neck, head, l_hand, r_hand]
+bones: [[pelvis, neck], [neck, head], [neck, l_hand], [neck, r_hand]]
+centre: pelvis
+lateral: [r_hand, l_hand]
+"""
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_LAYOUTS))
+def test_builtin_layout_is_a_connected_graph_around_its_centre(name: str) -> None:
+    layout = BUILTIN_LAYOUTS[name]
+    v = layout.num_joints
+    assert len(set(layout.joints)) == v
+    assert all(0 <= a < v and 0 <= b < v and a != b for a, b in layout.bones)
+    assert layout.centre and all(0 <= c < v for c in layout.centre)
+    # every joint reaches the centre, and the parent tree walks back to it
+    assert (centre_distance(layout) >= 0).all()
+    parents = layout.parents()
+    for j in range(v):
+        seen = 0
+        while j not in layout.centre:
+            j = parents[j]
+            seen += 1
+            assert seen <= v
+
+
+def test_builtin_layouts_have_the_documented_sizes() -> None:
+    sizes = {name: lay.num_joints for name, lay in BUILTIN_LAYOUTS.items()}
+    assert sizes == {"coco19": 19, "kinect_v1": 20, "natops8": 8, "mediapipe33": 33}
+    coco = BUILTIN_LAYOUTS["coco19"]
+    # CMU Panoptic order starts neck, nose, pelvis; the pelvis is the centre
+    assert coco.joints[:3] == ("neck", "nose", "pelvis")
+    assert coco.centre == (coco.index("pelvis"),)
+
+
+def test_partitions_split_each_neighbourhood_into_root_closer_farther() -> None:
+    layout = BUILTIN_LAYOUTS["coco19"]
+    parts = spatial_partition(layout)
+    assert parts.shape == (3, 19, 19)
+    # each row of the summed partitions is a normalised neighbourhood
+    np.testing.assert_allclose(parts.sum(axis=(0, 2)), 1.0, rtol=1e-6)
+    elbow, wrist, shoulder = (layout.index(j) for j in ("r_elbow", "r_wrist", "r_shoulder"))
+    assert parts[0, elbow, elbow] > 0  # root
+    assert parts[1, elbow, shoulder] > 0  # shoulder is closer to the pelvis
+    assert parts[2, elbow, wrist] > 0  # wrist is farther
+    assert parts[:, elbow, layout.index("l_knee")].sum() == 0  # not a neighbour
+
+
+def test_yaml_layout_loads(tmp_path: Path) -> None:
+    path = tmp_path / "tiny.yaml"
+    path.write_text(GOOD_YAML)
+    layout = get_layout(str(path))
+    assert layout.name == "tiny"
+    assert layout.num_joints == 5
+    assert layout.centre == (0,)
+    assert layout.lateral == (4, 3)
+    assert layout.parents() == (0, 0, 1, 1, 1)
+    # the plain-data form round-trips (model files store it)
+    from hatp.recognition.layouts import layout_from_dict
+
+    assert layout_from_dict(layout.to_dict()) == layout
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "words"),
+    [
+        (GOOD_YAML.replace("[pelvis, neck], ", "[pelvis, nek], "), "bones[0]", "nek"),
+        (GOOD_YAML.replace("centre: pelvis", "centre: belly"), "centre", "belly"),
+        (GOOD_YAML.replace("centre: pelvis\n", ""), "centre", "missing"),
+        (GOOD_YAML.replace(", [neck, r_hand]", ""), "bones", "r_hand"),
+        (GOOD_YAML.replace("head, l_hand", "head, head"), "joints", "twice"),
+        (GOOD_YAML.replace("lateral: [r_hand, l_hand]", "lateral: r_hand"), "lateral", "right"),
+    ],
+)
+def test_bad_yaml_layout_names_file_and_field(
+    tmp_path: Path, text: str, field: str, words: str
+) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ModelError) as err:
+        load_layout_yaml(path)
+    issue = err.value.issues[0]
+    assert issue.file == path
+    assert issue.field == field
+    assert words in issue.message
+    assert str(path) in str(err.value)
+
+
+def test_unparsable_yaml_gives_line(tmp_path: Path) -> None:
+    path = tmp_path / "broken.yaml"
+    path.write_text("name: x\njoints: [a, b\n")
+    with pytest.raises(ModelError) as err:
+        load_layout_yaml(path)
+    assert err.value.issues[0].file == path
+    assert err.value.issues[0].line is not None
+
+
+def test_unknown_layout_name_lists_the_builtins() -> None:
+    with pytest.raises(ModelError, match="coco19"):
+        get_layout("openpose25")

@@ -1,0 +1,123 @@
+"""Streaming recogniser on synthetic performances with the shipped model.
+
+One gesture gives one event, the refractory period merges gestures that follow too closely,
+unknown movements and missing joints give none.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from hatp.errors import ModelError
+from hatp.recognition.model import DRAPING_MODEL, GestureModel
+from hatp.recognition.stream import (
+    GestureEvent,
+    Recording,
+    StreamConfig,
+    StreamingRecogniser,
+    load_recording,
+)
+from hatp.recognition.synthetic import Subject, synthetic_performance
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
+
+
+@pytest.fixture(scope="module")
+def model() -> GestureModel:
+    return GestureModel.load(DRAPING_MODEL)
+
+
+def perform(script: list[str], seed: int, pause: tuple[float, float] = (1.5, 2.5)) -> Recording:
+    rng = np.random.default_rng(seed)
+    # ids above the training set's 12: performers the model never saw
+    return synthetic_performance(script, Subject.sample(100 + seed, rng), rng, pause_s=pause)
+
+
+def events(model: GestureModel, rec: Recording, **cfg: Any) -> list[GestureEvent]:
+    return list(StreamingRecogniser(model, StreamConfig(**cfg)).run(rec.frames()))
+
+
+def test_shipped_model_is_small_synthetic_and_for_coco19(model: GestureModel) -> None:
+    assert DRAPING_MODEL.stat().st_size < 3_000_000
+    assert model.layout.name == "coco19"
+    assert "unknown" in model.class_names
+    assert model.info["dataset"] == "synthetic"
+    assert model.info["test"]["top1"] >= 0.95
+
+
+@pytest.mark.parametrize("gesture", ["DrapeNext", "Inspection", "Detection", "TakePicture"])
+def test_one_gesture_gives_one_event(model: GestureModel, gesture: str) -> None:
+    rec = perform([gesture], seed=1)
+    got = events(model, rec)
+    assert [e.label for e in got] == [gesture]
+    _, start, end = rec.segments[0]
+    assert start < got[0].time < end + 2.6
+    assert StreamConfig().threshold <= got[0].confidence <= 1.0
+
+
+def test_gestures_in_sequence_each_give_one_event(model: GestureModel) -> None:
+    script = ["DrapeNext", "Inspection", "TakePicture", "DrapeNext"]
+    got = events(model, perform(script, seed=2))
+    assert [e.label for e in got] == script
+
+
+def test_refractory_period_keeps_close_gestures_to_one_command(model: GestureModel) -> None:
+    rec = perform(["Inspection", "DrapeNext"], seed=3, pause=(0.3, 0.4))
+    assert [e.label for e in events(model, rec, refractory_s=1.0)] == ["Inspection", "DrapeNext"]
+    # a refractory period longer than both gestures lets only the first one through
+    assert [e.label for e in events(model, rec, refractory_s=8.0)] == ["Inspection"]
+
+
+def test_unknown_movements_give_no_event(model: GestureModel) -> None:
+    rec = perform(["walking", "standing", "reaching", "walking"], seed=4)
+    assert events(model, rec) == []
+
+
+def test_threshold_rejects_everything_when_unreachable(model: GestureModel) -> None:
+    assert events(model, perform(["DrapeNext"], seed=5), threshold=1.01) == []
+
+
+def test_missing_joints_and_frames_do_not_crash(model: GestureModel) -> None:
+    rec = perform(["DrapeNext"], seed=6)
+    joints = rec.joints.copy()
+    joints[:, model.layout.index("l_ankle")] = np.nan  # never seen
+    joints[::7] = np.nan  # frames with nothing in them
+    keep = np.ones(len(joints), bool)
+    keep[100:130] = False  # a second with no frames at all
+    gappy = Recording(rec.times[keep], joints[keep], rec.layout)
+    got = events(model, gappy)
+    assert [e.label for e in got] == ["DrapeNext"]
+    blind = Recording(rec.times, np.full_like(rec.joints, np.nan), rec.layout)
+    assert events(model, blind) == []
+
+
+def test_callback_receives_the_events_and_bad_frames_are_refused(model: GestureModel) -> None:
+    seen: list[GestureEvent] = []
+    recogniser = StreamingRecogniser(model, on_event=seen.append)
+    returned = list(recogniser.run(perform(["Detection"], seed=7).frames()))
+    assert seen == returned and len(seen) == 1
+    with pytest.raises(ModelError, match="19, 3"):
+        recogniser.push(1e9, np.zeros((20, 3)))
+
+
+def test_recording_round_trip(tmp_path: Path) -> None:
+    rec = perform(["Inspection"], seed=8)
+    path = tmp_path / "s.npz"
+    rec.save(path)
+    back = load_recording(path)
+    np.testing.assert_array_equal(back.joints, rec.joints)
+    np.testing.assert_array_equal(back.times, rec.times)
+    assert back.segments == rec.segments
+    assert back.layout == "coco19"
+
+
+def test_shipped_example_stream_is_recognised(model: GestureModel) -> None:
+    rec = load_recording(EXAMPLE)
+    assert EXAMPLE.stat().st_size < 1_000_000
+    assert rec.layout == "coco19"
+    gestures = [name for name, _, _ in rec.segments if name[0].isupper()]
+    assert [e.label for e in events(model, rec)] == gestures

@@ -1,0 +1,87 @@
+"""A tiny training run learns a separable toy set; evaluation figures are right."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hatp.recognition.data import AugmentConfig, PreprocessConfig, SkeletonDataset
+from hatp.recognition.evaluate import evaluate, save_confusion_png, scores
+from hatp.recognition.layouts import COCO19
+from hatp.recognition.model import BlockConfig, STGCNConfig
+from hatp.recognition.train import TrainConfig, train
+
+TINY = TrainConfig(
+    epochs=15,
+    batch_size=8,
+    lr=1e-2,
+    patience=50,
+    val_fraction=0.0,
+    threads=1,
+    model=STGCNConfig(blocks=(BlockConfig(16), BlockConfig(16, stride=2)), temporal_kernel=3),
+    preprocess=PreprocessConfig(length=16),
+    augment=AugmentConfig(joint_dropout=0.0),
+)
+
+
+def toy_set(n_per_class: int, seed: int) -> SkeletonDataset:
+    """Three classes: right wrist goes up, left wrist goes up, nothing moves."""
+    rng = np.random.default_rng(seed)
+    base = np.random.default_rng(99).normal(0, 0.3, (19, 3)).astype(np.float32)
+    t = np.linspace(0, 1, 20, dtype=np.float32)
+    xs, labels = [], []
+    for label, joint in enumerate(("r_wrist", "l_wrist", None)):
+        for _ in range(n_per_class):
+            x = np.repeat(base[None], 20, axis=0) + rng.normal(0, 0.03, (20, 19, 3))
+            if joint is not None:
+                x[:, COCO19.index(joint), 1] += 0.8 * t
+            xs.append(x)
+            labels.append(label)
+    x = np.stack(xs).astype(np.float32)
+    return SkeletonDataset(
+        X=x,
+        labels=np.array(labels),
+        class_names=("right up", "left up", "still"),
+        subjects=np.zeros(len(x), dtype=np.int64),
+        layout="coco19",
+        mask=np.ones(x.shape[:2], bool),
+    )
+
+
+def test_tiny_training_run_learns_a_separable_toy_set() -> None:
+    result = train(toy_set(24, seed=0), COCO19, TINY, progress=False)
+    ev = evaluate(result.model, toy_set(10, seed=1))
+    assert ev.top1 >= 0.9
+    assert result.model.info["epochs_run"] == 15
+    assert len(result.history) == 15
+    assert result.history[-1].train_loss < result.history[0].train_loss
+
+
+def test_early_stopping_keeps_the_best_epoch() -> None:
+    cfg = TrainConfig(**{**TINY.__dict__, "epochs": 30, "patience": 2, "val_fraction": 0.25})
+    result = train(toy_set(16, seed=2), COCO19, cfg, progress=False)
+    assert len(result.history) < 30 or result.best_epoch <= 30
+    assert result.history[result.best_epoch - 1].val_accuracy == max(
+        h.val_accuracy or 0.0 for h in result.history
+    )
+
+
+def test_scores_top1_top3_per_class_and_confusion(tmp_path: Path) -> None:
+    probs = np.array(
+        [
+            [0.7, 0.2, 0.1, 0.0],  # right (0)
+            [0.1, 0.2, 0.3, 0.4],  # true 1, predicted 3, second choice 2, third 1
+            [0.4, 0.3, 0.2, 0.1],  # true 3, not in top 3
+            [0.0, 0.1, 0.9, 0.0],  # right (2)
+        ],
+        dtype=np.float32,
+    )
+    ev = scores(probs, np.array([0, 1, 3, 2]), ("a", "b", "c", "d"))
+    assert ev.top1 == 0.5
+    assert ev.top3 == 0.75
+    assert ev.per_class == (1.0, 0.0, 1.0, 0.0)
+    assert ev.confusion[1, 3] == 1 and ev.confusion[3, 0] == 1 and ev.count == 4
+    png = tmp_path / "cm.png"
+    save_confusion_png(ev, png)
+    assert png.read_bytes()[:4] == b"\x89PNG"
