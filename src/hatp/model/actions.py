@@ -17,7 +17,7 @@ from typing import Any
 from hatp.errors import Issue, ModelError
 from hatp.model.domain import Domain, Parameter
 from hatp.model.refs import ActionRef, parse_ref
-from hatp.model.yamlio import YDict, line_of, load_yaml
+from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
 from hatp.planning.problem import Mode
 
 
@@ -136,16 +136,8 @@ class ActionLibrary:
 _MODE_NAMES = {m.value: m for m in Mode}
 
 
-class _Reader:
-    """Collects every issue while reading one file."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.issues: list[Issue] = []
-
-    def error(self, message: str, container: Any, key: str | int | None, fieldname: str) -> None:
-        line = line_of(container, key) if key is not None else getattr(container, "line", None)
-        self.issues.append(Issue(message, self.path, line, fieldname))
+class _Reader(IssueCollector):
+    """Reads one file, collecting every issue."""
 
     def modes(self, raw: Any, container: Any, key: str, fieldname: str) -> list[Mode] | None:
         if not isinstance(raw, list) or not raw:

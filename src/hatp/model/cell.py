@@ -27,7 +27,7 @@ from hatp.model.conditions import (
     regress,
     required_atoms,
 )
-from hatp.model.domain import Domain, ground_atom, ground_cond, load_domain
+from hatp.model.domain import Domain, Parameter, ground_atom, ground_cond, load_domain
 from hatp.model.gestures import GestureCommand, load_gestures
 from hatp.model.process import AtomSpec, Process, load_process
 from hatp.model.refs import ActionRef, task_name
@@ -171,6 +171,38 @@ def _type_ok(domain: Domain, objects: Mapping[str, str], obj: str, typ: str) -> 
     return None
 
 
+def _bind_args(
+    domain: Domain,
+    objects: Mapping[str, str],
+    params: tuple[Parameter, ...],
+    ref: ActionRef,
+    issues: list[Issue],
+    where: str,
+    line: int | None,
+) -> dict[str, str] | None:
+    """Parameter -> object for ``ref``; None (with the issues recorded) on a wrong arity,
+    an unknown object or a wrong type."""
+    if len(params) != len(ref.args):
+        issues.append(
+            Issue(
+                f"{ref.action} takes {len(params)} arguments, got {len(ref.args)}",
+                None,
+                line,
+                where,
+            )
+        )
+        return None
+    bad = [
+        reason
+        for p, a in zip(params, ref.args, strict=True)
+        if (reason := _type_ok(domain, objects, a, p.type))
+    ]
+    if bad:
+        issues.extend(Issue(f"{ref}: {b}", None, line, where) for b in bad)
+        return None
+    return {p.name: a for p, a in zip(params, ref.args, strict=True)}
+
+
 def _ground_primitive(
     lib: ActionLibrary,
     objects: Mapping[str, str],
@@ -183,25 +215,9 @@ def _ground_primitive(
     if schema is None:
         issues.append(Issue(f"unknown primitive {ref.action!r}", lib.path, line, where))
         return None
-    if len(schema.parameters) != len(ref.args):
-        issues.append(
-            Issue(
-                f"{ref.action} takes {len(schema.parameters)} arguments, got {len(ref.args)}",
-                None,
-                line,
-                where,
-            )
-        )
+    binding = _bind_args(lib.domain, objects, schema.parameters, ref, issues, where, line)
+    if binding is None:
         return None
-    bad = [
-        reason
-        for p, a in zip(schema.parameters, ref.args, strict=True)
-        if (reason := _type_ok(lib.domain, objects, a, p.type))
-    ]
-    if bad:
-        issues.extend(Issue(f"{ref}: {b}", None, line, where) for b in bad)
-        return None
-    binding = {p.name: a for p, a in zip(schema.parameters, ref.args, strict=True)}
     return GroundPrimitive(
         task_name(ref.action, ref.args),
         ref.action,
@@ -242,25 +258,9 @@ def _ground(
             Issue(f"unknown action {ref.action!r} (known: {', '.join(known)})", None, line, where)
         )
         return None
-    if len(comp.parameters) != len(ref.args):
-        issues.append(
-            Issue(
-                f"{ref.action} takes {len(comp.parameters)} arguments, got {len(ref.args)}",
-                None,
-                line,
-                where,
-            )
-        )
+    binding = _bind_args(lib.domain, objects, comp.parameters, ref, issues, where, line)
+    if binding is None:
         return None
-    bad = [
-        reason
-        for p, a in zip(comp.parameters, ref.args, strict=True)
-        if (reason := _type_ok(lib.domain, objects, a, p.type))
-    ]
-    if bad:
-        issues.extend(Issue(f"{ref}: {b}", None, line, where) for b in bad)
-        return None
-    binding = {p.name: a for p, a in zip(comp.parameters, ref.args, strict=True)}
     steps: list[GroundPrimitive] = []
     for st in comp.steps:
         g = _ground_primitive(

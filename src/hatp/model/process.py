@@ -17,7 +17,7 @@ from typing import Any
 
 from hatp.errors import Issue, ModelError
 from hatp.model.refs import ActionRef, parse_ref, task_name
-from hatp.model.yamlio import YDict, line_of, load_yaml
+from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
 from hatp.planning.problem import Agent, Mode
 
 _MODES = {m.value: m for m in Mode}
@@ -77,21 +77,11 @@ class Process:
     transitions: Mapping[tuple[Agent, str | None, str], float]
 
 
-class _Reader:
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.issues: list[Issue] = []
-
-    def error(self, message: str, container: Any, key: str | int | None, fieldname: str) -> None:
-        line = line_of(container, key) if key is not None else getattr(container, "line", None)
-        self.issues.append(Issue(message, self.path, line, fieldname))
-
-
 def _expand(
     raw: Any,
     inner_key: str,
     objects: Mapping[str, str],
-    r: _Reader,
+    r: IssueCollector,
     section: str,
     container: Any,
 ) -> list[tuple[Any, int | None, str]]:
@@ -146,7 +136,9 @@ def _substitute(entry: Any, binding: Mapping[str, str]) -> Any:
     return entry
 
 
-def _number(raw: Any, r: _Reader, container: Any, key: str, f: str, signed: bool) -> float | None:
+def _number(
+    raw: Any, r: IssueCollector, container: Any, key: str, f: str, signed: bool
+) -> float | None:
     if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
         r.error(f"must be a finite number, got {raw!r}", container, key, f)
         return None
@@ -156,7 +148,7 @@ def _number(raw: Any, r: _Reader, container: Any, key: str, f: str, signed: bool
     return float(raw)
 
 
-def _task(item: Any, line: int | None, f: str, r: _Reader) -> TaskSpec | None:
+def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | None:
     if isinstance(item, str):
         ref = parse_ref(item)
         if ref is None:
@@ -218,7 +210,7 @@ def load_process(path: Path) -> Process:
         ModelError: every issue found in the file's structure. Names are checked by the cell.
     """
     data = load_yaml(path)
-    r = _Reader(path)
+    r = IssueCollector(path)
     if not isinstance(data, YDict):
         raise ModelError(Issue("expected a mapping", path, 1))
     allowed = {

@@ -78,3 +78,16 @@ def line_of(container: Any, key: str | int) -> int | None:
     if isinstance(container, YList) and isinstance(key, int):
         return container.lines[key] if 0 <= key < len(container.lines) else container.line
     return getattr(container, "line", None)
+
+
+class IssueCollector:
+    """Collects every issue found while reading one file (so all are reported, not the first)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.issues: list[Issue] = []
+
+    def error(self, message: str, container: Any, key: str | int | None, fieldname: str) -> None:
+        """Record ``message`` at the line of ``key`` in ``container`` (or the container's)."""
+        line = line_of(container, key) if key is not None else getattr(container, "line", None)
+        self.issues.append(Issue(message, self.path, line, fieldname))
