@@ -18,7 +18,7 @@ import asyncio
 import contextlib
 import time
 from collections import Counter
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
@@ -112,6 +112,8 @@ class CentralNode:
         resume: Where a crashed run stood (from its journal).
         time_scale: Cell seconds per loop second (the speed-up of a real-time demo).
         max_retries: How often a task that no other agent can do is tried again after failing.
+        deadlines: Node role -> seconds it may stay silent (heartbeats, :meth:`heartbeat`);
+            past it the robot lane stops safely until every watched node is heard again.
     """
 
     cell: Cell
@@ -124,6 +126,7 @@ class CentralNode:
     resume: ResumePoint | None = None
     time_scale: float = 1.0
     max_retries: int = 2
+    deadlines: Mapping[str, float] = field(default_factory=dict)
     state: WorldState = field(init=False)
     events: list[Event] = field(init=False, default_factory=list)
     _inbox: asyncio.Queue[OperatorCommand] = field(init=False)
@@ -146,6 +149,9 @@ class CentralNode:
         self.invalid_plans = 0
         self.refused_requests = 0
         self.requests: list[Request] = []
+        self._beats: dict[str, float] = {}
+        self._silent: set[str] = set()
+        self._watchdog_paused = False
         self.inserted: dict[str, ActionRef] = {}
         self.human_effort = 0.0
         self._failures: Counter[str] = Counter()
@@ -177,6 +183,39 @@ class CentralNode:
         """Queue an operator command (from the recogniser, a script or a button)."""
         self._inbox.put_nowait(cmd)
 
+    def heartbeat(self, node: str) -> None:
+        """A node says it is alive (the recogniser, the cell's executors, ...)."""
+        self._beats[node] = self.now()
+        if node in self._silent:
+            self._silent.discard(node)
+            self._emit(EventKind.NODE_ALIVE, None, node=node)
+            if not self._silent and self._watchdog_paused:
+                self._watchdog_paused = False
+                self.robot_paused = False
+                self._emit(EventKind.RESUME, None, reason=f"{node} is back")
+                self._wake.set()
+
+    async def _watchdog(self) -> None:
+        # Checked a few times per deadline, so a silence is noticed within a quarter of it.
+        period = min(self.deadlines.values()) / 4
+        while True:
+            await asyncio.sleep(period)
+            now = self.now()
+            for node, limit in self.deadlines.items():
+                silent_for = now - self._beats.get(node, self._offset)
+                if node not in self._silent and silent_for > limit:
+                    self._silent.add(node)
+                    self._emit(EventKind.NODE_SILENT, None, node=node, silent_s=silent_for)
+                    if not self.robot_paused:
+                        await self._interrupt(Agent.ROBOT)
+                        self.robot_paused = True
+                        self._watchdog_paused = True
+                        self._emit(
+                            EventKind.STOP,
+                            None,
+                            reason=f"{node} silent for {silent_for:.1f} s (deadline {limit:g} s)",
+                        )
+
     def sensor(self, event: SensorEvent) -> None:
         """Apply a sensor event to the world state."""
         if event.add or event.delete:
@@ -193,7 +232,9 @@ class CentralNode:
     async def run(self) -> RunResult:
         """Execute until the goal is reached or a safe stop."""
         self._inbox = asyncio.Queue()
+        self._wake = asyncio.Event()
         self._t0 = asyncio.get_running_loop().time()
+        watchdog = asyncio.ensure_future(self._watchdog()) if self.deadlines else None
         reason = ""
         reached = False
         try:
@@ -201,6 +242,7 @@ class CentralNode:
                 raise _Stop("the journal's run had already ended")
             self._replan(first=self.resume is None and not self.done)
             inbox_get: asyncio.Task[OperatorCommand] | None = None
+            wake_wait: asyncio.Task[Any] | None = None
             while True:
                 if self._all_done():
                     if self.state.holds(self.cell.goal):
@@ -219,7 +261,9 @@ class CentralNode:
                         raise _Stop("no task can start after replanning")
                 if inbox_get is None:
                     inbox_get = asyncio.ensure_future(self._inbox.get())
-                waiting: set[asyncio.Future[Any]] = {inbox_get}
+                if wake_wait is None:
+                    wake_wait = asyncio.ensure_future(self._wake.wait())
+                waiting: set[asyncio.Future[Any]] = {inbox_get, wake_wait}
                 waiting |= {a.runner for a in self.running.values() if a.runner is not None}
                 timeout = None if self.running else 600.0
                 finished, _ = await asyncio.wait(
@@ -231,17 +275,20 @@ class CentralNode:
                     if fut is inbox_get:
                         inbox_get = None
                         await self._on_command(fut.result())
+                    elif fut is wake_wait:
+                        wake_wait = None
+                        self._wake.clear()
                 for fut in finished:
-                    if fut is not inbox_get:
+                    if fut is not inbox_get and fut is not wake_wait:
                         self._on_runner_done(fut)
         except _Stop as stop:
             reason = str(stop)
             await self._cancel_all()
             self._emit(EventKind.SAFE_STOP, reason=reason)
         finally:
-            with contextlib.suppress(Exception):
-                if "inbox_get" in locals() and inbox_get is not None:
-                    inbox_get.cancel()
+            for task in (locals().get("inbox_get"), locals().get("wake_wait"), watchdog):
+                if task is not None:
+                    task.cancel()
         return RunResult(
             reached,
             reason,

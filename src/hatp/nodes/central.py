@@ -13,7 +13,7 @@ from hatp.execution.clock import run_simulated
 from hatp.execution.events import Event
 from hatp.execution.runner import RunConfig, run_node
 from hatp.model.cell import Cell
-from hatp.transport.bridge import EventPublisher, attach_commands
+from hatp.transport.bridge import EventPublisher, attach_commands, attach_heartbeats
 from hatp.transport.bus import Bus
 from hatp.transport.keys import CellKeys
 
@@ -39,6 +39,7 @@ async def run_central(
 
     def connect(node: CentralNode) -> None:
         subs.extend(attach_commands(bus, keys, loop, node.command))
+        subs.append(attach_heartbeats(bus, keys, loop, node.heartbeat))
 
     try:
         return await run_node(cell, config, EventPublisher(bus, keys, listener), connect)

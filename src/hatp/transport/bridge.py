@@ -15,6 +15,7 @@ from hatp.transport.messages import (
     Command,
     Dispatch,
     GestureEvent,
+    Heartbeat,
     JournalEvent,
     Message,
     PlanEntry,
@@ -125,3 +126,18 @@ def attach_commands(
 
     handler = on_loop(loop, on_message)
     return [bus.subscribe(keys.gesture, handler), bus.subscribe(keys.command, handler)]
+
+
+def attach_heartbeats(
+    bus: Bus,
+    keys: CellKeys,
+    loop: asyncio.AbstractEventLoop,
+    heartbeat: Callable[[str], None],
+) -> Subscription:
+    """Feed every node's heartbeats to ``heartbeat`` (``CentralNode.heartbeat``) on ``loop``."""
+
+    def on_message(_key: str, message: Message) -> None:
+        if isinstance(message, Heartbeat):
+            heartbeat(message.node)
+
+    return bus.subscribe(keys.heartbeat("*"), on_loop(loop, on_message))
