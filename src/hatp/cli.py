@@ -263,6 +263,10 @@ def node_cmd(
     commands: Annotated[
         Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
     ] = None,
+    watch: Annotated[
+        list[str] | None,
+        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE sends no heartbeat."),
+    ] = None,
 ) -> None:
     """A node of a distributed cell as a process on Zenoh (distributed extra)."""
     from hatp.execution.commands import Scenario, load_scenario
@@ -276,7 +280,22 @@ def node_cmd(
         raise ModelError(f"unknown node {role!r} (central; planner, sim-cell, pose: not yet)")
     loaded = load_cell(cell)
     scenario = load_scenario(commands, set(loaded.gestures)) if commands else Scenario()
-    config = RunConfig(get_solver(solver), scenario=scenario, realtime=True, speed=speed)
+    deadlines: dict[str, float] = {}
+    for item in watch or []:
+        node, _, seconds = item.partition("=")
+        try:
+            deadlines[node] = float(seconds)
+        except ValueError:
+            raise ModelError(f"--watch {item!r}: expected NODE=SECONDS") from None
+        if not node or deadlines[node] <= 0:
+            raise ModelError(f"--watch {item!r}: expected NODE=SECONDS with SECONDS > 0")
+    config = RunConfig(
+        get_solver(solver),
+        scenario=scenario,
+        realtime=True,
+        speed=speed,
+        deadlines=deadlines,
+    )
     result = serve_node(
         loaded,
         config,

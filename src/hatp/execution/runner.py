@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +36,7 @@ class RunConfig:
         speed: Real-time factor with ``realtime``.
         journal: SQLite journal file (None: in memory).
         resume: Resume the run recorded in ``journal``.
+        deadlines: Node role -> seconds of silence before the robot lane stops (heartbeats).
     """
 
     solver: Solver
@@ -49,6 +50,7 @@ class RunConfig:
     speed: float = 1.0
     journal: Path | None = None
     resume: bool = False
+    deadlines: Mapping[str, float] = field(default_factory=dict)
 
 
 async def run_node(
@@ -109,6 +111,7 @@ async def run_node(
             listener=on_event,
             resume=point,
             time_scale=config.speed if config.realtime else 1.0,
+            deadlines=config.deadlines,
         )
         offset = point.time if point is not None else 0.0
         for entry in config.scenario.commands:
