@@ -299,3 +299,22 @@ def test_resume_after_kill_9_runs_no_task_twice_and_loses_none(tmp_path: Path) -
     assert any(e.kind is EventKind.PLAN and e.data["replan"] for e in j.events()[len(before) :])
     j.close()
     _ = Mode
+
+
+def test_random_commands_are_seeded_and_reach_the_node(cell: Cell) -> None:
+    from hatp.execution.commands import random_scenario
+
+    a = random_scenario(5, ["DrapeNext", "TakePicture", "Detection"], 4)
+    assert a == random_scenario(5, ["DrapeNext", "TakePicture", "Detection"], 4)
+    assert a != random_scenario(6, ["DrapeNext", "TakePicture", "Detection"], 4)
+    times = [e.at for e in a.commands]
+    assert times == sorted(times) and all(t is not None and 30 <= t <= 540 for t in times)
+    result = _run(cell, scenario=a, faults=Faults(spread=0.0))
+    # A refused request is journaled twice (received, then refused): count each once.
+    got = list(
+        dict.fromkeys(
+            (e.time, e.data["gesture"]) for e in result.events if e.kind is EventKind.COMMAND
+        )
+    )
+    assert [g for _, g in got] == [e.gesture for e in a.commands]
+    assert [t for t, _ in got] == pytest.approx(times)

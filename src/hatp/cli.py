@@ -150,6 +150,9 @@ def run_cmd(
     commands: Annotated[
         Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
     ] = None,
+    random_commands: Annotated[
+        int, typer.Option(help="Add N operator gestures at random times (seeded by --seed).")
+    ] = 0,
     realtime: Annotated[bool, typer.Option(help="Run on the wall clock (a demo).")] = False,
     speed: Annotated[float, typer.Option(help="Real-time factor with --realtime.")] = 1.0,
     journal: Annotated[Path | None, typer.Option(help="SQLite journal file.")] = None,
@@ -220,6 +223,7 @@ def run_cmd(
         live=live,
         skeletons=skeletons,
         model=model,
+        random_commands=random_commands,
     )
     if not result.reached_goal:
         raise typer.Exit(1)

@@ -11,11 +11,12 @@ from rich.panel import Panel
 from rich.table import Table
 
 from hatp.execution.central import RunResult
-from hatp.execution.commands import Scenario, load_scenario
+from hatp.execution.commands import Scenario, load_scenario, random_scenario
 from hatp.execution.events import Event, EventKind
 from hatp.execution.runner import RunConfig, run_cell
 from hatp.execution.sim import Faults
 from hatp.model.cell import load_cell
+from hatp.model.gestures import CommandKind
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.problem import Agent
 from hatp.planning.solvers.registry import get_solver
@@ -138,6 +139,7 @@ def run(
     live: bool,
     skeletons: Path | None = None,
     model: Path | None = None,
+    random_commands: int = 0,
 ) -> RunResult:
     """Run the cell and print the summary; returns the result."""
     cell = load_cell(cell_dir)
@@ -149,6 +151,10 @@ def run(
             + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
         )
     scenario = load_scenario(commands, set(cell.gestures)) if commands else Scenario()
+    if random_commands:
+        labels = [g for g, spec in cell.gestures.items() if spec.kind is not CommandKind.IGNORE]
+        extra = random_scenario(seed, labels, random_commands)
+        scenario = Scenario(scenario.commands + extra.commands, scenario.faults)
     config = RunConfig(
         get_solver(solver),
         Objective(objective),

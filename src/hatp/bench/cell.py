@@ -24,7 +24,7 @@ from typing import Any
 from hatp.bench.common import markdown_table, span, summarize
 from hatp.bench.table3 import PAPER
 from hatp.bench.variation import vary
-from hatp.execution.commands import Scenario, ScriptEntry
+from hatp.execution.commands import Scenario, random_scenario
 from hatp.execution.events import EventKind
 from hatp.execution.runner import RunConfig, run_cell
 from hatp.execution.sim import Faults
@@ -37,8 +37,7 @@ _GESTURES = ("DrapeNext", "Inspection", "TakePicture", "Transport", "Detection")
 
 
 def _random_commands(rng: random.Random, horizon: float, count: int) -> Scenario:
-    times = sorted(rng.uniform(0.05, 0.9) * horizon for _ in range(count))
-    return Scenario(tuple(ScriptEntry(rng.choice(_GESTURES), at=t) for t in times))
+    return random_scenario(rng.randrange(2**31), _GESTURES, count, horizon)
 
 
 def protocol(
@@ -149,9 +148,7 @@ def manual_comparison(cell: Cell, solver: str, runs: int) -> dict[str, Any]:
     for label, c in (("hrc", cell), ("manual", manual)):
         spans, efforts, times = [], [], []
         for seed in range(runs):
-            result = run_cell(
-                c, RunConfig(get_solver(solver), seed=seed, faults=Faults())
-            )
+            result = run_cell(c, RunConfig(get_solver(solver), seed=seed, faults=Faults()))
             spans.append(result.makespan)
             efforts.append(result.human_effort)
             lane = [e for e in result.executed.tasks if Agent.HUMAN in e.mode.agents]

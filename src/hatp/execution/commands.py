@@ -3,6 +3,8 @@ relative to events, and scripted faults."""
 
 from __future__ import annotations
 
+import random
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -116,3 +118,13 @@ def load_scenario(path: Path, gestures: set[str]) -> Scenario:
     if issues:
         raise ModelError(issues)
     return Scenario(tuple(commands), tuple(faults))
+
+
+def random_scenario(
+    seed: int, gestures: Sequence[str], count: int, horizon: float = 600.0
+) -> Scenario:
+    """``count`` gestures drawn from ``gestures`` at random times in (0.05, 0.9) x ``horizon``
+    seconds; seeded, so a run can be repeated."""
+    rng = random.Random(seed)
+    times = sorted(rng.uniform(0.05, 0.9) * horizon for _ in range(count))
+    return Scenario(tuple(ScriptEntry(rng.choice(list(gestures)), at=t) for t in times))
