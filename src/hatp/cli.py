@@ -179,39 +179,15 @@ def run_cmd(
     ] = False,
 ) -> None:
     """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
-    from hatp.cli_run import run
+    from hatp.cli_run import RunOptions, run
 
     if resume and journal is None:
         raise ModelError("--resume needs --journal FILE")
-    if dashboard:
-        from hatp.web.serve import run_with_dashboard
-
-        if skeletons is not None:
-            raise ModelError("--dashboard does not take --skeletons: use the dashboard's buttons")
-        dashboard_result = run_with_dashboard(
-            console,
-            cell,
-            seed=seed,
-            faults=faults,
-            commands=commands,
-            realtime=realtime,
-            speed=speed,
-            journal=journal,
-            resume=resume,
-            solver=solver,
-            objective=objective,
-            time_limit=time_limit,
-            gantt=gantt,
-        )
-        if not dashboard_result.reached_goal:
-            raise typer.Exit(1)
-        return
-    result = run(
-        console,
-        cell,
+    options = RunOptions(
         seed=seed,
         faults=faults,
         commands=commands,
+        random_commands=random_commands,
         realtime=realtime,
         speed=speed,
         journal=journal,
@@ -219,12 +195,17 @@ def run_cmd(
         solver=solver,
         objective=objective,
         time_limit=time_limit,
-        gantt=gantt,
-        live=live,
-        skeletons=skeletons,
-        model=model,
-        random_commands=random_commands,
     )
+    if dashboard:
+        from hatp.web.serve import run_with_dashboard
+
+        if skeletons is not None:
+            raise ModelError("--dashboard does not take --skeletons: use the dashboard's buttons")
+        result = run_with_dashboard(console, cell, options, gantt=gantt)
+    else:
+        result = run(
+            console, cell, options, gantt=gantt, live=live, skeletons=skeletons, model=model
+        )
     if not result.reached_goal:
         raise typer.Exit(1)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 from rich.console import Console, Group
@@ -15,7 +16,7 @@ from hatp.execution.commands import Scenario, load_scenario, random_scenario
 from hatp.execution.events import Event, EventKind
 from hatp.execution.runner import RunConfig, run_cell
 from hatp.execution.sim import Faults
-from hatp.model.cell import load_cell
+from hatp.model.cell import Cell, load_cell
 from hatp.model.gestures import CommandKind
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.problem import Agent
@@ -121,25 +122,53 @@ def gestures_from_skeletons(
     return tuple((e.time, e.label) for e in events if e.label in known)
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """What ``hatp run`` was asked for (the command line, parsed)."""
+
+    seed: int = 0
+    faults: str = ""
+    commands: Path | None = None
+    random_commands: int = 0
+    realtime: bool = False
+    speed: float = 1.0
+    journal: Path | None = None
+    resume: bool = False
+    solver: str = "auto"
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
+    time_limit: float = 2.0
+
+    def config(self, cell: Cell, gestures: tuple[tuple[float, str], ...] = ()) -> RunConfig:
+        """The run configuration for ``cell``: scenario file plus seeded random commands."""
+        scenario = load_scenario(self.commands, set(cell.gestures)) if self.commands else Scenario()
+        if self.random_commands:
+            labels = [g for g, c in cell.gestures.items() if c.kind is not CommandKind.IGNORE]
+            extra = random_scenario(self.seed, labels, self.random_commands)
+            scenario = Scenario(scenario.commands + extra.commands, scenario.faults)
+        return RunConfig(
+            get_solver(self.solver),
+            Objective(self.objective),
+            self.time_limit,
+            self.seed,
+            Faults.parse(self.faults),
+            scenario,
+            gestures,
+            self.realtime,
+            self.speed,
+            self.journal,
+            self.resume,
+        )
+
+
 def run(
     console: Console,
     cell_dir: Path,
+    options: RunOptions,
     *,
-    seed: int,
-    faults: str,
-    commands: Path | None,
-    realtime: bool,
-    speed: float,
-    journal: Path | None,
-    resume: bool,
-    solver: str,
-    objective: ObjectiveKind,
-    time_limit: float,
     gantt: Path | None,
     live: bool,
     skeletons: Path | None = None,
     model: Path | None = None,
-    random_commands: int = 0,
 ) -> RunResult:
     """Run the cell and print the summary; returns the result."""
     cell = load_cell(cell_dir)
@@ -150,24 +179,7 @@ def run(
             f"{len(gestures)} gestures recognised in {skeletons}: "
             + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
         )
-    scenario = load_scenario(commands, set(cell.gestures)) if commands else Scenario()
-    if random_commands:
-        labels = [g for g, spec in cell.gestures.items() if spec.kind is not CommandKind.IGNORE]
-        extra = random_scenario(seed, labels, random_commands)
-        scenario = Scenario(scenario.commands + extra.commands, scenario.faults)
-    config = RunConfig(
-        get_solver(solver),
-        Objective(objective),
-        time_limit,
-        seed,
-        Faults.parse(faults),
-        scenario,
-        gestures,
-        realtime,
-        speed,
-        journal,
-        resume,
-    )
+    config = options.config(cell, gestures)
     view = LiveView()
     if live:
         with Live(view.render(), console=console, refresh_per_second=8, transient=False) as screen:

@@ -8,23 +8,22 @@ import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rich.console import Console
 
 from hatp.execution.central import RunResult
-from hatp.execution.commands import Scenario, load_scenario
 from hatp.execution.journal import Journal
-from hatp.execution.runner import RunConfig
-from hatp.execution.sim import Faults
 from hatp.model.cell import load_cell
 from hatp.model.gestures import GestureCommand
-from hatp.planning.objective import Objective, ObjectiveKind
-from hatp.planning.solvers.registry import get_solver
 from hatp.transport.bus import Bus
 from hatp.transport.keys import CellKeys, check_chunk
 from hatp.transport.messages import Command, JournalEvent, Message
 from hatp.web.app import create_app, new_token
 from hatp.web.hub import DashboardHub
+
+if TYPE_CHECKING:
+    from hatp.cli_run import RunOptions
 
 DEFAULT_PORT = 8765
 
@@ -110,17 +109,8 @@ def command_sender(bus: Bus, keys: CellKeys) -> Callable[[str], None]:
 def run_with_dashboard(
     console: Console,
     cell_dir: Path,
+    options: RunOptions,
     *,
-    seed: int,
-    faults: str,
-    commands: Path | None,
-    realtime: bool,
-    speed: float,
-    journal: Path | None,
-    resume: bool,
-    solver: str,
-    objective: ObjectiveKind,
-    time_limit: float,
     gantt: Path | None,
     host: str = "127.0.0.1",
     port: int = DEFAULT_PORT,
@@ -133,27 +123,14 @@ def run_with_dashboard(
     from hatp.transport.inproc import InProcBus
 
     cell = load_cell(cell_dir)
-    scenario = load_scenario(commands, set(cell.gestures)) if commands else Scenario()
-    config = RunConfig(
-        get_solver(solver),
-        Objective(objective),
-        time_limit,
-        seed,
-        Faults.parse(faults),
-        scenario,
-        (),
-        realtime,
-        speed,
-        journal,
-        resume,
-    )
+    config = options.config(cell)
     keys = CellKeys(check_chunk(cell.path.name))
     with InProcBus() as bus:
         hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
         follow_bus(hub, bus, keys)
         server = start_server(hub, host, port)
         _announce(console, server, live=True)
-        if not realtime:
+        if not options.realtime:
             console.print("simulated time: the run ends at once; --realtime to watch it live")
         result = run_on_bus(cell, config, bus, keys, lambda e: console.print(e.describe()))
         summary(console, result, gantt)
