@@ -3,6 +3,8 @@ agent or are postponed, requested actions come first, and every plan validates."
 
 from __future__ import annotations
 
+import itertools
+
 import networkx as nx
 import pytest
 
@@ -12,7 +14,7 @@ from hatp.model.refs import parse_ref
 from hatp.model.state import WorldState
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
-from hatp.planning.problem import Mode
+from hatp.planning.problem import Agent, Mode
 from hatp.planning.replan import Failure, Planner, Request, Running
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.exact import ExactSolver
@@ -144,3 +146,13 @@ def test_several_requests_keep_their_order_and_inserted_actions_stay(
     # A later replan for another reason keeps the inserted picture in the plan.
     later = planner.replan(state, done, now=now, inserted=[picture.action])
     assert picture.task in {e.task for e in later.tasks}
+
+
+def test_plan_graph_links_each_lane_in_start_order(planner: Planner) -> None:
+    plan = planner.plan()
+    g = plan.to_graph()
+    assert set(g.nodes) == {e.task for e in plan.tasks}
+    for agent in (Agent.HUMAN, Agent.ROBOT):
+        lane = [e.task for e in plan.lane(agent)]
+        edges = [(u, v) for u, v, d in g.edges(data=True) if d["agent"] == agent.value]
+        assert edges == list(itertools.pairwise(lane))

@@ -388,19 +388,23 @@ class CentralNode:
 
     # --- dispatch -----------------------------------------------------------------------------
 
-    def _lane_next(self, agent: Agent) -> str | None:
-        assert self.plan is not None
-        done = set(self.done)
-        for e in self.plan.lane(agent):
-            if e.task not in done and e.task not in self.running:
-                return e.task
-        return None
-
     def _dispatchable(self) -> list[PlannedTask]:
         if self.plan is None:
             return []
         busy = {a for act in self.running.values() for a in act.mode.agents}
         done = set(self.done)
+        # The next task of each agent's lane, once per call (not once per candidate task).
+        lane_next = {
+            agent: next(
+                (
+                    e.task
+                    for e in self.plan.lane(agent)
+                    if e.task not in done and e.task not in self.running
+                ),
+                None,
+            )
+            for agent in Agent
+        }
         out = []
         for e in self.plan.tasks:
             if e.task in done or e.task in self.running:
@@ -409,7 +413,7 @@ class CentralNode:
                 continue
             if Agent.ROBOT in e.agents and self.robot_paused:
                 continue
-            if any(self._lane_next(a) != e.task for a in e.agents):
+            if any(lane_next[a] != e.task for a in e.agents):
                 continue
             if not self.preds.get(e.task, set()) <= done:
                 continue

@@ -154,13 +154,6 @@ class Cell:
             raise ModelError(Issue(f"{ref.action} is a composite, expected a primitive"))
         return action.steps[0]
 
-    def task_graph(self) -> nx.DiGraph:
-        """The explicit precedence as a networkx graph over task names."""
-        g = nx.DiGraph()
-        g.add_nodes_from(self.tasks)
-        g.add_edges_from(self.precedence)
-        return g
-
 
 def _type_ok(domain: Domain, objects: Mapping[str, str], obj: str, typ: str) -> str | None:
     """None when ``obj`` fits ``typ``, else the reason."""

@@ -186,31 +186,35 @@ class PlanDAG:
             for arc in causal_arcs(cell, actions):
                 if arc.before in index and arc.after in index:
                     arcs.add((index[arc.before], index[arc.after]))
-        g = nx.DiGraph()
-        g.add_nodes_from(range(len(names)))
-        g.add_edges_from(arcs)
-        placed: set[int] = set()
-        for name_ in firsts:
-            if name_ not in index:
-                continue
-            # Before every task not started, except what it needs itself (its ancestors) and the
-            # requests placed before it.
-            f = index[name_]
-            above = nx.ancestors(g, f)
-            new_arcs = {
-                (f, j) for j in range(len(names)) if j != f and j not in above and j not in placed
-            }
-            arcs |= new_arcs
-            g.add_edges_from(new_arcs)
-            placed.add(f)
-        for p in last:
-            if p not in index:
-                continue
-            k = index[p]
-            below = nx.descendants(g, k)
-            new = {(j, k) for j in range(len(names)) if j != k and j not in below}
-            arcs |= new
-            g.add_edges_from(new)
+        if firsts or last:
+            # Only requests and postponements need the graph (ancestors, descendants).
+            g = nx.DiGraph()
+            g.add_nodes_from(range(len(names)))
+            g.add_edges_from(arcs)
+            placed: set[int] = set()
+            for name_ in firsts:
+                if name_ not in index:
+                    continue
+                # Before every task not started, except what it needs itself (its ancestors) and the
+                # requests placed before it.
+                f = index[name_]
+                above = nx.ancestors(g, f)
+                new_arcs = {
+                    (f, j)
+                    for j in range(len(names))
+                    if j != f and j not in above and j not in placed
+                }
+                arcs |= new_arcs
+                g.add_edges_from(new_arcs)
+                placed.add(f)
+            for p in last:
+                if p not in index:
+                    continue
+                k = index[p]
+                below = nx.descendants(g, k)
+                new = {(j, k) for j in range(len(names)) if j != k and j not in below}
+                arcs |= new
+                g.add_edges_from(new)
 
         trans: dict[tuple[Agent, int, int], float] = {}
         for (agent, a, b), w in cell.transitions.items():
