@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.hatp-installed
 
-.PHONY: run test lint model clean browser
+.PHONY: run test lint model clean browser pose-env
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "python3.11 not found; set PYTHON=..."; exit 2; }
@@ -37,6 +37,27 @@ model: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/mypy src/hatp
+
+# The pose node's own environment: MediaPipe 0.10.21 needs numpy<2 and protobuf<5, which OR-Tools
+# >= 9.10 in .venv (protobuf 5 or later) cannot share. `import hatp` loads the planner, so hatp's
+# core dependencies come too, with the last OR-Tools built for protobuf 4; hatp itself goes in
+# editable without its pins. The pose model ships in the MediaPipe wheel: nothing is downloaded at
+# run time.
+POSE_VENV := .venv-pose
+POSE_STAMP := $(POSE_VENV)/.hatp-pose-installed
+
+$(POSE_STAMP): pyproject.toml
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "python3.11 not found; set PYTHON=..."; exit 2; }
+	@test -x $(POSE_VENV)/bin/python || $(PYTHON) -m venv $(POSE_VENV)
+	$(POSE_VENV)/bin/python -m pip install -q --upgrade pip
+	$(POSE_VENV)/bin/python -m pip install -q mediapipe==0.10.21 'numpy<2' 'protobuf<5' \
+		'ortools<9.10' eclipse-zenoh $$($(POSE_VENV)/bin/python -c 'import tomllib; \
+		deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; \
+		print(" ".join(d for d in deps if not d.startswith("ortools")))')
+	$(POSE_VENV)/bin/python -m pip install -q --no-deps -e .
+	@touch $(POSE_STAMP)
+
+pose-env: $(POSE_STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

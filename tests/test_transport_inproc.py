@@ -21,6 +21,9 @@ from hatp.transport.messages import (
     ActionStatus,
     Command,
     Dispatch,
+    ExecControl,
+    ExecRequest,
+    ExecResult,
     GestureEvent,
     Heartbeat,
     JournalEvent,
@@ -29,6 +32,7 @@ from hatp.transport.messages import (
     PlanMessage,
     PlanReply,
     PlanRequest,
+    SensorReading,
     SkeletonFrame,
     WorldChange,
 )
@@ -47,6 +51,15 @@ SAMPLES: list[Message] = [
     Heartbeat("cell", 12.0, 3),
     PlanRequest(None, ("transport(ply1)",), 3.0, "inspection(ply1)"),
     PlanReply({"tasks": []}, 1.0, ""),
+    ExecRequest("run1", 3, "transport(ply1)", "move(ply1, home, table)", "robot", "motion", 4.5),
+    ExecControl("run1", 3, "cancel"),
+    ExecResult(
+        "run1",
+        3,
+        "failed",
+        "grasp failed",
+        (SensorReading("grasp lost: ply1", (), (("holding", "ply1"),)),),
+    ),
 ]
 
 

@@ -24,6 +24,9 @@ app = typer.Typer(
 bench_app = typer.Typer(help="Benchmarks: JSON results with machine info plus a markdown table.")
 app.add_typer(bench_app, name="bench")
 
+DASHBOARD_PORT = 8765
+"""Where the dashboard listens (127.0.0.1) unless told otherwise."""
+
 console = Console()
 err_console = Console(stderr=True)
 
@@ -224,7 +227,7 @@ def serve_cmd(
         typer.Option(help="Zenoh endpoint of the run to follow (default tcp/127.0.0.1:7447)."),
     ] = None,
     host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
-    port: Annotated[int, typer.Option(help="Port.")] = 8765,
+    port: Annotated[int, typer.Option(help="Port.")] = DASHBOARD_PORT,
 ) -> None:
     """The web dashboard: replay a journal, or follow a live distributed run (web extra)."""
     from hatp.web.serve import serve
@@ -237,57 +240,119 @@ def serve_cmd(
 @app.command("node")
 @user_errors
 def node_cmd(
-    role: Annotated[str, typer.Argument(help="The node to run: central.")],
+    role: Annotated[
+        str, typer.Argument(help="The node: central, planner, sim-cell, recogniser, pose.")
+    ],
     cell: Annotated[Path, typer.Argument(help="Cell directory.")],
     listen: Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to listen on.")] = None,
     connect: Annotated[
         list[str] | None, typer.Option(help="Zenoh endpoints to connect to.")
     ] = None,
-    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
-    speed: Annotated[float, typer.Option(help="Real-time factor.")] = 1.0,
+    speed: Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")] = 1.0,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated cell.")] = 0,
+    faults: Annotated[str, typer.Option(help="Fault rates of the simulated cell.")] = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file: commands (central), faults (cell).")
+    ] = None,
+    solver: Annotated[str, typer.Option(help="Solver (central, planner).")] = "auto",
+    objective: Annotated[
+        ObjectiveKind, typer.Option(help="What plans minimise (central, planner).")
+    ] = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
+    watch: Annotated[
+        list[str] | None,
+        typer.Option(help="central: NODE=SECONDS, stop the robot lane when NODE is silent."),
+    ] = None,
+    remote_cell: Annotated[
+        bool, typer.Option(help="central: execute on the sim-cell node over the bus.")
+    ] = False,
+    wait_for: Annotated[
+        list[str] | None, typer.Option(help="central: start once NODE sent a heartbeat.")
+    ] = None,
+    model: Annotated[Path | None, typer.Option(help="recogniser: gesture model.")] = None,
+    replay: Annotated[
+        Path | None, typer.Option(help="pose: play a recorded skeleton stream (.npz).")
+    ] = None,
+    source: Annotated[
+        str | None, typer.Option(help="pose: video file or camera index (MediaPipe env).")
+    ] = None,
+    camera: Annotated[str, typer.Option(help="pose: the camera name of its frames.")] = "cam0",
+    after_plan: Annotated[
+        bool, typer.Option(help="pose: play once the central node made its first plan.")
+    ] = False,
+) -> None:
+    """A node of a distributed cell as a process on Zenoh (distributed extra)."""
+    from hatp.cli_nodes import NodeOptions, run_node_process
+
+    opts = NodeOptions(
+        tuple(listen or ()),
+        tuple(connect or ()),
+        speed,
+        seed,
+        faults,
+        commands,
+        solver,
+        objective,
+        time_limit,
+        tuple(watch or ()),
+        remote_cell,
+        tuple(wait_for or ()),
+        model,
+        replay,
+        source,
+        camera,
+        after_plan,
+    )
+    code = run_node_process(console, role, cell, opts)
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command("up")
+@user_errors
+def up_cmd(
+    cell: Annotated[Path, typer.Argument(help="Cell directory.")],
     commands: Annotated[
         Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
     ] = None,
-    watch: Annotated[
-        list[str] | None,
-        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE sends no heartbeat."),
+    skeletons: Annotated[
+        Path | None,
+        typer.Option(help="A recorded skeleton stream for a pose node to play (.npz)."),
     ] = None,
+    video: Annotated[
+        str | None,
+        typer.Option(help="A video file or camera index for the MediaPipe pose node."),
+    ] = None,
+    speed: Annotated[float, typer.Option(help="Real-time factor.")] = 10.0,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated cell.")] = 0,
+    faults: Annotated[str, typer.Option(help="Fault rates of the simulated cell.")] = "",
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    recogniser: Annotated[bool, typer.Option(help="Start the recogniser node.")] = True,
+    deadline: Annotated[
+        float, typer.Option(help="Seconds a cell or recogniser node may stay silent.")
+    ] = 2.0,
+    dashboard: Annotated[
+        bool, typer.Option(help="Serve the dashboard on 127.0.0.1:8765 (web extra) until Ctrl-C.")
+    ] = False,
+    gantt: Annotated[
+        Path | None, typer.Option(help="Gantt picture of planned against executed.")
+    ] = Path("out/up-gantt.png"),
+    live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
 ) -> None:
-    """A node of a distributed cell as a process on Zenoh (distributed extra)."""
-    from hatp.execution.commands import Scenario, load_scenario
-    from hatp.execution.runner import RunConfig
-    from hatp.model.cell import load_cell
-    from hatp.nodes.central import serve_node
-    from hatp.planning.solvers.registry import get_solver
-    from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT
+    """The cell distributed on loopback: sim-cell, planner, recogniser and a pose node (playing
+    --skeletons, or MediaPipe on --video) as processes, the central node here with the live
+    view."""
+    from hatp.cli_nodes import NodeOptions, UpOptions, up
 
-    if role != "central":
-        raise ModelError(f"unknown node {role!r} (central; planner, sim-cell, pose: not yet)")
-    loaded = load_cell(cell)
-    scenario = load_scenario(commands, set(loaded.gestures)) if commands else Scenario()
-    deadlines: dict[str, float] = {}
-    for item in watch or []:
-        node, _, seconds = item.partition("=")
-        try:
-            deadlines[node] = float(seconds)
-        except ValueError:
-            raise ModelError(f"--watch {item!r}: expected NODE=SECONDS") from None
-        if not node or deadlines[node] <= 0:
-            raise ModelError(f"--watch {item!r}: expected NODE=SECONDS with SECONDS > 0")
-    config = RunConfig(
-        get_solver(solver),
-        scenario=scenario,
-        realtime=True,
-        speed=speed,
-        deadlines=deadlines,
+    opts = UpOptions(
+        NodeOptions(speed=speed, seed=seed, faults=faults, commands=commands, solver=solver),
+        skeletons,
+        video,
+        recogniser,
+        deadline,
+        dashboard=DASHBOARD_PORT if dashboard else None,
     )
-    result = serve_node(
-        loaded,
-        config,
-        tuple(listen or [DEFAULT_ENDPOINT]),
-        tuple(connect or []),
-        lambda e: console.print(e.describe(), highlight=False),
-    )
+    result = up(console, cell, opts, live, gantt)
     if not result.reached_goal:
         raise typer.Exit(1)
 

@@ -114,6 +114,7 @@ class CentralNode:
         max_retries: How often a task that no other agent can do is tried again after failing.
         deadlines: Node role -> seconds it may stay silent (heartbeats, :meth:`heartbeat`);
             past it the robot lane stops safely until every watched node is heard again.
+            Seconds of the loop's clock, not cell time: a sped-up demo keeps real deadlines.
     """
 
     cell: Cell
@@ -185,7 +186,7 @@ class CentralNode:
 
     def heartbeat(self, node: str) -> None:
         """A node says it is alive (the recogniser, the cell's executors, ...)."""
-        self._beats[node] = self.now()
+        self._beats[node] = asyncio.get_running_loop().time()
         if node in self._silent:
             self._silent.discard(node)
             self._emit(EventKind.NODE_ALIVE, None, node=node)
@@ -200,9 +201,9 @@ class CentralNode:
         period = min(self.deadlines.values()) / 4
         while True:
             await asyncio.sleep(period)
-            now = self.now()
+            now = asyncio.get_running_loop().time()
             for node, limit in self.deadlines.items():
-                silent_for = now - self._beats.get(node, self._offset)
+                silent_for = now - self._beats.get(node, self._t0)
                 if node not in self._silent and silent_for > limit:
                     self._silent.add(node)
                     self._emit(EventKind.NODE_SILENT, None, node=node, silent_s=silent_for)

@@ -11,6 +11,7 @@ from hatp.execution.central import CentralNode, RunResult
 from hatp.execution.clock import run_simulated
 from hatp.execution.commands import OperatorCommand, Scenario
 from hatp.execution.events import Event, EventKind
+from hatp.execution.executor import Executor
 from hatp.execution.journal import Journal, resume_point
 from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.cell import Cell
@@ -58,6 +59,7 @@ async def run_node(
     config: RunConfig,
     listener: Callable[[Event], None] | None = None,
     on_node: Callable[[CentralNode], None] | None = None,
+    executor: Executor | None = None,
 ) -> RunResult:
     """Execute ``cell`` under ``config`` in the running event loop.
 
@@ -67,16 +69,11 @@ async def run_node(
         listener: Called with every event.
         on_node: Called with the central node before it starts (to connect it to a bus, a
             dashboard, a recogniser: anything that calls ``node.command``).
+        executor: Runs the primitives (default: the simulated cell of ``config``; another
+            executor, e.g. a cell node over the bus, brings its own faults).
     """
-    faults = Faults(
-        config.faults.grasp,
-        config.faults.detect,
-        config.faults.human_slow,
-        config.faults.timeout,
-        config.faults.spread,
-        config.faults.scripted + config.scenario.faults,
-    )
-    sim = SimulatedCell(faults, config.seed, config.speed if config.realtime else 1.0)
+    if executor is None:
+        executor = simulated_cell(config)
     planner = Planner(cell, config.solver, SolveOptions(config.objective, config.time_limit))
     journal = Journal(config.journal) if config.journal is not None else None
     try:
@@ -106,7 +103,7 @@ async def run_node(
         node = CentralNode(
             cell,
             planner,
-            sim,
+            executor,
             journal=journal,
             listener=on_event,
             resume=point,
@@ -128,6 +125,20 @@ async def run_node(
     finally:
         if journal is not None:
             journal.close()
+
+
+def simulated_cell(config: RunConfig) -> SimulatedCell:
+    """The simulated cell of ``config``: its faults, the scenario's scripted faults, its seed
+    and, on the wall clock, its speed."""
+    faults = Faults(
+        config.faults.grasp,
+        config.faults.detect,
+        config.faults.human_slow,
+        config.faults.timeout,
+        config.faults.spread,
+        config.faults.scripted + config.scenario.faults,
+    )
+    return SimulatedCell(faults, config.seed, config.speed if config.realtime else 1.0)
 
 
 def run_cell(

@@ -1,11 +1,12 @@
-"""The central node on the bus: it publishes every event (:mod:`hatp.transport.bridge`) and takes
-gestures and operator commands from the bus, besides the scripted scenario."""
+"""The central node on the bus: it publishes every event (:mod:`hatp.transport.bridge`), takes
+gestures, operator commands and heartbeats from the bus besides the scripted scenario, and
+executes on a simulated cell in its own process or on a cell node over the bus."""
 
 from __future__ import annotations
 
 import asyncio
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 from hatp.execution.central import CentralNode, RunResult
@@ -15,6 +16,8 @@ from hatp.execution.runner import RunConfig, run_node
 from hatp.model.cell import Cell
 from hatp.transport.bridge import EventPublisher, attach_commands, attach_heartbeats
 from hatp.transport.bus import Bus
+from hatp.transport.executor import BusExecutor
+from hatp.transport.heartbeat import wait_for_nodes
 from hatp.transport.keys import CellKeys
 
 
@@ -24,8 +27,12 @@ async def run_central(
     bus: Bus,
     keys: CellKeys,
     listener: Callable[[Event], None] | None = None,
+    *,
+    remote_cell: bool = False,
+    wait_for: Collection[str] = (),
+    wait_timeout: float = 60.0,
 ) -> RunResult:
-    """Run the central node on the simulated cell, connected to ``bus``, in the running loop.
+    """Run the central node connected to ``bus``, in the running loop.
 
     Args:
         cell: The cell.
@@ -33,19 +40,34 @@ async def run_central(
         bus: Where events go and gestures and commands come from.
         keys: The cell's keys.
         listener: Also called with every event, after it is published.
+        remote_cell: Execute on the cell node over the bus (``hatp node sim-cell``) instead of
+            a simulated cell in this process (whose faults ``config`` gives).
+        wait_for: Nodes whose first heartbeat the run waits for (the cell node, the
+            recogniser), so that no request is sent before they listen.
+        wait_timeout: Seconds to wait for them.
+
+    Raises:
+        TimeoutError: a node in ``wait_for`` sent no heartbeat in time (named).
     """
     loop = asyncio.get_running_loop()
     subs: list[Any] = []
+    if wait_for:
+        await wait_for_nodes(bus, keys, set(wait_for), wait_timeout)
+    executor = BusExecutor(bus, keys) if remote_cell else None
 
     def connect(node: CentralNode) -> None:
         subs.extend(attach_commands(bus, keys, loop, node.command))
         subs.append(attach_heartbeats(bus, keys, loop, node.heartbeat))
 
     try:
-        return await run_node(cell, config, EventPublisher(bus, keys, listener), connect)
+        return await run_node(
+            cell, config, EventPublisher(bus, keys, listener), connect, executor=executor
+        )
     finally:
         for sub in subs:
             sub.close()
+        if executor is not None:
+            executor.close()
 
 
 def run_on_bus(
@@ -54,11 +76,16 @@ def run_on_bus(
     bus: Bus,
     keys: CellKeys,
     listener: Callable[[Event], None] | None = None,
+    *,
+    remote_cell: bool = False,
+    wait_for: Collection[str] = (),
 ) -> RunResult:
     """:func:`run_central` on its own loop: the wall clock with ``config.realtime``, else
     simulated time (where commands from other threads land at whatever cell time it has
     reached)."""
-    coro = run_central(cell, config, bus, keys, listener)
+    coro = run_central(
+        cell, config, bus, keys, listener, remote_cell=remote_cell, wait_for=wait_for
+    )
     return asyncio.run(coro) if config.realtime else run_simulated(coro)
 
 
@@ -68,10 +95,21 @@ def serve_node(
     listen: tuple[str, ...],
     connect: tuple[str, ...],
     listener: Callable[[Event], None] | None = None,
+    *,
+    remote_cell: bool = False,
+    wait_for: Collection[str] = (),
 ) -> RunResult:
     """``hatp node central``: the central node as a process on Zenoh, on the wall clock."""
     from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
 
     keys = CellKeys(cell.path.name)
     with ZenohBus(ZenohConfig(listen=listen, connect=connect)) as bus:
-        return run_on_bus(cell, dataclasses.replace(config, realtime=True), bus, keys, listener)
+        return run_on_bus(
+            cell,
+            dataclasses.replace(config, realtime=True),
+            bus,
+            keys,
+            listener,
+            remote_cell=remote_cell,
+            wait_for=wait_for,
+        )

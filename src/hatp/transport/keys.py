@@ -15,6 +15,9 @@ key                            message             who publishes
 ``hatp/<cell>/event``           JournalEvent        central node (every journaled event)
 ``hatp/<cell>/heartbeat/<n>``   Heartbeat           every node ``n``
 ``hatp/<cell>/planner``         PlanRequest/Reply   planner node (request/reply service)
+``hatp/<cell>/exec/request``    ExecRequest         central node (a primitive to execute)
+``hatp/<cell>/exec/control``    ExecControl         central node (cancel, finish now)
+``hatp/<cell>/exec/result``     ExecResult          cell node (how an execution ended)
 =============================  ==================  =====================================
 
 ``*`` matches one chunk (the text between two ``/``) and ``**`` any number of chunks, zero
@@ -111,6 +114,21 @@ class CellKeys:
     def planner(self) -> str:
         """The planner's request/reply service."""
         return f"{self.root}/planner"
+
+    @property
+    def exec_request(self) -> str:
+        """Primitives the central node sends to the cell node."""
+        return f"{self.root}/exec/request"
+
+    @property
+    def exec_control(self) -> str:
+        """Cancel / finish-now orders for running executions."""
+        return f"{self.root}/exec/control"
+
+    @property
+    def exec_result(self) -> str:
+        """Outcomes of executions, from the cell node."""
+        return f"{self.root}/exec/result"
 
 
 def key_matches(expr: str, key: str) -> bool:

@@ -241,6 +241,79 @@ class PlanReply:
     error: str = ""
 
 
+@dataclass(frozen=True)
+class SensorReading:
+    """A sensor event reported with an execution result (``ply detected: ply1``)."""
+
+    name: str
+    add: tuple[tuple[str, ...], ...] = ()
+    delete: tuple[tuple[str, ...], ...] = ()
+
+
+@dataclass(frozen=True)
+class ExecRequest:
+    """The central node asks the cell node to execute one primitive.
+
+    Attributes:
+        run: The central node's run id (results of an earlier run are ignored).
+        handle: The request's handle, unique within the run.
+        task: The task the primitive belongs to.
+        primitive: The ground primitive (``gripper-activation(ply1)``).
+        mode: Who executes it (``human``, ``robot``, ``both``).
+        binding: The executor binding's name (``actions.yaml``).
+        params: The binding's parameters.
+        nominal: The model's duration (seconds).
+        spread: The cell file's coefficient of variation of the duration, if any.
+    """
+
+    TYPE: ClassVar[str] = "exec-request"
+    run: str
+    handle: int
+    task: str
+    primitive: str
+    mode: str
+    binding: str
+    nominal: float
+    params: dict[str, Any] = field(default_factory=dict)
+    spread: float | None = None
+
+
+@dataclass(frozen=True)
+class ExecControl:
+    """Change a running execution: ``cancel`` it, or ``finish`` a human action now (DrapeNext).
+
+    Attributes:
+        run: The central node's run id.
+        handle: The execution.
+        op: ``cancel`` or ``finish``.
+    """
+
+    TYPE: ClassVar[str] = "exec-control"
+    run: str
+    handle: int
+    op: str
+
+
+@dataclass(frozen=True)
+class ExecResult:
+    """How an execution ended, from the cell node.
+
+    Attributes:
+        run: The central node's run id it answers.
+        handle: The execution.
+        status: ``succeeded``, ``failed`` or ``cancelled``.
+        message: Why it failed.
+        sensors: What the sensors saw meanwhile.
+    """
+
+    TYPE: ClassVar[str] = "exec-result"
+    run: str
+    handle: int
+    status: str
+    message: str = ""
+    sensors: tuple[SensorReading, ...] = ()
+
+
 Message = (
     SkeletonFrame
     | GestureEvent
@@ -253,6 +326,9 @@ Message = (
     | Heartbeat
     | PlanRequest
     | PlanReply
+    | ExecRequest
+    | ExecControl
+    | ExecResult
 )
 """Anything that travels on the bus."""
 
@@ -263,7 +339,7 @@ MESSAGE_TYPES: Mapping[str, type[Message]] = types.MappingProxyType(
 
 
 # Resolving string annotations is slow (a message decode would be dominated by it): once here.
-_NESTED = (PlanEntry,)
+_NESTED = (PlanEntry, SensorReading)
 _HINTS: Mapping[type[Any], Mapping[str, Any]] = types.MappingProxyType(
     {
         cls: types.MappingProxyType(typing.get_type_hints(cls))
@@ -272,10 +348,26 @@ _HINTS: Mapping[type[Any], Mapping[str, Any]] = types.MappingProxyType(
 )
 
 
+_FIELDS: Mapping[type[Any], tuple[str, ...]] = types.MappingProxyType(
+    {cls: tuple(f.name for f in dataclasses.fields(cls)) for cls in _HINTS}
+)
+
+
 def encode(message: Message) -> bytes:
     """The wire form of ``message``."""
-    body = dataclasses.asdict(message)
+    body = _plain(message)
     return json.dumps({"type": message.TYPE, "body": body}, separators=(",", ":")).encode()
+
+
+def _plain(value: Any) -> Any:
+    # ``dataclasses.asdict`` deep-copies every field, which made encoding the largest cost of
+    # publishing an event; JSON takes tuples, lists and dicts as they are, so only nested
+    # dataclasses need converting.
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f: _plain(getattr(value, f)) for f in _FIELDS[type(value)]}
+    if isinstance(value, tuple | list) and value and dataclasses.is_dataclass(value[0]):
+        return [_plain(v) for v in value]
+    return value
 
 
 def decode(payload: bytes | str) -> Message:

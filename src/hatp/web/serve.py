@@ -79,7 +79,7 @@ def _announce(console: Console, server: Server, live: bool) -> None:
         console.print(f"with commands: {server.command_url}", highlight=False)
 
 
-def _wait_for_ctrl_c(console: Console, server: Server) -> None:
+def wait_for_ctrl_c(console: Console, server: Server) -> None:
     console.print("serving until Ctrl-C")
     try:
         while True:
@@ -135,7 +135,7 @@ def run_with_dashboard(
         result = run_on_bus(cell, config, bus, keys, lambda e: console.print(e.describe()))
         summary(console, result, gantt)
         if linger:
-            _wait_for_ctrl_c(console, server)
+            wait_for_ctrl_c(console, server)
         else:
             server.stop()
     return result
@@ -176,7 +176,7 @@ def serve(
         hub = replay_hub(journal, keys.cell, gestures)
         server = start_server(hub, host, port)
         _announce(console, server, live=False)
-        _wait_for_ctrl_c(console, server)
+        wait_for_ctrl_c(console, server)
         return
     from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
 
@@ -186,6 +186,6 @@ def serve(
         follow_bus(hub, bus, keys)
         server = start_server(hub, host, port)
         _announce(console, server, live=True)
-        _wait_for_ctrl_c(console, server)
+        wait_for_ctrl_c(console, server)
     finally:
         bus.close()

@@ -1,0 +1,89 @@
+"""Heartbeats: every node says it is alive a few times per second (``hatp/<cell>/heartbeat/<n>``);
+the central node stops the robot lane when a watched node goes silent past its deadline."""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+
+from hatp.transport.bus import Bus, on_loop
+from hatp.transport.keys import CellKeys
+from hatp.transport.messages import Heartbeat
+
+PERIOD = 0.25
+"""Seconds between two heartbeats: a deadline of 1 s tolerates three lost ones."""
+
+
+async def beat(bus: Bus, keys: CellKeys, node: str, period: float = PERIOD) -> None:
+    """Publish ``node``'s heartbeat every ``period`` seconds until cancelled."""
+    key = keys.heartbeat(node)
+    seq = 0
+    while True:
+        bus.publish(key, Heartbeat(node, time.monotonic(), seq))
+        seq += 1
+        await asyncio.sleep(period)
+
+
+class HeartbeatThread:
+    """Heartbeats from a thread, for nodes whose main loop blocks (a camera, a model).
+
+    Args:
+        bus: The cell bus.
+        keys: The cell's keys.
+        node: The node's role.
+        period: Seconds between heartbeats.
+    """
+
+    def __init__(self, bus: Bus, keys: CellKeys, node: str, period: float = PERIOD) -> None:
+        self._stop = threading.Event()
+        self._thread = threading.Thread(
+            target=self._run, args=(bus, keys.heartbeat(node), node, period), daemon=True
+        )
+
+    def _run(self, bus: Bus, key: str, node: str, period: float) -> None:
+        seq = 0
+        while not self._stop.is_set():
+            bus.publish(key, Heartbeat(node, time.monotonic(), seq))
+            seq += 1
+            self._stop.wait(period)
+
+    def __enter__(self) -> HeartbeatThread:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+async def wait_for_nodes(bus: Bus, keys: CellKeys, nodes: set[str], timeout: float) -> None:
+    """Return once every node in ``nodes`` sent a heartbeat.
+
+    Raises:
+        TimeoutError: naming the nodes not heard within ``timeout`` seconds.
+    """
+    loop = asyncio.get_running_loop()
+    heard: set[str] = set()
+    changed = asyncio.Event()
+
+    def on_beat(_key: str, message: object) -> None:
+        if isinstance(message, Heartbeat) and message.node in nodes:
+            heard.add(message.node)
+            changed.set()
+
+    sub = bus.subscribe(keys.heartbeat("*"), on_loop(loop, on_beat))
+    try:
+        deadline = loop.time() + timeout
+        while not nodes <= heard:
+            left = deadline - loop.time()
+            if left <= 0:
+                missing = ", ".join(sorted(nodes - heard))
+                raise TimeoutError(f"no heartbeat from {missing} within {timeout:g} s")
+            changed.clear()
+            try:
+                await asyncio.wait_for(changed.wait(), left)
+            except TimeoutError:
+                continue
+    finally:
+        sub.close()

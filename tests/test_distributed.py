@@ -1,0 +1,269 @@
+"""The cell with its nodes as separate processes on Zenoh (loopback): the scripted scenario gives
+the in-process event sequence, a killed cell or recogniser node stops the robot lane safely,
+the planner answers as a service, and ``hatp up`` runs everything end to end."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import importlib.util
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from hatp.execution.central import RunResult
+from hatp.execution.events import Event, EventKind
+from hatp.execution.runner import RunConfig, run_cell
+from hatp.model.cell import load_cell
+from hatp.planning.validate import validate_plan
+from tests.conftest import EXAMPLES
+
+pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
+
+from hatp.cli_nodes import free_endpoint
+from hatp.transport.keys import CellKeys
+from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+
+DRAPING = EXAMPLES / "draping"
+SCENARIO = DRAPING / "scenario.yaml"
+SPEED = 40.0
+
+
+@contextlib.contextmanager
+def node(role: str, endpoint: str, *args: str) -> Iterator[subprocess.Popen[bytes]]:
+    """``hatp node ROLE`` connected to ``endpoint``; killed at the end."""
+    cmd = [sys.executable, "-m", "hatp.cli", "node", role, str(DRAPING), "--connect", endpoint]
+    proc = subprocess.Popen([*cmd, *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+class Central:
+    """The central node on Zenoh in a thread of this process, stoppable from the test."""
+
+    def __init__(self, endpoint: str, config: RunConfig, **kwargs: object) -> None:
+        self.events: list[Event] = []
+        self.result: RunResult | None = None
+        self.error: BaseException | None = None
+        self._changed = threading.Condition()
+        self._bus = ZenohBus(ZenohConfig(listen=(endpoint,)))
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._task: asyncio.Task[RunResult] | None = None
+        self._thread = threading.Thread(target=self._run, args=(config, kwargs), daemon=True)
+        self._thread.start()
+
+    def _on_event(self, event: Event) -> None:
+        with self._changed:
+            self.events.append(event)
+            self._changed.notify_all()
+
+    def _run(self, config: RunConfig, kwargs: dict[str, object]) -> None:
+        from hatp.nodes.central import run_central
+
+        cell = load_cell(DRAPING)
+
+        async def main() -> RunResult:
+            self._loop = asyncio.get_running_loop()
+            coro = run_central(
+                cell, config, self._bus, CellKeys("draping"), self._on_event, **kwargs
+            )  # type: ignore[arg-type]
+            self._task = asyncio.ensure_future(coro)
+            return await self._task
+
+        try:
+            self.result = asyncio.run(main())
+        except BaseException as exc:  # re-raised by join()
+            self.error = exc
+        with self._changed:
+            self._changed.notify_all()
+
+    def wait_for(self, test: Callable[[list[Event]], bool], timeout: float) -> bool:
+        with self._changed:
+            return self._changed.wait_for(
+                lambda: test(self.events) or not self._thread.is_alive(), timeout
+            ) and test(self.events)
+
+    def join(self, timeout: float) -> RunResult:
+        self._thread.join(timeout)
+        assert not self._thread.is_alive(), "the central node did not finish"
+        if self.error is not None:
+            raise self.error
+        assert self.result is not None
+        return self.result
+
+    def stop(self) -> None:
+        if self._loop is not None and self._task is not None and self._thread.is_alive():
+            self._loop.call_soon_threadsafe(self._task.cancel)
+        self._thread.join(10)
+        self._bus.close()
+
+
+def _scenario_config(seed: int, realtime: bool) -> RunConfig:
+    from hatp.execution.commands import load_scenario
+    from hatp.planning.solvers.registry import get_solver
+
+    cell = load_cell(DRAPING)
+    scenario = load_scenario(SCENARIO, set(cell.gestures))
+    return RunConfig(
+        get_solver("auto"), scenario=scenario, seed=seed, realtime=realtime, speed=SPEED
+    )
+
+
+def _threads(events: list[Event]) -> dict[str, list[tuple[str, str | None]]]:
+    """The run's events as threads that real time cannot reorder: each task's own events in
+    order, and the plans, the commands and each ply's sensor readings in order. Between two
+    threads the order depends on a few milliseconds of wall clock (a replan after the robot's
+    failure against an operator's command half a second of cell time later, 12 ms at 40x
+    speed), so it is not compared."""
+    skip = {EventKind.NODE_ALIVE, EventKind.NODE_SILENT}
+    out: dict[str, list[tuple[str, str | None]]] = {}
+    for e in events:
+        if e.kind in skip:
+            continue
+        if e.task is not None:
+            thread = e.task
+        elif e.kind is EventKind.SENSOR:
+            thread = "sensor " + str(e.data.get("name", "")).rpartition(": ")[2]
+        else:
+            thread = e.kind.value
+        out.setdefault(thread, []).append((e.kind.value, e.task))
+    return out
+
+
+@pytest.mark.slow
+def test_the_scenario_with_a_cell_node_process_gives_the_in_process_events() -> None:
+    reference = run_cell(load_cell(DRAPING), _scenario_config(3, realtime=False))
+    endpoint = free_endpoint()
+    central = Central(
+        endpoint, _scenario_config(3, realtime=True), remote_cell=True, wait_for=["cell"]
+    )
+    try:
+        with node(
+            "sim-cell", endpoint, "--seed", "3", "--speed", str(SPEED), "--commands", str(SCENARIO)
+        ):
+            result = central.join(120)
+    finally:
+        central.stop()
+    assert result.reached_goal and reference.reached_goal
+    assert len(result.events) == len(reference.events)
+    assert _threads(result.events) == _threads(reference.events)
+    kinds = {e.kind for e in result.events}
+    assert {EventKind.RECOVERY, EventKind.COMMAND, EventKind.GOAL} <= kinds
+    assert validate_plan(load_cell(DRAPING), result.first_plan) == []  # type: ignore[arg-type]
+
+
+def _robot_dispatch_after(events: list[Event], t: float) -> bool:
+    return any(
+        e.kind is EventKind.DISPATCH and e.data.get("mode") in ("robot", "both") and e.time > t
+        for e in events
+    )
+
+
+def _stop_event(events: list[Event], role: str) -> Event | None:
+    return next(
+        (e for e in events if e.kind is EventKind.STOP and role in str(e.data.get("reason", ""))),
+        None,
+    )
+
+
+@pytest.mark.slow
+def test_killing_the_cell_node_stops_the_robot_lane_and_says_why() -> None:
+    endpoint = free_endpoint()
+    config = _scenario_config(1, realtime=True)
+    config.deadlines = {"cell": 1.0}
+    central = Central(endpoint, config, remote_cell=True, wait_for=["cell"])
+    try:
+        with node("sim-cell", endpoint, "--seed", "1", "--speed", str(SPEED)) as proc:
+            assert central.wait_for(
+                lambda ev: sum(e.kind is EventKind.TASK_DONE for e in ev) >= 2, 60
+            ), "the cell node executed nothing"
+            proc.kill()
+            killed = time.monotonic()
+            assert central.wait_for(lambda ev: _stop_event(ev, "cell") is not None, 10)
+            noticed = time.monotonic() - killed
+        events = list(central.events)
+    finally:
+        central.stop()
+    silent = [e for e in events if e.kind is EventKind.NODE_SILENT]
+    assert silent and silent[0].data["node"] == "cell"
+    stop = _stop_event(events, "cell")
+    assert stop is not None and "deadline 1 s" in stop.data["reason"]
+    assert noticed < 3.0  # the deadline plus the watchdog's quarter-deadline period, with slack
+    assert not _robot_dispatch_after(events, stop.time)
+    assert not any(e.kind is EventKind.GOAL for e in events)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("torch") is None, reason="torch is not installed")
+def test_killing_the_recogniser_node_stops_the_robot_lane() -> None:
+    endpoint = free_endpoint()
+    config = _scenario_config(1, realtime=True)
+    config.deadlines = {"recogniser": 1.0}
+    with node("recogniser", endpoint) as proc:
+        central = Central(endpoint, config, wait_for=["recogniser"])
+        try:
+            assert central.wait_for(lambda ev: any(e.kind is EventKind.DISPATCH for e in ev), 60), (
+                "the run did not start"
+            )
+            proc.kill()
+            assert central.wait_for(lambda ev: _stop_event(ev, "recogniser") is not None, 10)
+            events = list(central.events)
+        finally:
+            central.stop()
+    stop = _stop_event(events, "recogniser")
+    assert stop is not None
+    assert not _robot_dispatch_after(events, stop.time)
+
+
+def test_the_planner_node_answers_over_zenoh() -> None:
+    from hatp.nodes.planner import request_plan
+    from hatp.transport.bus import TransportError
+    from hatp.transport.messages import PlanRequest
+
+    endpoint = free_endpoint()
+    keys = CellKeys("draping")
+    with (
+        ZenohBus(ZenohConfig(listen=(endpoint,))) as bus,
+        node("planner", endpoint, "--solver", "exact"),
+    ):
+        from hatp.transport.heartbeat import wait_for_nodes
+
+        asyncio.run(wait_for_nodes(bus, keys, {"planner"}, 60))
+        plan = request_plan(bus, keys, PlanRequest(), timeout=30)
+        with pytest.raises(TransportError, match="unknown task"):
+            request_plan(bus, keys, PlanRequest(None, ("transport(ply9)",)), timeout=30)
+    assert validate_plan(load_cell(DRAPING), plan) == []
+    assert plan.status.value == "optimal"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("torch") is None, reason="torch is not installed")
+def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
+    tmp_path: Path,
+) -> None:
+    stream = DRAPING / "skeletons" / "synthetic_stream.npz"
+    cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--skeletons", str(stream)]
+    cmd += ["--speed", str(SPEED), "--no-live", "--gantt", str(tmp_path / "gantt.png")]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "goal reached" in done.stdout
+    logs = tmp_path / "out" / "up"
+    recogniser = (logs / "recogniser.log").read_text()
+    assert "0 gestures" not in recogniser and "gestures" in recogniser
+    assert "frames sent" in (logs / "pose.log").read_text()
+    served = (logs / "sim-cell.log").read_text()
+    assert "executions served" in served and " 0 executions" not in served
+    assert (tmp_path / "gantt.png").stat().st_size > 0

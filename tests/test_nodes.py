@@ -1,0 +1,224 @@
+"""Nodes of a distributed cell: the central node executing on a cell node over the bus, the
+planner service, the recogniser and the replayed pose stream, in one loop and as processes."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hatp.execution.clock import run_simulated
+from hatp.execution.commands import load_scenario
+from hatp.execution.events import EventKind
+from hatp.execution.executor import ExecutionRequest, ExecutionStatus
+from hatp.execution.runner import RunConfig, run_cell, simulated_cell
+from hatp.execution.sim import Faults, SimulatedCell
+from hatp.model.actions import ExecutorBinding
+from hatp.model.cell import load_cell
+from hatp.model.refs import parse_ref
+from hatp.nodes.central import run_central
+from hatp.nodes.planner import PlannerService, request_plan
+from hatp.nodes.sim_cell import run_sim_cell
+from hatp.planning.problem import Mode
+from hatp.planning.replan import Planner
+from hatp.planning.solvers.registry import get_solver
+from hatp.planning.validate import validate_plan
+from hatp.transport.bus import TransportError
+from hatp.transport.executor import BusExecutor, ExecutorService
+from hatp.transport.inproc import InProcBus
+from hatp.transport.keys import CellKeys
+from hatp.transport.messages import ExecResult, PlanRequest
+from tests.conftest import EXAMPLES
+
+DRAPING = EXAMPLES / "draping"
+SCENARIO = DRAPING / "scenario.yaml"
+STREAM = DRAPING / "skeletons" / "synthetic_stream.npz"
+
+
+def _config(seed: int = 3) -> RunConfig:
+    cell = load_cell(DRAPING)
+    scenario = load_scenario(SCENARIO, set(cell.gestures))
+    return RunConfig(get_solver("auto"), scenario=scenario, seed=seed)
+
+
+def test_a_cell_node_over_the_bus_gives_the_same_run_as_the_cell_in_process() -> None:
+    cell = load_cell(DRAPING)
+    config = _config()
+    reference = run_cell(cell, config)
+
+    async def main() -> tuple[object, int]:
+        bus, keys, stop = InProcBus(), CellKeys("draping"), asyncio.Event()
+        node = asyncio.ensure_future(run_sim_cell(cell, simulated_cell(config), bus, keys, stop))
+        result = await run_central(cell, config, bus, keys, remote_cell=True, wait_for=["cell"])
+        stop.set()
+        return result, await node
+
+    result, served = run_simulated(main())
+    events = result.events  # type: ignore[attr-defined]
+    assert reference.reached_goal and result.reached_goal  # type: ignore[attr-defined]
+    # Scripted faults, recoveries and gestures included: the same events at the same times.
+    assert [(e.kind, e.task, round(e.time, 6)) for e in events] == [
+        (e.kind, e.task, round(e.time, 6)) for e in reference.events
+    ]
+    assert any(e.kind is EventKind.RECOVERY for e in events)
+    assert served == sum(1 for e in events if e.kind is EventKind.STEP) + sum(
+        1 for e in events if e.kind is EventKind.FAILURE
+    )
+
+
+def _request(cell: object, primitive: str, mode: Mode, nominal: float) -> ExecutionRequest:
+    ref = parse_ref(primitive)
+    assert ref is not None
+    prim = cell.ground_primitive(ref)  # type: ignore[attr-defined]
+    return ExecutionRequest("t", prim, mode, ExecutorBinding("sim"), nominal)
+
+
+def test_bus_executor_finishes_cancels_and_ignores_other_runs() -> None:
+    cell = load_cell(DRAPING)
+
+    async def main() -> list[object]:
+        bus, keys = InProcBus(), CellKeys("draping")
+        service = ExecutorService(cell, SimulatedCell(Faults(spread=0.0)), bus, keys)
+        service.start()
+        ex = BusExecutor(bus, keys)
+        human = await ex.start(_request(cell, "draping(ply1)", Mode.HUMAN, 100.0))
+        robot = await ex.start(_request(cell, "move(ply1, home, table)", Mode.ROBOT, 100.0))
+        await asyncio.sleep(1.0)
+        assert ex.status(human) is ExecutionStatus.RUNNING
+        assert not ex.finish(robot)  # only a human action can be finished by the operator
+        assert ex.finish(human)
+        finished = await ex.result(human)
+        await ex.cancel(robot)
+        cancelled = await ex.result(robot)
+        # A result of another run with the same handle changes nothing.
+        third = await ex.start(_request(cell, "move(ply2, home, table)", Mode.ROBOT, 5.0))
+        bus.publish(keys.exec_result, ExecResult("another-run", third, "failed", "stale"))
+        last = await ex.result(third)
+        t = asyncio.get_running_loop().time()
+        service.close()
+        ex.close()
+        return [finished, cancelled, last, t]
+
+    finished, cancelled, last, t = run_simulated(main())
+    assert finished.status is ExecutionStatus.SUCCEEDED  # type: ignore[attr-defined]
+    assert finished.message == "done by operator"  # type: ignore[attr-defined]
+    assert cancelled.status is ExecutionStatus.CANCELLED  # type: ignore[attr-defined]
+    assert last.status is ExecutionStatus.SUCCEEDED  # type: ignore[attr-defined]
+    assert t == pytest.approx(6.0)  # the finished and cancelled actions did not run their 100 s
+
+
+def test_a_request_the_cell_cannot_ground_fails_and_the_node_goes_on() -> None:
+    cell = load_cell(DRAPING)
+
+    async def main() -> list[ExecResult]:
+        bus, keys = InProcBus(), CellKeys("draping")
+        service = ExecutorService(cell, SimulatedCell(Faults(spread=0.0)), bus, keys)
+        service.start()
+        got: list[ExecResult] = []
+        bus.subscribe(keys.exec_result, lambda _k, m: got.append(m))  # type: ignore[arg-type,misc]
+        from hatp.transport.messages import ExecRequest
+
+        bus.publish(keys.exec_request, ExecRequest("r", 1, "t", "fly(ply1)", "robot", "sim", 1.0))
+        bus.publish(
+            keys.exec_request,
+            ExecRequest("r", 2, "t", "move(ply1, home, table)", "robot", "sim", 1.0),
+        )
+        await asyncio.sleep(5.0)
+        service.close()
+        return got
+
+    got = run_simulated(main())
+    assert [(r.handle, r.status) for r in got] == [(1, "failed"), (2, "succeeded")]
+    assert "fly" in got[0].message
+
+
+def test_planner_service_plans_and_replans_and_says_why_not() -> None:
+    cell = load_cell(DRAPING)
+    service = PlannerService(cell, Planner(cell, get_solver("exact")))
+    with InProcBus() as bus:
+        keys = CellKeys("draping")
+        bus.serve(keys.planner, service)
+        first = request_plan(bus, keys, PlanRequest())
+        assert validate_plan(cell, first) == []
+        done = tuple(e.task for e in first.tasks[:3])
+        # The state after the first three tasks, from the plan's own effects.
+        state = cell.init
+        for task in done:
+            action = cell.ground(parse_ref(task))  # type: ignore[arg-type]
+            state = state.apply(action.add, action.delete)
+        atoms = tuple(sorted(state.atoms))
+        again = request_plan(bus, keys, PlanRequest(atoms, done, 100.0, "inspection(ply1)"))
+        assert {e.task for e in again.tasks}.isdisjoint(done)
+        assert (
+            again.tasks[0].task == "inspection(ply1)"
+            or min(again.tasks, key=lambda e: e.start).task == "inspection(ply1)"
+        )
+        with pytest.raises(TransportError, match="unknown task"):
+            request_plan(bus, keys, PlanRequest(atoms, ("transport(ply9)",)))
+    assert service.served == 2
+
+
+def test_retargeting_makes_the_models_layout_from_mediapipe() -> None:
+    from hatp.errors import ModelError
+    from hatp.recognition.layouts import COCO19, MEDIAPIPE33, NATOPS8
+    from hatp.recognition.retarget import retarget, retarget_map
+
+    mapping = retarget_map(MEDIAPIPE33, COCO19)
+    rng = np.random.default_rng(0)
+    joints = rng.normal(size=(MEDIAPIPE33.num_joints, 3))
+    out = retarget(joints, mapping)
+    assert out.shape == (COCO19.num_joints, 3)
+    shoulders = joints[[MEDIAPIPE33.index("l_shoulder"), MEDIAPIPE33.index("r_shoulder")]]
+    np.testing.assert_allclose(out[COCO19.index("neck")], shoulders.mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(
+        out[COCO19.index("l_wrist")], joints[MEDIAPIPE33.index("l_wrist")], rtol=1e-6
+    )
+    with pytest.raises(ModelError, match="l_hip"):
+        retarget_map(NATOPS8, COCO19)
+
+
+torch_missing = pytest.mark.skipif(
+    __import__("importlib").util.find_spec("torch") is None,
+    reason="torch is not installed (the [recognition] extra)",
+)
+
+
+@torch_missing
+def test_recogniser_node_finds_the_recorded_streams_gestures() -> None:
+    from hatp.nodes.recogniser import RecogniserNode
+    from hatp.nodes.replay import frame_message
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamingRecogniser, load_recording
+
+    model = GestureModel.load(DRAPING_MODEL)
+    recording = load_recording(STREAM)
+    offline = [e.label for e in StreamingRecogniser(model).run(recording.frames())]
+    with InProcBus() as bus:
+        keys = CellKeys("draping")
+        node = RecogniserNode(model, bus, keys)
+        heard: list[str] = []
+        bus.subscribe(keys.gesture, lambda _k, m: heard.append(m.label))  # type: ignore[attr-defined]
+        bus.subscribe(keys.skeleton(), node.on_frame)
+        for k in range(len(recording.times)):
+            bus.publish(keys.skeleton("cam0"), frame_message(recording, k, "cam0"))
+    assert offline and heard == offline
+    assert node.frames == len(recording.times)
+
+
+def test_up_refuses_a_missing_pose_environment(tmp_path: Path) -> None:
+    from rich.console import Console
+
+    from hatp.cli_nodes import NodeOptions, run_node_process
+    from hatp.errors import ModelError
+
+    with pytest.raises(ModelError, match="make pose-env"):
+        import os
+
+        cwd = os.getcwd()
+        os.chdir(tmp_path)
+        try:
+            run_node_process(Console(), "pose", DRAPING, NodeOptions(source="video.mp4"))
+        finally:
+            os.chdir(cwd)
