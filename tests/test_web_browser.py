@@ -95,3 +95,61 @@ def test_the_gantt_renders_and_a_button_causes_a_replan(tmp_path: Path) -> None:
         server.stop()
         bus.close()
     assert out and out[0].reached_goal
+
+
+def test_the_dashboard_of_hatp_up_follows_the_distributed_run_and_sends_commands(
+    tmp_path: Path,
+) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
+    draping = ROOT / "examples" / "draping"
+    cmd = [sys.executable, "-m", "hatp.cli", "up", str(draping), "--no-recogniser", "--no-live"]
+    cmd += ["--speed", "40", "--dashboard", "--port", "0", "--gantt", str(tmp_path / "g.png")]
+    up = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    try:
+        assert up.stdout is not None
+        url = None
+        for line in up.stdout:
+            lines.append(line)
+            if line.startswith("dashboard: "):
+                url = line.split()[1]
+                break
+        assert url is not None, "".join(lines)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 1000})
+            page.goto(url)
+            page.wait_for_selector("button[data-gesture=Detection]:not([disabled])")
+            # The run starts once the nodes are heard; the page follows it over Zenoh.
+            page.wait_for_selector("svg#gantt rect.executed", timeout=60_000)
+            page.click("button[data-gesture=Detection]")
+            page.wait_for_function(
+                "[...document.querySelectorAll('#plans tbody tr')]"
+                ".some(r => r.innerText.includes('Detection'))",
+                timeout=20_000,
+            )
+            page.wait_for_function(
+                "document.querySelector('#outcome').innerText.includes('goal reached')",
+                timeout=60_000,
+            )
+            kept = ROOT / "out" / "dashboard-up.png"
+            kept.parent.mkdir(exist_ok=True)
+            page.screenshot(path=str(kept), full_page=True)
+            browser.close()
+        for line in up.stdout:
+            lines.append(line)
+            if "serving until Ctrl-C" in line:
+                break
+        up.send_signal(signal.SIGINT)
+        assert up.wait(30) == 0, "".join(lines)
+    finally:
+        if up.poll() is None:
+            up.kill()
+            up.wait()
+    text = "".join(lines)
+    assert "goal reached" in text
+    assert "sim-cell: exited with code 0" in text

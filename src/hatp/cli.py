@@ -332,8 +332,11 @@ def up_cmd(
         float, typer.Option(help="Seconds a cell or recogniser node may stay silent.")
     ] = 2.0,
     dashboard: Annotated[
-        bool, typer.Option(help="Serve the dashboard on 127.0.0.1:8765 (web extra) until Ctrl-C.")
+        bool, typer.Option(help="Serve the dashboard on 127.0.0.1 (web extra) until Ctrl-C.")
     ] = False,
+    port: Annotated[int, typer.Option(help="The dashboard's port (0: any free one).")] = (
+        DASHBOARD_PORT
+    ),
     gantt: Annotated[
         Path | None, typer.Option(help="Gantt picture of planned against executed.")
     ] = Path("out/up-gantt.png"),
@@ -350,7 +353,7 @@ def up_cmd(
         video,
         recogniser,
         deadline,
-        dashboard=DASHBOARD_PORT if dashboard else None,
+        dashboard=port if dashboard else None,
     )
     result = up(console, cell, opts, live, gantt)
     if not result.reached_goal:
