@@ -16,7 +16,7 @@ import dataclasses
 import json
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -338,36 +338,153 @@ MESSAGE_TYPES: Mapping[str, type[Message]] = types.MappingProxyType(
 """Wire tag -> message class (read-only)."""
 
 
-# Resolving string annotations is slow (a message decode would be dominated by it): once here.
+# Every message class gets its encoder and its checking decoder built once, here, from its type
+# hints: resolving hints and walking ``dataclasses`` per message made a plan message cost more
+# than half a millisecond to encode and decode.
 _NESTED = (PlanEntry, SensorReading)
-_HINTS: Mapping[type[Any], Mapping[str, Any]] = types.MappingProxyType(
-    {
-        cls: types.MappingProxyType(typing.get_type_hints(cls))
-        for cls in (*typing.get_args(Message), *_NESTED)
-    }
+
+Converter = Callable[[object, str], Any]
+"""Checks and converts one decoded JSON value (``where`` names it in errors)."""
+
+
+def _converter(tp: Any) -> Converter:
+    """The checking converter of values of type ``tp``."""
+    origin = typing.get_origin(tp)
+    if tp is Any:
+        return lambda value, where: value
+    if origin in (types.UnionType, typing.Union):
+        options = [a for a in typing.get_args(tp) if a is not type(None)]
+        nullable = len(options) < len(typing.get_args(tp))
+        converters = [_converter(a) for a in options]
+
+        def union(value: object, where: str) -> Any:
+            if value is None and nullable:
+                return None
+            for convert in converters:
+                try:
+                    return convert(value, where)
+                except MessageError:
+                    continue
+            raise MessageError(f"{where}: {value!r} does not fit {tp}")
+
+        return union
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        return _builder(tp)
+    if tp in (bool, int, float, str):
+        return _scalar(tp)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            item = _converter(args[0])
+
+            def sequence(value: object, where: str) -> Any:
+                if not isinstance(value, list):
+                    raise MessageError(f"{where}: {value!r} is not a list")
+                return tuple(item(v, f"{where}[{k}]") for k, v in enumerate(value))
+
+            return sequence
+        items = [_converter(a) for a in args]
+
+        def fixed(value: object, where: str) -> Any:
+            if not isinstance(value, list) or len(value) != len(items):
+                raise MessageError(f"{where}: expected {len(items)} items")
+            return tuple(
+                c(v, f"{where}[{k}]") for k, (c, v) in enumerate(zip(items, value, strict=True))
+            )
+
+        return fixed
+    if origin is dict:
+
+        def mapping(value: object, where: str) -> Any:
+            if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+                return dict(value)
+            raise MessageError(f"{where}: {value!r} is not an object")
+
+        return mapping
+    raise TypeError(f"unsupported message field type {tp}")
+
+
+def _scalar(tp: type[Any]) -> Converter:
+    def scalar(value: object, where: str) -> Any:
+        # bool is an int in Python, not on the wire; a float field takes integers.
+        if type(value) is tp or (tp is float and type(value) is int):
+            return tp(value) if tp is float else value
+        raise MessageError(f"{where}: {value!r} is not a {tp.__name__}")
+
+    return scalar
+
+
+def _builder(cls: type[Any]) -> Converter:
+    """The decoder of the dataclass ``cls`` from a JSON object."""
+    hints = typing.get_type_hints(cls)
+    fields = [
+        (
+            f.name,
+            _converter(hints[f.name]),
+            f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING,
+        )
+        for f in dataclasses.fields(cls)
+    ]
+    names = frozenset(name for name, _, _ in fields)
+
+    def build(body: object, where: str) -> Any:
+        if not isinstance(body, dict):
+            raise MessageError(f"{where}: expected an object")
+        if not body.keys() <= names:
+            unknown = ", ".join(sorted(set(body) - names))
+            raise MessageError(f"{where}: unknown field(s) {unknown}")
+        kwargs: dict[str, Any] = {}
+        for name, convert, required in fields:
+            if name in body:
+                kwargs[name] = convert(body[name], f"{where}.{name}")
+            elif required:
+                raise MessageError(f"{where}: missing field {name!r}")
+        return cls(**kwargs)
+
+    return build
+
+
+def _encoder(cls: type[Any]) -> Callable[[Any], dict[str, Any]]:
+    """The JSON object of a ``cls`` (JSON takes tuples, lists and dicts as they are; only
+    nested dataclasses need converting)."""
+    hints = typing.get_type_hints(cls)
+    plain: list[str] = []
+    nested: list[tuple[str, Callable[[Any], Any]]] = []
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        args = typing.get_args(tp)
+        if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+            nested.append((f.name, _encoder(tp)))
+        elif typing.get_origin(tp) is tuple and args and args[0] in _NESTED:
+            nested.append((f.name, _list_encoder(_encoder(args[0]))))
+        else:
+            plain.append(f.name)
+
+    def to_plain(value: Any) -> dict[str, Any]:
+        out = {name: getattr(value, name) for name in plain}
+        for name, encode_field in nested:
+            out[name] = encode_field(getattr(value, name))
+        return out
+
+    return to_plain
+
+
+def _list_encoder(inner: Callable[[Any], dict[str, Any]]) -> Callable[[Any], Any]:
+    return lambda values: [inner(v) for v in values]
+
+
+_DECODERS: Mapping[str, Converter] = types.MappingProxyType(
+    {tag: _builder(cls) for tag, cls in MESSAGE_TYPES.items()}
 )
-
-
-_FIELDS: Mapping[type[Any], tuple[str, ...]] = types.MappingProxyType(
-    {cls: tuple(f.name for f in dataclasses.fields(cls)) for cls in _HINTS}
+_ENCODERS: Mapping[type[Any], Callable[[Any], dict[str, Any]]] = types.MappingProxyType(
+    {cls: _encoder(cls) for cls in MESSAGE_TYPES.values()}
 )
 
 
 def encode(message: Message) -> bytes:
     """The wire form of ``message``."""
-    body = _plain(message)
+    body = _ENCODERS[type(message)](message)
     return json.dumps({"type": message.TYPE, "body": body}, separators=(",", ":")).encode()
-
-
-def _plain(value: Any) -> Any:
-    # ``dataclasses.asdict`` deep-copies every field, which made encoding the largest cost of
-    # publishing an event; JSON takes tuples, lists and dicts as they are, so only nested
-    # dataclasses need converting.
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f: _plain(getattr(value, f)) for f in _FIELDS[type(value)]}
-    if isinstance(value, tuple | list) and value and dataclasses.is_dataclass(value[0]):
-        return [_plain(v) for v in value]
-    return value
 
 
 def decode(payload: bytes | str) -> Message:
@@ -382,74 +499,9 @@ def decode(payload: bytes | str) -> Message:
         raise MessageError(f"not JSON: {exc}") from None
     if not isinstance(raw, dict) or not isinstance(raw.get("type"), str):
         raise MessageError("expected {type, body}")
-    cls = MESSAGE_TYPES.get(raw["type"])
-    if cls is None:
+    build = _DECODERS.get(raw["type"])
+    if build is None:
         raise MessageError(f"unknown message type {raw['type']!r}")
-    value = _build(cls, raw.get("body"), raw["type"])
-    assert isinstance(value, cls)
+    value = build(raw.get("body"), raw["type"])
+    assert isinstance(value, MESSAGE_TYPES[raw["type"]])
     return value
-
-
-def _build(cls: type[Any], body: object, where: str) -> Any:
-    if not isinstance(body, dict):
-        raise MessageError(f"{where}: expected an object")
-    hints = _HINTS[cls]
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(body) - set(fields)
-    if unknown:
-        raise MessageError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}")
-    kwargs: dict[str, Any] = {}
-    for name, f in fields.items():
-        if name not in body:
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-                raise MessageError(f"{where}: missing field {name!r}")
-            continue
-        kwargs[name] = _convert(body[name], hints[name], f"{where}.{name}")
-    return cls(**kwargs)
-
-
-def _convert(value: object, tp: Any, where: str) -> Any:
-    origin = typing.get_origin(tp)
-    if tp is Any:
-        return value
-    if origin in (types.UnionType, typing.Union):
-        for option in typing.get_args(tp):
-            if option is type(None):
-                if value is None:
-                    return None
-                continue
-            try:
-                return _convert(value, option, where)
-            except MessageError:
-                continue
-        raise MessageError(f"{where}: {value!r} does not fit {tp}")
-    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        return _build(tp, value, where)
-    if tp is bool:
-        if isinstance(value, bool):
-            return value
-    elif tp is int:
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif tp is float:
-        if isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-    elif tp is str:
-        if isinstance(value, str):
-            return value
-    elif origin is tuple:
-        if isinstance(value, list):
-            args = typing.get_args(tp)
-            item = args[0] if len(args) == 2 and args[1] is Ellipsis else None
-            if item is None and len(args) != len(value):
-                raise MessageError(f"{where}: expected {len(args)} items")
-            return tuple(
-                _convert(v, item if item is not None else args[k], f"{where}[{k}]")
-                for k, v in enumerate(value)
-            )
-    elif origin is dict:
-        if isinstance(value, dict) and all(isinstance(k, str) for k in value):
-            return dict(value)
-    else:
-        raise MessageError(f"{where}: unsupported field type {tp}")
-    raise MessageError(f"{where}: {value!r} is not a {getattr(tp, '__name__', tp)}")
