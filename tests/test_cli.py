@@ -128,3 +128,19 @@ def test_bad_faults_spec_is_a_user_error() -> None:
     result = runner.invoke(app, ["run", str(EXAMPLES / "draping"), "--faults", "grasp=2"])
     assert result.exit_code == 2
     assert "grasp: 2 is out of range" in result.output
+
+
+def test_node_errors_are_one_line_with_exit_2() -> None:
+    draping = str(EXAMPLES / "draping")
+    for args, words in [
+        (["node", "robot-arm", draping], "unknown node 'robot-arm'"),
+        (["node", "central", draping, "--watch", "cell"], "expected NODE=SECONDS"),
+        (["node", "central", draping, "--watch", "cell=-1"], "SECONDS > 0"),
+        (["node", "pose", draping], "--source"),
+        (["up", draping, "--skeletons", "a.npz", "--video", "b.mp4"], "not both"),
+    ]:
+        result = runner.invoke(app, args)
+        assert result.exit_code == 2, (args, result.output)
+        assert words in result.output
+        assert "Traceback" not in result.output
+        assert len(result.output.strip().splitlines()) == 1, result.output
