@@ -313,8 +313,12 @@ def node_cmd(
 def up_cmd(
     cell: Annotated[Path, typer.Argument(help="Cell directory.")],
     commands: Annotated[
-        Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
+        Path | None,
+        typer.Option(
+            help="Scenario file: scripted gestures and faults (default: the cell's scenario.yaml)."
+        ),
     ] = None,
+    scenario: Annotated[bool, typer.Option(help="Play the cell's scenario.yaml.")] = True,
     skeletons: Annotated[
         Path | None,
         typer.Option(help="A recorded skeleton stream for a pose node to play (.npz)."),
@@ -347,6 +351,9 @@ def up_cmd(
     view."""
     from hatp.cli_nodes import NodeOptions, UpOptions, up
 
+    if commands is None and scenario and (cell / "scenario.yaml").exists():
+        commands = cell / "scenario.yaml"
+        console.print(f"scenario: {commands}", highlight=False)
     opts = UpOptions(
         NodeOptions(speed=speed, seed=seed, faults=faults, commands=commands, solver=solver),
         skeletons,
