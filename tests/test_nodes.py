@@ -222,3 +222,13 @@ def test_up_refuses_a_missing_pose_environment(tmp_path: Path) -> None:
             run_node_process(Console(), "pose", DRAPING, NodeOptions(source="video.mp4"))
         finally:
             os.chdir(cwd)
+
+
+def test_transport_bench_sees_every_gesture_replan_in_process() -> None:
+    from hatp.bench.transport import inprocess
+
+    r = inprocess(load_cell(DRAPING), "greedy", 5, 50)
+    # Every press caused a replan, and the round trip holds the node's planning time.
+    assert r["missed"] == 0 and r["latency_ms"]["n"] == 5
+    assert r["latency_ms"]["min"] >= r["planning_ms"]["min"] > 0
+    assert r["messages_per_s"] > 0

@@ -373,13 +373,15 @@ def bench_transport_cmd(
     cell: Annotated[Path, typer.Option(help="The cell.")] = Path("examples/draping"),
     out: Annotated[Path, typer.Option(help="Results folder.")] = Path("benchmarks/results"),
     samples: Annotated[int, typer.Option(help="Gestures timed per transport.")] = 100,
-    solver: Annotated[str, typer.Option(help="Solver of the replans.")] = "greedy",
+    solver: Annotated[
+        list[str] | None, typer.Option(help="Solver of the replans (repeat; default auto, greedy).")
+    ] = None,
     zenoh: Annotated[bool, typer.Option(help="Also over Zenoh, two processes.")] = True,
 ) -> None:
     """Gesture -> new plan latency in-process and over Zenoh; messages/s the central node takes."""
     from hatp.bench.transport import bench_transport
 
-    bench_transport(console, cell, out, samples, solver, zenoh)
+    bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh)
 
 
 @bench_app.command("planning")

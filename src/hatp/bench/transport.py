@@ -244,24 +244,33 @@ def _warm_up(probe: _Probe, bus: Bus, keys: CellKeys) -> None:
 
 
 def bench_transport(
-    console: Console, cell_dir: Path, out: Path, samples: int, solver: str, zenoh: bool
+    console: Console,
+    cell_dir: Path,
+    out: Path,
+    samples: int,
+    solvers: list[str],
+    zenoh: bool,
 ) -> None:
-    """Run the benchmark and write ``transport.json`` and ``transport.md``."""
+    """Run the benchmark for each solver and write ``transport.json`` and ``transport.md``."""
     cell = load_cell(cell_dir)
     messages = max(200, samples * 10)
     runs: dict[str, Callable[[Cell, str, int, int], dict[str, Any]]] = {"in-process": inprocess}
     if zenoh:
         runs["zenoh (2 processes, loopback)"] = over_zenoh
-    results = {}
-    for name, fn in runs.items():
-        console.print(f"{name}: {samples} gestures, {messages} messages ...")
-        results[name] = fn(cell, solver, samples, messages)
+    results: dict[str, dict[str, Any]] = {}
+    for solver in solvers:
+        for name, fn in runs.items():
+            console.print(f"{name}, solver {solver}: {samples} gestures, {messages} messages ...")
+            results[f"{name} / {solver}"] = {"transport": name, "solver": solver} | fn(
+                cell, solver, samples, messages
+            )
     rows = []
-    for name, r in results.items():
+    for r in results.values():
         lat, plan = r["latency_ms"] or {}, r["planning_ms"] or {}
         rows.append(
             [
-                name,
+                r["transport"],
+                r["solver"],
                 lat.get("median", float("nan")),
                 lat.get("p99", float("nan")),
                 plan.get("median", float("nan")),
@@ -271,6 +280,7 @@ def bench_transport(
         )
     headers = [
         "transport",
+        "solver",
         "gesture->plan median (ms)",
         "p99 (ms)",
         "of which planning, median (ms)",
@@ -279,9 +289,12 @@ def bench_transport(
     ]
     table = markdown_table(headers, rows)
     md = (
-        f"# Transport: gesture -> new plan, {cell.path.name}, solver {solver}\n\n{table}\n"
-        "\nLatency: from publishing a gesture to receiving the replan it causes (round trip).\n"
+        f"# Transport: gesture -> new plan, {cell.path.name}\n\n{table}\n"
+        "\nLatency: from publishing a Detection gesture to receiving the replan it causes (round"
+        " trip; the plan's first tasks are dispatched in the same step). Planning: the central"
+        " node's own time for the replan, validation included. Objective: lexicographic (the"
+        " central node's default); `auto` proves its plans optimal, `greedy` does not.\n"
     )
-    path = write_results(out, "transport", {"solver": solver, "results": results}, md)
+    path = write_results(out, "transport", {"results": results}, md)
     console.print(table)
     console.print(f"results: {path}")
