@@ -718,16 +718,16 @@ class CentralNode:
             candidates = list(reversed(self.done))
         else:
             assert self.plan is not None
-            candidates = [
-                e.task
-                for e in self.plan.tasks
-                if e.task not in self.done and e.task not in self.running
-            ]
-        refs = [r for name in candidates if (r := self._bind_to(action, params, name))]
-        if bind is Binding.NEXT:
-            # The next object the action can be done on now (the next ply still on the table).
-            refs = [r for r in refs if self._can_start(r)]
-        return refs[0] if refs else None
+            done = set(self.done)
+            candidates = (
+                e.task for e in self.plan.tasks if e.task not in done and e.task not in self.running
+            )
+        for name in candidates:
+            ref = self._bind_to(action, params, name)
+            # NEXT: the next object the action can be done on now (the next ply on the table).
+            if ref is not None and (bind is not Binding.NEXT or self._can_start(ref)):
+                return ref
+        return None
 
     def _bind_to(self, action: str, params: Iterable[Parameter], name: str) -> ActionRef | None:
         """``action`` with its parameters taken, by type, from the arguments of task ``name``."""
