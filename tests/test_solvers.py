@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 
 from hatp.bench.instances import draping_instance, layered_instance
 from hatp.errors import PlanningError
+from hatp.model.cell import load_cell
 from hatp.planning.objective import Objective, ObjectiveKind, cost_terms
 from hatp.planning.plan import Plan, ProofStatus, decode
 from hatp.planning.problem import (
@@ -27,11 +28,15 @@ from hatp.planning.problem import (
     TaskNode,
     make_problem,
 )
+from hatp.planning.replan import Planner
+from hatp.planning.solvers._core import compile_problem
+from hatp.planning.solvers.auto import GAP_TARGET
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.enumerate import EnumerateSolver
-from hatp.planning.solvers.exact import ExactSolver
+from hatp.planning.solvers.exact import ExactSolver, solve_compiled
 from hatp.planning.solvers.greedy import GreedySolver
 from hatp.planning.solvers.registry import SOLVERS, get_solver
+from tests.conftest import EXAMPLES
 
 OBJECTIVES = (
     Objective(ObjectiveKind.EFFORT),
@@ -407,3 +412,70 @@ def test_facade_stamps_solver_and_time() -> None:
     assert solve(problem, solver="greedy", seed=3).solver == "greedy"
     with pytest.raises(PlanningError, match="unknown solver"):
         solve(problem, solver="nope")
+
+
+@st.composite
+def walk_problems(draw: st.DrawFn) -> SchedulingProblem:
+    """Random small problems where one agent's transitions into some tasks cost the same from
+    every other task (a walk to a station), sometimes from its start too: the transitions the
+    exact search folds into the options when every possible lane predecessor pays them."""
+    base = draw(problems())
+    n = len(base)
+    targets = draw(st.sets(st.integers(0, n - 1), max_size=n))
+    agent = draw(st.sampled_from(list(Agent)))
+    walk = draw(st.sampled_from((0.5, 2.0, -1.0)))
+    first = INITIAL if draw(st.booleans()) else 0
+    transitions = dict(base.transitions)
+    for j in targets:
+        for i in range(first, n):
+            if i != j:
+                transitions[(agent, i, j)] = walk
+    return SchedulingProblem(base.tasks, base.precedence, transitions, base.agent_ready, base.start)
+
+
+@settings(max_examples=120, deadline=None)
+@given(walk_problems())
+def test_exact_equals_enumerate_with_walk_transitions(problem: SchedulingProblem) -> None:
+    for objective in OBJECTIVES:
+        options = SolveOptions(objective=objective, time_limit=60.0)
+        reference = EnumerateSolver().solve(problem, options)
+        exact = ExactSolver().solve(problem, options)
+        assert exact.status is ProofStatus.OPTIMAL
+        assert keys_equal(_key(exact), _key(reference)), objective
+        check_plan(problem, exact)
+
+
+def test_the_draping_cell_effort_optimum_is_proven_at_the_root() -> None:
+    # the walk back to the kit table is paid by every transport after a draping: with the
+    # lane-predecessor bound the priority rules' plan meets the root bound, no state is expanded
+    options = SolveOptions(objective=Objective(ObjectiveKind.EFFORT))
+    plan = Planner(load_cell(EXAMPLES / "draping"), ExactSolver(), options).plan()
+    assert plan.status is ProofStatus.OPTIMAL
+    assert plan.info["expanded"] == 0
+
+
+def test_exact_stops_at_the_requested_gap() -> None:
+    problem = layered_instance(60, width=12, density=0.2, seed=1)
+    objective = Objective(ObjectiveKind.MAKESPAN)
+    compiled = compile_problem(problem, objective)
+    plan = solve_compiled(compiled, objective, time.perf_counter() + 5.0, gap=0.05)
+    check_plan(problem, plan)
+    assert plan.status is ProofStatus.FEASIBLE and plan.info["stop"] == "gap"
+    assert plan.gap is not None and plan.gap <= 0.05
+    assert plan.bound is not None and plan.cost is not None and plan.bound <= plan.cost
+
+
+def test_auto_answers_large_instances_once_within_the_gap_target() -> None:
+    problem = draping_instance(100)
+    for kind in (ObjectiveKind.EFFORT, ObjectiveKind.MAKESPAN, ObjectiveKind.LEXICOGRAPHIC):
+        options = SolveOptions(objective=Objective(kind))
+        t0 = time.perf_counter()
+        plan = get_solver("auto").solve(problem, options)
+        elapsed = time.perf_counter() - t0
+        check_plan(problem, plan)
+        # the anytime rule, not the budget, ended the solve
+        assert elapsed < 0.25 * options.time_limit, kind
+        assert plan.status is ProofStatus.OPTIMAL or plan.info["stop"] == "gap", kind
+        assert plan.gap is not None and plan.gap <= GAP_TARGET, kind
+        assert plan.bound is not None and plan.cost is not None
+        assert plan.bound <= plan.cost + 1e-6

@@ -353,7 +353,6 @@ def up_cmd(
 
     if commands is None and scenario and (cell / "scenario.yaml").exists():
         commands = cell / "scenario.yaml"
-        console.print(f"scenario: {commands}", highlight=False)
     opts = UpOptions(
         NodeOptions(speed=speed, seed=seed, faults=faults, commands=commands, solver=solver),
         skeletons,

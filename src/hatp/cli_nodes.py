@@ -434,6 +434,8 @@ def up(
     config = _run_config(cell, dataclasses.replace(opts.node, faults=""), watched)
     # The cell node plays the scenario's faults; the central node only its commands.
     config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, faults=()))
+    if opts.node.commands is not None:
+        console.print(f"scenario: {opts.node.commands}", highlight=False)
     heartbeat_of = {"sim-cell": "cell", "planner": "planner", "recogniser": "recogniser"}
     children: list[Child] = []
     view = LiveView()

@@ -189,12 +189,23 @@ def scaling_benchmark(
         "runs": rows,
         "enumerate": enum_rows,
     }
+    return data, scaling_markdown(data)
+
+
+def scaling_markdown(data: dict[str, Any]) -> str:
+    """The report of :func:`scaling_benchmark`'s data."""
+    budget = data["config"]["time_limit_s"]
+    enum_budget = data["config"]["enumerate_limit_s"]
+    repeats = data["config"]["runs"]
+    rows, enum_rows = data["runs"], data["enumerate"]
     md = [
         "# Planning: solver scaling",
         "",
         f"Budget {budget:g} s per solve; time in ms, median (min-max) of up to {repeats} runs.",
         "",
     ]
+    if "rerun" in data["config"]:
+        md += [f"Rerun: {data['config']['rerun']}.", ""]
     md.append(
         markdown_table(
             ["instance", "tasks", "objective", "solver", "status", "time ms", "cost", "gap"],
@@ -241,7 +252,7 @@ def scaling_benchmark(
             ],
         )
     )
-    return data, "\n".join(md)
+    return "\n".join(md)
 
 
 def _enumerate_series(

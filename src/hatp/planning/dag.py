@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import networkx as nx
 
+from hatp.model.actions import Cost
 from hatp.model.cell import Cell, GroundAction
 from hatp.model.conditions import Atom, atom_str, literals, required_atoms
 from hatp.planning.problem import (
@@ -73,6 +74,24 @@ def causal_arcs(cell: Cell, actions: Mapping[str, GroundAction]) -> list[Arc]:
     return arcs
 
 
+def _options(costs: Mapping[Mode, Cost]) -> tuple[ModeOption, ...]:
+    """A task's options from its per-mode costs."""
+    return tuple(ModeOption(m, c.duration, c.effort) for m, c in costs.items())
+
+
+def _reach(adjacent: Sequence[set[int]], start: int) -> set[int]:
+    """Every node reachable from ``start`` along ``adjacent`` (``start`` excluded, unless on
+    a cycle): its ancestors along predecessor sets, its descendants along successor sets."""
+    seen: set[int] = set()
+    todo = list(adjacent[start])
+    while todo:
+        k = todo.pop()
+        if k not in seen:
+            seen.add(k)
+            todo.extend(adjacent[k])
+    return seen
+
+
 class PlanDAG:
     """The plan DAG of a cell, built once; :meth:`problem` cuts it to the work left.
 
@@ -101,6 +120,8 @@ class PlanDAG:
                     closure = nx.transitive_closure_dag(g)
         self.graph: nx.DiGraph = g
         """Task names with arcs carrying ``reason``."""
+        self._options: dict[str, tuple[ModeOption, ...]] = {}
+        """Each process task's options, built on first use and shared by every replan."""
 
     @property
     def arcs(self) -> list[Arc]:
@@ -163,15 +184,17 @@ class PlanDAG:
         nodes: list[TaskNode] = []
         for n in names:
             if residual and n in residual:
-                costs = residual[n].costs
+                opts = _options(residual[n].costs)
+            elif n in cell.tasks:
+                cached = self._options.get(n)
+                if cached is None:
+                    cached = self._options[n] = _options(cell.tasks[n].costs)
+                opts = cached
             else:
-                costs = cell.tasks[n].costs if n in cell.tasks else extra[n].costs
+                opts = _options(extra[n].costs)
             allowed = restrict.get(n)
-            opts = tuple(
-                ModeOption(m, c.duration, c.effort)
-                for m, c in costs.items()
-                if allowed is None or m in allowed
-            )
+            if allowed is not None:
+                opts = tuple(o for o in opts if o.mode in allowed)
             if not opts:
                 raise ValueError(f"task {n!r} has no mode left")
             nodes.append(TaskNode(n, opts, release[n]))
@@ -188,9 +211,11 @@ class PlanDAG:
                     arcs.add((index[arc.before], index[arc.after]))
         if firsts or last:
             # Only requests and postponements need the graph (ancestors, descendants).
-            g = nx.DiGraph()
-            g.add_nodes_from(range(len(names)))
-            g.add_edges_from(arcs)
+            preds: list[set[int]] = [set() for _ in names]
+            succs: list[set[int]] = [set() for _ in names]
+            for i, j in arcs:
+                preds[j].add(i)
+                succs[i].add(j)
             placed: set[int] = set()
             for name_ in firsts:
                 if name_ not in index:
@@ -198,23 +223,27 @@ class PlanDAG:
                 # Before every task not started, except what it needs itself (its ancestors) and the
                 # requests placed before it.
                 f = index[name_]
-                above = nx.ancestors(g, f)
+                above = _reach(preds, f)
                 new_arcs = {
                     (f, j)
                     for j in range(len(names))
                     if j != f and j not in above and j not in placed
                 }
                 arcs |= new_arcs
-                g.add_edges_from(new_arcs)
+                for _, j in new_arcs:
+                    preds[j].add(f)
+                    succs[f].add(j)
                 placed.add(f)
             for p in last:
                 if p not in index:
                     continue
                 k = index[p]
-                below = nx.descendants(g, k)
+                below = _reach(succs, k)
                 new = {(j, k) for j in range(len(names)) if j != k and j not in below}
                 arcs |= new
-                g.add_edges_from(new)
+                for j, _ in new:
+                    preds[k].add(j)
+                    succs[j].add(k)
 
         trans: dict[tuple[Agent, int, int], float] = {}
         for (agent, a, b), w in cell.transitions.items():

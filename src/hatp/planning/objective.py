@@ -107,25 +107,35 @@ def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> Co
     them by name could put a task before its predecessor and change the transitions.
     """
     ordered = sorted(entries, key=lambda e: (e.start, e.end))
-    effort = {Mode.HUMAN: 0.0, Mode.ROBOT: 0.0, Mode.BOTH: 0.0}
-    trans = {Agent.HUMAN: 0.0, Agent.ROBOT: 0.0}
-    last = {Agent.HUMAN: INITIAL, Agent.ROBOT: INITIAL}
+    index, tasks, transitions = problem.index, problem.tasks, problem.transitions
+    human = robot = joint = 0.0
+    trans_h = trans_r = 0.0
+    last_h = last_r = INITIAL
     makespan = problem.start
     human_time = 0.0
     for e in ordered:
-        k = problem.index[e.task]
-        opt = problem.tasks[k].option(e.mode)
-        effort[e.mode] += opt.effort
-        for agent in e.mode.agents:
-            trans[agent] += problem.transition(agent, last[agent], k)
-            last[agent] = k
-        if Agent.HUMAN in e.mode.agents:
+        k = index[e.task]
+        mode = e.mode
+        effort = tasks[k].option(mode).effort
+        if mode is Mode.HUMAN:
+            human += effort
+        elif mode is Mode.ROBOT:
+            robot += effort
+        else:
+            joint += effort
+        if mode is not Mode.ROBOT:
+            trans_h += transitions.get((Agent.HUMAN, last_h, k), 0.0)
+            last_h = k
             human_time += e.end - e.start
-        makespan = max(makespan, e.end)
+        if mode is not Mode.HUMAN:
+            trans_r += transitions.get((Agent.ROBOT, last_r, k), 0.0)
+            last_r = k
+        if e.end > makespan:
+            makespan = e.end
     return CostTerms(
-        human_effort=effort[Mode.HUMAN] + trans[Agent.HUMAN],
-        robot_effort=effort[Mode.ROBOT] + trans[Agent.ROBOT],
-        joint_effort=effort[Mode.BOTH],
+        human_effort=human + trans_h,
+        robot_effort=robot + trans_r,
+        joint_effort=joint,
         makespan=makespan,
         human_time=human_time,
     )

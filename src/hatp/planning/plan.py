@@ -309,19 +309,29 @@ def decode(
     optimum over (order, modes) is the optimum over all schedules. ``order`` may cover a subset
     of tasks when it is closed under predecessors.
     """
-    free = {a: problem.ready_time(a) for a in Agent}
+    fh, fr = problem.ready_time(Agent.HUMAN), problem.ready_time(Agent.ROBOT)
+    t0 = problem.start
+    tasks, preds = problem.tasks, problem.predecessors
     end: dict[int, float] = {}
     out: list[PlannedTask] = []
     for k, mode in zip(order, modes, strict=True):
-        task = problem.tasks[k]
-        opt = task.option(mode)
-        start = max(problem.start, task.release, *(free[a] for a in mode.agents))
-        for p in problem.predecessors[k]:
-            start = max(start, end[p])
-        finish = start + opt.duration
+        task = tasks[k]
+        duration = task.option(mode).duration
+        start = task.release if task.release > t0 else t0
+        human, robot = mode is not Mode.ROBOT, mode is not Mode.HUMAN
+        if human and fh > start:
+            start = fh
+        if robot and fr > start:
+            start = fr
+        for p in preds[k]:
+            if end[p] > start:
+                start = end[p]
+        finish = start + duration
         end[k] = finish
-        for a in mode.agents:
-            free[a] = finish
+        if human:
+            fh = finish
+        if robot:
+            fr = finish
         out.append(PlannedTask(task.name, mode, start, finish))
     return out
 

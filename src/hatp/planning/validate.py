@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from hatp.model.cell import Cell, GroundAction, GroundPrimitive
-from hatp.model.conditions import Atom, atom_str, literals
+from hatp.model.conditions import Atom, atom_str, literals, unmet
 from hatp.model.refs import parse_ref
 from hatp.model.state import WorldState
 from hatp.planning.plan import Plan, PlannedTask
@@ -226,22 +226,28 @@ def _symbolic(
             steps.extend(_steps(e, actions[e.task], cell))
     # Ends before starts at the same instant: a step may use what another just finished.
     events = sorted(
-        [(s.end, 0, k) for k, s in enumerate(steps)]
-        + [(s.start, 1, k) for k, s in enumerate(steps)],
-        key=lambda ev: (ev[0], ev[1], steps[ev[2]].start, ev[2]),
+        [(s.end, 0, s.start, k) for k, s in enumerate(steps)]
+        + [(s.start, 1, s.start, k) for k, s in enumerate(steps)]
     )
     state = initial.atoms
     active: list[int] = []
-    touch = [_touch(st.prim) for st in steps]
-    for time, kind, k in events:
+    # what each step reads or adds, only for the steps that overlap another
+    touched: dict[int, frozenset[Atom]] = {}
+
+    def touch(i: int) -> frozenset[Atom]:
+        got = touched.get(i)
+        if got is None:
+            got = touched[i] = _touch(steps[i].prim)
+        return got
+
+    for time, kind, _, k in events:
         s = steps[k]
         if kind == 0:
             if k in active:
                 active.remove(k)
             state = (state - s.prim.delete) | s.prim.add
             continue
-        ws = WorldState(state)
-        for u in ws.unmet(s.prim.pre):
+        for u in unmet(s.prim.pre, state):
             out.append(
                 Violation(
                     ViolationKind.PRECONDITION,
@@ -256,7 +262,7 @@ def _symbolic(
                 o = steps[j]
                 if o.task == s.task or o.end <= time + EPS:
                     continue
-                clash = (s.prim.delete & touch[j]) | (o.prim.delete & touch[k])
+                clash = (s.prim.delete & touch(j)) | (o.prim.delete & touch(k))
                 for atom in sorted(clash):
                     out.append(
                         Violation(

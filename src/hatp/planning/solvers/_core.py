@@ -25,6 +25,8 @@ from hatp.planning.problem import INITIAL, Agent, Mode, SchedulingProblem
 MODES: tuple[Mode, Mode, Mode] = (Mode.HUMAN, Mode.ROBOT, Mode.BOTH)
 """Mode of each mode code (0 human, 1 robot, 2 both)."""
 
+_CODE = {m: c for c, m in enumerate(MODES)}
+
 Option = tuple[int, float, float, bool, bool]
 """``(mode code, duration, signed effort, uses the human, uses the robot)``."""
 
@@ -77,26 +79,34 @@ class Compiled:
     topo: tuple[int, ...]
 
 
-def compile_problem(problem: SchedulingProblem) -> Compiled:
-    """Build the tuple view of ``problem``."""
+def compile_problem(problem: SchedulingProblem, objective: Objective | None = None) -> Compiled:
+    """Build the tuple view of ``problem``.
+
+    Args:
+        problem: The problem.
+        objective: When given and without an effort term (the makespan objective), the
+            transition tables are left empty: on large cells they are most of the work, and
+            nothing compared under that objective depends on them.
+    """
     n = len(problem.tasks)
-    code = {m: c for c, m in enumerate(MODES)}
     options: list[tuple[Option, ...]] = []
     for t in problem.tasks:
         opts = []
         for o in t.options:
-            human, robot = o.mode is not Mode.ROBOT, o.mode is not Mode.HUMAN
-            opts.append((code[o.mode], o.duration, o.effort if human else -o.effort, human, robot))
+            mode = o.mode
+            human, robot = mode is not Mode.ROBOT, mode is not Mode.HUMAN
+            opts.append((_CODE[mode], o.duration, o.effort if human else -o.effort, human, robot))
         options.append(tuple(opts))
     trans_h: list[dict[int, float]] = [{} for _ in range(n + 1)]
     trans_r: list[dict[int, float]] = [{} for _ in range(n + 1)]
-    for (agent, i, j), w in problem.transitions.items():
-        if w == 0.0:
-            continue
-        if agent is Agent.HUMAN:
-            trans_h[i + 1][j] = w
-        else:
-            trans_r[i + 1][j] = -w
+    lane_h = Agent.HUMAN
+    timed_only = objective is not None and not uses_effort(objective)
+    for (agent, i, j), w in () if timed_only else problem.transitions.items():
+        if w:
+            if agent is lane_h:
+                trans_h[i + 1][j] = w
+            else:
+                trans_r[i + 1][j] = -w
     pred_mask = [0] * n
     succ_mask = [0] * n
     for i, j in problem.precedence:
@@ -144,10 +154,15 @@ def _paths(
     problem: SchedulingProblem, topo: Sequence[int], options: Sequence[tuple[Option, ...]]
 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Shortest duration of each task and the longest path of those from it to the end."""
-    min_dur = tuple(min(o[1] for o in opts) for opts in options)
+    min_dur = tuple(min([o[1] for o in opts]) for opts in options)
     tail = [0.0] * len(options)
+    succs = problem.successors
     for k in reversed(topo):
-        tail[k] = min_dur[k] + max((tail[s] for s in problem.successors[k]), default=0.0)
+        longest = 0.0
+        for s in succs[k]:
+            if tail[s] > longest:
+                longest = tail[s]
+        tail[k] = min_dur[k] + longest
     return min_dur, tuple(tail)
 
 
@@ -211,6 +226,13 @@ def better(a: tuple[float, float], b: tuple[float, float]) -> bool:
     if not close(a[0], b[0]):
         return a[0] < b[0]
     return a[1] < b[1] - tol(a[1], b[1])
+
+
+def uses_effort(objective: Objective) -> bool:
+    """Whether the effort (and so the transitions) is part of the objective."""
+    return objective.kind is not ObjectiveKind.MAKESPAN and not (
+        objective.kind is ObjectiveKind.WEIGHTED and objective.effort_weight == 0.0
+    )
 
 
 def check_weights(objective: Objective) -> None:

@@ -1,17 +1,32 @@
 """The default solver: the exact search when it can prove quickly, CP-SAT otherwise.
 
-1. :mod:`.greedy` gives a plan at once (the answer if everything else runs out of time).
-2. The exact search gets :data:`EXACT_SHARE` of the budget when the DAG has few order ideals
-   (counted up to :data:`IDEAL_LIMIT`, on up to :data:`COUNT_MAX_TASKS` tasks), else
+The problem is compiled once and every phase works on it:
+
+1. Up to :data:`SMALL_TASKS` tasks the exact search runs first, on its own, with
+   :data:`EXACT_SHARE` of the budget (it seeds itself with the priority rules of :mod:`.greedy`
+   and often proves at the root bound), so a cell-sized plan or replan costs one search.
+2. Otherwise the exact search (priority rules, root bound, beam dives, exhaustive search) gets
+   :data:`EXACT_SHARE` of the budget when the DAG has few order ideals (counted up to
+   :data:`IDEAL_LIMIT`, on up to :data:`COUNT_MAX_TASKS` tasks), else
    :data:`EXACT_PROBE_SHARE`: its root bound often proves the greedy plan optimal in
-   milliseconds even on hundreds of tasks. A proof ends the solve.
+   milliseconds even on hundreds of tasks.
 3. CP-SAT gets what is left, warm-started from the best plan so far and bounded below by the
    exact search's bound.
 
+A proof ends the solve. **Anytime rule** on large instances (more than
+:data:`COUNT_MAX_TASKS` tasks, where a proof is out of reach): the solve also ends as soon as
+the plan is proven within :data:`GAP_TARGET` of the optimum, i.e. right after the priority rules
+when their plan is that close to the root bound (for the lexicographic objective: the effort
+proven optimal and the makespan that close to its bound). The plan then comes back FEASIBLE
+with its bound and gap, in tens of milliseconds on 500 tasks instead of at the end of the
+budget (on the 100-ply draping cell, makespan, 5 s of CP-SAT only took the gap from 0.49% to
+0.47%). A larger gap lets the phases go on as above. Below that size the budget is spent on a
+proof.
+
 The best plan is returned with the best bound either search proved (both are valid lower bounds;
 when the bound meets the cost the plan is OPTIMAL, except for the lexicographic objective, whose
-bounds only cover the effort). The answer comes within ``time_limit``, less the few milliseconds
-of model building, which are kept back from CP-SAT's share.
+bounds only cover the effort). ``time_limit`` stays the hard cap: the answer comes within it,
+less the few milliseconds of model building, which are kept back from CP-SAT's share.
 """
 
 from __future__ import annotations
@@ -20,21 +35,20 @@ import time
 from dataclasses import replace
 from typing import ClassVar
 
-from hatp.errors import PlanningError
 from hatp.planning.objective import ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, plans_equal_cost
 from hatp.planning.problem import SchedulingProblem
-from hatp.planning.solvers._core import better, close, compile_problem
+from hatp.planning.solvers._core import Compiled, better, check_weights, close, compile_problem
 from hatp.planning.solvers.base import SolveOptions, Solver
 from hatp.planning.solvers.cpsat import CpSatSolver
-from hatp.planning.solvers.exact import ExactSolver
-from hatp.planning.solvers.greedy import GreedySolver
+from hatp.planning.solvers.exact import solve_compiled
 
 IDEAL_LIMIT = 20_000
 """Up to this many order ideals the exact search gets :data:`EXACT_SHARE` of the budget."""
 
 COUNT_MAX_TASKS = 100
-"""Above this many tasks the ideals are not counted (there are almost always too many)."""
+"""Above this many tasks the ideals are not counted (there are almost always too many), and the
+anytime rule applies."""
 
 EXACT_SHARE = 0.5
 """Share of the budget the exact search gets before CP-SAT takes over, on few ideals."""
@@ -47,17 +61,17 @@ _RESERVE = 0.05
 """Share of the budget kept back for building the CP-SAT model and decoding."""
 
 SMALL_TASKS = 30
-"""Up to this many tasks the exact search runs first, on its own (it seeds itself with the
-priority rules), so a cell-sized replan costs one search and no ideal counting."""
+"""Up to this many tasks the exact search runs first, on its own, so a cell-sized replan costs
+one search and no ideal counting."""
 
-GREEDY_SHARE = 0.2
-"""Share of the budget after which the priority rules stop (they run at least one)."""
+GAP_TARGET = 0.01
+"""Relative gap at which the anytime rule ends a solve of more than :data:`COUNT_MAX_TASKS`
+tasks."""
 
 
-def count_ideals(problem: SchedulingProblem, limit: int) -> int:
+def count_ideals(c: Compiled, limit: int) -> int:
     """Number of order ideals of the DAG (sets closed under predecessors); counting stops
     above ``limit`` (returns ``limit + 1``), after ``O(limit * width)`` work."""
-    c = compile_problem(problem)
     layer: dict[int, tuple[int, ...]] = {0: tuple(k for k in range(c.n) if not c.pred_mask[k])}
     total = 1
     for _ in range(c.n):
@@ -77,7 +91,8 @@ def count_ideals(problem: SchedulingProblem, limit: int) -> int:
 
 
 class AutoSolver(Solver):
-    """Exact when small enough to prove, else CP-SAT warm-started from greedy; always answers."""
+    """Exact when small enough to prove, else CP-SAT warm-started from the exact search's best
+    plan; on large instances it stops once within :data:`GAP_TARGET`; always answers."""
 
     name: ClassVar[str] = "auto"
 
@@ -89,30 +104,33 @@ class AutoSolver(Solver):
         """
         t0 = time.perf_counter()
         budget = options.time_limit
+        objective = options.objective
+        check_weights(objective)
 
         def left() -> float:
             return budget - (time.perf_counter() - t0)
 
-        if len(problem) <= SMALL_TASKS:
-            try:
-                first = ExactSolver().solve(
-                    problem, replace(options, time_limit=EXACT_SHARE * budget)
-                )
-            except PlanningError:
-                first = None
-            if first is not None and first.status is ProofStatus.OPTIMAL:
-                return replace(first, info={**first.info, "auto": ["exact"]})
-        best = GreedySolver().solve(problem, replace(options, time_limit=GREEDY_SHARE * budget))
-        chosen = ["greedy"]
-        bounds: list[float] = []
-        ideals = count_ideals(problem, IDEAL_LIMIT) if len(problem) <= COUNT_MAX_TASKS else None
-        share = EXACT_SHARE if ideals is not None and ideals <= IDEAL_LIMIT else EXACT_PROBE_SHARE
-        plan = ExactSolver().solve(problem, replace(options, time_limit=share * left()))
-        if plan.status is ProofStatus.OPTIMAL:
-            return replace(plan, info={**plan.info, "auto": ["exact"], "ideals": ideals})
-        best, chosen = _pick(best, plan, chosen, "exact")
-        if plan.bound is not None:
-            bounds.append(plan.bound)
+        c = compile_problem(problem, objective)
+        ideals: int | None = None
+        if c.n <= SMALL_TASKS:
+            plan = solve_compiled(c, objective, t0 + EXACT_SHARE * budget)
+        else:
+            large = c.n > COUNT_MAX_TASKS
+            ideals = None if large else count_ideals(c, IDEAL_LIMIT)
+            few = ideals is not None and ideals <= IDEAL_LIMIT
+            share = EXACT_SHARE if few else EXACT_PROBE_SHARE
+            plan = solve_compiled(
+                c,
+                objective,
+                time.perf_counter() + share * left(),
+                GAP_TARGET if large else 0.0,
+            )
+        counted = {} if ideals is None else {"ideals": ideals}
+        info = {**plan.info, "auto": ["exact"], **counted}
+        if plan.status is ProofStatus.OPTIMAL or plan.info.get("stop") == "gap":
+            return replace(plan, info=info)
+        best, chosen = plan, ["exact"]
+        bounds = [plan.bound] if plan.bound is not None else []
         remaining = left() - _RESERVE * budget
         if remaining > 0.01:
             lower = max(bounds, default=None)
@@ -124,7 +142,7 @@ class AutoSolver(Solver):
             best, chosen = _pick(best, plan, chosen, "cpsat")
             if plan.bound is not None and plan.status is ProofStatus.FEASIBLE:
                 bounds.append(plan.bound)
-        info = {**best.info, "auto": chosen, "ideals": ideals}
+        info = {**best.info, "auto": chosen, **counted}
         if not bounds:
             return replace(best, info=info)
         bound = max(bounds)
@@ -133,7 +151,7 @@ class AutoSolver(Solver):
         # one search's plan meeting the other's bound is a proof, except for the lexicographic
         # objective, whose bound is on the effort alone
         met = close(bound, cost) or bound > cost
-        lex = options.objective.kind is ObjectiveKind.LEXICOGRAPHIC
+        lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
         status = ProofStatus.OPTIMAL if met and not lex else ProofStatus.FEASIBLE
         return replace(best, status=status, bound=min(bound, cost), info=info)
 

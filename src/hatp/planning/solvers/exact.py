@@ -3,8 +3,9 @@
 Every plan is the decoding of an (order, modes) pair (:func:`~hatp.planning.plan.decode`), and
 the orders are the topological ones, so a partial plan is an *order ideal* ``S`` of the DAG (a
 set closed under predecessors, kept as a bitmask) with the state the decoder carries after it.
-The search goes layer by layer (``|S| = 0, 1, ..., n``), appends one ready task in one mode to
-each state, and keeps only what can still matter:
+The search appends one ready task in one mode to a state, layer by layer (``|S| = 0, 1, ...,
+n``) for the effort objective and the beam dives, best-first (smallest bound first) for the
+exhaustive timed search, and keeps only what can still matter:
 
 * **State.** What the rest of the decoding depends on: ``S``; per agent the transition class of
   its last task (tasks whose transition efforts towards what can still follow them agree are
@@ -16,23 +17,35 @@ each state, and keeps only what can still matter:
   merges states.
 * **Dominance.** Among states with the same ``S`` and classes, one whose effort so far, makespan
   so far, free times and frontier ends are all no greater than another's leads to a plan at least
-  as good from every continuation, so the other is dropped.
+  as good from every continuation, so the other is dropped (efforts that differ by rounding only
+  count as equal, as the objective's comparison has it).
 * **Bounds.** A state is dropped when its lower bound cannot beat the incumbent. Effort: the
   effort so far plus, for every remaining task, its cheapest option with the cheapest transition
-  into it that precedence allows. Makespan: the largest of the makespan so far, a frontier end
-  plus the longest remaining path behind it, an agent's free time plus the longest path of a
-  task only it can do, the lanes' shared remaining work (for weights ``lam`` of the human lane,
-  ``C >= lam (fh + H) + (1 - lam) (fr + R)`` with each task's cheapest ``lam h + (1 - lam) r``:
-  the LP bound of the mode choice), and the static release + path bound; with integral times
-  bounds round up.
+  into it from what may directly precede it in the lane: not a descendant, not an ancestor of
+  one of its ancestors that is forced into the lane, the agent's start only without such an
+  ancestor (a task always done after the operator's draping pays the walk back). Makespan: the
+  largest of the makespan so far, a frontier end plus the longest remaining path behind it, an
+  agent's free time plus the longest path of a task only it can do, the lanes' shared remaining
+  work (for weights ``lam`` of the human lane, ``C >= lam (fh + H) + (1 - lam) (fr + R)`` with
+  each task's cheapest ``lam h + (1 - lam) r``: the LP bound of the mode choice), and the static
+  release + path bound; with integral times bounds round up.
 * **Options.** An option whose best-case plan (every other task at its cheapest) cannot beat the
   incumbent is removed before the search, which often fixes the modes (e.g. for the
   lexicographic objective once the effort optimum is known).
+* **Fixed transitions.** A transition that every possible lane predecessor of a task pays alike
+  is a constant of the task: it joins the effort of its options and leaves the transition table,
+  which merges last-task classes (often all of them, which turns the active-order rule on).
 * **Active orders.** Without transition efforts, a child that leaves room for another ready task
   (in a lane subset of its own, in a least-effort option) to finish before it starts is skipped:
   doing that task first delays nothing.
 * **Incumbent.** The priority rules of :mod:`.greedy` (stopping early when one meets the root
-  bound), then narrow beam dives of the same search, before the exhaustive one.
+  bound), then narrow beam dives of the same search before the exhaustive one (a dive that
+  never had to drop a state was the exhaustive search). The best-first search needs no good
+  incumbent (it expands only states whose bound beats the optimum), so up to
+  :data:`_BEAM_MIN_TASKS` tasks it runs first, for a bounded number of states: a cell-sized
+  plan is proven before a dive would have ended.
+* **Gap.** On request (:func:`solve_compiled`, used by the ``auto`` solver on large instances)
+  the search stops as soon as the incumbent is proven within a relative gap of the bound.
 * **Lexicographic.** The effort optimum is found first with the time-free search; the timed
   search then only keeps states that can still reach it.
 
@@ -44,8 +57,10 @@ states still open.
 
 from __future__ import annotations
 
+import heapq
 import math
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from operator import le
 from typing import Any, ClassVar
@@ -63,6 +78,7 @@ from hatp.planning.solvers._core import (
     make_plan,
     objective_key,
     tol,
+    uses_effort,
     with_options,
 )
 from hatp.planning.solvers.base import SolveOptions, Solver
@@ -78,6 +94,13 @@ _MAX_LAMBDAS = 8
 
 _BEAMS = (8, 64)
 """Widths of the heuristic beam dives that look for a good incumbent before the proof."""
+
+_BEAM_MIN_TASKS = 30
+"""Up to this many tasks the best-first search runs first, for up to :data:`_FIRST_EXPANSIONS`
+states: on a cell it proves before a dive would have ended, with no good incumbent."""
+
+_FIRST_EXPANSIONS = 1000
+"""States the first best-first search may expand before the beam dives take over."""
 
 Key = tuple[float, float]
 
@@ -101,15 +124,17 @@ class _OutOfTime(Exception):
         self.best = best
 
 
-@dataclass(frozen=True)
+class _CloseEnough(_OutOfTime):
+    """The incumbent is within the requested gap of the bound: the search stops there."""
+
+
+@dataclass(slots=True)
 class _Ideal:
     """What the bounds and moves need about one order ideal ``S`` (cached per ``S``)."""
 
     frontier: tuple[int, ...]
     ready: tuple[int, ...]
     rem_effort: float
-    rem_h: float
-    rem_r: float
     rem_area: float
     tail_h: float
     tail_r: float
@@ -137,12 +162,23 @@ def _path(entry: tuple[Any, ...]) -> tuple[list[int], list[int]]:
 class _Search:
     """One solve: the static tables, the per-ideal cache and the two searches."""
 
-    def __init__(self, c: Compiled, objective: Objective, deadline: float) -> None:
+    def __init__(
+        self, c: Compiled, objective: Objective, deadline: float, gap: float = 0.0
+    ) -> None:
         self.c = c
         self.objective = objective
         self.deadline = deadline
+        self.gap = gap
+        """Relative gap at which the search stops with the incumbent (0: prove optimality)."""
+        self.greedy_options: tuple[tuple[Option, ...], ...] | None = None
+        """The options the priority rules last ran on (they need not run twice on them)."""
+        self.reduced: tuple[Key, tuple[tuple[Option, ...], ...]] | None = None
+        """The incumbent key and options :meth:`reduce` last found nothing to drop for."""
         self.expanded = 0
         self.generated = 0
+        self.dropped = False
+        """Whether the last :meth:`timed_search` dropped states to fit its beam or stopped at
+        its expansion limit: then it proved nothing."""
         n = c.n
         anc = [0] * n
         desc = [0] * n
@@ -153,8 +189,14 @@ class _Search:
             for s in c.succs[k]:
                 desc[k] |= desc[s] | 1 << s
         self.anc, self.desc = anc, desc
+        kind = objective.kind
+        self.timed = kind in (ObjectiveKind.MAKESPAN, ObjectiveKind.LEXICOGRAPHIC) or (
+            kind is ObjectiveKind.WEIGHTED and objective.makespan_weight != 0.0
+        )
+        # transition efforts only matter to an objective with an effort term
+        self.efforts = uses_effort(objective)
         # integral times give integral makespans: bounds round up
-        self.integral = all(
+        self.integral = self.timed and all(
             float(x).is_integer()
             for x in (
                 c.problem.start,
@@ -164,51 +206,74 @@ class _Search:
                 *(o[1] for opts in c.options for o in opts),
             )
         )
-        kind = objective.kind
-        self.timed = kind in (ObjectiveKind.MAKESPAN, ObjectiveKind.LEXICOGRAPHIC) or (
-            kind is ObjectiveKind.WEIGHTED and objective.makespan_weight != 0.0
-        )
         self.restrict(c.options)
 
     def restrict(self, options: tuple[tuple[Option, ...], ...]) -> None:
         """Search over ``options`` only (a subset of each task's options): recompute the
         option-dependent tables and forget the cached ideals."""
-        c = self.c = with_options(self.c, options)
+        if options is not self.c.options:
+            self.c = with_options(self.c, options)
+        c = self.c
         n = c.n
+        forced_h: list[float | None] = []
+        forced_r: list[float | None] = []
+        area: list[float] = []
+        can_h: list[bool] = []
+        can_r: list[bool] = []
+        for opts in c.options:
+            fastest = min([o[1] for o in opts])
+            all_h, all_r = all([o[3] for o in opts]), all([o[4] for o in opts])
+            forced_h.append(fastest if all_h else None)
+            forced_r.append(fastest if all_r else None)
+            area.append(min([o[1] * (o[3] + o[4]) for o in opts]))
+            can_h.append(all_h or any([o[3] for o in opts]))
+            can_r.append(all_r or any([o[4] for o in opts]))
+        self.forced_h, self.forced_r, self.area = forced_h, forced_r, area
+        self.can_h, self.can_r = can_h, can_r
+        # per task, the largest tail of a task among itself and its descendants that is forced
+        # into each lane, and whether one of them can use each lane
+        self.tail_h = [-_INF] * n
+        self.tail_r = [-_INF] * n
+        self.reach_h = can_h[:]
+        self.reach_r = can_r[:]
+        for k in reversed(c.topo):
+            th = c.tail[k] if forced_h[k] is not None else -_INF
+            tr = c.tail[k] if forced_r[k] is not None else -_INF
+            for j in c.succs[k]:
+                th = max(th, self.tail_h[j])
+                tr = max(tr, self.tail_r[j])
+                self.reach_h[k] = self.reach_h[k] or self.reach_h[j]
+                self.reach_r[k] = self.reach_r[k] or self.reach_r[j]
+            self.tail_h[k], self.tail_r[k] = th, tr
         # transitions only count where they can still happen
-        live_h = _live(c.trans_h, [any(o[3] for o in opts) for opts in options], self.anc)
-        live_r = _live(c.trans_r, [any(o[4] for o in opts) for opts in options], self.anc)
-        # the searches look transitions up by class representative, so in these live rows
-        self.live_h, self.live_r = live_h, live_r
-        self.use_h, self.use_r = any(live_h), any(live_r)
-        self.rep_h = self._classes(live_h)
-        self.rep_r = self._classes(live_r)
-        self.min_in_h = self._min_incoming(live_h, self.desc)
-        self.min_in_r = self._min_incoming(live_r, self.desc)
+        self.min_in_h, self.fixed_h = (
+            self._incoming(c.trans_h, can_h, forced_h) if self.efforts else (None, frozenset())
+        )
+        self.min_in_r, self.fixed_r = (
+            self._incoming(c.trans_r, can_r, forced_r) if self.efforts else (None, frozenset())
+        )
+        self.lanes: tuple[Any, ...] | None = None
+        self.options = c.options
+        """The options the searches step through: a transition that :meth:`_incoming` found
+        fixed is part of the effort of the options that use its lane."""
+        if self.fixed_h or self.fixed_r:
+            self.options = _fold(
+                c.options, self.fixed_h, self.min_in_h, self.fixed_r, self.min_in_r
+            )
         self.ceff = [min(self.option_effort(k, o) for o in c.options[k]) for k in range(n)]
-        self.forced_h = [
-            min(o[1] for o in opts) if all(o[3] for o in opts) else None for opts in c.options
-        ]
-        self.forced_r = [
-            min(o[1] for o in opts) if all(o[4] for o in opts) else None for opts in c.options
-        ]
-        self.area = [min(o[1] * (o[3] + o[4]) for o in opts) for opts in c.options]
-        self.can_h = [any(o[3] for o in opts) for opts in c.options]
-        self.can_r = [any(o[4] for o in opts) for opts in c.options]
         # the makespan bounds, only for objectives with a makespan term
         self.lambdas: tuple[float, ...] = ()
         self.lane_work: list[tuple[float, ...]] = [() for _ in range(n)]
         self.head = list(c.release)
         self.static_lb = c.problem.start
         if self.timed:
-            self.lambdas = _lambdas(c)
-            self.lane_work = [
-                tuple(
-                    min(lam * o[1] * o[3] + (1.0 - lam) * o[1] * o[4] for o in opts)
-                    for lam in self.lambdas
+            lambdas = self.lambdas = _lambdas(c)
+            self.lane_work = []
+            for opts in c.options:
+                lanes = [(o[1] * o[3], o[1] * o[4]) for o in opts]
+                self.lane_work.append(
+                    tuple([min([lam * h + (1.0 - lam) * r for h, r in lanes]) for lam in lambdas])
                 )
-                for opts in c.options
-            ]
             # earliest start of each task before its own mode is chosen, and earliest finish
             self.head = [0.0] * n
             finish = [0.0] * n
@@ -224,14 +289,18 @@ class _Search:
                 lo = min(c.ready_h, c.ready_r)
                 fhe = c.ready_h if any(f is not None for f in self.forced_h) else lo
                 fre = c.ready_r if any(f is not None for f in self.forced_r) else lo
-                for j, lam in enumerate(self.lambdas):
-                    work = sum(w[j] for w in self.lane_work)
+                works = [sum(col) for col in zip(*self.lane_work, strict=True)]
+                for lam, work in zip(lambdas, works, strict=True):
                     self.static_lb = max(self.static_lb, lam * fhe + (1.0 - lam) * fre + work)
             if self.integral:
                 self.static_lb = math.ceil(self.static_lb - tol(self.static_lb, self.static_lb))
         self.ideals: dict[int, _Ideal] = {}
         self.moves: dict[int, list[tuple[Any, ...]]] = {}
         self.finals: list[tuple[list[int], list[int]]] = []
+
+    def close_enough(self, value: float, bound: float) -> bool:
+        """Whether ``value`` is within the requested gap of ``bound`` (as :attr:`Plan.gap`)."""
+        return self.gap > 0.0 and value - bound <= self.gap * max(abs(value), 1e-9)
 
     def root_key(self) -> Key:
         """Lower bound on the objective key of every plan (of the current options)."""
@@ -251,7 +320,12 @@ class _Search:
 
     def option_effort(self, k: int, o: Option) -> float:
         """Lower bound on what task ``k`` in option ``o`` adds to Eq. (1), transitions included."""
-        return o[2] + (self.min_in_h[k] if o[3] else 0.0) + (self.min_in_r[k] if o[4] else 0.0)
+        e = o[2]
+        if o[3] and self.min_in_h is not None:
+            e += self.min_in_h[k]
+        if o[4] and self.min_in_r is not None:
+            e += self.min_in_r[k]
+        return e
 
     def option_start(self, k: int, o: Option) -> float:
         """Lower bound on the start of task ``k`` in option ``o``."""
@@ -296,11 +370,14 @@ class _Search:
         Returns:
             True when ``best`` is proven optimal on the way.
         """
+        if self.reduced == (best, self.c.options):
+            return False  # nothing left to drop for this incumbent
         while True:
             options = self.pruned_options(best)
             if options is None:
                 return True
             if tuple(options) == self.c.options:
+                self.reduced = (best, self.c.options)
                 return False
             self.restrict(tuple(options))
 
@@ -314,47 +391,118 @@ class _Search:
             for i in range(INITIAL, len(trans) - 1)
         ]
 
-    @staticmethod
-    def _min_incoming(trans: tuple[dict[int, float], ...], desc: list[int]) -> list[float]:
-        """Cheapest transition into each task from anything that may precede it in a lane."""
-        n = len(desc)
-        incoming: list[dict[int, float]] = [{} for _ in range(n)]
+    def _incoming(
+        self,
+        trans: tuple[dict[int, float], ...],
+        able: list[bool],
+        forced: list[float | None],
+    ) -> tuple[list[float] | None, frozenset[int]]:
+        """The cheapest transition into each task from anything that may directly precede it
+        in the agent's lane, and the tasks into which every such transition costs the same.
+
+        What may precede ``k`` is a task the agent is ``able`` to do, neither ``k`` nor a
+        descendant of it and, since every ancestor of ``k`` forced into the lane comes before
+        ``k`` in it, no ancestor of such a task; the agent's initial position only when ``k``
+        has no forced ancestor. A mould task that always follows the operator's draping thus
+        pays the walk back to the kit table. Such a *fixed* transition is a constant of the
+        task: the searches leave it out of their table (which merges states) and add it to the
+        effort of the options that use the lane.
+
+        Args:
+            trans: The agent's transitions (``trans[i + 1][j]``), live or not: the candidates
+                above are what can still happen.
+            able: Which tasks the agent can take part in.
+            forced: Per task, not None when every option uses the agent.
+
+        Returns:
+            The cheapest transition per task (None when the agent has none) and the fixed
+            tasks.
+        """
+        if not any(trans):
+            return None, frozenset()
+        c, anc, desc = self.c, self.anc, self.desc
+        n = c.n
+        able_mask = forced_mask = 0
+        for i in range(n):
+            if able[i]:
+                able_mask |= 1 << i
+            if forced[i] is not None:
+                forced_mask |= 1 << i
+        # ancestors of forced ancestors, built along the topological order
+        excl = [0] * n
+        for k in c.topo:
+            e = 0
+            for p in c.preds[k]:
+                e |= excl[p] | (anc[p] if forced[p] is not None else 0)
+            excl[k] = e
+        cand = [able_mask & ~desc[k] & ~excl[k] & ~(1 << k) for k in range(n)]
+        low = [_INF] * n
+        high = [-_INF] * n
+        entries = [0] * n  # candidates with a transition entry
         for i in range(INITIAL, n):
-            for j, w in trans[i + 1].items():
-                if i == INITIAL or not desc[j] >> i & 1:
-                    incoming[j][i] = w
-        out = []
+            row = trans[i + 1]
+            if not row or (i >= 0 and not able[i]):
+                continue
+            bit = 1 << i if i >= 0 else 0
+            for j, w in row.items():
+                if (cand[j] & bit) if bit else not anc[j] & forced_mask:
+                    entries[j] += 1
+                    if w < low[j]:
+                        low[j] = w
+                    if w > high[j]:
+                        high[j] = w
+        fixed: set[int] = set()
         for k in range(n):
-            candidates = n - desc[k].bit_count()  # INITIAL and every non-descendant but k
-            values = list(incoming[k].values())
-            if len(values) < candidates:
-                values.append(0.0)
-            out.append(min(values))
-        return out
+            if not entries[k]:
+                low[k] = 0.0
+                continue
+            if entries[k] < cand[k].bit_count() + (not anc[k] & forced_mask):
+                # a candidate without a transition entry costs 0
+                low[k] = min(low[k], 0.0)
+                high[k] = max(high[k], 0.0)
+            if low[k] == high[k] and low[k]:
+                fixed.add(k)
+        return low, frozenset(fixed)
+
+    def _lanes(self) -> tuple[Any, ...]:
+        """What the searches need about the transitions, built on first use after
+        :meth:`restrict` (a proof at the root never needs it): per agent the live table
+        without the fixed transitions, whether it has any, and the last-task classes."""
+        if self.lanes is None:
+            n = self.c.n
+            out: list[Any] = []
+            for trans, able, fixed in (
+                (self.c.trans_h, self.can_h, self.fixed_h),
+                (self.c.trans_r, self.can_r, self.fixed_r),
+            ):
+                live = _live(trans, able, self.anc) if self.efforts else ()
+                if fixed:
+                    live = tuple({j: w for j, w in row.items() if j not in fixed} for row in live)
+                use = any(live)
+                out += [live, use, self._classes(live) if use else [INITIAL] * (n + 1)]
+            self.lanes = tuple(out)
+        return self.lanes
 
     def ideal(self, s: int) -> _Ideal:
-        """The cached summary of ideal ``s``."""
+        """The cached summary of ideal ``s`` (the root, or a child :meth:`_moves` made)."""
         got = self.ideals.get(s)
         if got is not None:
             return got
         c = self.c
         rem = [k for k in range(c.n) if not s >> k & 1]
         frontier = tuple(p for p in range(c.n) if s >> p & 1 and c.succ_mask[p] & ~s)
-        fh = [self.forced_h[k] for k in rem if self.forced_h[k] is not None]
-        fr = [self.forced_r[k] for k in rem if self.forced_r[k] is not None]
+        ready = tuple(k for k in rem if not c.pred_mask[k] & ~s)
         tail = c.tail
         got = _Ideal(
             frontier=frontier,
-            ready=tuple(k for k in rem if not c.pred_mask[k] & ~s),
+            ready=ready,
             rem_effort=sum(self.ceff[k] for k in rem),
-            rem_h=sum(fh) if fh else -_INF,  # type: ignore[arg-type]
-            rem_r=sum(fr) if fr else -_INF,  # type: ignore[arg-type]
             rem_area=sum(self.area[k] for k in rem),
-            tail_h=max((tail[k] for k in rem if self.forced_h[k] is not None), default=-_INF),
-            tail_r=max((tail[k] for k in rem if self.forced_r[k] is not None), default=-_INF),
-            tail_any=max((tail[k] for k in rem), default=-_INF),
-            can_h=any(self.can_h[k] for k in rem),
-            can_r=any(self.can_r[k] for k in rem),
+            tail_h=max((self.tail_h[k] for k in ready), default=-_INF),
+            tail_r=max((self.tail_r[k] for k in ready), default=-_INF),
+            tail_any=max((tail[k] for k in ready), default=-_INF),
+            can_h=any(self.reach_h[k] for k in ready),
+            can_r=any(self.reach_r[k] for k in ready),
             nrem=len(rem),
             frontier_tail=tuple(
                 max(tail[j] for j in c.succs[p] if not s >> j & 1) for p in frontier
@@ -366,6 +514,74 @@ class _Search:
         self.ideals[s] = got
         return got
 
+    def _child(self, up: _Ideal, s: int, k: int) -> _Ideal:
+        """The summary of ``s | 1 << k`` from that of ``s``, ``up``, in time linear in the
+        ready tasks and the frontier rather than in the tasks left (the sums are updated, so
+        they may differ from a fresh sum in the last bits; the bounds' tolerance covers it).
+
+        What is left of a DAG is closed under successors, so each task left has a ready
+        ancestor or is ready: the maxima over the tasks left are maxima over the ready ones of
+        per-task maxima over their descendants (:attr:`tail_h` and the like)."""
+        s2 = s | 1 << k
+        got = self.ideals.get(s2)
+        if got is not None:
+            return got
+        c = self.c
+        pred_mask, succ_mask, tail, succs = c.pred_mask, c.succ_mask, c.tail, c.succs
+        ready = [j for j in up.ready if j != k]
+        opened = [j for j in succs[k] if not pred_mask[j] & ~s2]
+        if opened:
+            ready += opened
+            ready.sort()
+        preds = pred_mask[k]
+        frontier: list[int] = []
+        frontier_tail: list[float] = []
+        for p, t in zip(up.frontier, up.frontier_tail, strict=True):
+            if preds >> p & 1:
+                left = succ_mask[p] & ~s2
+                if not left:
+                    continue
+                t = max([tail[j] for j in succs[p] if left >> j & 1])
+            frontier.append(p)
+            frontier_tail.append(t)
+        if succ_mask[k]:
+            at = 0
+            while at < len(frontier) and frontier[at] < k:
+                at += 1
+            frontier.insert(at, k)
+            frontier_tail.insert(at, max([tail[j] for j in succs[k]]))
+        th = tr = ta = -_INF
+        ch = cr = False
+        tail_h, tail_r, reach_h, reach_r = self.tail_h, self.tail_r, self.reach_h, self.reach_r
+        for j in ready:
+            if tail_h[j] > th:
+                th = tail_h[j]
+            if tail_r[j] > tr:
+                tr = tail_r[j]
+            if tail[j] > ta:
+                ta = tail[j]
+            ch = ch or reach_h[j]
+            cr = cr or reach_r[j]
+        nrem = up.nrem - 1
+        got = _Ideal(
+            tuple(frontier),
+            tuple(ready),
+            up.rem_effort - self.ceff[k],
+            up.rem_area - self.area[k],
+            th,
+            tr,
+            ta,
+            ch,
+            cr,
+            nrem,
+            tuple(frontier_tail),
+            tuple([a - b for a, b in zip(up.lanes, self.lane_work[k], strict=True)])
+            if nrem
+            else (),
+        )
+        self.ideals[s2] = got
+        return got
+
     def _moves(self, s: int) -> list[tuple[Any, ...]]:
         """For each ready task of ``s``: ``(k, s', positions of k's predecessors in the state
         vector, where each frontier end of s' comes from (-1: k itself), ideal of s')``."""
@@ -373,14 +589,13 @@ class _Search:
         if got is not None:
             return got
         c = self.c
-        frontier = self.ideal(s).frontier
-        at = {p: 4 + i for i, p in enumerate(frontier)}
+        up = self.ideal(s)
+        at = {p: 3 + i for i, p in enumerate(up.frontier)}
         got = []
-        for k in self.ideal(s).ready:
-            s2 = s | 1 << k
-            nxt = self.ideal(s2)
-            src = tuple(-1 if p == k else at[p] for p in nxt.frontier)
-            got.append((k, s2, tuple(at[p] for p in c.preds[k]), src, nxt))
+        for k in up.ready:
+            nxt = self._child(up, s, k)
+            src = tuple([-1 if p == k else at[p] for p in nxt.frontier])
+            got.append((k, s | 1 << k, tuple([at[p] for p in c.preds[k]]), src, nxt))
         self.moves[s] = got
         return got
 
@@ -402,15 +617,13 @@ class _Search:
             _OutOfTime: with the effort bound of the open states.
         """
         c = self.c
-        th, tr = self.live_h, self.live_r
-        use_h, use_r = self.use_h, self.use_r
-        rep_h, rep_r = self.rep_h, self.rep_r
+        th, use_h, rep_h, tr, use_r, rep_r = self._lanes()
         cut = ub - tol(ub, ub)
         root = (0.0, None, -1, -1)
         layer: dict[tuple[int, int, int], tuple[Any, ...]] = {(0, rep_h[0], rep_r[0]): root}
         # Times play no part here: ideals need only their ready tasks and remaining effort,
         # kept incrementally (the full summaries of `ideal` cost several times more).
-        ceff = self.ceff
+        ceff, options = self.ceff, self.options
         ready_of: dict[int, tuple[int, ...]] = {
             0: tuple(k for k in range(c.n) if not c.pred_mask[k])
         }
@@ -439,7 +652,7 @@ class _Search:
                 self._tick(min(bound, ub))
                 g = entry[0]
                 for k, s2, rem2 in moves(s):
-                    for m, _, e, uh, ur in c.options[k]:
+                    for m, _, e, uh, ur in options[k]:
                         lh2, lr2 = lh, lr
                         if uh and use_h:
                             e += th[lh + 1].get(k, 0.0)
@@ -465,20 +678,28 @@ class _Search:
         best: _Best,
         beam: int | None = None,
         front: list[tuple[float, float]] | None = None,
+        limit: int | None = None,
     ) -> _Best:
         """Minimise an objective that involves the makespan; ``best`` is the incumbent.
 
         For the lexicographic objective the incumbent should already have the optimal effort,
-        so that only states that can still reach it survive.
+        so that only states that can still reach it survive. Without ``beam`` and ``front``
+        the search is best-first (smallest bound first, then the deepest state): it only
+        expands states whose bound beats the optimum, as if it had known it from the start,
+        and tightens its cut as soon as it completes a better plan. With either, it goes layer
+        by layer.
 
         Args:
             best: The incumbent.
             beam: Keep only this many states per layer, those of smallest bound: a quick
-                heuristic dive for a better incumbent, no proof.
+                heuristic dive for a better incumbent, no proof (:attr:`dropped` says whether
+                a state had to go).
             front: Bi-objective mode (for the lexicographic objective): ``(effort, makespan)``
                 points already found; a state survives when some plan through it could be
                 outside their weakly dominated region, and every complete state is kept in
                 :attr:`finals`.
+            limit: Give the best-first search up after this many expansions (then
+                :attr:`dropped` is set: no proof).
 
         Raises:
             _OutOfTime: with the bound (in objective units) of the open states.
@@ -490,10 +711,9 @@ class _Search:
         weighted = kind is ObjectiveKind.WEIGHTED
         we, wm = (obj.effort_weight, obj.makespan_weight) if weighted else (1.0, 1.0)
         use_eff = lex or (weighted and we != 0.0)
-        th, tr = self.live_h, self.live_r
-        use_h, use_r = use_eff and self.use_h, use_eff and self.use_r
-        rep_h, rep_r = self.rep_h, self.rep_r
-        rel, options = c.release, c.options
+        th, use_h, rep_h, tr, use_r, rep_r = self._lanes()
+        use_h, use_r = use_eff and use_h, use_eff and use_r
+        rel, options = c.release, self.options
         static_lb = self.static_lb
         lambdas = self.lambdas
         # without transition efforts, moving a task into an earlier idle gap (in a mode of no
@@ -501,159 +721,189 @@ class _Search:
         # are needed
         active = not (use_h or use_r)
         cheapest = [min(o[2] for o in opts) for opts in options] if use_eff else None
-        ub0, ub1 = best.key
-        # a state survives when its bound key beats the incumbent's, as :func:`better` compares;
         # with integral times a makespan below the incumbent's is at least 1 below it
         step = 1.0 if self.integral else 0.0
-        cut0, hi0 = ub0 - tol(ub0, ub0), ub0 + tol(ub0, ub0)
-        cut1 = ub1 - step + tol(ub1, ub1) if step else ub1 - tol(ub1, ub1)
-        if kind is ObjectiveKind.MAKESPAN and step:
-            cut0 = ub0 - step + tol(ub0, ub0)
-        root_vec = (0.0, c.problem.start, c.ready_h, c.ready_r)
+        cut0 = hi0 = cut1 = 0.0
+
+        def set_cuts(key: Key) -> None:
+            """A state survives when its bound key beats ``key`` as :func:`better` compares."""
+            nonlocal cut0, hi0, cut1
+            ub0, ub1 = key
+            cut0, hi0 = ub0 - tol(ub0, ub0), ub0 + tol(ub0, ub0)
+            cut1 = ub1 - step + tol(ub1, ub1) if step else ub1 - tol(ub1, ub1)
+            if kind is ObjectiveKind.MAKESPAN and step:
+                cut0 = ub0 - step + tol(ub0, ub0)
+
+        set_cuts(best.key)
+        self.dropped = False
+        # a state: (makespan, free times, frontier ends), objective bound, makespan bound, sum
+        # of the times, effort so far, then parent, task and mode for :func:`_path`
+        root_vec = (c.problem.start, c.ready_h, c.ready_r)
         rem0 = self.ideal(0).rem_effort
         root_f = rem0 if lex else (we * rem0 if use_eff else 0.0) + wm * static_lb
-        root = (root_vec, root_f, static_lb, sum(root_vec), None, -1, -1)
-        layer: dict[tuple[int, int, int], list[tuple[Any, ...]]] = {
-            (0, rep_h[0] if use_h else -1, rep_r[0] if use_r else -1): [root]
-        }
+        root = (root_vec, root_f, static_lb, sum(root_vec), 0.0, None, -1, -1)
+        root_key = (0, rep_h[0] if use_h else -1, rep_r[0] if use_r else -1)
+        # efforts that differ by rounding only (sums in another order) count as equal, as
+        # :func:`better` has it, or states of equal worth would not merge
+        etol = tol(best.key[0], rem0) if use_eff else 0.0
+
+        def children(
+            entry: tuple[Any, ...], s: int, lh: int, lr: int
+        ) -> Iterator[tuple[tuple[int, int, int], tuple[Any, ...]]]:
+            """The children of a state that can still beat the incumbent, with their keys."""
+            vec = entry[0]
+            mk, fh, fr = vec[0], vec[1], vec[2]
+            eff = entry[4]
+            cands = []
+            for k, s2, predpos, src, nx in self._moves(s):
+                base = rel[k]
+                for i in predpos:
+                    if vec[i] > base:
+                        base = vec[i]
+                for m, dur, e, uh, ur in options[k]:
+                    start = base
+                    lh2, lr2 = lh, lr
+                    if uh:
+                        if fh > start:
+                            start = fh
+                        if use_h:
+                            e += th[lh + 1].get(k, 0.0)
+                            lh2 = rep_h[k + 1]
+                    if ur:
+                        if fr > start:
+                            start = fr
+                        if use_r:
+                            e += tr[lr + 1].get(k, 0.0)
+                            lr2 = rep_r[k + 1]
+                    cands.append((start, start + dur, k, m, e, uh, ur, lh2, lr2, s2, src, nx))
+            if active:
+                early = _earliest_finishes(cands, cheapest)
+            for start, fin, k, m, e, uh, ur, lh2, lr2, s2, src, nx in cands:
+                if active and _fits_before(early, k, uh, ur, start):
+                    # another ready task fits in this lane before k would start: doing it
+                    # first delays nothing, so this order is never needed
+                    continue
+                fh2 = fin if uh else fh
+                fr2 = fin if ur else fr
+                mk2 = fin if fin > mk else mk
+                eff2 = eff + e if use_eff else 0.0
+                # the largest makespan bound under which the state can still win
+                if front is not None:
+                    f0 = eff2 + nx.rem_effort
+                    lb_cut = min(
+                        (m_ for e_, m_ in front if e_ <= f0 + tol(e_, f0)),
+                        default=_INF,
+                    )
+                    lb_cut += tol(lb_cut, lb_cut) - step
+                elif lex:
+                    f0 = eff2 + nx.rem_effort
+                    if f0 > hi0:
+                        continue
+                    lb_cut = cut1 if f0 >= cut0 else _INF
+                elif weighted:
+                    f0 = we * (eff2 + nx.rem_effort) if use_eff else 0.0
+                    lb_cut = (cut0 - f0) / wm
+                else:
+                    lb_cut = cut0
+                lb = mk2 if mk2 > static_lb else static_lb
+                if lb >= lb_cut:
+                    continue
+                if nx.nrem:
+                    lo = min(fh2 if nx.can_h else _INF, fr2 if nx.can_r else _INF)
+                    lo2 = fh2 if fh2 < fr2 else fr2
+                    v = fh2 + nx.tail_h
+                    if v > lb:
+                        lb = v
+                    v = fr2 + nx.tail_r
+                    if v > lb:
+                        lb = v
+                    v = lo + nx.tail_any
+                    if v > lb:
+                        lb = v
+                    v = min(lo2 + nx.rem_area, (fh2 + fr2 + nx.rem_area) * 0.5)
+                    if v > lb:
+                        lb = v
+                    # the lanes' shared work: for each weight lam of the human lane,
+                    # C >= lam (fh + H) + (1 - lam) (fr + R) (LP duality); a lane that may
+                    # get no work only counts from the earliest free time
+                    fhe = fh2 if nx.tail_h > -_INF else lo2
+                    fre = fr2 if nx.tail_r > -_INF else lo2
+                    for lam, work in zip(lambdas, nx.lanes, strict=True):
+                        v = lam * fhe + (1.0 - lam) * fre + work
+                        if v > lb:
+                            lb = v
+                    if lb >= lb_cut:
+                        continue
+                    ends = tuple([fin if j < 0 else (vec[j] if vec[j] > lo else lo) for j in src])
+                    for x, t in zip(ends, nx.frontier_tail, strict=True):
+                        if x + t > lb:
+                            lb = x + t
+                    if lb >= lb_cut:
+                        continue
+                    # a lane no remaining task can use no longer matters
+                    if not nx.can_h:
+                        fh2 = 0.0
+                    if not nx.can_r:
+                        fr2 = 0.0
+                else:
+                    ends = ()
+                if weighted:
+                    f0 += wm * lb
+                elif not lex:
+                    f0 = lb
+                vec2 = (mk2, fh2, fr2, *ends)
+                yield (s2, lh2, lr2), (vec2, f0, lb, sum(vec2), eff2, entry, k, m)
+
+        def insert(
+            table: dict[tuple[int, int, int], list[tuple[Any, ...]]],
+            key: tuple[int, int, int],
+            new: tuple[Any, ...],
+        ) -> list[tuple[Any, ...]] | None:
+            """Keep ``new`` among the states of its key unless one dominates it; returns the
+            states it dominates (removed), or None when it is dropped."""
+            lst = table.get(key)
+            if lst is None:
+                table[key] = [new]
+                return []
+            vec2, total, eff2 = new[0], new[3], new[4]
+            # a vector can only dominate one of no smaller sum
+            keep = []
+            removed = []
+            for old in lst:
+                if old[3] <= total:
+                    if old[4] <= eff2 + etol and all(map(le, old[0], vec2)):
+                        return None
+                    keep.append(old)
+                elif eff2 <= old[4] + etol and all(map(le, vec2, old[0])):
+                    removed.append(old)
+                else:
+                    keep.append(old)
+            keep.append(new)
+            table[key] = keep
+            return removed
+
+        if beam is None and front is None:
+            return self._best_first(best, root, root_key, children, insert, set_cuts, lex, limit)
+        layer: dict[tuple[int, int, int], list[tuple[Any, ...]]] = {root_key: [root]}
         for _ in range(c.n):
             nxt: dict[tuple[int, int, int], list[tuple[Any, ...]]] = {}
             bound = min(e[1] for lst in layer.values() for e in lst)
             for (s, lh, lr), entries in layer.items():
-                moves = self._moves(s)
                 for entry in entries:
-                    self._tick(min(bound, ub0))
-                    vec = entry[0]
-                    eff, mk, fh, fr = vec[0], vec[1], vec[2], vec[3]
-                    cands = []
-                    for k, s2, predpos, src, nx in moves:
-                        base = rel[k]
-                        for i in predpos:
-                            if vec[i] > base:
-                                base = vec[i]
-                        for m, dur, e, uh, ur in options[k]:
-                            start = base
-                            lh2, lr2 = lh, lr
-                            if uh:
-                                if fh > start:
-                                    start = fh
-                                if use_h:
-                                    e += th[lh + 1].get(k, 0.0)
-                                    lh2 = rep_h[k + 1]
-                            if ur:
-                                if fr > start:
-                                    start = fr
-                                if use_r:
-                                    e += tr[lr + 1].get(k, 0.0)
-                                    lr2 = rep_r[k + 1]
-                            cands.append(
-                                (start, start + dur, k, m, e, uh, ur, lh2, lr2, s2, src, nx)
-                            )
-                    if active:
-                        early = _earliest_finishes(cands, cheapest)
-                    for start, fin, k, m, e, uh, ur, lh2, lr2, s2, src, nx in cands:
-                        if active and _fits_before(early, k, uh, ur, start):
-                            # another ready task fits in this lane before k would start: doing
-                            # it first delays nothing, so this order is never needed
-                            continue
-                        fh2 = fin if uh else fh
-                        fr2 = fin if ur else fr
-                        mk2 = fin if fin > mk else mk
-                        eff2 = eff + e
-                        # the largest makespan bound under which the state can still win
-                        if front is not None:
-                            f0 = eff2 + nx.rem_effort
-                            lb_cut = min(
-                                (m_ for e_, m_ in front if e_ <= f0 + tol(e_, f0)),
-                                default=_INF,
-                            )
-                            lb_cut += tol(lb_cut, lb_cut) - step
-                        elif lex:
-                            f0 = eff2 + nx.rem_effort
-                            if f0 > hi0:
-                                continue
-                            lb_cut = cut1 if f0 >= cut0 else _INF
-                        elif weighted:
-                            f0 = we * (eff2 + nx.rem_effort) if use_eff else 0.0
-                            lb_cut = (cut0 - f0) / wm
-                        else:
-                            lb_cut = cut0
-                        lb = mk2 if mk2 > static_lb else static_lb
-                        if lb >= lb_cut:
-                            continue
-                        if nx.nrem:
-                            lo = min(fh2 if nx.can_h else _INF, fr2 if nx.can_r else _INF)
-                            lo2 = fh2 if fh2 < fr2 else fr2
-                            v = fh2 + nx.tail_h
-                            if v > lb:
-                                lb = v
-                            v = fr2 + nx.tail_r
-                            if v > lb:
-                                lb = v
-                            v = lo + nx.tail_any
-                            if v > lb:
-                                lb = v
-                            v = min(lo2 + nx.rem_area, (fh2 + fr2 + nx.rem_area) * 0.5)
-                            if v > lb:
-                                lb = v
-                            # the lanes' shared work: for each weight lam of the human lane,
-                            # C >= lam (fh + H) + (1 - lam) (fr + R) (LP duality); a lane
-                            # that may get no work only counts from the earliest free time
-                            fhe = fh2 if nx.rem_h > -_INF else lo2
-                            fre = fr2 if nx.rem_r > -_INF else lo2
-                            for lam, work in zip(lambdas, nx.lanes, strict=True):
-                                v = lam * fhe + (1.0 - lam) * fre + work
-                                if v > lb:
-                                    lb = v
-                            if lb >= lb_cut:
-                                continue
-                            ends = tuple(
-                                fin if j < 0 else (vec[j] if vec[j] > lo else lo) for j in src
-                            )
-                            for x, t in zip(ends, nx.frontier_tail, strict=True):
-                                if x + t > lb:
-                                    lb = x + t
-                            if lb >= lb_cut:
-                                continue
-                            # a lane no remaining task can use no longer matters
-                            if not nx.can_h:
-                                fh2 = 0.0
-                            if not nx.can_r:
-                                fr2 = 0.0
-                        else:
-                            ends = ()
-                        if weighted:
-                            f0 += wm * lb
-                        elif not lex:
-                            f0 = lb
-                        vec2 = (eff2 if use_eff else 0.0, mk2, fh2, fr2, *ends)
-                        key = (s2, lh2, lr2)
-                        lst = nxt.get(key)
-                        total = sum(vec2)
-                        new = (vec2, f0, lb, total, entry, k, m)
-                        if lst is None:
-                            nxt[key] = [new]
-                            continue
-                        # a vector can only dominate one of no smaller sum
-                        dominated = False
-                        keep = []
-                        for old in lst:
-                            if old[3] <= total:
-                                if all(map(le, old[0], vec2)):
-                                    dominated = True
-                                    break
-                                keep.append(old)
-                            elif not all(map(le, vec2, old[0])):
-                                keep.append(old)
-                        if not dominated:
-                            keep.append(new)
-                            nxt[key] = keep
+                    self.expanded += 1
+                    if not self.expanded % _CHECK_EVERY and time.perf_counter() > self.deadline:
+                        raise _OutOfTime(min(bound, best.key[0]))
+                    for key, new in children(entry, s, lh, lr):
+                        insert(nxt, key, new)
             count = sum(len(v) for v in nxt.values())
             self.generated += count
             if beam is not None and count > beam:
+                self.dropped = True
+                # the lexicographic states all reach the optimal effort, up to the rounding of
+                # their sums: rank them by the makespan bound, not by that noise
                 kept = sorted(
                     (
-                        (e[1], e[2], i, key, e)
+                        (e[2], e[1], i, key, e) if lex else (e[1], e[2], i, key, e)
                         for key, lst in nxt.items()
                         for i, e in enumerate(lst)
                     ),
@@ -669,12 +919,94 @@ class _Search:
             self.finals = [_path(e) for lst in layer.values() for e in lst]
         for lst in layer.values():
             for entry in lst:
-                order, modes = _path(entry)
-                eff, mk = evaluate(c, order, modes)
-                found = objective_key(obj, eff, mk)
-                if better(found, best.key):
-                    best = _Best(found, order, modes)
+                best = self._complete(entry, best)
         return best
+
+    def _complete(self, entry: tuple[Any, ...], best: _Best) -> _Best:
+        """``best`` or the plan of a complete state, whichever is better (evaluated anew)."""
+        order, modes = _path(entry)
+        eff, mk = evaluate(self.c, order, modes)
+        found = objective_key(self.objective, eff, mk)
+        return _Best(found, order, modes) if better(found, best.key) else best
+
+    def _best_first(
+        self,
+        best: _Best,
+        root: tuple[Any, ...],
+        root_key: tuple[int, int, int],
+        children: Callable[..., Iterator[tuple[tuple[int, int, int], tuple[Any, ...]]]],
+        insert: Callable[..., list[tuple[Any, ...]] | None],
+        set_cuts: Callable[[Key], None],
+        lex: bool,
+        limit: int | None,
+    ) -> _Best:
+        """The exhaustive :meth:`timed_search`: states by smallest bound (the makespan bound
+        for the lexicographic objective, whose states all reach the optimal effort, else the
+        objective bound), deepest first among equals.
+
+        A state popped is expanded unless a state found later dominated it (it has left its
+        key's list) or its bound no longer beats the incumbent; a complete state popped updates the
+        incumbent and the cut. Once the smallest bound left cannot beat the incumbent the
+        search is over (for the lexicographic objective the states left are only popped).
+        """
+        full = (1 << self.c.n) - 1
+        table: dict[tuple[int, int, int], list[tuple[Any, ...]]] = {root_key: [root]}
+        rank = 2 if lex else 1
+        heap: list[tuple[float, int, int, tuple[int, int, int], tuple[Any, ...]]] = [
+            (root[rank], self.c.n, 0, root_key, root)
+        ]
+        pushed = 0
+        stop = _INF if limit is None else self.expanded + limit
+        while heap:
+            prio, _, _, key, entry = heapq.heappop(heap)
+            if not any(e is entry for e in table[key]):
+                continue  # a state found later dominates it
+            if not _beats(entry, best.key, self.objective, self.integral):
+                if lex:
+                    # ranked by the makespan bound: a state after it may still win on effort
+                    continue
+                break  # the smallest bound left cannot beat the incumbent
+            if self.expanded >= stop:
+                self.dropped = True
+                break
+            self.expanded += 1
+            if not self.expanded % _CHECK_EVERY and time.perf_counter() > self.deadline:
+                # the plans completed so far go with the bound
+                raise _OutOfTime(min(prio, best.key[0]) if not lex else best.key[0], best)
+            s = key[0]
+            if s == full:
+                before = best
+                best = self._complete(entry, best)
+                if best is not before:
+                    set_cuts(best.key)
+                continue
+            nrem = self.c.n - s.bit_count() - 1
+            for key2, new in children(entry, s, key[1], key[2]):
+                if insert(table, key2, new) is None:
+                    continue
+                pushed += 1
+                heapq.heappush(heap, (new[rank], nrem, pushed, key2, new))
+        self.generated += pushed
+        return best
+
+
+def _beats(entry: tuple[Any, ...], key: Key, objective: Objective, integral: bool) -> bool:
+    """Whether a state's bounds (``entry[1]``: objective, ``entry[2]``: makespan) can still
+    beat the incumbent's ``key``: the cut of :meth:`_Search.timed_search` (a makespan below an
+    integral one is at least 1 below)."""
+    ub0, ub1 = key
+    f0: float = entry[1]
+    step = 1.0 if integral else 0.0
+    if objective.kind is ObjectiveKind.LEXICOGRAPHIC:
+        lb: float = entry[2]
+        if f0 > ub0 + tol(ub0, ub0):
+            return False
+        cut1 = ub1 - step + tol(ub1, ub1) if step else ub1 - tol(ub1, ub1)
+        return f0 < ub0 - tol(ub0, ub0) or lb < cut1
+    cut0 = ub0 - tol(ub0, ub0)
+    if objective.kind is ObjectiveKind.MAKESPAN and step:
+        cut0 = ub0 - step + tol(ub0, ub0)
+    return f0 < cut0
 
 
 def _live(
@@ -683,11 +1015,34 @@ def _live(
     """The transitions that can still happen (row 0: the agent's initial position): between
     tasks the agent is ``able`` to do, never into an ancestor of the task left (done before it).
     Class representatives are looked up in these rows, so they must hold only such entries."""
+    if not any(trans):
+        return trans
     rows: list[dict[int, float]] = [{j: w for j, w in trans[0].items() if able[j]}]
     for i in range(len(anc)):
         row = trans[i + 1] if able[i] else {}
-        rows.append({j: w for j, w in row.items() if able[j] and not anc[i] >> j & 1})
+        a = anc[i]
+        rows.append({j: w for j, w in row.items() if able[j] and not a >> j & 1})
     return tuple(rows)
+
+
+def _fold(
+    options: tuple[tuple[Option, ...], ...],
+    fixed_h: frozenset[int],
+    cost_h: list[float] | None,
+    fixed_r: frozenset[int],
+    cost_r: list[float] | None,
+) -> tuple[tuple[Option, ...], ...]:
+    """``options`` with the fixed transitions into each task (``cost_h[k]`` for ``k`` in
+    ``fixed_h``, the same for the robot) added to the effort of the options using the lane."""
+    add_h = [cost_h[k] if cost_h is not None and k in fixed_h else 0.0 for k in range(len(options))]
+    add_r = [cost_r[k] if cost_r is not None and k in fixed_r else 0.0 for k in range(len(options))]
+    return tuple(
+        tuple(
+            (m, d, e + (add_h[k] if uh else 0.0) + (add_r[k] if ur else 0.0), uh, ur)
+            for m, d, e, uh, ur in opts
+        )
+        for k, opts in enumerate(options)
+    )
 
 
 _Cand = tuple[float, float, int, int, float, bool, bool, int, int, int, Any, Any]
@@ -734,7 +1089,9 @@ def _fits_before(
 def _lambdas(c: Compiled) -> tuple[float, ...]:
     """Weights of the human lane for the lane-work bound: 0, 1 and the weights at which some
     task's best option changes (where the bound's pieces break), at most :data:`_MAX_LAMBDAS`."""
-    cuts = {0.0, 0.5, 1.0}
+    # the bound is concave and piecewise linear in the weight: its maximum is at an end or a
+    # break
+    cuts = {0.0, 1.0}
     for opts in c.options:
         for i, a in enumerate(opts):
             for b in opts[i + 1 :]:
@@ -768,26 +1125,48 @@ class ExactSolver(Solver):
         Raises:
             PlanningError: a weighted objective with a negative weight.
         """
-        objective = options.objective
-        check_weights(objective)
+        check_weights(options.objective)
         deadline = time.perf_counter() + options.time_limit
-        c = compile_problem(problem)
-        search = _Search(c, objective, deadline)
-        key, order, modes, rule = greedy_schedule(c, objective, deadline, search.root_key())
-        status, bound = ProofStatus.OPTIMAL, -_INF
-        best = _Best(key, order, modes)
-        try:
-            best = _solve(search, best)
-        except _OutOfTime as out:
-            status, bound = ProofStatus.FEASIBLE, out.bound
-            best = out.best if out.best is not None else best
-        info = {
-            "expanded": search.expanded,
-            "generated": search.generated,
-            "ideals": len(search.ideals),
-            "greedy_rule": rule,
-        }
-        return make_plan(c, best.order, best.modes, objective, status, bound, info)
+        c = compile_problem(problem, options.objective)
+        return solve_compiled(c, options.objective, deadline)
+
+
+def solve_compiled(c: Compiled, objective: Objective, deadline: float, gap: float = 0.0) -> Plan:
+    """The exact search on an already compiled problem (the weights checked).
+
+    Args:
+        c: The problem.
+        objective: What to minimise.
+        deadline: ``time.perf_counter()`` value at which the best plan so far is returned.
+        gap: Stop as soon as the plan is proven within this relative gap of the optimum
+            (``info["stop"] == "gap"``); for the lexicographic objective, once the effort is
+            proven optimal and the makespan is within the gap of its bound. 0: prove.
+    """
+    search = _Search(c, objective, deadline, gap)
+    stop = search.root_key()
+    lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
+    if lex:
+        # one rule reaching the effort bound is enough here: the makespan rules run again on
+        # the options that reach it (see :func:`_timed`)
+        stop = (stop[0], _INF)
+    key, order, modes, rule = greedy_schedule(c, objective, deadline, stop, 0.0 if lex else gap)
+    search.greedy_options = c.options
+    status, bound = ProofStatus.OPTIMAL, -_INF
+    best = _Best(key, order, modes)
+    info: dict[str, Any] = {}
+    try:
+        best = _solve(search, best)
+    except _OutOfTime as out:
+        status, bound = ProofStatus.FEASIBLE, out.bound
+        best = out.best if out.best is not None else best
+        info["stop"] = "gap" if isinstance(out, _CloseEnough) else "time"
+    info |= {
+        "expanded": search.expanded,
+        "generated": search.generated,
+        "ideals": len(search.ideals),
+        "greedy_rule": rule,
+    }
+    return make_plan(c, best.order, best.modes, objective, status, bound, info)
 
 
 def _solve(search: _Search, best: _Best) -> _Best:
@@ -795,6 +1174,7 @@ def _solve(search: _Search, best: _Best) -> _Best:
 
     Raises:
         _OutOfTime: with the bound in objective units and the best plan found so far.
+        _CloseEnough: the same, when the incumbent is within the search's gap of the bound.
     """
     c, objective = search.c, search.objective
     kind = objective.kind
@@ -806,6 +1186,9 @@ def _solve(search: _Search, best: _Best) -> _Best:
     ):
         if scale == 0.0 or search.reduce(best.key):  # both weights zero: every plan costs 0
             return best
+        root = search.root_value()
+        if search.close_enough(best.key[0], root):
+            raise _CloseEnough(root, best)
         try:
             found = search.effort_search(best.key[0] / scale)
         except _OutOfTime as out:
@@ -815,27 +1198,54 @@ def _solve(search: _Search, best: _Best) -> _Best:
         # the effort optimum first; the timed search then keeps only states that reach it
         if search.reduce(best.key):
             return best
-        found = search.effort_search(best.key[0])
+        root = search.root_key()[0]
+        # the effort search only runs when the incumbent's effort is not proven by the bound
+        found = (
+            search.effort_search(best.key[0])
+            if root < best.key[0] - tol(root, best.key[0])
+            else None
+        )
         if found is not None:
             candidate = _keyed(c, objective, *found)
             if better(candidate.key, best.key):
                 best = candidate
         try:
             return _timed(search, best)
-        except _OutOfTime:
+        except _OutOfTime as out:
             # the effort part, the reported cost, is proven
-            raise _OutOfTime(best.key[0], best) from None
+            raise type(out)(best.key[0], out.best or best) from None
     return _timed(search, best)
 
 
 def _timed(search: _Search, best: _Best) -> _Best:
-    """Reduce the options, find a better incumbent quickly, then search exhaustively."""
+    """Reduce the options, find a better incumbent quickly, then search exhaustively.
+
+    Raises:
+        _CloseEnough: the incumbent of the priority rules is within the search's gap.
+    """
+    lex = search.objective.kind is ObjectiveKind.LEXICOGRAPHIC
     if search.reduce(best.key):
         return best
-    # the priority rules again on the reduced options, whose modes are often forced by now
-    key, order, modes, _ = greedy_schedule(search.c, search.objective)
-    if better(key, best.key):
-        best = _Best(key, order, modes)
+    if search.c.options is not search.greedy_options:
+        # the priority rules again on the reduced options, whose modes are often forced by now
+        bound, gap = (None, 0.0) if lex else (search.root_key(), search.gap)
+        key, order, modes, _ = greedy_schedule(search.c, search.objective, None, bound, gap)
+        search.greedy_options = search.c.options
+        if better(key, best.key):
+            best = _Best(key, order, modes)
+        if search.reduce(best.key):
+            return best
+    if search.close_enough(
+        best.key[1] if lex else best.key[0], search.static_lb if lex else search.root_value()
+    ):
+        raise _CloseEnough(search.root_value(), best)
+    if search.c.n <= _BEAM_MIN_TASKS:
+        try:
+            best = search.timed_search(best, limit=_FIRST_EXPANSIONS)
+        except _OutOfTime as out:
+            raise _OutOfTime(max(out.bound, search.root_value()), out.best or best) from None
+        if not search.dropped:
+            return best
     for width in _BEAMS:
         if search.reduce(best.key):
             return best
@@ -844,12 +1254,14 @@ def _timed(search: _Search, best: _Best) -> _Best:
         except _OutOfTime:
             # a beam drops states, so only the root bound holds
             raise _OutOfTime(search.root_value(), best) from None
+        if not search.dropped:
+            return best  # the beam never had to drop a state: it was the exhaustive search
     if search.reduce(best.key):
         return best
     try:
         return search.timed_search(best)
     except _OutOfTime as out:
-        raise _OutOfTime(max(out.bound, search.root_value()), best) from None
+        raise _OutOfTime(max(out.bound, search.root_value()), out.best or best) from None
 
 
 def _keyed(c: Compiled, objective: Objective, order: list[int], modes: list[int]) -> _Best:

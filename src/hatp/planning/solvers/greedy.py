@@ -20,6 +20,7 @@ from hatp.planning.solvers._core import (
     compile_problem,
     make_plan,
     objective_key,
+    uses_effort,
 )
 from hatp.planning.solvers.base import SolveOptions, Solver
 
@@ -64,7 +65,9 @@ def _generate(
     order: list[int] = []
     modes: list[int] = []
     trans_h, trans_r = c.trans_h, c.trans_r
-    use_h, use_r = c.has_trans_h, c.has_trans_r
+    # transitions only move the effort, which the makespan objective ignores
+    efforts = uses_effort(objective)
+    use_h, use_r = efforts and c.has_trans_h, efforts and c.has_trans_r
     options = c.options
     end = [0.0] * c.n
     for _ in range(c.n):
@@ -123,6 +126,7 @@ def greedy_schedule(
     objective: Objective,
     deadline: float | None = None,
     bound: tuple[float, float] | None = None,
+    gap: float = 0.0,
 ) -> tuple[tuple[float, float], list[int], list[int], str]:
     """Run the rules (at least one, the rest while before ``deadline``) and keep the best.
 
@@ -131,6 +135,8 @@ def greedy_schedule(
         objective: What the plans are compared by.
         deadline: No further rule starts after it.
         bound: A lower bound on the objective key: once a rule reaches it, the rest are skipped.
+        gap: Skip the rest as well once the first part of the best key is within this relative
+            gap of the bound's.
 
     Returns:
         ``(objective key, order, mode codes, rule name)`` of the best schedule.
@@ -140,6 +146,11 @@ def greedy_schedule(
         if best is not None and (
             (deadline is not None and time.perf_counter() > deadline)
             or (bound is not None and not better(bound, best[0]))
+            or (
+                gap > 0.0
+                and bound is not None
+                and best[0][0] - bound[0] <= gap * max(abs(best[0][0]), 1e-9)
+            )
         ):
             break
         order, modes, effort, mk = _generate(c, _RULES[name], objective)
@@ -158,7 +169,7 @@ class GreedySolver(Solver):
     def solve(self, problem: SchedulingProblem, options: SolveOptions) -> Plan:
         """The best plan of the priority rules."""
         deadline = time.perf_counter() + options.time_limit
-        c = compile_problem(problem)
+        c = compile_problem(problem, options.objective)
         _, order, modes, rule = greedy_schedule(c, options.objective, deadline)
         return make_plan(
             c, order, modes, options.objective, ProofStatus.HEURISTIC, None, {"rule": rule}
