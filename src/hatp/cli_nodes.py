@@ -392,6 +392,10 @@ def stop_children(children: list[Child], timeout: float = 10.0) -> None:
             child.proc.wait()
 
 
+def _exit_on_sigterm(signum: int, _frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def up(
     console: Console,
     cell_dir: Path,
@@ -437,6 +441,9 @@ def up(
     if opts.node.commands is not None:
         console.print(f"scenario: {opts.node.commands}", highlight=False)
     heartbeat_of = {"sim-cell": "cell", "planner": "planner", "recogniser": "recogniser"}
+    # SIGTERM would end this process without stopping the nodes it started (their own session
+    # keeps Ctrl-C from reaching them): turn it into an exit that runs the clean-up below.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     children: list[Child] = []
     view = LiveView()
     with ZenohBus(ZenohConfig(listen=(endpoint,))) as bus:

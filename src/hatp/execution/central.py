@@ -336,7 +336,8 @@ class CentralNode:
                 partial = {n: k for n, k in self.partial.items() if n in self.cell.tasks and k > 0}
                 # Requests not started yet stay first; inserted actions not done stay in.
                 pending = [r for r in self.requests if r.task not in self.running]
-                if requested is not None:
+                # A repeated request keeps the place it was first asked for.
+                if requested is not None and all(r.task != requested.task for r in pending):
                     pending.append(requested)
                 plan = self.planner.replan(
                     self.state,
@@ -357,7 +358,8 @@ class CentralNode:
             raise _Stop(f"no valid plan: {exc}") from None
         ms = (time.perf_counter() - t0) * 1e3
         if requested is not None:
-            self.requests.append(requested)
+            if all(r.task != requested.task for r in self.requests):
+                self.requests.append(requested)
             if requested.task not in self.cell.tasks:
                 self.inserted[requested.task] = requested.action
         self.planning_ms.append(ms)
