@@ -6,13 +6,12 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import importlib.util
-import os
 import signal
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -372,9 +371,7 @@ def start_child(role: str, cmd: list[str], logs: Path) -> Child:
     log = logs / f"{role}.log"
     with log.open("wb") as out:
         # Its own process group: Ctrl-C in the terminal reaches hatp up, which stops the nodes.
-        proc = subprocess.Popen(
-            cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True, env=os.environ.copy()
-        )
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     return Child(role, proc, log)
 
 
@@ -457,7 +454,7 @@ def up(
                 + ", ".join(f"{c.role} (pid {c.proc.pid})" for c in children),
                 highlight=False,
             )
-            listeners = []
+            listeners: list[Callable[[Event], None]] = []
             if opts.dashboard is not None:
                 from hatp.web.hub import DashboardHub
                 from hatp.web.serve import command_sender, start_server
@@ -468,11 +465,9 @@ def up(
                 listeners.append(hub.push)
             wait_for = tuple(heartbeat_of[r] for r in roles if r in heartbeat_of)
 
-            def run(listener: object) -> RunResult:
+            def run() -> RunResult:
                 def on_event(event: Event) -> None:
-                    for fn in listeners:
-                        fn(event)
-                    if callable(listener):
+                    for listener in listeners:
                         listener(event)
 
                 try:
@@ -490,9 +485,10 @@ def up(
                         view.update(event)
                         screen.update(view.render())
 
-                    result = run(show)
+                    listeners.append(show)
+                    result = run()
             else:
-                result = run(None)
+                result = run()
         except BaseException:
             if server is not None:
                 server.stop()
