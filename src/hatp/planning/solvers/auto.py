@@ -11,7 +11,13 @@ The problem is compiled once and every phase works on it:
    :data:`EXACT_PROBE_SHARE`: its root bound often proves the greedy plan optimal in
    milliseconds even on hundreds of tasks.
 3. CP-SAT gets what is left, warm-started from the best plan so far and bounded below by the
-   exact search's bound.
+   exact search's bound, with at least :data:`CPSAT_WORKERS` workers (within the machine's
+   cores). Measured on the hrc_alb n=20 task sets (makespan, 1 s, 2 cores): one CP-SAT worker
+   runs only its LP-based tree search, which proves well but finds good plans slowly; the second
+   worker adds CP-SAT's LNS neighbourhoods, whose plans close the gap. With one worker and an
+   exact share of 0.5, 88 of 100 were proven; with two workers and 0.3, all 100. More than two
+   workers on two cores, or one thread interleaving several (``interleave_search``, which also
+   once reported a non-optimal plan OPTIMAL within a short limit), did worse.
 
 A proof ends the solve. **Anytime rule** on large instances (more than
 :data:`COUNT_MAX_TASKS` tasks, where a proof is out of reach): the solve also ends as soon as
@@ -31,6 +37,7 @@ less the few milliseconds of model building, which are kept back from CP-SAT's s
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import replace
 from typing import ClassVar
@@ -50,8 +57,10 @@ COUNT_MAX_TASKS = 100
 """Above this many tasks the ideals are not counted (there are almost always too many), and the
 anytime rule applies."""
 
-EXACT_SHARE = 0.5
-"""Share of the budget the exact search gets before CP-SAT takes over, on few ideals."""
+EXACT_SHARE = 0.3
+"""Share of the budget the exact search gets before CP-SAT takes over, on few ideals (0.5 left
+CP-SAT too little of a 1 s budget on the hard hrc_alb n=20 sets; cell-sized plans are proven by
+the exact search within milliseconds, far below either share)."""
 
 EXACT_PROBE_SHARE = 0.15
 """Share it gets on many ideals: enough for a proof at the root (common for the effort
@@ -67,6 +76,11 @@ one search and no ideal counting."""
 GAP_TARGET = 0.01
 """Relative gap at which the anytime rule ends a solve of more than :data:`COUNT_MAX_TASKS`
 tasks."""
+
+
+CPSAT_WORKERS = 2
+"""CP-SAT workers of the last phase, at least (``options.threads`` when larger), within the
+machine's cores."""
 
 
 def count_ideals(c: Compiled, limit: int) -> int:
@@ -134,8 +148,9 @@ class AutoSolver(Solver):
         remaining = left() - _RESERVE * budget
         if remaining > 0.01:
             lower = max(bounds, default=None)
+            workers = max(options.threads, min(CPSAT_WORKERS, os.cpu_count() or 1))
             plan = CpSatSolver(hint=best, lower_bound=lower).solve(
-                problem, replace(options, time_limit=remaining)
+                problem, replace(options, time_limit=remaining, threads=workers)
             )
             if plan.status is ProofStatus.OPTIMAL:
                 return replace(plan, info={**plan.info, "auto": [*chosen, "cpsat"]})
