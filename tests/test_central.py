@@ -346,3 +346,26 @@ def test_a_repeated_request_is_planned_once_in_its_first_place(
         e.task for e in result.events if e.kind is EventKind.DISPATCH and "scan" in str(e.task)
     )
     assert scans and all(n == 1 for n in scans.values())
+
+
+def test_detection_skips_the_ply_the_robot_is_carrying_away() -> None:
+    cell = load_cell(EXAMPLES / "draping")
+    quiet = run_cell(cell, RunConfig(ExactSolver(), faults=Faults(spread=0.0)))
+    # The second transport: the plies planned before its own are at the mould by then, so
+    # the next ply a Detection can name is the one the robot is about to carry away.
+    start = [
+        e
+        for e in quiet.events
+        if e.kind is EventKind.DISPATCH and str(e.task).startswith("transport")
+    ][1]
+    carried = str(start.task)[len("transport(") : -1]
+    # Pressed while that transport runs: its ply is still on the table, but not for long.
+    press = Scenario((ScriptEntry("Detection", at=start.time + 1.0),))
+    result = run_cell(cell, RunConfig(ExactSolver(), scenario=press, faults=Faults(spread=0.0)))
+    assert result.reached_goal and result.refused_requests == 0
+    command = next(e for e in result.events if e.kind is EventKind.COMMAND)
+    assert command.task is not None and carried not in command.task
+    assert any(
+        e.kind is EventKind.PLAN and str(e.data.get("reason", "")).startswith("Detection")
+        for e in result.events
+    )

@@ -127,11 +127,14 @@ def test_the_dashboard_of_hatp_up_follows_the_distributed_run_and_sends_commands
             # The run starts once the nodes are heard; the page follows it over Zenoh.
             page.wait_for_selector("svg#gantt rect.executed", timeout=60_000)
             page.click("button[data-gesture=Detection]")
-            page.wait_for_function(
-                "[...document.querySelectorAll('#plans tbody tr')]"
-                ".some(r => r.innerText.includes('Detection'))",
-                timeout=20_000,
-            )
+            try:
+                page.wait_for_function(
+                    "[...document.querySelectorAll('#plans tbody tr')]"
+                    ".some(r => r.innerText.includes('Detection'))",
+                    timeout=20_000,
+                )
+            except Exception:
+                raise AssertionError(page.locator("#plans").inner_text() + "\n" + page.locator("#log").inner_text()) from None
             page.wait_for_function(
                 "document.querySelector('#outcome').innerText.includes('goal reached')",
                 timeout=60_000,

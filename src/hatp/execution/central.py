@@ -752,12 +752,17 @@ class CentralNode:
         return ActionRef(action, tuple(args))
 
     def _can_start(self, ref: ActionRef) -> bool:
-        """Whether the action instance is neither done nor running and could start now."""
+        """Whether the action instance is neither done nor running and could start once the
+        running tasks end: a ply the robot is carrying away is no longer one to detect."""
         name = str(ref)
         if name in self.done or name in self.running:
             return False
+        state = self.state
+        for running in self.running:
+            action = self._action(running)
+            state = state.apply(action.add, action.delete)
         try:
-            return self.state.holds(self.cell.ground(ref).pre)
+            return state.holds(self.cell.ground(ref).pre)
         except ModelError:
             return False
 
