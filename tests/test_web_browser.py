@@ -134,7 +134,8 @@ def test_the_dashboard_of_hatp_up_follows_the_distributed_run_and_sends_commands
                     timeout=20_000,
                 )
             except Exception:
-                raise AssertionError(page.locator("#plans").inner_text() + "\n" + page.locator("#log").inner_text()) from None
+                shown = page.locator("#plans").inner_text(), page.locator("#log").inner_text()
+                raise AssertionError("\n".join(shown)) from None
             page.wait_for_function(
                 "document.querySelector('#outcome').innerText.includes('goal reached')",
                 timeout=60_000,
