@@ -17,12 +17,11 @@ from pathlib import Path
 
 from rich.console import Console
 
+from hatp.cli_run import LiveView, RunOptions, summary
 from hatp.errors import Issue, ModelError
 from hatp.execution.central import RunResult
-from hatp.execution.commands import Scenario, load_scenario
 from hatp.execution.events import Event
 from hatp.execution.runner import RunConfig
-from hatp.execution.sim import Faults
 from hatp.model.cell import Cell, load_cell
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.solvers.registry import get_solver
@@ -113,19 +112,18 @@ def parse_watch(items: tuple[str, ...]) -> dict[str, float]:
 
 
 def _run_config(cell: Cell, opts: NodeOptions, deadlines: Mapping[str, float]) -> RunConfig:
-
-    scenario = load_scenario(opts.commands, set(cell.gestures)) if opts.commands else Scenario()
-    return RunConfig(
-        get_solver(opts.solver),
-        Objective(opts.objective),
-        opts.time_limit,
-        opts.seed,
-        Faults.parse(opts.faults),
-        scenario,
+    """The run configuration ``hatp run`` would make of these options, on the wall clock."""
+    run = RunOptions(
+        seed=opts.seed,
+        faults=opts.faults,
+        commands=opts.commands,
         realtime=True,
         speed=opts.speed,
-        deadlines=deadlines,
+        solver=opts.solver,
+        objective=opts.objective,
+        time_limit=opts.time_limit,
     )
+    return dataclasses.replace(run.config(cell), deadlines=deadlines)
 
 
 def run_node_process(console: Console, role: str, cell_dir: Path, opts: NodeOptions) -> int:
@@ -194,28 +192,16 @@ def _planner(
     listen: tuple[str, ...],
     connect: tuple[str, ...],
 ) -> int:
-    from hatp.nodes.planner import ROLE, PlannerService
+    from hatp.nodes.planner import PlannerService, run_planner
     from hatp.nodes.process import run_process
     from hatp.planning.replan import Planner
     from hatp.planning.solvers.base import SolveOptions
-    from hatp.transport.heartbeat import beat
 
-    service = PlannerService(
-        cell,
-        Planner(
-            cell, get_solver(opts.solver), SolveOptions(Objective(opts.objective), opts.time_limit)
-        ),
-    )
+    options = SolveOptions(Objective(opts.objective), opts.time_limit)
+    service = PlannerService(cell, Planner(cell, get_solver(opts.solver), options))
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
-        sub = bus.serve(keys.planner, service)
-        beats = asyncio.ensure_future(beat(bus, keys, ROLE))
-        try:
-            await stop.wait()
-        finally:
-            beats.cancel()
-            sub.close()
-        return service.served
+        return await run_planner(service, bus, keys, stop)
 
     served = run_process(main, listen, connect)
     console.print(f"planner: {served} plans served")
@@ -409,7 +395,6 @@ def up(
     """
     from rich.live import Live
 
-    from hatp.cli_run import LiveView, summary
     from hatp.nodes.central import run_on_bus
     from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
     from hatp.web.serve import wait_for_ctrl_c

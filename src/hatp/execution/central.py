@@ -325,6 +325,8 @@ class CentralNode:
     ) -> None:
         """Plan or replan; a plan the validator refuses ends the run (raises _Stop)."""
         t0 = time.perf_counter()
+        # A repeated request keeps the place it was first asked for.
+        repeated = requested is not None and any(r.task == requested.task for r in self.requests)
         try:
             if first:
                 plan = self.planner.plan()
@@ -336,8 +338,7 @@ class CentralNode:
                 partial = {n: k for n, k in self.partial.items() if n in self.cell.tasks and k > 0}
                 # Requests not started yet stay first; inserted actions not done stay in.
                 pending = [r for r in self.requests if r.task not in self.running]
-                # A repeated request keeps the place it was first asked for.
-                if requested is not None and all(r.task != requested.task for r in pending):
+                if requested is not None and not repeated:
                     pending.append(requested)
                 plan = self.planner.replan(
                     self.state,
@@ -358,7 +359,7 @@ class CentralNode:
             raise _Stop(f"no valid plan: {exc}") from None
         ms = (time.perf_counter() - t0) * 1e3
         if requested is not None:
-            if all(r.task != requested.task for r in self.requests):
+            if not repeated:
                 self.requests.append(requested)
             if requested.task not in self.cell.tasks:
                 self.inserted[requested.task] = requested.action
@@ -724,10 +725,12 @@ class CentralNode:
             candidates = (
                 e.task for e in self.plan.tasks if e.task not in done and e.task not in self.running
             )
+        # NEXT: the next object the action can be done on once the running tasks end (the next
+        # ply on the table, not the one the robot is carrying away).
+        after = self._after_running() if bind is Binding.NEXT else None
         for name in candidates:
             ref = self._bind_to(action, params, name)
-            # NEXT: the next object the action can be done on now (the next ply on the table).
-            if ref is not None and (bind is not Binding.NEXT or self._can_start(ref)):
+            if ref is not None and (after is None or self._can_start(ref, after)):
                 return ref
         return None
 
@@ -751,16 +754,20 @@ class CentralNode:
             args.append(match)
         return ActionRef(action, tuple(args))
 
-    def _can_start(self, ref: ActionRef) -> bool:
-        """Whether the action instance is neither done nor running and could start once the
-        running tasks end: a ply the robot is carrying away is no longer one to detect."""
-        name = str(ref)
-        if name in self.done or name in self.running:
-            return False
+    def _after_running(self) -> WorldState:
+        """The state once every running task has ended."""
         state = self.state
         for running in self.running:
             action = self._action(running)
             state = state.apply(action.add, action.delete)
+        return state
+
+    def _can_start(self, ref: ActionRef, state: WorldState) -> bool:
+        """Whether the action instance is neither done nor running and could start in
+        ``state``."""
+        name = str(ref)
+        if name in self.done or name in self.running:
+            return False
         try:
             return state.holds(self.cell.ground(ref).pre)
         except ModelError:

@@ -9,6 +9,7 @@ once, at start.
 
 from __future__ import annotations
 
+import asyncio
 import threading
 import time
 
@@ -19,6 +20,7 @@ from hatp.model.state import WorldState
 from hatp.planning.plan import Plan
 from hatp.planning.replan import Planner, Request
 from hatp.transport.bus import Bus, TransportError
+from hatp.transport.heartbeat import beating
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Message, PlanReply, PlanRequest
 
@@ -69,6 +71,19 @@ class PlannerService:
         if unknown:
             raise ValueError(f"done: unknown task(s) {', '.join(unknown)}")
         return self.planner.replan(state, message.done, now=message.now, requested=requested)
+
+
+async def run_planner(
+    service: PlannerService, bus: Bus, keys: CellKeys, stop: asyncio.Event
+) -> int:
+    """Serve plan requests on ``keys.planner`` until ``stop`` is set; returns the plans served."""
+    sub = bus.serve(keys.planner, service)
+    try:
+        async with beating(bus, keys, ROLE):
+            await stop.wait()
+    finally:
+        sub.close()
+    return service.served
 
 
 def request_plan(bus: Bus, keys: CellKeys, request: PlanRequest, timeout: float = 5.0) -> Plan:

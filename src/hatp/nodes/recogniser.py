@@ -20,7 +20,7 @@ from hatp.recognition.model import GestureModel
 from hatp.recognition.retarget import retarget, retarget_map
 from hatp.recognition.stream import StreamConfig, StreamingRecogniser
 from hatp.transport.bus import Bus, on_loop
-from hatp.transport.heartbeat import PERIOD, beat
+from hatp.transport.heartbeat import PERIOD, beating
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import GestureEvent, Message, SkeletonFrame
 
@@ -95,10 +95,9 @@ async def run_recogniser(
     """Recognise until ``stop`` is set."""
     loop = asyncio.get_running_loop()
     sub = node.bus.subscribe(node.keys.skeleton(), on_loop(loop, node.on_frame))
-    beats = asyncio.ensure_future(beat(node.bus, node.keys, ROLE, period))
     try:
-        await stop.wait()
+        async with beating(node.bus, node.keys, ROLE, period):
+            await stop.wait()
     finally:
-        beats.cancel()
         sub.close()
     return node

@@ -9,7 +9,7 @@ from typing import Any
 
 from hatp.recognition.stream import Recording
 from hatp.transport.bus import Bus, on_loop
-from hatp.transport.heartbeat import PERIOD, beat
+from hatp.transport.heartbeat import PERIOD, beating
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Message, PlanMessage, SkeletonFrame
 
@@ -49,8 +49,7 @@ async def replay(
         period: Seconds between heartbeats.
     """
     loop = asyncio.get_running_loop()
-    beats = asyncio.ensure_future(beat(bus, keys, ROLE, period))
-    try:
+    async with beating(bus, keys, ROLE, period):
         if after_plan:
             planned = asyncio.Event()
 
@@ -77,8 +76,6 @@ async def replay(
             sent += 1
         await stop.wait()
         return sent
-    finally:
-        beats.cancel()
 
 
 async def _first(*aws: Awaitable[Any]) -> None:

@@ -9,7 +9,7 @@ from hatp.execution.sim import SimulatedCell
 from hatp.model.cell import Cell
 from hatp.transport.bus import Bus
 from hatp.transport.executor import ExecutorService
-from hatp.transport.heartbeat import PERIOD, beat
+from hatp.transport.heartbeat import PERIOD, beating
 from hatp.transport.keys import CellKeys
 
 ROLE = "cell"
@@ -36,10 +36,9 @@ async def run_sim_cell(
     """
     service = ExecutorService(cell, sim, bus, keys)
     service.start()
-    beats = asyncio.ensure_future(beat(bus, keys, ROLE, period))
     try:
-        await stop.wait()
+        async with beating(bus, keys, ROLE, period):
+            await stop.wait()
     finally:
-        beats.cancel()
         service.close()
     return service.served

@@ -4,8 +4,10 @@ the central node stops the robot lane when a watched node goes silent past its d
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import threading
 import time
+from collections.abc import AsyncIterator
 
 from hatp.transport.bus import Bus, on_loop
 from hatp.transport.keys import CellKeys
@@ -23,6 +25,18 @@ async def beat(bus: Bus, keys: CellKeys, node: str, period: float = PERIOD) -> N
         bus.publish(key, Heartbeat(node, time.monotonic(), seq))
         seq += 1
         await asyncio.sleep(period)
+
+
+@contextlib.asynccontextmanager
+async def beating(
+    bus: Bus, keys: CellKeys, node: str, period: float = PERIOD
+) -> AsyncIterator[None]:
+    """Send ``node``'s heartbeats while the block runs."""
+    task = asyncio.ensure_future(beat(bus, keys, node, period))
+    try:
+        yield
+    finally:
+        task.cancel()
 
 
 class HeartbeatThread:
