@@ -26,6 +26,7 @@ from tests.conftest import EXAMPLES
 pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
 
 from hatp.cli_nodes import free_endpoint
+from hatp.nodes.process import stop_process
 from hatp.transport.keys import CellKeys
 from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
 
@@ -42,13 +43,7 @@ def node(role: str, endpoint: str, *args: str) -> Iterator[subprocess.Popen[byte
     try:
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        stop_process(proc)
 
 
 class Central:

@@ -362,17 +362,15 @@ def start_child(role: str, cmd: list[str], logs: Path) -> Child:
 
 
 def stop_children(children: list[Child], timeout: float = 10.0) -> None:
-    """SIGTERM every node, then SIGKILL what did not stop."""
+    """SIGTERM every node at once, then SIGKILL what did not stop in time."""
+    from hatp.nodes.process import stop_process
+
     for child in children:
         if child.proc.poll() is None:
             child.proc.send_signal(signal.SIGTERM)
     deadline = time.monotonic() + timeout
     for child in children:
-        try:
-            child.proc.wait(max(0.1, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            child.proc.kill()
-            child.proc.wait()
+        stop_process(child.proc, max(0.1, deadline - time.monotonic()))
 
 
 def _exit_on_sigterm(signum: int, _frame: object) -> None:

@@ -26,6 +26,7 @@ from rich.console import Console
 from hatp.bench.common import markdown_table, write_results
 from hatp.execution.runner import RunConfig
 from hatp.model.cell import Cell, load_cell
+from hatp.nodes.process import stop_process
 from hatp.planning.solvers.registry import get_solver
 from hatp.transport.bus import Bus
 from hatp.transport.inproc import InProcBus
@@ -196,12 +197,7 @@ def _central_process(cell_dir: Path, endpoint: str, solver: str) -> Iterator[sub
     try:
         yield proc
     finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_process(proc)
 
 
 def over_zenoh(cell: Cell, solver: str, samples: int, messages: int) -> dict[str, Any]:

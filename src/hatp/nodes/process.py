@@ -5,8 +5,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import signal
+import subprocess
 from collections.abc import Awaitable, Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 from hatp.transport.bus import Bus
 
@@ -14,6 +15,17 @@ T = TypeVar("T")
 
 NodeMain = Callable[[Bus, asyncio.Event], Awaitable[T]]
 """A node's work: runs on ``bus`` until it is done or the event (stop) is set."""
+
+
+def stop_process(proc: subprocess.Popen[Any], timeout: float = 10.0) -> None:
+    """End a node process: SIGTERM (it closes its bus), SIGKILL if it is not gone in time."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
 
 
 def run_process(main: NodeMain[T], listen: tuple[str, ...], connect: tuple[str, ...]) -> T:
