@@ -80,8 +80,9 @@ def _announce(console: Console, server: Server, live: bool) -> None:
 
 
 def wait_for_ctrl_c(console: Console, server: Server) -> None:
-    console.print("serving until Ctrl-C")
+    # Ctrl-C may come as soon as the line is out (a script waiting for it): catch it from before.
     try:
+        console.print("serving until Ctrl-C")
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
