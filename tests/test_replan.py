@@ -4,6 +4,7 @@ agent or are postponed, requested actions come first, and every plan validates."
 from __future__ import annotations
 
 import itertools
+import json
 
 import networkx as nx
 import pytest
@@ -15,7 +16,14 @@ from hatp.model.state import WorldState
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
 from hatp.planning.problem import Agent, Mode
-from hatp.planning.replan import Failure, Planner, Request, Running
+from hatp.planning.replan import (
+    ExecutionSnapshot,
+    Failure,
+    InvalidPlanError,
+    Planner,
+    Request,
+    Running,
+)
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.exact import ExactSolver
 from tests.conftest import EXAMPLES
@@ -55,7 +63,9 @@ def test_requested_action_outside_the_process_is_inserted_first(
     state, done, now = _execute(cell, plan, k + 1)
     ply = plan.tasks[k].task[len("inspection(") : -1]
     picture = f"take-picture({ply})"
-    new = planner.replan(state, done, now=now, requested=Request(parse_ref(picture)))
+    new = planner.replan(
+        ExecutionSnapshot(state, tuple(done), requested=(Request(parse_ref(picture)),), now=now)
+    )
     assert new.tasks[0].task == picture
     assert all(e.start >= now for e in new.tasks)
     assert {e.task for e in new.tasks} == (set(cell.tasks) - set(done)) | {picture}
@@ -71,7 +81,11 @@ def test_requested_process_task_comes_first_with_the_asked_mode(
     state, done, now = _execute(cell, plan, 2)
     pending = [e.task for e in plan.tasks[2:] if e.task.startswith("transport")]
     target = pending[-1] if pending else "transport(ply5)"
-    new = planner.replan(state, done, now=now, requested=Request(parse_ref(target), Mode.BOTH))
+    new = planner.replan(
+        ExecutionSnapshot(
+            state, tuple(done), requested=(Request(parse_ref(target), Mode.BOTH),), now=now
+        )
+    )
     entry = new.entry(target)
     assert entry.mode is Mode.BOTH
     # Nothing that does not feed it starts before it.
@@ -90,12 +104,16 @@ def test_failed_task_is_replanned_without_the_failed_mode(cell: Cell, planner: P
     target = robot_transports[-1].task
     k = next(i for i, e in enumerate(plan.tasks) if e.task == target)
     state, done, now = _execute(cell, plan, k)
-    new = planner.replan(state, done, now=now, failed=Failure(target, Mode.ROBOT))
+    new = planner.replan(
+        ExecutionSnapshot(state, tuple(done), failed=Failure(target, Mode.ROBOT), now=now)
+    )
     assert new.entry(target).mode in {Mode.HUMAN, Mode.BOTH}
 
 
 def test_failed_task_can_be_postponed(cell: Cell, planner: Planner) -> None:
-    new = planner.replan(cell.init, [], now=0.0, failed=Failure("transport(ply1)", postpone=True))
+    new = planner.replan(
+        ExecutionSnapshot(cell.init, failed=Failure("transport(ply1)", postpone=True))
+    )
     t1 = new.entry("transport(ply1)")
     below = {
         "draping(ply1)",
@@ -119,7 +137,9 @@ def test_running_tasks_are_kept_and_block_their_agents(cell: Cell, planner: Plan
     plan = planner.plan()
     state, done, _ = _execute(cell, plan, 1)
     run = plan.tasks[1]
-    new = planner.replan(state, done, {run.task: Running(run.mode, run.end)}, now=run.start)
+    new = planner.replan(
+        ExecutionSnapshot(state, tuple(done), {run.task: Running(run.mode, run.end)}, now=run.start)
+    )
     assert run.task not in {e.task for e in new.tasks}
     for e in new.tasks:
         if set(e.agents) & set(run.agents):
@@ -128,7 +148,7 @@ def test_running_tasks_are_kept_and_block_their_agents(cell: Cell, planner: Plan
 
 def test_no_mode_left_is_a_planning_error(cell: Cell, planner: Planner) -> None:
     with pytest.raises(PlanningError, match="no other agent"):
-        planner.replan(cell.init, [], failed=Failure("draping(ply1)", Mode.HUMAN))
+        planner.replan(ExecutionSnapshot(cell.init, failed=Failure("draping(ply1)", Mode.HUMAN)))
 
 
 def test_several_requests_keep_their_order_and_inserted_actions_stay(
@@ -141,10 +161,14 @@ def test_several_requests_keep_their_order_and_inserted_actions_stay(
     picture = Request(parse_ref(f"take-picture({ply})"))
     pending = next(e.task for e in plan.tasks[k + 1 :] if e.task.startswith("inspection"))
     inspect = Request(parse_ref(pending), Mode.HUMAN)
-    new = planner.replan(state, done, now=now, requested=[picture, inspect])
+    new = planner.replan(
+        ExecutionSnapshot(state, tuple(done), requested=(picture, inspect), now=now)
+    )
     assert new.entry(picture.task).end <= new.entry(pending).start + 1e-9
     # A later replan for another reason keeps the inserted picture in the plan.
-    later = planner.replan(state, done, now=now, inserted=[picture.action])
+    later = planner.replan(
+        ExecutionSnapshot(state, tuple(done), inserted=(picture.action,), now=now)
+    )
     assert picture.task in {e.task for e in later.tasks}
 
 
@@ -156,3 +180,46 @@ def test_plan_graph_links_each_lane_in_start_order(planner: Planner) -> None:
         lane = [e.task for e in plan.lane(agent)]
         edges = [(u, v) for u, v, d in g.edges(data=True) if d["agent"] == agent.value]
         assert edges == list(itertools.pairwise(lane))
+
+
+def test_a_snapshot_survives_its_json_form_and_a_bad_one_is_named(cell: Cell) -> None:
+    snapshot = ExecutionSnapshot(
+        cell.init,
+        ("transport(ply1)",),
+        {"draping(ply1)": Running(Mode.HUMAN, 120.0)},
+        {"transport(ply2)": 2},
+        {Agent.ROBOT: "transport(ply1)"},
+        (
+            Request(parse_ref("take-picture(ply1)")),
+            Request(parse_ref("inspection(ply1)"), Mode.HUMAN),
+        ),
+        (parse_ref("take-picture(ply1)"),),
+        Failure("transport(ply3)", Mode.ROBOT),
+        80.5,
+    )
+    assert ExecutionSnapshot.from_dict(json.loads(json.dumps(snapshot.to_dict()))) == snapshot
+    bad = snapshot.to_dict() | {"running": {"draping(ply1)": {"mode": "alien", "end": 1.0}}}
+    with pytest.raises(ValueError, match=r"snapshot.running.draping\(ply1\).mode: 'alien'"):
+        ExecutionSnapshot.from_dict(bad)
+    with pytest.raises(ValueError, match="unknown field"):
+        ExecutionSnapshot.from_dict(snapshot.to_dict() | {"clock": 3})
+
+
+def test_default_objective_is_lexicographic(cell: Cell) -> None:
+    planner = Planner(cell, ExactSolver())
+    assert planner.options.objective.kind is ObjectiveKind.LEXICOGRAPHIC
+    assert planner.plan().objective.kind is ObjectiveKind.LEXICOGRAPHIC
+    # Options of one call override the planner's own for that plan only.
+    effort = SolveOptions(Objective(ObjectiveKind.EFFORT), 10.0)
+    assert planner.plan(effort).objective.kind is ObjectiveKind.EFFORT
+
+
+def test_check_refuses_a_plan_that_does_not_fit_the_snapshot(cell: Cell, planner: Planner) -> None:
+    plan = planner.plan()
+    planner.check(plan)
+    state, done, now = _execute(cell, plan, 2)
+    with pytest.raises(InvalidPlanError, match="invalid plan"):
+        # The first plan still holds the two tasks done.
+        planner.check(plan, ExecutionSnapshot(state, tuple(done), now=now))
+    rest = planner.replan(ExecutionSnapshot(state, tuple(done), now=now))
+    planner.check(rest, ExecutionSnapshot(state, tuple(done), now=now))

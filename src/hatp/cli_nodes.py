@@ -198,7 +198,7 @@ def _planner(
     from hatp.planning.solvers.base import SolveOptions
 
     options = SolveOptions(Objective(opts.objective), opts.time_limit)
-    service = PlannerService(cell, Planner(cell, get_solver(opts.solver), options))
+    service = PlannerService(Planner(cell, get_solver(opts.solver), options))
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await run_planner(service, bus, keys, stop)

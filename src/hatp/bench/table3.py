@@ -21,7 +21,7 @@ from hatp.model.cell import Cell
 from hatp.model.refs import ActionRef
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
-from hatp.planning.replan import Planner, Request
+from hatp.planning.replan import ExecutionSnapshot, Planner, Request
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.registry import get_solver
 
@@ -87,12 +87,13 @@ def table3(
                     state = state.apply(a.add, a.delete)
                 now = max(e.end for e in plan.tasks[:k])
                 for req in _requests(varied, plan, done):
+                    snapshot = ExecutionSnapshot(state, tuple(done), requested=(req,), now=now)
                     samples: list[float] = []
                     solve_samples: list[float] = []
                     for _ in range(repeats):
                         t0 = time.perf_counter()
                         try:
-                            new = planner.replan(state, done, now=now, requested=req)
+                            new = planner.replan(snapshot)
                         except PlanningError:
                             valid = False
                             break

@@ -11,7 +11,12 @@ class EventKind(StrEnum):
     """What happened."""
 
     PLAN = "plan"
-    """A plan was made (first plan or replan); data: tasks, cost, status, planning_ms."""
+    """A plan was made (first plan or replan); data: tasks, cost, status, planning_ms, planner
+    (who made it: ``local``, ``planner node`` or ``given``)."""
+    PLANNER_FALLBACK = "planner-fallback"
+    """The plan service (the planner node) did not answer in time, or not with a plan reply
+    (silent, slow, unreachable); the central node plans with its local planner instead; data:
+    service, reason."""
     DISPATCH = "dispatch"
     """A task was dispatched to its agent(s)."""
     STEP = "step"

@@ -16,7 +16,9 @@ from hatp.execution.journal import Journal, resume_point
 from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.cell import Cell
 from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.plan import Plan
 from hatp.planning.replan import Planner
+from hatp.planning.service import PlanService
 from hatp.planning.solvers.base import SolveOptions, Solver
 
 
@@ -38,6 +40,9 @@ class RunConfig:
         journal: SQLite journal file (None: in memory).
         resume: Resume the run recorded in ``journal``.
         deadlines: Node role -> seconds of silence before the robot lane stops (heartbeats).
+        plan: A plan to execute first instead of a first plan from the planner (``hatp run
+            --plan``); validated against the cell before anything runs. A resumed run replans
+            from its journal instead.
     """
 
     solver: Solver
@@ -52,6 +57,12 @@ class RunConfig:
     journal: Path | None = None
     resume: bool = False
     deadlines: Mapping[str, float] = field(default_factory=dict)
+    plan: Plan | None = None
+
+
+def local_planner(cell: Cell, config: RunConfig) -> Planner:
+    """The in-process planner of ``config`` (its solver, objective and time limit)."""
+    return Planner(cell, config.solver, SolveOptions(config.objective, config.time_limit))
 
 
 async def run_node(
@@ -60,6 +71,7 @@ async def run_node(
     listener: Callable[[Event], None] | None = None,
     on_node: Callable[[CentralNode], None] | None = None,
     executor: Executor | None = None,
+    plans: Callable[[Planner], PlanService] | None = None,
 ) -> RunResult:
     """Execute ``cell`` under ``config`` in the running event loop.
 
@@ -71,10 +83,17 @@ async def run_node(
             dashboard, a recogniser: anything that calls ``node.command``).
         executor: Runs the primitives (default: the simulated cell of ``config``; another
             executor, e.g. a cell node over the bus, brings its own faults).
+        plans: Makes the plan service from the local planner (default: plan with the local
+            planner; the planner node over the bus, which falls back to the local one).
+
+    Raises:
+        InvalidPlanError: ``config.plan`` does not validate against the cell (nothing ran).
     """
+    planner = local_planner(cell, config)
+    if config.plan is not None:
+        planner.check(config.plan)
     if executor is None:
         executor = simulated_cell(config)
-    planner = Planner(cell, config.solver, SolveOptions(config.objective, config.time_limit))
     journal = Journal(config.journal) if config.journal is not None else None
     try:
         point = resume_point(journal.events()) if journal is not None and config.resume else None
@@ -109,6 +128,8 @@ async def run_node(
             resume=point,
             time_scale=config.speed if config.realtime else 1.0,
             deadlines=config.deadlines,
+            plans=None if plans is None else plans(planner),
+            given_plan=config.plan,
         )
         offset = point.time if point is not None else 0.0
         for entry in config.scenario.commands:

@@ -1,6 +1,7 @@
 """The central node on the bus: it publishes every event (:mod:`hatp.transport.bridge`), takes
-gestures, operator commands and heartbeats from the bus besides the scripted scenario, and
-executes on a simulated cell in its own process or on a cell node over the bus."""
+gestures, operator commands and heartbeats from the bus besides the scripted scenario, executes
+on a simulated cell in its own process or on a cell node over the bus, and plans with its own
+planner or through the planner node (falling back to its own when the node does not answer)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,8 @@ from hatp.execution.clock import run_simulated
 from hatp.execution.events import Event
 from hatp.execution.runner import RunConfig, run_node
 from hatp.model.cell import Cell
+from hatp.nodes.planner import BusPlanService
+from hatp.planning.replan import Planner
 from hatp.transport.bridge import EventPublisher, attach_commands, attach_heartbeats
 from hatp.transport.bus import Bus
 from hatp.transport.executor import BusExecutor
@@ -31,6 +34,8 @@ async def run_central(
     remote_cell: bool = False,
     wait_for: Collection[str] = (),
     wait_timeout: float = 60.0,
+    planner_node: bool = False,
+    plan_deadline: float | None = None,
 ) -> RunResult:
     """Run the central node connected to ``bus``, in the running loop.
 
@@ -45,6 +50,10 @@ async def run_central(
         wait_for: Nodes whose first heartbeat the run waits for (the cell node, the
             recogniser), so that no request is sent before they listen.
         wait_timeout: Seconds to wait for them.
+        planner_node: Plan through the planner node (``hatp node planner``) instead of in this
+            process.
+        plan_deadline: Seconds the planner node has to answer a plan request (default: twice
+            the planning budget plus 2 s); past it the central node plans locally.
 
     Raises:
         TimeoutError: a node in ``wait_for`` sent no heartbeat in time (named).
@@ -54,6 +63,10 @@ async def run_central(
     if wait_for:
         await wait_for_nodes(bus, keys, set(wait_for), wait_timeout)
     executor = BusExecutor(bus, keys) if remote_cell else None
+    deadline = plan_deadline if plan_deadline is not None else 2 * config.time_limit + 2.0
+
+    def bus_plans(planner: Planner) -> BusPlanService:
+        return BusPlanService(bus, keys, planner, deadline)
 
     def connect(node: CentralNode) -> None:
         subs.extend(attach_commands(bus, keys, loop, node.command))
@@ -61,7 +74,12 @@ async def run_central(
 
     try:
         return await run_node(
-            cell, config, EventPublisher(bus, keys, listener), connect, executor=executor
+            cell,
+            config,
+            EventPublisher(bus, keys, listener),
+            connect,
+            executor=executor,
+            plans=bus_plans if planner_node else None,
         )
     finally:
         for sub in subs:
@@ -79,12 +97,20 @@ def run_on_bus(
     *,
     remote_cell: bool = False,
     wait_for: Collection[str] = (),
+    planner_node: bool = False,
 ) -> RunResult:
     """:func:`run_central` on its own loop: the wall clock with ``config.realtime``, else
     simulated time (where commands from other threads land at whatever cell time it has
     reached)."""
     coro = run_central(
-        cell, config, bus, keys, listener, remote_cell=remote_cell, wait_for=wait_for
+        cell,
+        config,
+        bus,
+        keys,
+        listener,
+        remote_cell=remote_cell,
+        wait_for=wait_for,
+        planner_node=planner_node,
     )
     return asyncio.run(coro) if config.realtime else run_simulated(coro)
 

@@ -1,28 +1,32 @@
-"""``hatp node planner``: planning as a request/reply service on ``hatp/<cell>/planner``.
+"""``hatp node planner``: planning as a request/reply service on ``hatp/<cell>/planner``, and the
+central node's client of it.
 
-A client sends a :class:`~hatp.transport.messages.PlanRequest` (no state: a first plan; a state
-and the tasks done: a replan, with an optional requested action first) and gets the plan in
+A client sends a :class:`~hatp.transport.messages.PlanRequest` carrying an
+:class:`~hatp.planning.snapshot.ExecutionSnapshot` (none: a first plan) and gets the plan in
 hatp's plan format, validated, with its planning time, or the reason there is none. The service
 keeps one :class:`~hatp.planning.replan.Planner`, so the grounded model and the DAG are built
-once, at start.
+once, at start. :class:`BusPlanService` is the central node's side: a
+:class:`~hatp.planning.service.PlanService` whose plans come from the planner node.
 """
 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import threading
 import time
 
 from hatp.errors import ModelError, PlanningError
-from hatp.model.cell import Cell
-from hatp.model.refs import parse_ref
-from hatp.model.state import WorldState
+from hatp.planning.objective import ObjectiveKind
 from hatp.planning.plan import Plan
-from hatp.planning.replan import Planner, Request
+from hatp.planning.replan import InvalidPlanError, Planner
+from hatp.planning.service import LocalPlanService, PlanServiceUnavailable
+from hatp.planning.snapshot import ExecutionSnapshot
+from hatp.planning.solvers.base import SolveOptions
 from hatp.transport.bus import Bus, TransportError
 from hatp.transport.heartbeat import beating
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import Message, PlanReply, PlanRequest
+from hatp.transport.messages import Message, PlanErrorKind, PlanReply, PlanRequest
 
 ROLE = "planner"
 """The heartbeat name of the planner node."""
@@ -32,45 +36,55 @@ class PlannerService:
     """Answers plan requests with one planner (requests are served one at a time).
 
     Args:
-        cell: The cell.
-        planner: The planner (its solver and options).
+        planner: The planner (its cell, solver and options).
     """
 
-    def __init__(self, cell: Cell, planner: Planner) -> None:
-        self.cell = cell
+    def __init__(self, planner: Planner) -> None:
         self.planner = planner
         self.served = 0
+        """Plans sent (replies with a plan)."""
+        self._local = LocalPlanService(planner)
         # Zenoh may answer queries on several threads; the planner keeps per-call state.
         self._lock = threading.Lock()
 
     def __call__(self, message: Message) -> Message:
-        """The reply to ``message`` (a malformed request gets a reply saying why)."""
+        """The reply to ``message`` (a request without a plan gets a reply saying why)."""
         if not isinstance(message, PlanRequest):
-            return PlanReply(None, error=f"expected a plan-request, got {message.TYPE}")
+            return PlanReply(
+                None,
+                error=f"expected a plan-request, got {message.TYPE}",
+                kind=PlanErrorKind.BAD_REQUEST.value,
+            )
         with self._lock:
             t0 = time.perf_counter()
             try:
-                plan = self._plan(message)
-            except (ModelError, PlanningError, ValueError) as exc:
-                return PlanReply(None, (time.perf_counter() - t0) * 1e3, str(exc))
+                plan = self._local.replan(message.snapshot, self._options(message))
+            except InvalidPlanError as exc:
+                return self._error(t0, exc, PlanErrorKind.INVALID_PLAN)
+            except (ModelError, PlanningError) as exc:
+                return self._error(t0, exc, PlanErrorKind.NO_PLAN)
+            except ValueError as exc:
+                return self._error(t0, exc, PlanErrorKind.BAD_REQUEST)
             ms = (time.perf_counter() - t0) * 1e3
             self.served += 1
-        return PlanReply(plan.to_dict(), ms)
+        return PlanReply(plan, ms)
 
-    def _plan(self, message: PlanRequest) -> Plan:
-        requested = None
-        if message.requested is not None:
-            ref = parse_ref(message.requested)
-            if ref is None:
-                raise ValueError(f"requested: {message.requested!r} is not an action instance")
-            requested = Request(ref)
-        if message.atoms is None and not message.done and requested is None:
-            return self.planner.plan()
-        state = self.cell.init if message.atoms is None else WorldState(frozenset(message.atoms))
-        unknown = sorted(set(message.done) - set(self.cell.tasks))
-        if unknown:
-            raise ValueError(f"done: unknown task(s) {', '.join(unknown)}")
-        return self.planner.replan(state, message.done, now=message.now, requested=requested)
+    def _options(self, message: PlanRequest) -> SolveOptions | None:
+        if message.objective is None and message.time_limit is None:
+            return None
+        options = self.planner.options
+        if message.objective is not None:
+            kind = ObjectiveKind(message.objective)
+            options = dataclasses.replace(
+                options, objective=dataclasses.replace(options.objective, kind=kind)
+            )
+        if message.time_limit is not None:
+            options = dataclasses.replace(options, time_limit=message.time_limit)
+        return options
+
+    @staticmethod
+    def _error(t0: float, exc: Exception, kind: PlanErrorKind) -> PlanReply:
+        return PlanReply(None, (time.perf_counter() - t0) * 1e3, str(exc), kind.value)
 
 
 async def run_planner(
@@ -86,8 +100,68 @@ async def run_planner(
     return service.served
 
 
+class BusPlanService:
+    """Plans from the planner node over the bus, each checked here as the local planner checks
+    its own.
+
+    Args:
+        bus: The cell's bus.
+        keys: The cell's keys.
+        checker: A planner of the same cell: it validates every plan the node sends against the
+            snapshot it was asked for (it never solves).
+        deadline: Seconds the node has to answer (the planning time included); a later answer
+            counts as none.
+    """
+
+    name = "planner node"
+
+    def __init__(self, bus: Bus, keys: CellKeys, checker: Planner, deadline: float) -> None:
+        self.bus = bus
+        self.keys = keys
+        self.checker = checker
+        self.deadline = deadline
+
+    def replan(
+        self, snapshot: ExecutionSnapshot | None, options: SolveOptions | None = None
+    ) -> Plan:
+        """See :meth:`hatp.planning.service.PlanService.replan`.
+
+        Raises:
+            PlanServiceUnavailable: no planner node answered within the deadline, or its reply
+                was not a plan reply.
+            InvalidPlanError: its plan does not validate (there or here).
+            PlanningError: it found no plan.
+        """
+        request = PlanRequest(
+            snapshot,
+            None if options is None else options.objective.kind.value,
+            None if options is None else options.time_limit,
+        )
+        t0 = time.perf_counter()
+        try:
+            reply = self.bus.request(self.keys.planner, request, self.deadline)
+        except TransportError as exc:
+            raise PlanServiceUnavailable(f"the planner node did not answer: {exc}") from None
+        elapsed = time.perf_counter() - t0
+        if elapsed > self.deadline:
+            # A transport that cannot time out (the in-process bus) still keeps the deadline.
+            raise PlanServiceUnavailable(
+                f"the planner node answered after {elapsed:.2f} s (deadline {self.deadline:g} s)"
+            )
+        if not isinstance(reply, PlanReply):
+            raise PlanServiceUnavailable(f"the planner node answered with a {reply.TYPE}")
+        if reply.plan is None:
+            if reply.kind == PlanErrorKind.INVALID_PLAN:
+                raise InvalidPlanError([], reply.error)
+            if reply.kind == PlanErrorKind.NO_PLAN:
+                raise PlanningError(reply.error)
+            raise PlanServiceUnavailable(f"the planner node refused the request: {reply.error}")
+        self.checker.check(reply.plan, snapshot)
+        return reply.plan
+
+
 def request_plan(bus: Bus, keys: CellKeys, request: PlanRequest, timeout: float = 5.0) -> Plan:
-    """Ask the planner node for a plan.
+    """Ask the planner node for a plan (unchecked: for tools and tests).
 
     Raises:
         TransportError: no planner answered, or it answered that there is no plan.
@@ -97,4 +171,4 @@ def request_plan(bus: Bus, keys: CellKeys, request: PlanRequest, timeout: float 
         raise TransportError(f"the planner answered with a {reply.TYPE}")
     if reply.plan is None:
         raise TransportError(f"the planner has no plan: {reply.error}")
-    return Plan.from_dict(reply.plan, source=keys.planner)
+    return reply.plan

@@ -15,77 +15,66 @@ Every plan is validated against the symbolic state before it is returned.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
 from hatp.errors import PlanningError
 from hatp.model.cell import Cell, GroundAction
 from hatp.model.cell import residual as residual_of
-from hatp.model.refs import ActionRef, parse_ref, task_name
+from hatp.model.refs import parse_ref
 from hatp.model.state import WorldState
 from hatp.planning.dag import PlanDAG
 from hatp.planning.plan import Plan
-from hatp.planning.problem import Agent, Mode, SchedulingProblem
+from hatp.planning.problem import Mode, SchedulingProblem
+from hatp.planning.snapshot import ExecutionSnapshot, Failure, Request, Running
 from hatp.planning.solvers.base import SolveOptions, Solver
 from hatp.planning.validate import Violation, validate_plan
 
-
-@dataclass(frozen=True)
-class Running:
-    """A task being executed: who does it and when it is expected to end."""
-
-    mode: Mode
-    end: float
-
-
-@dataclass(frozen=True)
-class Failure:
-    """A task whose recovery behaviours did not restore a valid state.
-
-    Attributes:
-        task: The task.
-        mode: The mode it failed in (excluded from the new plan).
-        postpone: Postpone it as far as precedence allows instead.
-    """
-
-    task: str
-    mode: Mode | None = None
-    postpone: bool = False
-
-
-@dataclass(frozen=True)
-class Request:
-    """An operator's request: do this action first.
-
-    Attributes:
-        action: The action instance (``take-picture(ply2)``).
-        mode: Who should do it (None: the planner chooses).
-    """
-
-    action: ActionRef
-    mode: Mode | None = None
-
-    @property
-    def task(self) -> str:
-        """The task name of the requested instance."""
-        return task_name(self.action.action, self.action.args)
+__all__ = [
+    "ExecutionSnapshot",
+    "Failure",
+    "InvalidPlanError",
+    "Planner",
+    "Request",
+    "Running",
+]
 
 
 class InvalidPlanError(PlanningError):
-    """A solver returned a plan that does not validate (never shown to the executor)."""
+    """A plan that does not validate (never shown to the executor).
 
-    def __init__(self, violations: list[Violation]) -> None:
-        self.violations = violations
-        super().__init__("invalid plan: " + "; ".join(str(v) for v in violations[:5]))
+    Args:
+        violations: What is wrong with it.
+        detail: The message instead, when the violations were found elsewhere (by the planner
+            node) and only their text travelled.
+    """
+
+    def __init__(self, violations: Sequence[Violation], detail: str | None = None) -> None:
+        self.violations = list(violations)
+        text = detail or "; ".join(str(v) for v in self.violations[:5])
+        super().__init__(text if text.startswith("invalid plan") else "invalid plan: " + text)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """A scheduling problem with what its plan is validated against."""
+
+    problem: SchedulingProblem
+    state: WorldState
+    residual: Mapping[str, GroundAction]
+
+    @property
+    def tasks(self) -> list[str]:
+        return [t.name for t in self.problem.tasks]
 
 
 class Planner:
-    """Plans a cell from scratch or from the current state.
+    """Plans a cell from scratch or from an execution snapshot.
 
     Args:
         cell: A loaded cell.
         solver: The solver to use.
-        options: Objective, time limit, ...
+        options: Objective, time limit, ... (default objective: lexicographic).
     """
 
     def __init__(self, cell: Cell, solver: Solver, options: SolveOptions | None = None) -> None:
@@ -93,50 +82,52 @@ class Planner:
         self.dag = PlanDAG(cell)
         self.solver = solver
         self.options = options or SolveOptions()
-        self.last_problem: SchedulingProblem | None = None
-        """The problem of the last plan (its precedence is what the executor must respect)."""
 
-    def plan(self) -> Plan:
-        """The first plan, from the initial state."""
-        return self._solve(self.dag.problem(), self.cell.init, list(self.cell.tasks))
+    def plan(self, options: SolveOptions | None = None) -> Plan:
+        """The first plan, from the initial state (``options``: this call's, else the
+        planner's)."""
+        return self._solve(self._setup(None), options)
 
-    def replan(
-        self,
-        state: WorldState,
-        done: Iterable[str],
-        running: Mapping[str, Running] | None = None,
-        *,
-        now: float = 0.0,
-        failed: Failure | None = None,
-        requested: Request | Sequence[Request] | None = None,
-        last_task: Mapping[Agent, str] | None = None,
-        partial: Mapping[str, int] | None = None,
-        inserted: Iterable[ActionRef] = (),
-    ) -> Plan:
-        """A new plan for the work left.
+    def replan(self, snapshot: ExecutionSnapshot, options: SolveOptions | None = None) -> Plan:
+        """A new plan for the work left from ``snapshot``.
 
-        Args:
-            state: The current world state (the plan is validated from it, with running tasks'
-                effects applied).
-            done: Finished process tasks.
-            running: Tasks being executed.
-            now: The current time.
-            failed: A task whose recovery failed.
-            requested: An action the operator asked for; it comes first. Several: in the order
-                given (requests not yet started stay first until they are).
-            last_task: Each agent's last task (for transition efforts).
-            partial: Tasks interrupted part-way -> primitive steps already done; only the rest
-                is planned.
-            inserted: Actions inserted by earlier requests and not done yet; they stay in.
+        Finished and running tasks are kept out; a failed task is planned with the modes still
+        possible, or postponed; requested actions come first in their order (an action the
+        process lacks is inserted); inserted actions not done stay in.
 
         Raises:
             PlanningError: nothing feasible is left (e.g. no mode left for the failed task), or
-                the solver's plan does not validate.
+                the solver's plan does not validate (:class:`InvalidPlanError`).
         """
-        running = dict(running or {})
-        done_set = set(done)
+        return self._solve(self._setup(snapshot), options)
+
+    def problem(self, snapshot: ExecutionSnapshot | None = None) -> SchedulingProblem:
+        """The scheduling problem of a first plan (``None``) or of a replan from ``snapshot``:
+        its precedence is what an executor of the plan must respect.
+
+        Raises:
+            PlanningError: as :meth:`replan`.
+        """
+        return self._setup(snapshot).problem
+
+    def check(self, plan: Plan, snapshot: ExecutionSnapshot | None = None) -> None:
+        """Validate a plan made elsewhere (a file, the planner node) as :meth:`replan` validates
+        its own: every task left, nothing else, from the snapshot's state.
+
+        Raises:
+            InvalidPlanError: it does not validate.
+            PlanningError: the snapshot has nothing feasible left.
+        """
+        self._validate(plan, self._setup(snapshot))
+
+    def _setup(self, snapshot: ExecutionSnapshot | None) -> _Setup:
+        if snapshot is None:
+            return _Setup(self.dag.problem(), self.cell.init, {})
+        running = dict(snapshot.running)
+        done_set = set(snapshot.done)
         modes: dict[str, list[Mode]] = {}
         postpone: list[str] = []
+        failed = snapshot.failed
         if failed is not None:
             if failed.task not in self.cell.tasks:
                 raise PlanningError(f"unknown failed task {failed.task!r}")
@@ -151,13 +142,12 @@ class Planner:
                     )
                 modes[failed.task] = left
         extra: dict[str, GroundAction] = {}
-        for ref in inserted:
+        for ref in snapshot.inserted:
             name = str(ref)
             if name not in done_set and name not in running and name not in self.cell.tasks:
                 extra[name] = self.cell.ground(ref)
-        requests = [requested] if isinstance(requested, Request) else list(requested or ())
         firsts: list[str] = []
-        for req in requests:
+        for req in snapshot.requested:
             first = req.task
             if first in running or first in firsts:
                 continue  # already being done: nothing to put first
@@ -177,9 +167,12 @@ class Planner:
                     )
                 modes[first] = [req.mode]
             firsts.append(first)
+        unknown = sorted(set(snapshot.partial) - set(self.cell.tasks))
+        if unknown:
+            raise PlanningError(f"partial: unknown task(s) {', '.join(unknown)}")
         residual = {
             name: residual_of(self.cell.tasks[name], k, self.cell)
-            for name, k in (partial or {}).items()
+            for name, k in snapshot.partial.items()
             if k > 0
         }
         try:
@@ -187,8 +180,8 @@ class Planner:
                 residual=residual,
                 done=done_set - set(extra),
                 running={k: (r.mode, r.end) for k, r in running.items()},
-                now=now,
-                last_task=last_task,
+                now=snapshot.now,
+                last_task=snapshot.last_task,
                 extra=extra,
                 first=firsts,
                 modes=modes,
@@ -196,11 +189,11 @@ class Planner:
             )
         except ValueError as exc:
             raise PlanningError(str(exc)) from None
-        start_state = state
+        start_state = snapshot.state
         for name in running:
             action = self._action(name, extra)
             start_state = start_state.apply(action.add, action.delete)
-        return self._solve(problem, start_state, [t.name for t in problem.tasks], residual)
+        return _Setup(problem, start_state, residual)
 
     def _action(self, name: str, extra: Mapping[str, GroundAction]) -> GroundAction:
         if name in self.cell.tasks:
@@ -212,21 +205,22 @@ class Planner:
             raise PlanningError(f"unknown running task {name!r}")
         return self.cell.ground(ref)
 
-    def _solve(
-        self,
-        problem: SchedulingProblem,
-        state: WorldState,
-        tasks: list[str],
-        residual: Mapping[str, GroundAction] | None = None,
-    ) -> Plan:
-        self.last_problem = problem
+    def _solve(self, setup: _Setup, options: SolveOptions | None) -> Plan:
         t0 = time.perf_counter()
-        plan = self.solver.solve(problem, self.options)
+        plan = self.solver.solve(setup.problem, options or self.options)
         elapsed = time.perf_counter() - t0
         plan = replace(plan, solver=plan.solver or self.solver.name, solve_time=elapsed)
+        self._validate(plan, setup)
+        return plan
+
+    def _validate(self, plan: Plan, setup: _Setup) -> None:
         violations = validate_plan(
-            self.cell, plan, tasks=tasks, initial=state, check_durations=True, residual=residual
+            self.cell,
+            plan,
+            tasks=setup.tasks,
+            initial=setup.state,
+            check_durations=True,
+            residual=setup.residual,
         )
         if violations:
             raise InvalidPlanError(violations)
-        return plan

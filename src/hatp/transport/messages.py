@@ -18,9 +18,13 @@ import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 from typing import Any, ClassVar
 
+from hatp.errors import ModelError
 from hatp.execution.events import Event, EventKind
+from hatp.planning.plan import Plan
+from hatp.planning.snapshot import ExecutionSnapshot
 
 
 class MessageError(ValueError):
@@ -209,20 +213,33 @@ class Heartbeat:
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """Ask the planner service for a plan from a state.
+    """Ask the planner service for a plan.
 
     Attributes:
-        atoms: The current world state (``None``: the cell's initial state and a first plan).
-        done: Process tasks already done.
-        now: Cell time the plan starts at.
-        requested: An action to plan first (``inspection(ply4)``), if any.
+        snapshot: Where the run stands (``None``: a first plan from the cell's initial state),
+            in the format of :meth:`ExecutionSnapshot.to_dict`, checked field by field on
+            decode.
+        objective: The objective kind for this plan (``None``: the service's own).
+        time_limit: The planning budget for this plan, seconds (``None``: the service's own).
     """
 
     TYPE: ClassVar[str] = "plan-request"
-    atoms: tuple[tuple[str, ...], ...] | None = None
-    done: tuple[str, ...] = ()
-    now: float = 0.0
-    requested: str | None = None
+    snapshot: ExecutionSnapshot | None = None
+    objective: str | None = None
+    time_limit: float | None = None
+
+
+class PlanErrorKind(StrEnum):
+    """Why a plan reply has no plan."""
+
+    NONE = ""
+    """It has a plan."""
+    INVALID_PLAN = "invalid-plan"
+    """The solver's plan did not validate (counted as such by the central node)."""
+    NO_PLAN = "no-plan"
+    """Nothing feasible is left, or the snapshot names what the cell cannot ground."""
+    BAD_REQUEST = "bad-request"
+    """The request was not a plan request (a protocol problem, not a planning one)."""
 
 
 @dataclass(frozen=True)
@@ -230,15 +247,18 @@ class PlanReply:
     """The planner service's answer.
 
     Attributes:
-        plan: The plan in hatp's plan format (``Plan.to_dict``); ``None`` on error.
+        plan: The plan in hatp's plan format (:meth:`Plan.to_dict`, checked on decode);
+            ``None`` on error.
         planning_ms: Planning time.
         error: Why there is no plan.
+        kind: What kind of error it is (:class:`PlanErrorKind` values).
     """
 
     TYPE: ClassVar[str] = "plan-reply"
-    plan: dict[str, Any] | None
+    plan: Plan | None
     planning_ms: float = 0.0
     error: str = ""
+    kind: str = PlanErrorKind.NONE.value
 
 
 @dataclass(frozen=True)
@@ -342,6 +362,8 @@ MESSAGE_TYPES: Mapping[str, type[Message]] = types.MappingProxyType(
 # hints: resolving hints and walking ``dataclasses`` per message made a plan message cost more
 # than half a millisecond to encode and decode.
 _NESTED = (PlanEntry, SensorReading)
+# Values with a documented JSON format of their own travel in it, checked by their parser.
+_DOCUMENTED = (ExecutionSnapshot, Plan)
 
 Converter = Callable[[object, str], Any]
 """Checks and converts one decoded JSON value (``where`` names it in errors)."""
@@ -356,6 +378,14 @@ def _converter(tp: Any) -> Converter:
         options = [a for a in typing.get_args(tp) if a is not type(None)]
         nullable = len(options) < len(typing.get_args(tp))
         converters = [_converter(a) for a in options]
+        if len(converters) == 1:
+            # An optional value: its own error says what is wrong with it.
+            (single,) = converters
+
+            def optional(value: object, where: str) -> Any:
+                return None if value is None and nullable else single(value, where)
+
+            return optional
 
         def union(value: object, where: str) -> Any:
             if value is None and nullable:
@@ -368,6 +398,8 @@ def _converter(tp: Any) -> Converter:
             raise MessageError(f"{where}: {value!r} does not fit {tp}")
 
         return union
+    if tp in _DOCUMENTED:
+        return _documented(tp)
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return _builder(tp)
     if tp in (bool, int, float, str):
@@ -402,6 +434,16 @@ def _converter(tp: Any) -> Converter:
 
         return mapping
     raise TypeError(f"unsupported message field type {tp}")
+
+
+def _documented(tp: type[ExecutionSnapshot] | type[Plan]) -> Converter:
+    def parse(value: object, where: str) -> Any:
+        try:
+            return tp.from_dict(value)
+        except (ValueError, ModelError) as exc:
+            raise MessageError(f"{where}: {exc}") from None
+
+    return parse
 
 
 def _scalar(tp: type[Any]) -> Converter:
@@ -453,7 +495,9 @@ def _encoder(cls: type[Any]) -> Callable[[Any], dict[str, Any]]:
     for f in dataclasses.fields(cls):
         tp = hints[f.name]
         args = typing.get_args(tp)
-        if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        if any(a in _DOCUMENTED for a in args):
+            nested.append((f.name, _to_dict))
+        elif dataclasses.is_dataclass(tp) and isinstance(tp, type):
             nested.append((f.name, _encoder(tp)))
         elif typing.get_origin(tp) is tuple and args and args[0] in _NESTED:
             nested.append((f.name, _list_encoder(_encoder(args[0]))))
@@ -467,6 +511,10 @@ def _encoder(cls: type[Any]) -> Callable[[Any], dict[str, Any]]:
         return out
 
     return to_plain
+
+
+def _to_dict(value: ExecutionSnapshot | Plan | None) -> dict[str, Any] | None:
+    return None if value is None else value.to_dict()
 
 
 def _list_encoder(inner: Callable[[Any], dict[str, Any]]) -> Callable[[Any], Any]:

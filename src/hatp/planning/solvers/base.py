@@ -10,7 +10,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-from hatp.planning.objective import Objective
+from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
 from hatp.planning.problem import SchedulingProblem
 
@@ -20,14 +20,14 @@ class SolveOptions:
     """What a solver is asked to do.
 
     Attributes:
-        objective: What to minimise.
+        objective: What to minimise (default: lexicographic, effort then makespan).
         time_limit: Wall-clock budget in seconds; a solver answers within it (best plan so far).
         seed: For randomised parts (CP-SAT workers, tie breaking).
         max_tasks: Size above which an exhaustive solver refuses (``None``: its own default).
         threads: Worker threads for solvers that parallelise (CP-SAT).
     """
 
-    objective: Objective = field(default_factory=Objective)
+    objective: Objective = field(default_factory=lambda: Objective(ObjectiveKind.LEXICOGRAPHIC))
     time_limit: float = 10.0
     seed: int = 0
     max_tasks: int | None = None
