@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
+import networkx as nx
 import numpy as np
 import pytest
 
@@ -17,12 +18,12 @@ from hatp.execution.runner import RunConfig, run_cell, simulated_cell
 from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.actions import ExecutorBinding
 from hatp.model.cell import load_cell
-from hatp.model.refs import parse_ref
+from hatp.model.refs import ActionRef, parse_ref
 from hatp.nodes.central import run_central
 from hatp.nodes.planner import PlannerService, request_plan
 from hatp.nodes.sim_cell import run_sim_cell
 from hatp.planning.problem import Mode
-from hatp.planning.replan import Planner
+from hatp.planning.replan import ExecutionSnapshot, Planner, Request
 from hatp.planning.solvers.registry import get_solver
 from hatp.planning.validate import validate_plan
 from hatp.transport.bus import TransportError
@@ -136,7 +137,7 @@ def test_a_request_the_cell_cannot_ground_fails_and_the_node_goes_on() -> None:
 
 def test_planner_service_plans_and_replans_and_says_why_not() -> None:
     cell = load_cell(DRAPING)
-    service = PlannerService(cell, Planner(cell, get_solver("exact")))
+    service = PlannerService(Planner(cell, get_solver("exact")))
     with InProcBus() as bus:
         keys = CellKeys("draping")
         bus.serve(keys.planner, service)
@@ -148,16 +149,22 @@ def test_planner_service_plans_and_replans_and_says_why_not() -> None:
         for task in done:
             action = cell.ground(parse_ref(task))  # type: ignore[arg-type]
             state = state.apply(action.add, action.delete)
-        atoms = tuple(sorted(state.atoms))
-        again = request_plan(bus, keys, PlanRequest(atoms, done, 100.0, "inspection(ply1)"))
+        picture = Request(parse_ref("inspection(ply1)"))  # type: ignore[arg-type]
+        snapshot = ExecutionSnapshot(state, done, requested=(picture,), now=100.0)
+        again = request_plan(bus, keys, PlanRequest(snapshot))
         assert {e.task for e in again.tasks}.isdisjoint(done)
-        assert (
-            again.tasks[0].task == "inspection(ply1)"
-            or min(again.tasks, key=lambda e: e.start).task == "inspection(ply1)"
-        )
-        with pytest.raises(TransportError, match="unknown task"):
-            request_plan(bus, keys, PlanRequest(atoms, ("transport(ply9)",)))
-    assert service.served == 2
+        # It comes first of everything that does not feed it.
+        feeds = nx.ancestors(service.planner.dag.graph, "inspection(ply1)")
+        start = again.entry("inspection(ply1)").start
+        assert all(e.start >= start for e in again.tasks if e.task not in feeds)
+        assert all(e.start >= 100.0 for e in again.tasks)
+        unknown = ExecutionSnapshot(state, done, requested=(Request(ActionRef("fly", ("ply1",))),))
+        with pytest.raises(TransportError, match="fly"):
+            request_plan(bus, keys, PlanRequest(unknown))
+        # The objective of one request is the request's.
+        effort = request_plan(bus, keys, PlanRequest(None, "effort"))
+        assert effort.objective.kind.value == "effort" and first.objective.kind.value != "effort"
+    assert service.served == 3
 
 
 def test_retargeting_makes_the_models_layout_from_mediapipe() -> None:

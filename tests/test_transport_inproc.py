@@ -12,7 +12,12 @@ from hatp.execution.commands import load_scenario
 from hatp.execution.events import Event, EventKind
 from hatp.execution.runner import RunConfig, run_cell
 from hatp.model.cell import load_cell
+from hatp.model.refs import ActionRef
+from hatp.model.state import WorldState
 from hatp.nodes.central import run_on_bus
+from hatp.planning.plan import Plan, PlannedTask
+from hatp.planning.problem import Mode
+from hatp.planning.snapshot import ExecutionSnapshot, Request
 from hatp.planning.solvers.registry import get_solver
 from hatp.transport import CellKeys, InProcBus, MessageError, TransportError, decode, encode
 from hatp.transport.keys import key_matches
@@ -49,8 +54,17 @@ SAMPLES: list[Message] = [
     WorldChange(3.0, "move(ply1)", ("at(ply1, mould)",), (), (("at", "ply1", "mould"),)),
     JournalEvent(4, 5.0, "plan", None, {"replan": True}),
     Heartbeat("cell", 12.0, 3),
-    PlanRequest(None, ("transport(ply1)",), 3.0, "inspection(ply1)"),
-    PlanReply({"tasks": []}, 1.0, ""),
+    PlanRequest(
+        ExecutionSnapshot(
+            WorldState.of([("ply-at", "ply1", "table")]),
+            ("transport(ply1)",),
+            requested=(Request(ActionRef("inspection", ("ply1",))),),
+            now=3.0,
+        ),
+        "effort",
+        2.0,
+    ),
+    PlanReply(Plan((PlannedTask("transport(ply1)", Mode.ROBOT, 0.0, 4.0),)), 1.0, ""),
     ExecRequest("run1", 3, "transport(ply1)", "move(ply1, home, table)", "robot", "motion", 4.5),
     ExecControl("run1", 3, "cancel"),
     ExecResult(

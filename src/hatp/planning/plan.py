@@ -257,6 +257,7 @@ class Plan:
             bound=float(bound) if isinstance(bound, int | float) and _is_time(bound) else None,
             solver=str(data.get("solver", "")),
             solve_time=float(data.get("solve_time", 0.0) or 0.0),
+            info=dict(data["info"]) if isinstance(data.get("info"), dict) else {},
         )
 
     @classmethod
