@@ -224,7 +224,9 @@ def test_killing_the_recogniser_node_stops_the_robot_lane() -> None:
 
 
 def test_the_planner_node_answers_over_zenoh() -> None:
+    from hatp.model.state import WorldState
     from hatp.nodes.planner import request_plan
+    from hatp.planning.snapshot import ExecutionSnapshot
     from hatp.transport.bus import TransportError
     from hatp.transport.messages import PlanRequest
 
@@ -239,7 +241,8 @@ def test_the_planner_node_answers_over_zenoh() -> None:
         asyncio.run(wait_for_nodes(bus, keys, {"planner"}, 60))
         plan = request_plan(bus, keys, PlanRequest(), timeout=30)
         with pytest.raises(TransportError, match="unknown task"):
-            request_plan(bus, keys, PlanRequest(None, ("transport(ply9)",)), timeout=30)
+            unknown = ExecutionSnapshot(WorldState(), partial={"transport(ply9)": 1})
+            request_plan(bus, keys, PlanRequest(unknown), timeout=30)
     assert validate_plan(load_cell(DRAPING), plan) == []
     assert plan.status.value == "optimal"
 

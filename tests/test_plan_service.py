@@ -166,3 +166,36 @@ def test_over_zenoh_the_planner_node_serves_or_the_local_planner_stands_in(
     else:
         assert set(result.planned_by) == {"local"}
         assert len(_fallbacks(result)) == len(result.planning_ms)
+
+
+def test_the_planner_node_process_serves_every_plan_of_a_run_as_hatp_up_starts_it(
+    cell: Cell,
+) -> None:
+    # What `hatp up` does: the planner node as a process on Zenoh, the central node planning
+    # through it; the node's "plans served" at its end is the run's plan count.
+    import asyncio
+    import re
+    import subprocess
+    import sys
+
+    pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
+    from hatp.transport.heartbeat import wait_for_nodes
+    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+
+    endpoint = _endpoint()
+    cmd = [sys.executable, "-m", "hatp.cli", "node", "planner", str(cell.path)]
+    cmd += ["--connect", endpoint, "--solver", "exact"]
+    with ZenohBus(ZenohConfig(listen=(endpoint,))) as bus:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            asyncio.run(wait_for_nodes(bus, KEYS, {"planner"}, 60))
+            result = _run(cell, bus, deadline=30.0)
+        finally:
+            proc.terminate()
+            out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out
+    served = re.search(r"planner: (\d+) plans served", out)
+    assert served is not None, out
+    assert result.reached_goal and len(result.planning_ms) > 1
+    assert int(served.group(1)) == len(result.planning_ms) == result.count(EventKind.PLAN)
+    assert result.planned_by == ["planner node"] * len(result.planning_ms)

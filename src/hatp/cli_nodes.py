@@ -455,7 +455,14 @@ def up(
 
                 try:
                     return run_on_bus(
-                        cell, config, bus, keys, on_event, remote_cell=True, wait_for=wait_for
+                        cell,
+                        config,
+                        bus,
+                        keys,
+                        on_event,
+                        remote_cell=True,
+                        wait_for=wait_for,
+                        planner_node=True,
                     )
                 except TimeoutError as exc:
                     logs = ", ".join(f"{c.role}: {c.describe()}" for c in children)
@@ -480,6 +487,8 @@ def up(
             stop_children(children)
     for child in children:
         console.print(f"{child.role}: {child.describe()}", highlight=False)
+    served = result.planned_by.count("planner node")
+    console.print(f"plans: {len(result.planned_by)}, served by the planner node: {served}")
     summary(console, result, gantt)
     if server is not None:
         wait_for_ctrl_c(console, server)
