@@ -239,3 +239,15 @@ def test_transport_bench_sees_every_gesture_replan_in_process() -> None:
     assert r["missed"] == 0 and r["latency_ms"]["n"] == 5
     assert r["latency_ms"]["min"] >= r["planning_ms"]["min"] > 0
     assert r["messages_per_s"] > 0
+
+
+def test_transport_bench_times_both_plan_paths_to_the_same_plan() -> None:
+    from hatp.bench.transport import plan_paths, replan_snapshot
+
+    cell = load_cell(DRAPING)
+    paths = plan_paths(cell, "greedy", 3, zenoh=False)
+    assert set(paths) == {"local", "planner node, in-process bus"}
+    assert all(p["n"] == 3 and p["min"] > 0 for p in paths.values())
+    # What is timed is a replan with work left and a request first.
+    snapshot = replan_snapshot(cell, Planner(cell, get_solver("greedy")))
+    assert snapshot.done and snapshot.requested and snapshot.now > 0

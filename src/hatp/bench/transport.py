@@ -1,16 +1,22 @@
 """``hatp bench transport``: gesture event -> new plan dispatched, in-process and over Zenoh
-(the central node in a second process on loopback), and the messages per second the central
-node takes.
+(the central node in a second process on loopback), the messages per second the central node
+takes, and the two plan paths of the central node: its local planner and the planner node.
 
-Latency is timed at the gesture's sender: from publishing a ``Detection`` gesture to receiving
-the replan it causes (``hatp/<cell>/plan``), so over Zenoh it is a full round trip. It includes
-the replan itself, reported apart as the node's own planning time.
+Gesture latency is timed at the gesture's sender: from publishing a ``Detection`` gesture to
+receiving the replan it causes (``hatp/<cell>/plan``), so over Zenoh it is a full round trip. It
+includes the replan itself, reported apart as the node's own planning time.
+
+Plan-path latency is timed at the central node's side of its plan service: from an execution
+snapshot (a third of the first plan done, the next inspection requested) to a validated plan,
+with the local planner, and with the planner node on the in-process bus and as a second process
+over Zenoh (request, planning, reply, and the central node's check of the plan).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import socket
 import statistics
 import subprocess
@@ -26,7 +32,11 @@ from rich.console import Console
 from hatp.bench.common import markdown_table, write_results
 from hatp.execution.runner import RunConfig
 from hatp.model.cell import Cell, load_cell
+from hatp.model.refs import ActionRef
+from hatp.nodes.planner import BusPlanService, PlannerService
 from hatp.nodes.process import stop_process
+from hatp.planning.replan import ExecutionSnapshot, Planner, Request
+from hatp.planning.service import LocalPlanService, PlanService
 from hatp.planning.solvers.registry import get_solver
 from hatp.transport.bus import Bus
 from hatp.transport.inproc import InProcBus
@@ -117,9 +127,12 @@ def _measure(probe: _Probe, samples: int, messages: int) -> dict[str, Any]:
     }
 
 
-def inprocess(cell: Cell, solver: str, samples: int, messages: int) -> dict[str, Any]:
+def inprocess(
+    cell: Cell, solver: str, samples: int, messages: int, planner_node: bool = False
+) -> dict[str, Any]:
     """Central node and sender as tasks of one asyncio loop on the in-process bus (a sender on
-    another thread would time the interpreter's thread switching instead)."""
+    another thread would time the interpreter's thread switching instead); with
+    ``planner_node``, the central node plans through a planner service on the same bus."""
     from hatp.nodes.central import run_central
 
     keys = CellKeys(cell.path.name)
@@ -151,7 +164,11 @@ def inprocess(cell: Cell, solver: str, samples: int, messages: int) -> dict[str,
         bus.subscribe(keys.plan, on_message)
         bus.subscribe(keys.event, on_message)
         config = RunConfig(get_solver(solver), realtime=True, speed=1.0)
-        node = asyncio.ensure_future(run_central(cell, config, bus, keys))
+        if planner_node:
+            bus.serve(keys.planner, PlannerService(Planner(cell, get_solver(solver))))
+        node = asyncio.ensure_future(
+            run_central(cell, config, bus, keys, planner_node=planner_node)
+        )
         try:
             if not await until(lambda: bool(plans), 30.0):
                 raise RuntimeError("the central node made no first plan")
@@ -239,6 +256,73 @@ def _warm_up(probe: _Probe, bus: Bus, keys: CellKeys) -> None:
     raise RuntimeError("the central node answers no gesture over Zenoh")
 
 
+def replan_snapshot(cell: Cell, planner: Planner) -> ExecutionSnapshot:
+    """A third of the first plan done, and the first inspection not done yet requested."""
+    plan = planner.plan()
+    k = len(plan.tasks) // 3
+    state = cell.init
+    for e in plan.tasks[:k]:
+        action = cell.tasks[e.task].action
+        state = state.apply(action.add, action.delete)
+    done = tuple(e.task for e in plan.tasks[:k])
+    ask = next(cell.tasks[e.task].action for e in plan.tasks[k:] if e.task.startswith("inspe"))
+    request = Request(ActionRef(ask.action, ask.args))
+    return ExecutionSnapshot(state, done, requested=(request,), now=plan.tasks[k - 1].end)
+
+
+def _time_service(service: PlanService, snapshot: ExecutionSnapshot, samples: int) -> list[float]:
+    out = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        service.replan(snapshot)
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+@contextlib.contextmanager
+def _planner_process(cell_dir: Path, endpoint: str, solver: str) -> Iterator[None]:
+    cmd = [sys.executable, "-m", "hatp.cli", "node", "planner", str(cell_dir)]
+    cmd += ["--listen", endpoint, "--solver", solver]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        yield
+    finally:
+        stop_process(proc)
+
+
+def plan_paths(cell: Cell, solver: str, samples: int, zenoh: bool) -> dict[str, Any]:
+    """Snapshot -> validated plan (ms) through each plan path of the central node."""
+    planner = Planner(cell, get_solver(solver))
+    snapshot = replan_snapshot(cell, planner)
+    keys = CellKeys(cell.path.name)
+    out: dict[str, Any] = {
+        "local": _stats(_time_service(LocalPlanService(planner), snapshot, samples))
+    }
+    with InProcBus() as bus:
+        bus.serve(keys.planner, PlannerService(Planner(cell, get_solver(solver))))
+        remote = BusPlanService(bus, keys, planner, 30.0)
+        out["planner node, in-process bus"] = _stats(_time_service(remote, snapshot, samples))
+    if zenoh:
+        from hatp.transport.heartbeat import wait_for_nodes
+        from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+        with (
+            _planner_process(cell.path, endpoint, solver),
+            ZenohBus(ZenohConfig(listen=(), connect=(endpoint,))) as bus,
+        ):
+            # Connect once the node listens: retried until its first heartbeat comes.
+            asyncio.run(wait_for_nodes(bus, keys, {"planner"}, 60))
+            remote = BusPlanService(bus, keys, planner, 30.0)
+            remote.replan(snapshot)  # the first query opens the route
+            out["planner node, zenoh (2 processes)"] = _stats(
+                _time_service(remote, snapshot, samples)
+            )
+    return out
+
+
 def bench_transport(
     console: Console,
     cell_dir: Path,
@@ -250,7 +334,10 @@ def bench_transport(
     """Run the benchmark for each solver and write ``transport.json`` and ``transport.md``."""
     cell = load_cell(cell_dir)
     messages = max(200, samples * 10)
-    runs: dict[str, Callable[[Cell, str, int, int], dict[str, Any]]] = {"in-process": inprocess}
+    runs: dict[str, Callable[[Cell, str, int, int], dict[str, Any]]] = {
+        "in-process": inprocess,
+        "in-process, planner node": functools.partial(inprocess, planner_node=True),
+    }
     if zenoh:
         runs["zenoh (2 processes, loopback)"] = over_zenoh
     results: dict[str, dict[str, Any]] = {}
@@ -284,13 +371,33 @@ def bench_transport(
         "messages/s",
     ]
     table = markdown_table(headers, rows)
+    paths: dict[str, dict[str, Any]] = {}
+    for solver in solvers:
+        console.print(f"plan paths, solver {solver}: {samples} replans each ...")
+        paths[solver] = plan_paths(cell, solver, samples, zenoh)
+    path_rows = [
+        [path, solver, st["median"], st["p99"], st["min"]]
+        for solver, by_path in paths.items()
+        for path, st in by_path.items()
+    ]
+    path_table = markdown_table(
+        ["plan path", "solver", "snapshot->plan median (ms)", "p99 (ms)", "min (ms)"], path_rows
+    )
     md = (
         f"# Transport: gesture -> new plan, {cell.path.name}\n\n{table}\n"
         "\nLatency: from publishing a Detection gesture to receiving the replan it causes (round"
         " trip; the plan's first tasks are dispatched in the same step). Planning: the central"
-        " node's own time for the replan, validation included. Objective: lexicographic (the"
+        " node's own time for the replan, validation included (through the planner node: the"
+        " request, the node's planning, the reply and the central node's check of the plan)."
+        " Objective: lexicographic (the"
         " central node's default); `auto` proves its plans optimal, `greedy` does not.\n"
+        f"\n## Plan paths: snapshot -> validated plan\n\n{path_table}\n"
+        "\nFrom an execution snapshot (a third of the first plan done, the next inspection"
+        " requested) to a validated plan at the central node: its local planner, or the planner"
+        " node (request, planning, reply, and the central node's own check of the plan) on the"
+        " in-process bus and as a second process over Zenoh on loopback.\n"
     )
-    path = write_results(out, "transport", {"results": results}, md)
+    path = write_results(out, "transport", {"results": results, "plan_paths": paths}, md)
     console.print(table)
+    console.print(path_table)
     console.print(f"results: {path}")
