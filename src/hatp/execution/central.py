@@ -358,6 +358,8 @@ class CentralNode:
                 plan, source = self.given_plan, "given"
             else:
                 plan, source = self._ask(snapshot)
+            ms = (time.perf_counter() - t0) * 1e3
+            # The precedence the plan is executed in (for any service's plan: not on the wire).
             problem = self.planner.problem(snapshot)
         except InvalidPlanError as exc:
             if requested is None:
@@ -365,7 +367,6 @@ class CentralNode:
             raise _Stop(f"no valid plan: {exc}") from None
         except (PlanningError, ModelError) as exc:
             raise _Stop(f"no valid plan: {exc}") from None
-        ms = (time.perf_counter() - t0) * 1e3
         if requested is not None:
             if not repeated:
                 self.requests.append(requested)
