@@ -4,9 +4,14 @@ says so and plans with its local planner."""
 
 from __future__ import annotations
 
+import asyncio
+import re
 import socket
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -173,10 +178,6 @@ def test_the_planner_node_process_serves_every_plan_of_a_run_as_hatp_up_starts_i
 ) -> None:
     # What `hatp up` does: the planner node as a process on Zenoh, the central node planning
     # through it; the node's "plans served" at its end is the run's plan count.
-    import asyncio
-    import re
-    import subprocess
-    import sys
 
     pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
     from hatp.transport.heartbeat import wait_for_nodes
@@ -199,3 +200,19 @@ def test_the_planner_node_process_serves_every_plan_of_a_run_as_hatp_up_starts_i
     assert result.reached_goal and len(result.planning_ms) > 1
     assert int(served.group(1)) == len(result.planning_ms) == result.count(EventKind.PLAN)
     assert result.planned_by == ["planner node"] * len(result.planning_ms)
+
+
+@pytest.mark.slow
+def test_hatp_up_plans_every_plan_through_the_planner_node(tmp_path: Path) -> None:
+
+    pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
+    cmd = [sys.executable, "-m", "hatp.cli", "up", str(EXAMPLES / "draping"), "--no-recogniser"]
+    cmd += ["--speed", "40", "--no-live"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "goal reached" in done.stdout
+    counts = re.search(r"plans: (\d+), served by the planner node: (\d+)", done.stdout)
+    assert counts is not None, done.stdout
+    plans, served = int(counts.group(1)), int(counts.group(2))
+    # The scenario's requests and faults make replans: all of them came from the node.
+    assert plans > 1 and served == plans
