@@ -98,12 +98,14 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
     t.add_row("dispatches with unmet preconditions", str(result.unmet_dispatches))
     console.print(t)
     if gantt is not None and result.first_plan is not None:
+        from hatp.execution.timeline import run_chart
         from hatp.planning.gantt import draw_gantt
 
         draw_gantt(
-            [("planned", result.first_plan), ("executed", result.executed)],
+            [("planned", result.first_plan)],
             gantt,
             title="first plan against execution",
+            run=("executed", run_chart(result.events)),
         )
         console.print(f"Gantt chart (planned against executed): {gantt}")
 

@@ -1,68 +1,319 @@
-"""Gantt charts of plans: one lane for the human, one for the robot (joint tasks on both)."""
+"""Gantt charts of plans and runs: one lane for the human, one for the robot (joint tasks on
+both); a run adds its attempts, what went wrong in them, and an operator and a planner row.
+
+The colours and shapes are :mod:`hatp.colours`'s, the dashboard's too.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
+from hatp.colours import MARK_STYLES, MODE_COLOURS, Mark, Symbol
 from hatp.planning.plan import Plan
 from hatp.planning.problem import Agent, Mode
 
-_COLORS = {Mode.HUMAN: "#4c78a8", Mode.ROBOT: "#f58518", Mode.BOTH: "#54a24b"}
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+_MARKERS = {
+    Symbol.CROSS: "X",
+    Symbol.BAR: "|",
+    Symbol.OCTAGON: "8",
+    Symbol.TRIANGLE: "v",
+    Symbol.DIAMOND: "D",
+    Symbol.SQUARE: "s",
+}
+OPERATOR_ROW = "operator"
+"""The row of operator commands and robot stops."""
+PLANNER_ROW = "planner"
+"""The row of replans (and fallbacks to the local planner)."""
+_ROW_OF = {
+    Mark.COMMAND: OPERATOR_ROW,
+    Mark.STOP: OPERATOR_ROW,
+    Mark.REPLAN: PLANNER_ROW,
+    Mark.FALLBACK: PLANNER_ROW,
+}
 
 
-def draw_gantt(
-    plans: list[tuple[str, Plan]], path: Path | str, title: str = "", label_tasks: bool = True
-) -> Path:
-    """Draw one or more plans (e.g. planned and executed) as lanes; writes PNG or SVG.
+@dataclass(frozen=True)
+class Attempt:
+    """One executed attempt at a task.
+
+    Attributes:
+        task: Task name.
+        mode: Who executed it.
+        start: Start time, seconds.
+        end: End time, seconds (the run's end for one still running then).
+        outcome: ``Mark.FAILED`` or ``Mark.INTERRUPTED``; ``None`` when it finished (or was
+            running when the run ended).
+    """
+
+    task: str
+    mode: Mode
+    start: float
+    end: float
+    outcome: Mark | None = None
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A moment of a run drawn as a mark.
+
+    Attributes:
+        time: Seconds.
+        mark: What happened.
+        text: A short note written beside it (a gesture, a reason); ``""`` for none.
+        mode: For a mark in an attempt (a step failed, an attempt ended): the attempt's mode,
+            whose lanes it is drawn on; ``None`` for the operator and planner rows.
+    """
+
+    time: float
+    mark: Mark
+    text: str = ""
+    mode: Mode | None = None
+
+
+@dataclass(frozen=True)
+class RunChart:
+    """What a run did, as drawn.
+
+    Attributes:
+        attempts: Every attempt, in start order.
+        markers: Every mark, in time order.
+        stops: ``(start, end)`` of each time the robot lane stood stopped.
+    """
+
+    attempts: tuple[Attempt, ...]
+    markers: tuple[Marker, ...]
+    stops: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class _Bar:
+    task: str
+    mode: Mode
+    start: float
+    end: float
+    outcome: Mark | None = None
+
+
+def gantt_figure(
+    plans: Sequence[tuple[str, Plan]],
+    title: str = "",
+    label_tasks: bool = True,
+    run: tuple[str, RunChart] | None = None,
+) -> Figure:
+    """The chart of ``plans`` (and of ``run``) as a matplotlib figure (no pyplot state).
 
     Args:
         plans: ``(label, plan)`` pairs; each gets a human and a robot lane.
-        path: Output file; the suffix picks the format.
         title: Figure title.
         label_tasks: Write task names on the bars.
-    """
-    import matplotlib
+        run: ``(label, chart)`` of a run, drawn below the plans: its human and robot lanes,
+            then the operator and planner rows.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    Returns:
+        The figure; every mark kind is one scatter collection whose label is the mark's value,
+        and the legend lists exactly what is drawn.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.legend_handler import HandlerTuple
     from matplotlib.patches import Patch
 
-    lanes = [(f"{label} {agent.value}", plan, agent) for label, plan in plans for agent in Agent]
-    fig, ax = plt.subplots(figsize=(14, 1.0 + 0.7 * len(lanes)))
-    for row, (_, plan, agent) in enumerate(reversed(lanes)):
-        for t in plan.lane(agent):
+    rows: list[tuple[str, list[_Bar]]] = [
+        (f"{label} {agent.value}", [_Bar(t.task, t.mode, t.start, t.end) for t in plan.lane(agent)])
+        for label, plan in plans
+        for agent in Agent
+    ]
+    if run is not None:
+        label, chart = run
+        for agent in Agent:
+            bars = [
+                _Bar(a.task, a.mode, a.start, a.end, a.outcome)
+                for a in chart.attempts
+                if agent in a.mode.agents
+            ]
+            rows.append((f"{label} {agent.value}", bars))
+        rows += [(OPERATOR_ROW, []), (PLANNER_ROW, [])]
+    y_of = {name: len(rows) - 1 - k for k, (name, _) in enumerate(rows)}
+    fig = Figure(figsize=(14, 1.6 + 0.6 * len(rows)), layout="constrained")
+    ax = fig.add_subplot()
+    modes: set[Mode] = set()
+    for name, bars in rows:
+        for bar in bars:
+            modes.add(bar.mode)
+            _draw_bar(ax, y_of[name], bar, label_tasks)
+    drawn: list[Mark] = []
+    if run is not None:
+        label, chart = run
+        robot_y = y_of[f"{label} {Agent.ROBOT.value}"]
+        for start, end in chart.stops:
             ax.barh(
-                row,
-                t.duration,
-                left=t.start,
-                height=0.6,
-                color=_COLORS[t.mode],
-                edgecolor="k",
-                lw=0.5,
+                robot_y,
+                end - start,
+                left=start,
+                height=0.9,
+                color=MARK_STYLES[Mark.STOP].colour,
+                alpha=0.15,
+                lw=0,
+                gid="stop-span",
             )
-            if label_tasks and t.duration > 0:
-                ax.text(
-                    t.start + t.duration / 2,
-                    row,
-                    t.task,
-                    ha="center",
-                    va="center",
-                    fontsize=6,
-                    rotation=90 if t.duration < 30 else 0,
-                    clip_on=True,
-                )
-    ax.set_yticks(range(len(lanes)), [name for name, _, _ in reversed(lanes)])
+        drawn = _draw_markers(ax, chart.markers, label, y_of)
+    ax.set_yticks([y_of[name] for name, _ in rows], [name for name, _ in rows])
+    ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel("time [s]")
     ax.set_title(title)
-    ax.legend(
-        handles=[Patch(color=c, label=m.value) for m, c in _COLORS.items()],
-        loc="upper right",
-        fontsize=8,
-    )
     ax.grid(axis="x", alpha=0.3)
-    fig.tight_layout()
+    entries: list[tuple[Any, str]] = [
+        (Patch(color=c), m.value) for m, c in MODE_COLOURS.items() if m in modes
+    ]
+    for mark in (m for m in Mark if m in drawn):
+        s = MARK_STYLES[mark]
+        symbol = _symbol(mark)
+        if s.hatch:
+            hatched = Patch(facecolor="white", edgecolor=s.colour, hatch=s.hatch, lw=1.2)
+            entries.append(((hatched, symbol), s.label))
+        elif mark is Mark.STOP and run is not None and run[1].stops:
+            entries.append(((Patch(color=s.colour, alpha=0.15), symbol), s.label))
+        else:
+            entries.append((symbol, s.label))
+    fig.legend(
+        [h for h, _ in entries],
+        [text for _, text in entries],
+        loc="outside lower center",
+        ncol=len(entries),
+        fontsize=8,
+        frameon=False,
+        handler_map={tuple: HandlerTuple(ndivide=None)},
+    )
+    return fig
+
+
+def _symbol(mark: Mark) -> Any:
+    from matplotlib.lines import Line2D
+
+    s = MARK_STYLES[mark]
+    return Line2D(
+        [],
+        [],
+        ls="",
+        marker=_MARKERS[s.symbol],
+        color=s.colour,
+        markeredgecolor=s.colour if s.symbol is Symbol.BAR else "white",
+        markeredgewidth=2.5 if s.symbol is Symbol.BAR else 0.6,
+        markersize=9,
+        label=s.label,
+    )
+
+
+def _draw_bar(ax: Axes, y: float, bar: _Bar, label_tasks: bool) -> None:
+    colour = MODE_COLOURS[bar.mode]
+    style = MARK_STYLES[bar.outcome] if bar.outcome is not None else None
+    ax.barh(
+        y,
+        bar.end - bar.start,
+        left=bar.start,
+        height=0.6,
+        color=colour,
+        alpha=0.55 if style is not None else 1.0,
+        hatch=style.hatch if style is not None else None,
+        edgecolor=style.colour if style is not None else "k",
+        lw=1.2 if style is not None else 0.5,
+        gid=bar.outcome.value if bar.outcome is not None else None,
+    )
+    if label_tasks and bar.end > bar.start:
+        ax.text(
+            (bar.start + bar.end) / 2,
+            y,
+            bar.task,
+            ha="center",
+            va="center",
+            fontsize=6,
+            rotation=90 if bar.end - bar.start < 30 else 0,
+            clip_on=True,
+        )
+
+
+def _draw_markers(
+    ax: Axes, markers: Sequence[Marker], label: str, y_of: dict[str, int]
+) -> list[Mark]:
+    """Draw each mark kind as one collection; returns the kinds drawn, in legend order."""
+    drawn = []
+    for mark in Mark:
+        points: list[tuple[float, float]] = []
+        notes: list[tuple[float, float, str, bool]] = []
+        for m in markers:
+            if m.mark is not mark:
+                continue
+            if m.mode is None:
+                ys = [float(y_of[_ROW_OF[mark]])]
+            else:
+                # On the top edge of the attempt's bar, clear of the task's name.
+                ys = [y_of[f"{label} {a.value}"] + 0.3 for a in m.mode.agents]
+            for y in ys:
+                points.append((m.time, y))
+                if m.text:
+                    notes.append((m.time, y, m.text, m.mode is None))
+        if not points:
+            continue
+        drawn.append(mark)
+        s = MARK_STYLES[mark]
+        bar = s.symbol is Symbol.BAR
+        ax.scatter(
+            [p[0] for p in points],
+            [p[1] for p in points],
+            marker=_MARKERS[s.symbol],
+            s=160 if bar else 70,
+            c=s.colour,
+            edgecolors=None if bar else "white",
+            linewidths=3 if bar else 0.6,
+            zorder=5,
+            label=mark.value,
+        )
+        last: dict[float, tuple[str, bool]] = {}
+        for t, y, text, alternate in notes:
+            # A note repeating the one before it on its row (a retried grasp) is left out; on
+            # the operator and planner rows the notes go above and below in turn, so close ones
+            # do not overwrite each other (on a lane, below is the task's name).
+            before, was_up = last.get(y, ("", False))
+            if text == before:
+                continue
+            was_up = was_up and alternate
+            last[y] = (text, not was_up)
+            ax.annotate(
+                text,
+                (t, y),
+                xytext=(5, 4 if not was_up else -11),
+                textcoords="offset points",
+                fontsize=6.5,
+                color=s.colour,
+                clip_on=True,
+            )
+    return drawn
+
+
+def draw_gantt(
+    plans: Sequence[tuple[str, Plan]],
+    path: Path | str,
+    title: str = "",
+    label_tasks: bool = True,
+    run: tuple[str, RunChart] | None = None,
+) -> Path:
+    """Draw plans (and a run) as lanes (see :func:`gantt_figure`); writes PNG or SVG.
+
+    Args:
+        plans: ``(label, plan)`` pairs; each gets a human and a robot lane.
+        path: Output file; the suffix picks the format; its folder is created.
+        title: Figure title.
+        label_tasks: Write task names on the bars.
+        run: ``(label, chart)`` of a run, drawn below the plans.
+    """
+    fig = gantt_figure(plans, title, label_tasks, run)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
-    plt.close(fig)
     return out

@@ -1,0 +1,82 @@
+"""A run's events as the pictures show them: attempts with their outcome, and marks.
+
+The run Gantt (:func:`hatp.planning.gantt.draw_gantt`) draws :func:`run_chart`; the dashboard
+gets :func:`mark_of` with each event, so both read an event the same way.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from hatp.colours import Mark
+from hatp.execution.events import Event, EventKind
+from hatp.planning.gantt import Attempt, Marker, RunChart
+from hatp.planning.problem import Mode
+
+_MARKS = {
+    EventKind.FAILURE: Mark.FAILURE,
+    EventKind.PRECONDITION: Mark.FAILURE,
+    EventKind.TASK_FAILED: Mark.FAILED,
+    EventKind.INTERRUPTED: Mark.INTERRUPTED,
+    EventKind.STOP: Mark.STOP,
+    EventKind.COMMAND: Mark.COMMAND,
+}
+
+
+def mark_of(event: Event) -> Mark | None:
+    """The mark ``event`` is drawn as; ``None`` for one that only moves bars (or the first
+    plan)."""
+    if event.kind is EventKind.PLAN:
+        return Mark.REPLAN if event.data.get("replan") else None
+    return _MARKS.get(event.kind)
+
+
+def _note(event: Event) -> str:
+    data = event.data
+    if event.kind is EventKind.COMMAND:
+        return str(data.get("gesture", ""))
+    if event.kind in (EventKind.PLAN, EventKind.STOP, EventKind.FAILURE):
+        return str(data.get("reason", ""))
+    if event.kind is EventKind.PRECONDITION:
+        return "precondition"
+    return ""
+
+
+def run_chart(events: Sequence[Event]) -> RunChart:
+    """Fold a run's events (in order) into its attempts, marks and robot stops.
+
+    A dispatch opens an attempt; ``task-done``, ``interrupted`` or ``task-failed`` closes it
+    (the latter two with a mark at its end). A mark inside an attempt (a step failed) is drawn
+    on the attempt's lanes; commands, stops and replans on their rows. An attempt or a stop
+    still open at the end is closed at the last event's time.
+    """
+    open_: dict[str, tuple[Mode, float]] = {}
+    attempts: list[Attempt] = []
+    markers: list[Marker] = []
+    stops: list[tuple[float, float]] = []
+    stopped: float | None = None
+    end = max((e.time for e in events), default=0.0)
+    for e in events:
+        mark = mark_of(e)
+        if e.kind is EventKind.DISPATCH and e.task is not None:
+            open_[e.task] = (Mode(e.data["mode"]), e.time)
+        elif e.kind in (EventKind.TASK_DONE, EventKind.INTERRUPTED, EventKind.TASK_FAILED):
+            if e.task in open_:
+                mode, start = open_.pop(e.task)
+                attempts.append(Attempt(e.task, mode, start, e.time, mark))
+                if mark is not None:
+                    markers.append(Marker(e.time, mark, "", mode))
+        elif e.kind is EventKind.STOP:
+            stopped = e.time if stopped is None else stopped
+        elif e.kind is EventKind.RESUME and stopped is not None:
+            stops.append((stopped, e.time))
+            stopped = None
+        if mark is Mark.FAILURE and e.task in open_:
+            markers.append(Marker(e.time, mark, _note(e), open_[e.task][0]))
+        elif mark in (Mark.COMMAND, Mark.STOP, Mark.REPLAN):
+            markers.append(Marker(e.time, mark, _note(e)))
+    attempts += [Attempt(task, mode, start, end) for task, (mode, start) in open_.items()]
+    if stopped is not None:
+        stops.append((stopped, end))
+    attempts.sort(key=lambda a: a.start)
+    return RunChart(tuple(attempts), tuple(markers), tuple(stops))
