@@ -14,6 +14,7 @@ pytest.importorskip("httpx", reason="httpx is not installed (the [web] extra)")
 
 from fastapi.testclient import TestClient
 
+from hatp.colours import scheme_json
 from hatp.execution.central import RunResult
 from hatp.execution.events import Event, EventKind
 from hatp.execution.runner import RunConfig, run_cell
@@ -46,6 +47,8 @@ def test_page_assets_and_info_are_served() -> None:
     assert info["cell"] == "draping" and info["live"] is True
     labels = {b["gesture"] for b in info["buttons"]}
     assert {"Inspection", "DrapeNext", "TakePicture"} <= labels and "unknown" not in labels
+    # The page draws with the scheme the PNGs use, not a copy of its own.
+    assert info["scheme"] == scheme_json()
 
 
 def test_commands_need_the_token() -> None:
@@ -83,6 +86,12 @@ def test_websocket_sends_history_then_live_events() -> None:
     with client.websocket_connect("/ws") as ws:
         first = ws.receive_json()
         assert first["type"] == "history" and [e["kind"] for e in first["events"]] == ["plan"]
+        # The first plan is no mark; a failure and a command are, as in the run Gantt.
+        assert first["events"][0]["mark"] is None
+        hub.push(Event(0.5, EventKind.FAILURE, "t0", {"step": "s", "reason": "grasp failed"}))
+        assert ws.receive_json()["event"]["mark"] == "failure"
+        hub.push(Event(0.7, EventKind.COMMAND, None, {"gesture": "DrapeNext"}))
+        assert ws.receive_json()["event"]["mark"] == "command"
         pusher = threading.Thread(
             target=hub.push, args=(Event(1.0, EventKind.DISPATCH, "t1", {"mode": "robot"}),)
         )
@@ -122,6 +131,7 @@ def test_a_command_button_causes_a_replan_in_the_event_stream() -> None:
                 ws, lambda e: e["kind"] == "plan" and e["data"]["reason"].startswith("Detection")
             )
             assert replan["data"]["replan"] is True and replan["data"]["planning_ms"] > 0
+            assert replan["mark"] == "replan"
     finally:
         run.join(30)
         bus.close()

@@ -57,6 +57,17 @@ class Symbol(StrEnum):
     """A square: the planner decided, the second way."""
 
 
+class Row(StrEnum):
+    """Where a mark is drawn."""
+
+    LANE = "lane"
+    """On the executed lanes of the attempt it belongs to."""
+    OPERATOR = "operator"
+    """On the operator's row (commands, stops)."""
+    PLANNER = "planner"
+    """On the planner's row (replans, fallbacks)."""
+
+
 @dataclass(frozen=True)
 class MarkStyle:
     """How a mark is drawn.
@@ -65,6 +76,7 @@ class MarkStyle:
         label: The legend's text.
         colour: Its colour (hex ``#rrggbb``).
         symbol: Its shape.
+        row: Where it is drawn.
         hatch: For a mark that ends an attempt: the attempt bar's hatching (matplotlib's
             notation; the dashboard draws it as stripes); ``""`` for none.
     """
@@ -72,17 +84,18 @@ class MarkStyle:
     label: str
     colour: str
     symbol: Symbol
+    row: Row
     hatch: str = ""
 
 
 MARK_STYLES: dict[Mark, MarkStyle] = {
-    Mark.FAILURE: MarkStyle("step failed", "#e45756", Symbol.CROSS),
-    Mark.FAILED: MarkStyle("failed attempt", "#b71c1c", Symbol.CROSS, hatch="xx"),
-    Mark.INTERRUPTED: MarkStyle("interrupted attempt", "#6d4c41", Symbol.BAR, hatch="//"),
-    Mark.STOP: MarkStyle("robot stopped", "#c62828", Symbol.OCTAGON),
-    Mark.COMMAND: MarkStyle("operator command", "#8e44ad", Symbol.TRIANGLE),
-    Mark.REPLAN: MarkStyle("replan", "#00838f", Symbol.DIAMOND),
-    Mark.FALLBACK: MarkStyle("local fallback plan", "#546e7a", Symbol.SQUARE),
+    Mark.FAILURE: MarkStyle("step failed", "#e45756", Symbol.CROSS, Row.LANE),
+    Mark.FAILED: MarkStyle("failed attempt", "#b71c1c", Symbol.CROSS, Row.LANE, "xx"),
+    Mark.INTERRUPTED: MarkStyle("interrupted attempt", "#6d4c41", Symbol.BAR, Row.LANE, "//"),
+    Mark.STOP: MarkStyle("robot stopped", "#c62828", Symbol.OCTAGON, Row.OPERATOR),
+    Mark.COMMAND: MarkStyle("operator command", "#8e44ad", Symbol.TRIANGLE, Row.OPERATOR),
+    Mark.REPLAN: MarkStyle("replan", "#00838f", Symbol.DIAMOND, Row.PLANNER),
+    Mark.FALLBACK: MarkStyle("local fallback plan", "#546e7a", Symbol.SQUARE, Row.PLANNER),
 }
 """Every mark's style; the colours are apart from the modes' and from each other's."""
 
@@ -92,7 +105,7 @@ NOW_COLOUR = "#c62828"
 
 def scheme_json() -> dict[str, Any]:
     """The scheme as the dashboard reads it: ``modes`` (mode -> colour), ``marks`` (mark ->
-    label, colour, symbol, hatch, in legend order) and ``now``."""
+    label, colour, symbol, row, hatch, in legend order) and ``now``."""
     return {
         "modes": {mode.value: colour for mode, colour in MODE_COLOURS.items()},
         "marks": {
@@ -100,6 +113,7 @@ def scheme_json() -> dict[str, Any]:
                 "label": s.label,
                 "colour": s.colour,
                 "symbol": s.symbol.value,
+                "row": s.row.value,
                 "hatch": s.hatch,
             }
             for mark, s in MARK_STYLES.items()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from hatp.colours import Mark
+from hatp.colours import MARK_STYLES, Mark, Row
 from hatp.execution.events import Event, EventKind
 from hatp.planning.gantt import Attempt, Marker, RunChart
 from hatp.planning.problem import Mode
@@ -73,7 +73,7 @@ def run_chart(events: Sequence[Event]) -> RunChart:
             stopped = None
         if mark is Mark.FAILURE and e.task in open_:
             markers.append(Marker(e.time, mark, _note(e), open_[e.task][0]))
-        elif mark in (Mark.COMMAND, Mark.STOP, Mark.REPLAN):
+        elif mark is not None and MARK_STYLES[mark].row is not Row.LANE:
             markers.append(Marker(e.time, mark, _note(e)))
     attempts += [Attempt(task, mode, start, end) for task, (mode, start) in open_.items()]
     if stopped is not None:

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from hatp.colours import MARK_STYLES, MODE_COLOURS, Mark, Symbol
+from hatp.colours import MARK_STYLES, MODE_COLOURS, Mark, Row, Symbol
 from hatp.planning.plan import Plan
 from hatp.planning.problem import Agent, Mode
 
@@ -26,16 +26,6 @@ _MARKERS = {
     Symbol.TRIANGLE: "v",
     Symbol.DIAMOND: "D",
     Symbol.SQUARE: "s",
-}
-OPERATOR_ROW = "operator"
-"""The row of operator commands and robot stops."""
-PLANNER_ROW = "planner"
-"""The row of replans (and fallbacks to the local planner)."""
-_ROW_OF = {
-    Mark.COMMAND: OPERATOR_ROW,
-    Mark.STOP: OPERATOR_ROW,
-    Mark.REPLAN: PLANNER_ROW,
-    Mark.FALLBACK: PLANNER_ROW,
 }
 
 
@@ -83,7 +73,8 @@ class RunChart:
 
     Attributes:
         attempts: Every attempt, in start order.
-        markers: Every mark, in time order.
+        markers: Every mark, in time order (an attempt that failed or was interrupted has one
+            at its end).
         stops: ``(start, end)`` of each time the robot lane stood stopped.
     """
 
@@ -138,7 +129,7 @@ def gantt_figure(
                 if agent in a.mode.agents
             ]
             rows.append((f"{label} {agent.value}", bars))
-        rows += [(OPERATOR_ROW, []), (PLANNER_ROW, [])]
+        rows += [(Row.OPERATOR.value, []), (Row.PLANNER.value, [])]
     y_of = {name: len(rows) - 1 - k for k, (name, _) in enumerate(rows)}
     fig = Figure(figsize=(14, 1.6 + 0.6 * len(rows)), layout="constrained")
     ax = fig.add_subplot()
@@ -250,7 +241,7 @@ def _draw_markers(
             if m.mark is not mark:
                 continue
             if m.mode is None:
-                ys = [float(y_of[_ROW_OF[mark]])]
+                ys = [float(y_of[MARK_STYLES[mark].row.value])]
             else:
                 # On the top edge of the attempt's bar, clear of the task's name.
                 ys = [y_of[f"{label} {a.value}"] + 0.3 for a in m.mode.agents]

@@ -3,8 +3,9 @@
 =========================  ====================================================================
 ``GET /``                  the page (``?token=...`` enables its buttons)
 ``GET /static/*``          its script and style, bundled in the package
-``GET /api/info``          cell name, live or replay, the command buttons
-``GET /api/events``        every event so far
+``GET /api/info``          cell name, live or replay, the command buttons, the colour scheme
+                           (:func:`hatp.colours.scheme_json`)
+``GET /api/events``        every event so far, each with the mark it is drawn as
 ``WS  /ws``                ``{"type": "history", "events": [...]}``, then ``{"type": "event", ...}``
 ``POST /api/command``      ``{"gesture": "Inspection"}`` with header ``X-HATP-Token``: 202, or
                            401 (token), 404 (no such gesture), 409 (a replay takes no commands)
@@ -24,6 +25,7 @@ from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel
 
+from hatp.colours import scheme_json
 from hatp.web.hub import DashboardHub
 
 
@@ -55,6 +57,7 @@ def create_app(hub: DashboardHub, token: str) -> FastAPI:
             "cell": hub.cell,
             "live": hub.live,
             "buttons": [asdict(b) for b in hub.buttons],
+            "scheme": scheme_json(),
         }
 
     @app.get("/api/events")

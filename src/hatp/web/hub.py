@@ -10,11 +10,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from hatp.execution.events import Event
+from hatp.execution.timeline import mark_of
 from hatp.model.gestures import CommandKind, GestureCommand
 
 
 def event_json(event: Event) -> dict[str, Any]:
-    """An event as the page reads it."""
+    """An event as the page reads it; ``mark`` is the mark it is drawn as (see
+    :mod:`hatp.colours`), or ``None``."""
+    mark = mark_of(event)
     return {
         "seq": event.seq,
         "time": event.time,
@@ -22,6 +25,7 @@ def event_json(event: Event) -> dict[str, Any]:
         "task": event.task,
         "data": event.data,
         "text": event.describe(),
+        "mark": mark.value if mark is not None else None,
     }
 
 
