@@ -1,7 +1,8 @@
 """The dashboard in a real browser: Playwright for Python driving Debian's chromium (headless).
 
 The browser is the system's (``apt-get install chromium``), never one fetched by
-``playwright install``. The screenshot is kept in ``out/dashboard.png``.
+``playwright install``. The screenshot is kept in ``out/dashboard.png``: the live Gantt with its
+marks (failures, commands, replans) and legend, in the run Gantt's colours.
 """
 
 from __future__ import annotations
@@ -23,11 +24,14 @@ pytest.importorskip("uvicorn", reason="uvicorn is not installed (the [web] extra
 
 from playwright.sync_api import sync_playwright  # noqa: E402
 
+from hatp.colours import MARK_STYLES, MODE_COLOURS  # noqa: E402
 from hatp.execution.central import RunResult  # noqa: E402
+from hatp.execution.commands import Scenario, load_scenario  # noqa: E402
 from hatp.execution.events import Event, EventKind  # noqa: E402
 from hatp.execution.runner import RunConfig  # noqa: E402
 from hatp.model.cell import load_cell  # noqa: E402
 from hatp.nodes.central import run_on_bus  # noqa: E402
+from hatp.planning.problem import Mode  # noqa: E402
 from hatp.planning.solvers.registry import get_solver  # noqa: E402
 from hatp.transport import CellKeys, InProcBus  # noqa: E402
 from hatp.web.hub import DashboardHub  # noqa: E402
@@ -43,8 +47,15 @@ FLAGS = [
 ]
 
 
-def test_the_gantt_renders_and_a_button_causes_a_replan(tmp_path: Path) -> None:
+def test_the_gantt_renders_its_marks_and_legend_and_a_button_causes_a_replan(
+    tmp_path: Path,
+) -> None:
     cell = load_cell(ROOT / "examples" / "draping")
+    # The scenario's faults (a detection and a grasp failure), not its commands: the button is
+    # the only command.
+    faults = load_scenario(
+        ROOT / "examples" / "draping" / "scenario.yaml", set(cell.gestures)
+    ).faults
     keys = CellKeys("draping")
     bus = InProcBus()
     hub = DashboardHub("draping", cell.gestures, command_sender(bus, keys))
@@ -59,7 +70,9 @@ def test_the_gantt_renders_and_a_button_causes_a_replan(tmp_path: Path) -> None:
             started.set()
 
     # The wall clock at 40x: the 9-minute run takes about 14 s, time enough to press a button.
-    config = RunConfig(get_solver("greedy"), realtime=True, speed=40.0)
+    config = RunConfig(
+        get_solver("greedy"), realtime=True, speed=40.0, scenario=Scenario(faults=faults)
+    )
     run = threading.Thread(target=lambda: out.append(run_on_bus(cell, config, bus, keys, on_event)))
     try:
         with sync_playwright() as p:
@@ -73,15 +86,42 @@ def test_the_gantt_renders_and_a_button_causes_a_replan(tmp_path: Path) -> None:
             page.wait_for_selector("svg#gantt rect.planned", timeout=10_000)
             page.wait_for_selector("svg#gantt rect.executed", timeout=10_000)
             assert page.locator("#mode").inner_text() == "live"
-            assert page.locator("#plans tbody tr").count() == 1
             page.click("button[data-gesture=Detection]")
+            # A failed grasp replans too, so the button's replan is looked for among them.
             page.wait_for_function(
-                "document.querySelectorAll('#plans tbody tr').length >= 2", timeout=10_000
+                "[...document.querySelectorAll('#plans tbody tr')]"
+                ".some(r => r.innerText.includes('Detection'))",
+                timeout=10_000,
             )
-            assert "Detection" in page.locator("#plans tbody tr").nth(1).inner_text()
             assert page.locator("#command-note").inner_text() == "sent Detection"
+            page.wait_for_selector("svg#gantt g.mark.command", timeout=10_000)
+            page.wait_for_selector("svg#gantt g.mark.replan", timeout=10_000)
+            page.wait_for_selector("svg#gantt g.mark.failure", timeout=10_000)
+            page.wait_for_selector("svg#gantt g.mark.failed", timeout=20_000)
+            assert page.locator("svg#gantt rect.executed.failed").count() >= 1
+            assert page.locator("svg#gantt text.mark-note.command").first.text_content() == (
+                "Detection"
+            )
             page.wait_for_function(
                 "document.querySelectorAll('svg#gantt rect.executed').length >= 6", timeout=20_000
+            )
+            # The legend names every mark, and those drawn are not dimmed.
+            legend = page.locator("#legend").inner_text()
+            for style in MARK_STYLES.values():
+                assert style.label in legend
+            for mode in ("human", "robot", "both"):
+                assert mode in legend
+            for kind in ("failure", "failed", "command", "replan"):
+                item = page.locator(f"#legend .legend-item[data-kind={kind}]")
+                assert "absent" not in (item.get_attribute("class") or "")
+            # The bars are in the run Gantt's colours (served, not a copy in the page).
+            fill = page.eval_on_selector(
+                "svg#gantt rect.executed.human", "r => getComputedStyle(r).fill"
+            )
+            assert fill == _rgb(MODE_COLOURS[Mode.HUMAN])
+            page.wait_for_function(
+                "document.querySelector('#outcome').innerText.includes('goal reached')",
+                timeout=30_000,
             )
             shot = tmp_path / "dashboard.png"
             page.screenshot(path=str(shot), full_page=True)
@@ -95,6 +135,12 @@ def test_the_gantt_renders_and_a_button_causes_a_replan(tmp_path: Path) -> None:
         server.stop()
         bus.close()
     assert out and out[0].reached_goal
+
+
+def _rgb(colour: str) -> str:
+    """``#rrggbb`` as a browser's computed style writes it."""
+    r, g, b = (int(colour[k : k + 2], 16) for k in (1, 3, 5))
+    return f"rgb({r}, {g}, {b})"
 
 
 def test_the_dashboard_of_hatp_up_follows_the_distributed_run_and_sends_commands(

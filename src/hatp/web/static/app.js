@@ -13,12 +13,22 @@ function agentsOf(mode) {
   return mode === "both" ? LANES : LANES.filter((a) => a === mode);
 }
 
+// Folds the events the way hatp.execution.timeline.run_chart does for the run Gantt; which
+// mark an event is (e.mark) and where a mark goes (scheme.marks[k].row) come from the server.
 function fold(list) {
   const m = { time: 0, planned: {}, executed: [], open: {}, lanes: {}, state: [], plans: [],
-              done: new Set(), outcome: null, paused: false };
+              done: new Set(), outcome: null, paused: false, marks: [], stops: [],
+              stoppedAt: null };
   for (const e of list) {
     m.time = Math.max(m.time, e.time);
     const d = e.data || {};
+    const row = e.mark ? scheme.marks[e.mark].row : null;
+    if (e.mark === "failure" && m.open[e.task]) {
+      m.marks.push({ kind: e.mark, time: e.time, mode: m.open[e.task].mode, text: e.text });
+    } else if (row && row !== "lane") {
+      const note = (e.kind === "command" ? d.gesture : d.reason) || "";
+      m.marks.push({ kind: e.mark, time: e.time, row, note, text: e.text });
+    }
     switch (e.kind) {
       case "plan": {
         m.plans.push({ time: e.time, reason: d.reason, ms: d.planning_ms, status: d.status });
@@ -41,7 +51,8 @@ function fold(list) {
       case "task-failed": {
         const run = m.open[e.task];
         if (run) {
-          m.executed.push({ ...run, end: e.time, outcome: e.kind });
+          m.executed.push({ ...run, end: e.time, outcome: e.mark });
+          if (e.mark) m.marks.push({ kind: e.mark, time: e.time, mode: run.mode, text: e.text });
           delete m.open[e.task];
           for (const a of agentsOf(run.mode)) if (m.lanes[a] === e.task) delete m.lanes[a];
         }
@@ -52,8 +63,15 @@ function fold(list) {
       case "sensor":
         if (d.state) m.state = d.state;
         break;
-      case "stop": m.paused = true; break;
-      case "resume": m.paused = false; break;
+      case "stop":
+        m.paused = true;
+        if (m.stoppedAt === null) m.stoppedAt = e.time;
+        break;
+      case "resume":
+        m.paused = false;
+        if (m.stoppedAt !== null) m.stops.push([m.stoppedAt, e.time]);
+        m.stoppedAt = null;
+        break;
       case "goal": m.outcome = { ok: true, text: "goal reached" }; break;
       case "safe-stop": m.outcome = { ok: false, text: "safe stop: " + d.reason }; break;
     }
@@ -74,46 +92,180 @@ function niceStep(span) {
   return [1, 2, 5, 10].map((k) => k * p).find((s) => s >= raw);
 }
 
+// The colour scheme of hatp.colours, from /api/info: the page holds no copy of its own.
+let scheme = { modes: {}, marks: {}, now: "" };
+
+// A mark's shape (scheme.marks[kind].symbol), centred on (cx, cy), size px across.
+function symbol(kind, cx, cy, size) {
+  const st = scheme.marks[kind];
+  const r = size / 2;
+  const poly = (pts) => el("polygon", { points: pts.map((p) => p.join(",")).join(" "),
+                                        fill: st.colour, stroke: "white", "stroke-width": 0.8 });
+  const g = el("g", { class: `mark ${kind}`, "data-kind": kind });
+  switch (st.symbol) {
+    case "cross": {
+      const d = `M${cx - r},${cy - r}L${cx + r},${cy + r}M${cx - r},${cy + r}L${cx + r},${cy - r}`;
+      g.append(el("path", { d, stroke: "white", "stroke-width": 5, fill: "none" }));
+      g.append(el("path", { d, stroke: st.colour, "stroke-width": 3, fill: "none" }));
+      break;
+    }
+    case "bar":
+      g.append(el("line", { x1: cx, x2: cx, y1: cy - r - 1, y2: cy + r + 1, stroke: st.colour,
+                            "stroke-width": 3.5 }));
+      break;
+    case "octagon":
+      g.append(poly([...Array(8).keys()].map((k) => {
+        const a = Math.PI / 8 + (k * Math.PI) / 4;
+        return [cx + r * Math.cos(a), cy + r * Math.sin(a)];
+      })));
+      break;
+    case "triangle": g.append(poly([[cx - r, cy - r], [cx + r, cy - r], [cx, cy + r]])); break;
+    case "diamond": g.append(poly([[cx, cy - r], [cx + r, cy], [cx, cy + r], [cx - r, cy]])); break;
+    default: g.append(poly([[cx - r, cy - r], [cx + r, cy - r], [cx + r, cy + r], [cx - r, cy + r]]));
+  }
+  return g;
+}
+
+// Stripes for the hatched attempt bars ("//": one way, "xx": both), once per page.
+function setupScheme(info) {
+  scheme = info.scheme;
+  const root = document.documentElement.style;
+  for (const [mode, colour] of Object.entries(scheme.modes)) root.setProperty(`--${mode}`, colour);
+  for (const [kind, st] of Object.entries(scheme.marks)) root.setProperty(`--mark-${kind}`, st.colour);
+  root.setProperty("--now", scheme.now);
+  const defs = document.querySelector("#gantt-defs defs");
+  for (const [kind, st] of Object.entries(scheme.marks)) {
+    if (!st.hatch) continue;
+    const pat = el("pattern", { id: `hatch-${kind}`, width: 6, height: 6,
+                                patternUnits: "userSpaceOnUse" });
+    const line = (d) => el("path", { d, stroke: st.colour, "stroke-width": 1.2 });
+    if (st.hatch.includes("/") || st.hatch.includes("x")) pat.append(line("M-1,7L7,-1"));
+    if (st.hatch.includes("\\") || st.hatch.includes("x")) pat.append(line("M-1,-1L7,7"));
+    defs.append(pat);
+  }
+  const legend = document.getElementById("legend");
+  const item = (kind, swatch, label) => {
+    const span = document.createElement("span");
+    span.className = "legend-item";
+    span.dataset.kind = kind;
+    span.append(swatch, label);
+    legend.append(span);
+  };
+  const icon = (...nodes) => {
+    const svg = el("svg", { width: 30, height: 16, viewBox: "0 0 30 16" });
+    svg.append(...nodes);
+    return svg;
+  };
+  for (const mode of Object.keys(scheme.modes)) {
+    item(mode, icon(el("rect", { x: 1, y: 2, width: 28, height: 12, class: `executed ${mode}` })),
+         mode);
+  }
+  item("planned", icon(el("rect", { x: 1, y: 2, width: 28, height: 12, class: "planned robot" })),
+       "planned (faded; below it: executed)");
+  for (const [kind, st] of Object.entries(scheme.marks)) {
+    const nodes = [];
+    if (st.hatch) {
+      nodes.push(el("rect", { x: 1, y: 2, width: 18, height: 12, fill: "white", stroke: st.colour,
+                              "stroke-width": 1.5 }),
+                 el("rect", { x: 1, y: 2, width: 18, height: 12, fill: `url(#hatch-${kind})` }),
+                 symbol(kind, 19, 8, 10));
+    } else if (kind === "stop") {
+      nodes.push(el("rect", { x: 1, y: 1, width: 28, height: 14, class: "stop-span" }),
+                 symbol(kind, 8, 8, 11));
+    } else {
+      nodes.push(symbol(kind, 15, 8, 11));
+    }
+    item(kind, icon(...nodes), st.label);
+  }
+  item("now", icon(el("line", { x1: 15, x2: 15, y1: 0, y2: 16, class: "now" })), "now");
+}
+
 function drawGantt(m) {
   const svg = document.getElementById("gantt");
   const width = svg.clientWidth || 1200;
-  svg.setAttribute("viewBox", `0 0 ${width} 180`);
+  const left = 120, right = 15, top = 20, rowH = 24, gap = 14;
+  const rows = {};
+  LANES.forEach((lane, k) => {
+    const y0 = top + k * (2 * rowH + gap);
+    rows[lane] = { planned: y0, executed: y0 + rowH };
+  });
+  const marksTop = top + LANES.length * (2 * rowH + gap);
+  const rowY = { operator: marksTop, planner: marksTop + rowH };
+  const bottom = rowY.planner + rowH + 4;
+  const height = bottom + 22;
+  svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
+  svg.setAttribute("height", height);
   svg.replaceChildren();
-  const left = 120, right = 15, top = 20, rowH = 24, gap = 18;
   const bars = Object.entries(m.planned).map(([task, p]) => p.end);
   const tmax = Math.max(10, m.time, ...bars) * 1.03;
   const x = (t) => left + (t / tmax) * (width - left - right);
   const step = niceStep(tmax);
   for (let t = 0; t <= tmax; t += step) {
-    svg.append(el("line", { x1: x(t), x2: x(t), y1: top - 5, y2: 160, stroke: "#eee" }));
-    svg.append(el("text", { x: x(t), y: 174, class: "axis", "text-anchor": "middle" }, `${t}s`));
+    svg.append(el("line", { x1: x(t), x2: x(t), y1: top - 5, y2: bottom, stroke: "#eee" }));
+    svg.append(el("text", { x: x(t), y: bottom + 14, class: "axis", "text-anchor": "middle" },
+                  `${t}s`));
   }
-  const rows = {};
-  LANES.forEach((lane, k) => {
-    const y0 = top + k * (2 * rowH + gap);
-    rows[lane] = { planned: y0, executed: y0 + rowH };
-    svg.append(el("text", { x: 5, y: y0 + 16, class: "lane-label" }, `${lane} · planned`));
-    svg.append(el("text", { x: 5, y: y0 + rowH + 16, class: "lane-label" }, `${lane} · executed`));
-  });
+  for (const lane of LANES) {
+    svg.append(el("text", { x: 5, y: rows[lane].planned + 16, class: "lane-label" },
+                  `${lane} · planned`));
+    svg.append(el("text", { x: 5, y: rows[lane].executed + 16, class: "lane-label" },
+                  `${lane} · executed`));
+  }
+  for (const [name, y] of Object.entries(rowY)) {
+    svg.append(el("line", { x1: left, x2: width - right, y1: y + rowH / 2, y2: y + rowH / 2,
+                            class: "row-line" }));
+    svg.append(el("text", { x: 5, y: y + 16, class: "lane-label" }, name));
+  }
+  for (const [start, end] of [...m.stops, ...(m.stoppedAt === null ? [] : [[m.stoppedAt, m.time]])]) {
+    const r = el("rect", { x: x(start), y: rows.robot.executed, width: Math.max(1, x(end) - x(start)),
+                           height: rowH, class: "stop-span" });
+    r.append(el("title", {}, `robot stopped ${start.toFixed(1)}–${end.toFixed(1)} s`));
+    svg.append(r);
+  }
   const bar = (task, mode, start, end, kind, extra) => {
     for (const lane of agentsOf(mode)) {
       const y = rows[lane][kind] + 2;
       const w = Math.max(1, x(end) - x(start));
       const r = el("rect", { x: x(start), y, width: w, height: rowH - 4,
                               class: `${kind} ${mode} ${extra || ""}`, "data-task": task });
-      r.append(el("title", {}, `${task} (${mode}) ${start.toFixed(1)}–${end.toFixed(1)} s`));
+      r.append(el("title", {}, `${task} (${mode}${extra ? ", " + extra : ""}) ` +
+                               `${start.toFixed(1)}–${end.toFixed(1)} s`));
       svg.append(r);
+      if (extra && scheme.marks[extra]) {
+        svg.append(el("rect", { x: x(start), y, width: w, height: rowH - 4, class: "hatch",
+                                fill: `url(#hatch-${extra})` }));
+      }
       if (w > task.length * 5) {
         svg.append(el("text", { x: x(start) + 2, y: y + 13, class: "bar-label" }, task));
       }
     }
   };
   for (const [task, p] of Object.entries(m.planned)) bar(task, p.mode, p.start, p.end, "planned");
-  for (const s of m.executed) {
-    bar(s.task, s.mode, s.start, s.end, "executed", s.outcome === "task-done" ? "" : "failed");
-  }
+  for (const s of m.executed) bar(s.task, s.mode, s.start, s.end, "executed", s.outcome);
   for (const s of Object.values(m.open)) bar(s.task, s.mode, s.start, m.time, "executed", "running");
-  svg.append(el("line", { x1: x(m.time), x2: x(m.time), y1: top - 8, y2: 160, class: "now" }));
+  const up = {};
+  for (const mk of m.marks) {
+    const places = mk.mode ? agentsOf(mk.mode).map((lane) => rows[lane].executed + 2)
+                           : [rowY[mk.row] + rowH / 2];
+    for (const cy of places) {
+      const g = symbol(mk.kind, x(mk.time), cy, mk.mode ? 11 : 13);
+      g.append(el("title", {}, mk.text));
+      svg.append(g);
+    }
+    if (mk.note) {
+      // Notes on a row go above and below in turn, so close ones stay readable.
+      up[mk.row] = !up[mk.row];
+      svg.append(el("text", { x: x(mk.time) + 7, y: places[0] + (up[mk.row] ? -3 : 10),
+                              class: `mark-note ${mk.kind}` }, mk.note));
+    }
+  }
+  svg.append(el("line", { x1: x(m.time), x2: x(m.time), y1: top - 8, y2: bottom, class: "now" }));
+  const present = new Set(m.marks.map((mk) => mk.kind));
+  if (m.stops.length || m.stoppedAt !== null) present.add("stop");
+  document.querySelectorAll("#legend .legend-item").forEach((item) => {
+    item.classList.toggle("absent", item.dataset.kind in scheme.marks &&
+                                    !present.has(item.dataset.kind));
+  });
 }
 
 function render() {
@@ -234,6 +386,7 @@ async function main() {
   const badge = document.getElementById("mode");
   badge.textContent = live ? "live" : "replay";
   badge.className = `badge ${live ? "live" : "replay"}`;
+  setupScheme(info);
   setupButtons(info);
   if (!live) setupReplay();
   connect();
