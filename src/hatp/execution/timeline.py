@@ -32,14 +32,12 @@ def mark_of(event: Event) -> Mark | None:
 
 
 def _note(event: Event) -> str:
-    data = event.data
+    """What is written beside a mark: a command's gesture, otherwise the event's reason."""
     if event.kind is EventKind.COMMAND:
-        return str(data.get("gesture", ""))
-    if event.kind in (EventKind.PLAN, EventKind.STOP, EventKind.FAILURE):
-        return str(data.get("reason", ""))
+        return str(event.data.get("gesture", ""))
     if event.kind is EventKind.PRECONDITION:
-        return "precondition"
-    return ""
+        return "precondition unmet"
+    return str(event.data.get("reason", ""))
 
 
 def run_chart(events: Sequence[Event]) -> RunChart:

@@ -18,6 +18,7 @@ from hatp.planning.problem import Agent, Mode
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
 
 _MARKERS = {
     Symbol.CROSS: "X",
@@ -83,15 +84,6 @@ class RunChart:
     stops: tuple[tuple[float, float], ...] = ()
 
 
-@dataclass(frozen=True)
-class _Bar:
-    task: str
-    mode: Mode
-    start: float
-    end: float
-    outcome: Mark | None = None
-
-
 def gantt_figure(
     plans: Sequence[tuple[str, Plan]],
     title: str = "",
@@ -115,20 +107,20 @@ def gantt_figure(
     from matplotlib.legend_handler import HandlerTuple
     from matplotlib.patches import Patch
 
-    rows: list[tuple[str, list[_Bar]]] = [
-        (f"{label} {agent.value}", [_Bar(t.task, t.mode, t.start, t.end) for t in plan.lane(agent)])
+    # A planned task is drawn as an attempt that went as planned.
+    rows: list[tuple[str, Sequence[Attempt]]] = [
+        (
+            f"{label} {agent.value}",
+            [Attempt(t.task, t.mode, t.start, t.end) for t in plan.lane(agent)],
+        )
         for label, plan in plans
         for agent in Agent
     ]
     if run is not None:
         label, chart = run
         for agent in Agent:
-            bars = [
-                _Bar(a.task, a.mode, a.start, a.end, a.outcome)
-                for a in chart.attempts
-                if agent in a.mode.agents
-            ]
-            rows.append((f"{label} {agent.value}", bars))
+            lane = [a for a in chart.attempts if agent in a.mode.agents]
+            rows.append((f"{label} {agent.value}", lane))
         rows += [(Row.OPERATOR.value, []), (Row.PLANNER.value, [])]
     y_of = {name: len(rows) - 1 - k for k, (name, _) in enumerate(rows)}
     fig = Figure(figsize=(14, 1.6 + 0.6 * len(rows)), layout="constrained")
@@ -162,7 +154,7 @@ def gantt_figure(
     entries: list[tuple[Any, str]] = [
         (Patch(color=c), m.value) for m, c in MODE_COLOURS.items() if m in modes
     ]
-    for mark in (m for m in Mark if m in drawn):
+    for mark in drawn:
         s = MARK_STYLES[mark]
         symbol = _symbol(mark)
         if s.hatch:
@@ -172,19 +164,21 @@ def gantt_figure(
             entries.append(((Patch(color=s.colour, alpha=0.15), symbol), s.label))
         else:
             entries.append((symbol, s.label))
-    fig.legend(
-        [h for h, _ in entries],
-        [text for _, text in entries],
-        loc="outside lower center",
-        ncol=len(entries),
-        fontsize=8,
-        frameon=False,
-        handler_map={tuple: HandlerTuple(ndivide=None)},
-    )
+    if entries:
+        fig.legend(
+            [h for h, _ in entries],
+            [text for _, text in entries],
+            loc="outside lower center",
+            ncol=len(entries),
+            fontsize=8,
+            frameon=False,
+            handler_map={tuple: HandlerTuple(ndivide=None)},
+        )
     return fig
 
 
-def _symbol(mark: Mark) -> Any:
+def _symbol(mark: Mark) -> Line2D:
+    """The legend's sample of ``mark``, drawn as :func:`_draw_markers` draws it."""
     from matplotlib.lines import Line2D
 
     s = MARK_STYLES[mark]
@@ -201,7 +195,7 @@ def _symbol(mark: Mark) -> Any:
     )
 
 
-def _draw_bar(ax: Axes, y: float, bar: _Bar, label_tasks: bool) -> None:
+def _draw_bar(ax: Axes, y: float, bar: Attempt, label_tasks: bool) -> None:
     colour = MODE_COLOURS[bar.mode]
     style = MARK_STYLES[bar.outcome] if bar.outcome is not None else None
     ax.barh(
