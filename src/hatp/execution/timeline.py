@@ -43,10 +43,10 @@ def _note(event: Event) -> str:
 def run_chart(events: Sequence[Event]) -> RunChart:
     """Fold a run's events (in order) into its attempts, marks and robot stops.
 
-    A dispatch opens an attempt; ``task-done``, ``interrupted`` or ``task-failed`` closes it
-    (the latter two with a mark at its end). A mark inside an attempt (a step failed) is drawn
-    on the attempt's lanes; commands, stops and replans on their rows. An attempt or a stop
-    still open at the end is closed at the last event's time.
+    A dispatch opens an attempt; ``task-done``, ``interrupted`` or ``task-failed`` closes it.
+    A mark of the lanes (a step failed, an attempt failed or was interrupted) is drawn on the
+    lanes of the attempt it happened in; commands, stops and replans on their rows. An attempt
+    or a stop still open at the end is closed at the last event's time.
     """
     open_: dict[str, tuple[Mode, float]] = {}
     attempts: list[Attempt] = []
@@ -56,23 +56,21 @@ def run_chart(events: Sequence[Event]) -> RunChart:
     end = max((e.time for e in events), default=0.0)
     for e in events:
         mark = mark_of(e)
+        if mark is not None and MARK_STYLES[mark].row is not Row.LANE:
+            markers.append(Marker(e.time, mark, _note(e)))
+        elif mark is not None and e.task in open_:
+            markers.append(Marker(e.time, mark, _note(e), open_[e.task][0]))
         if e.kind is EventKind.DISPATCH and e.task is not None:
             open_[e.task] = (Mode(e.data["mode"]), e.time)
         elif e.kind in (EventKind.TASK_DONE, EventKind.INTERRUPTED, EventKind.TASK_FAILED):
             if e.task in open_:
                 mode, start = open_.pop(e.task)
                 attempts.append(Attempt(e.task, mode, start, e.time, mark))
-                if mark is not None:
-                    markers.append(Marker(e.time, mark, "", mode))
         elif e.kind is EventKind.STOP:
             stopped = e.time if stopped is None else stopped
         elif e.kind is EventKind.RESUME and stopped is not None:
             stops.append((stopped, e.time))
             stopped = None
-        if mark is Mark.FAILURE and e.task in open_:
-            markers.append(Marker(e.time, mark, _note(e), open_[e.task][0]))
-        elif mark is not None and MARK_STYLES[mark].row is not Row.LANE:
-            markers.append(Marker(e.time, mark, _note(e)))
     attempts += [Attempt(task, mode, start, end) for task, (mode, start) in open_.items()]
     if stopped is not None:
         stops.append((stopped, end))

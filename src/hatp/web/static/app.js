@@ -23,11 +23,11 @@ function fold(list) {
     m.time = Math.max(m.time, e.time);
     const d = e.data || {};
     const row = e.mark ? scheme.marks[e.mark].row : null;
-    if (e.mark === "failure" && m.open[e.task]) {
-      m.marks.push({ kind: e.mark, time: e.time, mode: m.open[e.task].mode, text: e.text });
-    } else if (row && row !== "lane") {
+    if (row && row !== "lane") {
       const note = (e.kind === "command" ? d.gesture : d.reason) || "";
       m.marks.push({ kind: e.mark, time: e.time, row, note, text: e.text });
+    } else if (row && m.open[e.task]) {
+      m.marks.push({ kind: e.mark, time: e.time, mode: m.open[e.task].mode, text: e.text });
     }
     switch (e.kind) {
       case "plan": {
@@ -52,7 +52,6 @@ function fold(list) {
         const run = m.open[e.task];
         if (run) {
           m.executed.push({ ...run, end: e.time, outcome: e.mark });
-          if (e.mark) m.marks.push({ kind: e.mark, time: e.time, mode: run.mode, text: e.text });
           delete m.open[e.task];
           for (const a of agentsOf(run.mode)) if (m.lanes[a] === e.task) delete m.lanes[a];
         }
