@@ -137,6 +137,43 @@ def test_the_gantt_renders_its_marks_and_legend_and_a_button_causes_a_replan(
     assert out and out[0].reached_goal
 
 
+def test_a_replay_draws_stops_and_interrupted_attempts_as_the_run_gantt_does() -> None:
+    robot = {"mode": "robot", "from_step": 0}
+    plan = {"replan": False, "reason": "first plan", "planning_ms": 1.0, "status": "optimal"}
+    events = [
+        Event(0.0, EventKind.PLAN, None, {**plan, "tasks": [["transport(ply1)", "robot", 0, 30]]}),
+        Event(0.0, EventKind.DISPATCH, "transport(ply1)", robot),
+        Event(5.0, EventKind.COMMAND, None, {"gesture": "Stop", "command": "stop"}),
+        Event(5.0, EventKind.INTERRUPTED, "transport(ply1)", {"steps_done": 1}),
+        Event(5.0, EventKind.STOP, None, {"reason": "operator"}),
+        Event(20.0, EventKind.RESUME, None),
+        Event(20.0, EventKind.DISPATCH, "transport(ply1)", robot),
+        Event(45.0, EventKind.TASK_DONE, "transport(ply1)", {"mode": "robot"}),
+        Event(45.0, EventKind.GOAL, None, {"reason": "goal reached"}),
+    ]
+    hub = DashboardHub("draping", load_cell(ROOT / "examples" / "draping").gestures)
+    for e in events:
+        hub.push(e)
+    server = start_server(hub, "127.0.0.1", 0)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(server.url)
+            page.wait_for_selector("svg#gantt g.mark.stop")
+            assert page.locator("svg#gantt rect.stop-span").count() == 1
+            assert page.locator("svg#gantt rect.executed.interrupted").count() == 1
+            assert page.locator("svg#gantt g.mark.interrupted").count() == 1
+            assert page.locator("svg#gantt g.mark.command").count() == 1
+            # Nothing failed: that legend entry is dimmed, those drawn are not.
+            for kind, absent in (("stop", False), ("interrupted", False), ("failed", True)):
+                item = page.locator(f"#legend .legend-item[data-kind={kind}]")
+                assert ("absent" in (item.get_attribute("class") or "")) is absent
+            browser.close()
+    finally:
+        server.stop()
+
+
 def _rgb(colour: str) -> str:
     """``#rrggbb`` as a browser's computed style writes it."""
     r, g, b = (int(colour[k : k + 2], 16) for k in (1, 3, 5))

@@ -226,31 +226,26 @@ def _draw_bar(ax: Axes, y: float, bar: Attempt, label_tasks: bool) -> None:
 def _draw_markers(
     ax: Axes, markers: Sequence[Marker], label: str, y_of: dict[str, int]
 ) -> list[Mark]:
-    """Draw each mark kind as one collection; returns the kinds drawn, in legend order."""
+    """Draw each mark kind as one collection, with the marks' notes; returns the kinds drawn,
+    in legend order."""
+
+    def places(m: Marker) -> list[float]:
+        if m.mode is None:
+            return [float(y_of[MARK_STYLES[m.mark].row.value])]
+        # On the top edge of the attempt's bar, clear of the task's name.
+        return [y_of[f"{label} {a.value}"] + 0.3 for a in m.mode.agents]
+
     drawn = []
     for mark in Mark:
-        points: list[tuple[float, float]] = []
-        notes: list[tuple[float, float, str, bool]] = []
-        for m in markers:
-            if m.mark is not mark:
-                continue
-            if m.mode is None:
-                ys = [float(y_of[MARK_STYLES[mark].row.value])]
-            else:
-                # On the top edge of the attempt's bar, clear of the task's name.
-                ys = [y_of[f"{label} {a.value}"] + 0.3 for a in m.mode.agents]
-            for y in ys:
-                points.append((m.time, y))
-                if m.text:
-                    notes.append((m.time, y, m.text, m.mode is None))
+        points = [(m.time, y) for m in markers if m.mark is mark for y in places(m)]
         if not points:
             continue
         drawn.append(mark)
         s = MARK_STYLES[mark]
         bar = s.symbol is Symbol.BAR
         ax.scatter(
-            [p[0] for p in points],
-            [p[1] for p in points],
+            [t for t, _ in points],
+            [y for _, y in points],
             marker=_MARKERS[s.symbol],
             s=160 if bar else 70,
             c=s.colour,
@@ -259,25 +254,26 @@ def _draw_markers(
             zorder=5,
             label=mark.value,
         )
-        last: dict[float, tuple[str, bool]] = {}
-        for t, y, text, alternate in notes:
-            # A note repeating the one before it on its row (a retried grasp) is left out; on
-            # the operator and planner rows the notes go above and below in turn, so close ones
-            # do not overwrite each other (on a lane, below is the task's name).
-            before, was_up = last.get(y, ("", False))
-            if text == before:
-                continue
-            was_up = was_up and alternate
-            last[y] = (text, not was_up)
-            ax.annotate(
-                text,
-                (t, y),
-                xytext=(5, 4 if not was_up else -11),
-                textcoords="offset points",
-                fontsize=6.5,
-                color=s.colour,
-                clip_on=True,
-            )
+    last: dict[float, tuple[str, bool]] = {}
+    for m in (m for m in markers if m.text):
+        y = places(m)[0]
+        # A note repeating the one before it on its row (a retried grasp) is left out; on the
+        # operator and planner rows the notes go above and below in turn, so close ones do not
+        # overwrite each other (on a lane, below is the task's name).
+        before, was_up = last.get(y, ("", False))
+        if m.text == before:
+            continue
+        was_up = was_up and m.mode is None
+        last[y] = (m.text, not was_up)
+        ax.annotate(
+            m.text,
+            (m.time, y),
+            xytext=(5, -11 if was_up else 4),
+            textcoords="offset points",
+            fontsize=6.5,
+            color=MARK_STYLES[m.mark].colour,
+            clip_on=True,
+        )
     return drawn
 
 
