@@ -152,6 +152,15 @@ def test_only_replans_are_marked_not_the_first_plan() -> None:
     assert mark_of(Event(1.0, EventKind.STEP, "x")) is None
 
 
+def test_a_fallback_to_the_local_planner_is_marked() -> None:
+    fallback = Event(
+        4.0, EventKind.PLANNER_FALLBACK, None, {"service": "planner node", "reason": "silent"}
+    )
+    assert mark_of(fallback) is Mark.FALLBACK
+    chart = run_chart([fallback])
+    assert [(m.mark, m.text) for m in chart.markers] == [(Mark.FALLBACK, "silent")]
+
+
 def test_a_plan_gantt_has_a_legend_of_its_modes_and_its_folder_is_made(
     scenario_run: RunResult, tmp_path: Path
 ) -> None:

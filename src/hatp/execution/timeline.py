@@ -20,6 +20,7 @@ _MARKS = {
     EventKind.INTERRUPTED: Mark.INTERRUPTED,
     EventKind.STOP: Mark.STOP,
     EventKind.COMMAND: Mark.COMMAND,
+    EventKind.PLANNER_FALLBACK: Mark.FALLBACK,
 }
 
 
