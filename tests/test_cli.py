@@ -133,7 +133,7 @@ def test_bad_faults_spec_is_a_user_error() -> None:
 def test_node_errors_are_one_line_with_exit_2() -> None:
     draping = str(EXAMPLES / "draping")
     for args, words in [
-        (["node", "robot-arm", draping], "unknown node 'robot-arm'"),
+        (["node", "robot-arm", draping], "No such command 'robot-arm'"),
         (["node", "central", draping, "--watch", "cell"], "expected NODE=SECONDS"),
         (["node", "central", draping, "--watch", "cell=-1"], "SECONDS > 0"),
         (["node", "pose", draping], "--source"),

@@ -25,7 +25,7 @@ from tests.conftest import EXAMPLES
 
 pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
 
-from hatp.cli_nodes import free_endpoint
+from hatp.cli.nodes import free_endpoint
 from hatp.nodes.process import stop_process
 from hatp.transport.keys import CellKeys
 from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig

@@ -210,7 +210,7 @@ def test_recogniser_node_finds_the_recorded_streams_gestures() -> None:
 def test_up_refuses_a_missing_pose_environment(tmp_path: Path) -> None:
     from rich.console import Console
 
-    from hatp.cli_nodes import NodeOptions, run_node_process
+    from hatp.cli.nodes import PoseOptions, run_pose
     from hatp.errors import ModelError
 
     with pytest.raises(ModelError, match="make pose-env"):
@@ -219,7 +219,7 @@ def test_up_refuses_a_missing_pose_environment(tmp_path: Path) -> None:
         cwd = os.getcwd()
         os.chdir(tmp_path)
         try:
-            run_node_process(Console(), "pose", DRAPING, NodeOptions(source="video.mp4"))
+            run_pose(Console(), DRAPING, PoseOptions(source="video.mp4"))
         finally:
             os.chdir(cwd)
 

@@ -16,7 +16,7 @@ STREAM = EXAMPLES / "draping" / "skeletons" / "synthetic_stream.npz"
 
 def test_recorded_stream_drives_the_cell() -> None:
     pytest.importorskip("torch", reason="gesture recognition needs the [recognition] extra")
-    from hatp.cli_run import gestures_from_skeletons
+    from hatp.cli.run import gestures_from_skeletons
     from hatp.recognition.stream import load_recording
 
     cell = load_cell(EXAMPLES / "draping")

@@ -1,17 +1,22 @@
-"""``hatp bench planning`` and ``hatp bench cell``."""
+"""``hatp bench``: planning, cell, transport and recognition benchmarks (JSON results with
+machine info plus a markdown table)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import Annotated
 
+import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from hatp.bench.common import write_results
-from hatp.model.cell import load_cell
-from hatp.planning.objective import ObjectiveKind
+from hatp.cli.common import console
+
+ResultsDir = Annotated[Path, typer.Option(help="Results folder.")]
+DrapingCell = Annotated[Path, typer.Option(help="The cell.")]
+Quick = Annotated[bool, typer.Option(help="A few small runs (smoke test).")]
 
 
 def _progress(console: Console) -> Progress:
@@ -24,14 +29,40 @@ def _progress(console: Console) -> Progress:
     )
 
 
-def bench_planning(
-    console: Console, cell_dir: Path, out: Path, quick: bool, solver: str, peers: bool
+def transport(
+    cell: DrapingCell = Path("examples/draping"),
+    out: ResultsDir = Path("benchmarks/results"),
+    samples: Annotated[int, typer.Option(help="Gestures timed per transport.")] = 100,
+    solver: Annotated[
+        list[str] | None, typer.Option(help="Solver of the replans (repeat; default auto, greedy).")
+    ] = None,
+    zenoh: Annotated[bool, typer.Option(help="Also over Zenoh, two processes.")] = True,
 ) -> None:
-    """Table III on the draping cell, solver scaling, real instances, peers."""
-    from hatp.bench import planning_scaling
-    from hatp.bench.table3 import table3
+    """Gesture -> new plan latency in-process and over Zenoh; messages/s the central node takes."""
+    from hatp.bench.transport import bench_transport
 
-    cell = load_cell(cell_dir)
+    bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh)
+
+
+def planning(
+    cell: Annotated[Path, typer.Option(help="The draping cell for Table III.")] = Path(
+        "examples/draping"
+    ),
+    out: ResultsDir = Path("benchmarks/results"),
+    quick: Quick = False,
+    solver: Annotated[str, typer.Option(help="Solver for Table III.")] = "auto",
+    peers: Annotated[
+        bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")
+    ] = True,
+) -> None:
+    """Table III, solver scaling, hrc_alb and Otto instances, peer planners."""
+    from hatp.bench import planning_scaling
+    from hatp.bench.common import write_results
+    from hatp.bench.table3 import table3
+    from hatp.model.cell import load_cell
+    from hatp.planning.objective import ObjectiveKind
+
+    loaded = load_cell(cell)
     parts: list[str] = []
     with _progress(console) as progress:
         trials = 3 if quick else 20
@@ -42,7 +73,7 @@ def bench_planning(
         ):
             task = progress.add_task(f"Table III ({objective.value})", total=trials)
             data, md = table3(
-                cell,
+                loaded,
                 solver,
                 trials=trials,
                 repeats=2 if quick else 5,
@@ -62,7 +93,7 @@ def bench_planning(
     if peers:
         from hatp.bench.peers import peers_benchmark
 
-        data, md = peers_benchmark(cell, quick=quick)
+        data, md = peers_benchmark(loaded, quick=quick)
         write_results(out, "planning_peers", data, md)
         parts.append(md)
     (out / "planning.md").write_text("\n\n".join(parts))
@@ -70,19 +101,20 @@ def bench_planning(
     console.print("\n\n".join(parts), markup=False, highlight=False)
 
 
-def bench_cell(
-    console: Console,
-    cell_dir: Path,
-    out: Path,
-    quick: bool,
-    solver: str,
-    trials: int,
-    fault_trials: int,
+def cell(
+    cell: DrapingCell = Path("examples/draping"),
+    out: ResultsDir = Path("benchmarks/results"),
+    quick: Quick = False,
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    trials: Annotated[int, typer.Option(help="Table III protocol trials.")] = 20,
+    fault_trials: Annotated[int, typer.Option(help="Randomised trials with faults.")] = 1000,
 ) -> None:
-    """The central node on the simulated cell."""
+    """The central node on the simulated cell: Table III protocol, fault trials, manual vs HRC."""
     from hatp.bench.cell import cell_benchmark
+    from hatp.bench.common import write_results
+    from hatp.model.cell import load_cell
 
-    cell = load_cell(cell_dir)
+    loaded = load_cell(cell)
     with _progress(console) as progress:
 
         def tick(name: str, total: int) -> Callable[[], None]:
@@ -90,7 +122,7 @@ def bench_cell(
             return lambda: progress.advance(task)
 
         data, md = cell_benchmark(
-            cell,
+            loaded,
             solver,
             trials=3 if quick else trials,
             fault_trials=20 if quick else fault_trials,
@@ -100,3 +132,17 @@ def bench_cell(
     write_results(out, "cell", data, md)
     console.print(f"results in {out}/cell.json and cell.md")
     console.print(md, markup=False, highlight=False)
+
+
+def recognition(
+    datasets: Annotated[str, typer.Option(help="Comma-separated datasets.")] = (
+        "synthetic,natops,msrc12,msr_action3d"
+    ),
+    out: ResultsDir = Path("benchmarks/results"),
+    threads: Annotated[int, typer.Option(help="torch threads for training.")] = 2,
+) -> None:
+    """Train and test on each dataset; accuracy vs published figures, latency, size, time."""
+    from hatp.bench.recognition import run_benchmark
+
+    path = run_benchmark(tuple(d.strip() for d in datasets.split(",")), out, threads)
+    console.print(f"results -> {path} and {path.with_suffix('.md')}")

@@ -1,67 +1,94 @@
-"""``hatp node ROLE`` (one node of a distributed cell as a process) and ``hatp up`` (all of them
-on loopback, the central node in the foreground with the live view)."""
+"""``hatp node ROLE`` (one node of a distributed cell as a process, each role with its own
+options) and ``hatp up`` (all of them on loopback, the central node in the foreground with the
+live view)."""
 
 from __future__ import annotations
 
-import asyncio
-import dataclasses
-import importlib.util
+import os
 import signal
 import socket
 import subprocess
 import sys
-import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
+import typer
 from rich.console import Console
 
-from hatp.cli_run import LiveView, RunOptions, summary
+from hatp.cli.common import DASHBOARD_PORT, CellDir, console
 from hatp.errors import Issue, ModelError
-from hatp.execution.central import RunResult
-from hatp.execution.events import Event
-from hatp.execution.runner import RunConfig
-from hatp.model.cell import Cell, load_cell
-from hatp.planning.objective import Objective, ObjectiveKind
-from hatp.planning.solvers.registry import get_solver
-from hatp.transport.bus import Bus
-from hatp.transport.keys import CellKeys, check_chunk
+from hatp.planning.objective import ObjectiveKind
 
-ROLES = ("central", "planner", "sim-cell", "recogniser", "pose")
-"""The nodes ``hatp node`` runs."""
+if TYPE_CHECKING:
+    from hatp.execution.central import RunResult
+    from hatp.execution.runner import RunConfig
+    from hatp.model.cell import Cell
+    from hatp.transport.keys import CellKeys
 
 POSE_ENV = Path(".venv-pose")
 """The pose node's own environment (``make pose-env``): MediaPipe needs numpy<2, protobuf<5."""
 
+# The options the roles share, so that each role's command lists only its own.
+ListenOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to listen on.")]
+ConnectOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to connect to.")]
+SpeedOpt = Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")]
+SeedOpt = Annotated[int, typer.Option(help="Seed of the simulated cell.")]
+FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.")]
+SolverOpt = Annotated[str, typer.Option(help="Solver name.")]
+ObjectiveOpt = Annotated[ObjectiveKind, typer.Option(help="What plans minimise.")]
+TimeLimitOpt = Annotated[float, typer.Option(help="Planning budget per plan, seconds.")]
+
 
 @dataclass(frozen=True)
-class NodeOptions:
-    """The command line of ``hatp node`` (each role reads the options it needs).
+class Endpoints:
+    """Where a node's bus listens and connects.
 
     Attributes:
-        listen: Zenoh endpoints to listen on.
-        connect: Zenoh endpoints to connect to.
-        speed: Real-time factor (the cell node and the central node must agree).
-        seed: Seed of the simulated cell.
-        faults: Fault rates of the simulated cell (``grasp=0.1,...``).
-        commands: Scenario file: the central node plays its commands, the cell node its
-            scripted faults.
-        solver: Solver of the central and planner nodes.
-        objective: What plans minimise.
-        time_limit: Planning budget per plan (seconds).
-        watch: ``NODE=SECONDS`` heartbeat deadlines of the central node.
-        remote_cell: The central node executes on the cell node (``sim-cell``) over the bus.
-        wait_for: Nodes the central node waits to hear before it starts.
-        model: Gesture model of the recogniser (default: the shipped one).
-        replay: A recorded skeleton stream the pose node plays.
-        source: A video file or camera index the pose node reads (MediaPipe, its own env).
-        camera: The camera name the pose node's frames carry.
-        after_plan: The pose node waits for the first plan before it plays.
+        listen: Zenoh endpoints to listen on (empty: the role's default).
+        connect: Zenoh endpoints to connect to (empty: the role's default).
     """
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
+
+    def of(self, role: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """(listen, connect). By default the central node listens on the default endpoint and
+        the others connect to it; every node also listens on a free loopback port, which
+        Zenoh's gossip tells the others, so that nodes reach each other directly (a peer does
+        not forward between two peers: the pose node's frames would never reach the
+        recogniser through the central node)."""
+        from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT
+
+        if role == "central":
+            return self.listen or (DEFAULT_ENDPOINT,), self.connect
+        return self.listen or ("tcp/127.0.0.1:0",), self.connect or (DEFAULT_ENDPOINT,)
+
+
+def _endpoints(listen: list[str] | None, connect: list[str] | None) -> Endpoints:
+    return Endpoints(listen=tuple(listen or ()), connect=tuple(connect or ()))
+
+
+@dataclass(frozen=True)
+class CentralOptions:
+    """``hatp node central``.
+
+    Attributes:
+        endpoints: Its bus.
+        speed: Real-time factor (the cell node must agree).
+        seed: Seed of the simulated cell (when it executes here).
+        faults: Fault rates of the simulated cell (when it executes here).
+        commands: Scenario file whose commands it plays.
+        solver: Solver name.
+        objective: What plans minimise.
+        time_limit: Planning budget per plan (seconds).
+        watch: ``NODE=SECONDS`` heartbeat deadlines.
+        remote_cell: Execute on the cell node (``sim-cell``) over the bus.
+        wait_for: Nodes to hear from before the run starts.
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
     speed: float = 1.0
     seed: int = 0
     faults: str = ""
@@ -72,24 +99,76 @@ class NodeOptions:
     watch: tuple[str, ...] = ()
     remote_cell: bool = False
     wait_for: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """``hatp node planner``: the plan service.
+
+    Attributes:
+        endpoints: Its bus.
+        solver: Solver name.
+        objective: What plans minimise.
+        time_limit: Planning budget per plan (seconds).
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    solver: str = "auto"
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
+    time_limit: float = 2.0
+
+
+@dataclass(frozen=True)
+class SimCellOptions:
+    """``hatp node sim-cell``: the simulated cell's executors and sensors.
+
+    Attributes:
+        endpoints: Its bus.
+        speed: Real-time factor (the central node must agree).
+        seed: Seed of the simulated cell.
+        faults: Fault rates (``grasp=0.1,...``).
+        commands: Scenario file whose scripted faults it plays.
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    speed: float = 1.0
+    seed: int = 0
+    faults: str = ""
+    commands: Path | None = None
+
+
+@dataclass(frozen=True)
+class RecogniserOptions:
+    """``hatp node recogniser``: skeleton frames in, gestures out.
+
+    Attributes:
+        endpoints: Its bus.
+        model: Gesture model (None: the shipped one).
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
     model: Path | None = None
+
+
+@dataclass(frozen=True)
+class PoseOptions:
+    """``hatp node pose``: skeleton frames from a recording, or from MediaPipe on a video.
+
+    Attributes:
+        endpoints: Its bus.
+        replay: A recorded skeleton stream to play.
+        source: A video file or camera index (MediaPipe, in its own environment).
+        camera: The camera name its frames carry.
+        speed: Real-time factor of a replay.
+        after_plan: Play once the central node made its first plan.
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
     replay: Path | None = None
     source: str | None = None
     camera: str = "cam0"
+    speed: float = 1.0
     after_plan: bool = False
-
-    def endpoints(self, role: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        """(listen, connect). By default the central node listens on the default endpoint and
-        the others connect to it; every node also listens on a free loopback port, which
-        Zenoh's gossip tells the others, so that nodes reach each other directly (a peer does
-        not forward between two peers: the pose node's frames would never reach the
-        recogniser through the central node)."""
-        from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT
-
-        any_port = ("tcp/127.0.0.1:0",)
-        if role == "central":
-            return self.listen or (DEFAULT_ENDPOINT,), self.connect
-        return self.listen or any_port, self.connect or (DEFAULT_ENDPOINT,)
 
 
 def parse_watch(items: tuple[str, ...]) -> dict[str, float]:
@@ -111,141 +190,279 @@ def parse_watch(items: tuple[str, ...]) -> dict[str, float]:
     return deadlines
 
 
-def _run_config(cell: Cell, opts: NodeOptions, deadlines: Mapping[str, float]) -> RunConfig:
-    """The run configuration ``hatp run`` would make of these options, on the wall clock."""
-    run = RunOptions(
-        seed=opts.seed,
-        faults=opts.faults,
-        commands=opts.commands,
-        realtime=True,
-        speed=opts.speed,
-        solver=opts.solver,
-        objective=opts.objective,
-        time_limit=opts.time_limit,
+def _keys(cell: Cell) -> CellKeys:
+    from hatp.transport.keys import CellKeys, check_chunk
+
+    return CellKeys(check_chunk(cell.path.name))
+
+
+def _exit(code: int) -> None:
+    if code:
+        raise typer.Exit(code)
+
+
+# --- hatp node ROLE ---------------------------------------------------------------------------
+
+
+def central(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    speed: SpeedOpt = 1.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file whose commands the node plays.")
+    ] = None,
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: TimeLimitOpt = 2.0,
+    watch: Annotated[
+        list[str] | None,
+        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE is silent."),
+    ] = None,
+    remote_cell: Annotated[
+        bool, typer.Option(help="Execute on the sim-cell node over the bus.")
+    ] = False,
+    wait_for: Annotated[
+        list[str] | None, typer.Option(help="Start once NODE sent a heartbeat.")
+    ] = None,
+) -> None:
+    """The central node: plans, dispatches and recovers; every event printed as a line."""
+    options = CentralOptions(
+        endpoints=_endpoints(listen, connect),
+        speed=speed,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+        watch=tuple(watch or ()),
+        remote_cell=remote_cell,
+        wait_for=tuple(wait_for or ()),
     )
-    return dataclasses.replace(run.config(cell), deadlines=deadlines)
+    _exit(run_central(console, cell, options))
 
 
-def run_node_process(console: Console, role: str, cell_dir: Path, opts: NodeOptions) -> int:
-    """Run one node until it is done (central) or stopped (the others); the exit code.
-
-    Raises:
-        ModelError: an unknown role, bad options, or a cell that does not load.
-    """
-    if role not in ROLES:
-        raise ModelError(Issue(f"unknown node {role!r} ({', '.join(ROLES)})", field="ROLE"))
-    if role == "pose" and opts.replay is None:
-        return _pose_env(console, cell_dir, opts)
-    cell = load_cell(cell_dir)
-    keys = CellKeys(check_chunk(cell.path.name))
-    listen, connect = opts.endpoints(role)
-    if role == "central":
-        return _central(console, cell, opts, listen, connect)
-    from hatp.nodes.process import run_process
-
-    if role == "sim-cell":
-        from hatp.execution.runner import simulated_cell
-        from hatp.nodes.sim_cell import run_sim_cell
-
-        sim = simulated_cell(_run_config(cell, opts, {}))
-
-        async def sim_main(bus: Bus, stop: asyncio.Event) -> int:
-            return await run_sim_cell(cell, sim, bus, keys, stop)
-
-        served = run_process(sim_main, listen, connect)
-        console.print(f"sim-cell: {served} executions served")
-        return 0
-    if role == "planner":
-        return _planner(console, cell, keys, opts, listen, connect)
-    if role == "recogniser":
-        return _recogniser(console, keys, opts, listen, connect)
-    return _replay(console, keys, opts, listen, connect)
-
-
-def _central(
-    console: Console,
-    cell: Cell,
-    opts: NodeOptions,
-    listen: tuple[str, ...],
-    connect: tuple[str, ...],
-) -> int:
+def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> int:
+    """Run the central node until the goal or a safe stop; 0 at the goal, else 1."""
+    from hatp.execution.config import RunOptions
+    from hatp.execution.eventlog import format_event
+    from hatp.model.cell import load_cell
     from hatp.nodes.central import serve_node
 
-    config = _run_config(cell, opts, parse_watch(opts.watch))
+    cell = load_cell(cell_dir)
+    config = RunOptions(
+        seed=options.seed,
+        faults=options.faults,
+        commands=options.commands,
+        realtime=True,
+        speed=options.speed,
+        solver=options.solver,
+        objective=options.objective,
+        time_limit=options.time_limit,
+        deadlines=parse_watch(options.watch),
+    ).config(cell)
+    listen, connect = options.endpoints.of("central")
     result = serve_node(
         cell,
         config,
         listen,
         connect,
-        lambda e: console.print(e.describe(), highlight=False),
-        remote_cell=opts.remote_cell,
-        wait_for=opts.wait_for,
+        lambda e: console.print(format_event(e), markup=False, highlight=False),
+        remote_cell=options.remote_cell,
+        wait_for=options.wait_for,
     )
     return 0 if result.reached_goal else 1
 
 
-def _planner(
-    console: Console,
-    cell: Cell,
-    keys: CellKeys,
-    opts: NodeOptions,
-    listen: tuple[str, ...],
-    connect: tuple[str, ...],
-) -> int:
+def planner(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: TimeLimitOpt = 2.0,
+) -> None:
+    """The planner node: plans on request until stopped."""
+    options = PlannerOptions(
+        endpoints=_endpoints(listen, connect),
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+    )
+    _exit(run_planner_node(console, cell, options))
+
+
+def run_planner_node(console: Console, cell_dir: Path, options: PlannerOptions) -> int:
+    """Serve plans until stopped; the exit code."""
+    import asyncio
+
+    from hatp.model.cell import load_cell
     from hatp.nodes.planner import PlannerService, run_planner
     from hatp.nodes.process import run_process
+    from hatp.planning.objective import Objective
     from hatp.planning.replan import Planner
     from hatp.planning.solvers.base import SolveOptions
+    from hatp.planning.solvers.registry import get_solver
+    from hatp.transport.bus import Bus
 
-    options = SolveOptions(Objective(opts.objective), opts.time_limit)
-    service = PlannerService(cell, Planner(cell, get_solver(opts.solver), options))
+    cell = load_cell(cell_dir)
+    keys = _keys(cell)
+    solve = SolveOptions(Objective(options.objective), options.time_limit)
+    service = PlannerService(cell, Planner(cell, get_solver(options.solver), solve))
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await run_planner(service, bus, keys, stop)
 
-    served = run_process(main, listen, connect)
+    served = run_process(main, *options.endpoints.of("planner"))
     console.print(f"planner: {served} plans served")
     return 0
 
 
-def _recogniser(
-    console: Console,
-    keys: CellKeys,
-    opts: NodeOptions,
-    listen: tuple[str, ...],
-    connect: tuple[str, ...],
-) -> int:
+def sim_cell(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    speed: SpeedOpt = 1.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file whose scripted faults the cell plays.")
+    ] = None,
+) -> None:
+    """The simulated cell's executors and sensors: executes until stopped."""
+    options = SimCellOptions(
+        endpoints=_endpoints(listen, connect),
+        speed=speed,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+    )
+    _exit(run_sim_cell_node(console, cell, options))
+
+
+def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions) -> int:
+    """Serve executions until stopped; the exit code."""
+    import asyncio
+
+    from hatp.execution.config import RunOptions
+    from hatp.execution.runner import simulated_cell
+    from hatp.model.cell import load_cell
+    from hatp.nodes.process import run_process
+    from hatp.nodes.sim_cell import run_sim_cell
+    from hatp.transport.bus import Bus
+
+    cell = load_cell(cell_dir)
+    keys = _keys(cell)
+    config = RunOptions(
+        seed=options.seed,
+        faults=options.faults,
+        commands=options.commands,
+        realtime=True,
+        speed=options.speed,
+    ).config(cell)
+    sim = simulated_cell(config)
+
+    async def main(bus: Bus, stop: asyncio.Event) -> int:
+        return await run_sim_cell(cell, sim, bus, keys, stop)
+
+    served = run_process(main, *options.endpoints.of("sim-cell"))
+    console.print(f"sim-cell: {served} executions served")
+    return 0
+
+
+def recogniser(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    model: Annotated[
+        Path | None, typer.Option(help="Gesture model (default: the shipped one).")
+    ] = None,
+) -> None:
+    """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
+    options = RecogniserOptions(endpoints=_endpoints(listen, connect), model=model)
+    _exit(run_recogniser_node(console, cell, options))
+
+
+def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOptions) -> int:
+    """Recognise until stopped; the exit code.
+
+    Raises:
+        ModelError: torch is not installed.
+    """
+    import asyncio
+    import importlib.util
+
     if importlib.util.find_spec("torch") is None:
         raise ModelError(Issue("the recogniser needs the recognition extra (torch)", field="ROLE"))
+    from hatp.model.cell import load_cell
     from hatp.nodes.process import run_process
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.transport.bus import Bus
 
-    model = GestureModel.load(opts.model or DRAPING_MODEL)
+    keys = _keys(load_cell(cell_dir))
+    gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
 
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
-        return await run_recogniser(RecogniserNode(model, bus, keys), stop)
+        return await run_recogniser(RecogniserNode(gesture_model, bus, keys), stop)
 
-    node = run_process(main, listen, connect)
+    node = run_process(main, *options.endpoints.of("recogniser"))
     console.print(
         f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, {node.dropped} dropped"
     )
     return 0
 
 
-def _replay(
-    console: Console,
-    keys: CellKeys,
-    opts: NodeOptions,
-    listen: tuple[str, ...],
-    connect: tuple[str, ...],
-) -> int:
+def pose(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    replay: Annotated[
+        Path | None, typer.Option(help="Play a recorded skeleton stream (.npz).")
+    ] = None,
+    source: Annotated[
+        str | None, typer.Option(help="Video file or camera index (MediaPipe env).")
+    ] = None,
+    camera: Annotated[str, typer.Option(help="The camera name of its frames.")] = "cam0",
+    speed: Annotated[float, typer.Option(help="Real-time factor of a replay.")] = 1.0,
+    after_plan: Annotated[
+        bool, typer.Option(help="Play once the central node made its first plan.")
+    ] = False,
+) -> None:
+    """The pose node: skeleton frames from a recording (--replay) or MediaPipe (--source)."""
+    options = PoseOptions(
+        endpoints=_endpoints(listen, connect),
+        replay=replay,
+        source=source,
+        camera=camera,
+        speed=speed,
+        after_plan=after_plan,
+    )
+    _exit(run_pose(console, cell, options))
+
+
+def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
+    """Play a recording until stopped, or hand over to the MediaPipe pose node; the exit code.
+
+    Raises:
+        ModelError: neither --replay nor --source, or no pose environment for --source.
+    """
+    import asyncio
+
+    from hatp.model.cell import load_cell
     from hatp.nodes.process import run_process
     from hatp.nodes.replay import replay
     from hatp.recognition.stream import load_recording
+    from hatp.transport.bus import Bus
 
-    assert opts.replay is not None
-    recording = load_recording(opts.replay)
+    if options.replay is None:
+        _pose_env(console, cell_dir, options)
+    assert options.replay is not None
+    keys = _keys(load_cell(cell_dir))
+    recording = load_recording(options.replay)
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await replay(
@@ -253,34 +470,43 @@ def _replay(
             bus,
             keys,
             stop,
-            camera=opts.camera,
-            speed=opts.speed,
-            after_plan=opts.after_plan,
+            camera=options.camera,
+            speed=options.speed,
+            after_plan=options.after_plan,
         )
 
-    sent = run_process(main, listen, connect)
+    sent = run_process(main, *options.endpoints.of("pose"))
     console.print(f"pose (replay): {sent} frames sent")
     return 0
 
 
-def _pose_env(console: Console, cell_dir: Path, opts: NodeOptions) -> int:
-    """The MediaPipe pose node runs in its own environment: hand over to its Python."""
-    if opts.source is None:
+def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoReturn:
+    """The MediaPipe pose node runs in its own environment: this process becomes its Python,
+    so that the signal that stops the node reaches it (one process, one signal).
+
+    Raises:
+        ModelError: no --source, or no pose environment.
+    """
+    from hatp.transport.keys import check_chunk
+
+    if options.source is None:
         raise ModelError(Issue("the pose node needs --source VIDEO|CAMERA or --replay FILE"))
     python = POSE_ENV / "bin" / "python"
     if not python.exists():
         raise ModelError(
             Issue(f"no pose environment at {POSE_ENV}: run `make pose-env` first", field="pose")
         )
-    listen, connect = opts.endpoints("pose")
-    cmd = [str(python), "-m", "hatp.nodes.pose", "--source", opts.source]
-    cmd += ["--cell", check_chunk(cell_dir.resolve().name), "--camera", opts.camera]
+    listen, connect = options.endpoints.of("pose")
+    cmd = [str(python), "-m", "hatp.nodes.pose", "--source", options.source]
+    cmd += ["--cell", check_chunk(cell_dir.resolve().name), "--camera", options.camera]
     for endpoint in connect:
         cmd += ["--connect", endpoint]
     for endpoint in listen:
         cmd += ["--listen", endpoint]
     console.print("pose: " + " ".join(cmd), highlight=False)
-    return subprocess.call(cmd)
+    sys.stdout.flush()
+    os.execv(cmd[0], cmd)
+    raise AssertionError("unreachable")  # os.execv does not return; mypy's stub says None
 
 
 # --- hatp up ----------------------------------------------------------------------------------
@@ -291,7 +517,12 @@ class UpOptions:
     """What ``hatp up`` was asked for.
 
     Attributes:
-        node: Options shared with the nodes (speed, seed, faults, scenario, solver).
+        speed: Real-time factor of every node.
+        seed: Seed of the simulated cell.
+        faults: Fault rates of the simulated cell.
+        commands: Scenario file: the central node plays its commands, the cell node its faults.
+        solver: Solver of the central and planner nodes.
+        objective: What plans minimise.
         skeletons: A recorded skeleton stream for the pose node to play.
         video: A video file or camera index for the MediaPipe pose node (its own env).
         recogniser: Start the recogniser node (needs torch).
@@ -300,13 +531,81 @@ class UpOptions:
         dashboard: Serve the dashboard on this port (None: no dashboard; 0: any free port).
     """
 
-    node: NodeOptions = field(default_factory=NodeOptions)
+    speed: float = 10.0
+    seed: int = 0
+    faults: str = ""
+    commands: Path | None = None
+    solver: str = "auto"
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
     skeletons: Path | None = None
     video: str | None = None
     recogniser: bool = True
     deadline: float = 2.0
     logs: Path = Path("out/up")
     dashboard: int | None = None
+
+
+def up(
+    cell: CellDir,
+    commands: Annotated[
+        Path | None,
+        typer.Option(
+            help="Scenario file: scripted gestures and faults (default: the cell's scenario.yaml)."
+        ),
+    ] = None,
+    scenario: Annotated[bool, typer.Option(help="Play the cell's scenario.yaml.")] = True,
+    skeletons: Annotated[
+        Path | None,
+        typer.Option(help="A recorded skeleton stream for a pose node to play (.npz)."),
+    ] = None,
+    video: Annotated[
+        str | None,
+        typer.Option(help="A video file or camera index for the MediaPipe pose node."),
+    ] = None,
+    speed: Annotated[float, typer.Option(help="Real-time factor.")] = 10.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    recogniser: Annotated[bool, typer.Option(help="Start the recogniser node.")] = True,
+    deadline: Annotated[
+        float, typer.Option(help="Seconds a cell or recogniser node may stay silent.")
+    ] = 2.0,
+    dashboard: Annotated[
+        bool, typer.Option(help="Serve the dashboard on 127.0.0.1 (web extra) until Ctrl-C.")
+    ] = False,
+    port: Annotated[int, typer.Option(help="The dashboard's port (0: any free one).")] = (
+        DASHBOARD_PORT
+    ),
+    gantt: Annotated[
+        Path | None, typer.Option(help="Gantt picture of planned against executed.")
+    ] = Path("out/up-gantt.png"),
+    live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
+    log: Annotated[
+        bool, typer.Option(help="Print every event as one line (always off a terminal).")
+    ] = False,
+) -> None:
+    """The cell distributed on loopback: sim-cell, planner, recogniser and a pose node (playing
+    --skeletons, or MediaPipe on --video) as processes, the central node here with the live
+    view."""
+    if commands is None and scenario and (cell / "scenario.yaml").exists():
+        commands = cell / "scenario.yaml"
+    options = UpOptions(
+        speed=speed,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        solver=solver,
+        objective=objective,
+        skeletons=skeletons,
+        video=video,
+        recogniser=recogniser,
+        deadline=deadline,
+        dashboard=port if dashboard else None,
+    )
+    result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
+    if not result.reached_goal:
+        raise typer.Exit(1)
 
 
 @dataclass
@@ -330,24 +629,22 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-def node_command(role: str, cell_dir: Path, endpoint: str, opts: NodeOptions) -> list[str]:
-    """The command line that starts ``role`` connected to ``endpoint``."""
+def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -> list[str]:
+    """The command line that starts ``role`` connected to ``endpoint`` (its own options only)."""
     cmd = [sys.executable, "-m", "hatp.cli", "node", role, str(cell_dir), "--connect", endpoint]
-    cmd += ["--speed", repr(opts.speed)]
     if role == "sim-cell":
-        cmd += ["--seed", str(opts.seed)]
-        if opts.faults:
-            cmd += ["--faults", opts.faults]
-        if opts.commands is not None:
-            cmd += ["--commands", str(opts.commands)]
+        cmd += ["--speed", repr(options.speed), "--seed", str(options.seed)]
+        if options.faults:
+            cmd += ["--faults", options.faults]
+        if options.commands is not None:
+            cmd += ["--commands", str(options.commands)]
     if role == "planner":
-        cmd += ["--solver", opts.solver, "--objective", opts.objective.value]
-    if role == "recogniser" and opts.model is not None:
-        cmd += ["--model", str(opts.model)]
-    if role == "pose" and opts.replay is not None:
-        cmd += ["--replay", str(opts.replay), "--camera", opts.camera, "--after-plan"]
-    elif role == "pose" and opts.source is not None:
-        cmd += ["--source", opts.source, "--camera", opts.camera]
+        cmd += ["--solver", options.solver, "--objective", options.objective.value]
+    if role == "pose" and options.skeletons is not None:
+        cmd += ["--replay", str(options.skeletons), "--speed", repr(options.speed)]
+        cmd += ["--after-plan"]
+    elif role == "pose" and options.video is not None:
+        cmd += ["--source", options.video]
     return cmd
 
 
@@ -361,96 +658,105 @@ def start_child(role: str, cmd: list[str], logs: Path) -> Child:
     return Child(role, proc, log)
 
 
-def stop_children(children: list[Child], timeout: float = 10.0) -> None:
-    """SIGTERM every node at once, then SIGKILL what did not stop in time."""
-    from hatp.nodes.process import stop_process
-
-    for child in children:
-        if child.proc.poll() is None:
-            child.proc.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + timeout
-    for child in children:
-        stop_process(child.proc, max(0.1, deadline - time.monotonic()))
-
-
 def _exit_on_sigterm(signum: int, _frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
-def up(
+def _up_config(cell: Cell, options: UpOptions, roles: list[str]) -> RunConfig:
+    """The central node's configuration: the scenario's commands (the cell node plays its
+    faults), the watched nodes' deadlines, on the wall clock."""
+    import dataclasses
+
+    from hatp.execution.config import RunOptions
+
+    watched = {"cell": options.deadline}
+    if "recogniser" in roles:
+        watched["recogniser"] = options.deadline
+    config = RunOptions(
+        seed=options.seed,
+        commands=options.commands,
+        realtime=True,
+        speed=options.speed,
+        solver=options.solver,
+        objective=options.objective,
+        deadlines=watched,
+    ).config(cell)
+    return dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, faults=()))
+
+
+def run_up(
     console: Console,
     cell_dir: Path,
-    opts: UpOptions,
+    options: UpOptions,
+    *,
     live: bool = True,
+    log: bool = False,
     gantt: Path | None = None,
 ) -> RunResult:
     """Start the nodes on loopback, run the central node here, stop the nodes at the end and
-    print the summary; with the dashboard, it stays up until Ctrl-C.
+    print each node's exit code and the summary; with the dashboard, it stays up until Ctrl-C.
 
     Raises:
         ModelError: the cell does not load, or a node never sent a heartbeat (named, with its
             log).
     """
-    from rich.live import Live
+    import importlib.util
 
+    from hatp.cli.view import showing, summary
+    from hatp.execution.events import Event
+    from hatp.model.cell import load_cell
     from hatp.nodes.central import run_on_bus
+    from hatp.nodes.process import stop_processes
     from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
     from hatp.web.serve import wait_for_ctrl_c
 
     cell = load_cell(cell_dir)
-    keys = CellKeys(check_chunk(cell.path.name))
+    keys = _keys(cell)
     endpoint = free_endpoint()
     roles = ["sim-cell", "planner"]
-    if opts.recogniser:
+    if options.recogniser:
         if importlib.util.find_spec("torch") is None:
             raise ModelError(Issue("the recogniser needs torch: --no-recogniser, or install it"))
         roles.append("recogniser")
-    if opts.skeletons is not None and opts.video is not None:
+    if options.skeletons is not None and options.video is not None:
         raise ModelError(Issue("give --skeletons or --video, not both", field="hatp up"))
-    if opts.video is not None and not (POSE_ENV / "bin" / "python").exists():
+    if options.video is not None and not (POSE_ENV / "bin" / "python").exists():
         raise ModelError(Issue(f"--video needs {POSE_ENV}: run `make pose-env`", field="hatp up"))
-    node_opts = dataclasses.replace(opts.node, replay=opts.skeletons, source=opts.video)
-    if opts.skeletons is not None or opts.video is not None:
+    if options.skeletons is not None or options.video is not None:
         roles.append("pose")
-    watched = {"cell": opts.deadline}
-    if "recogniser" in roles:
-        watched["recogniser"] = opts.deadline
-    config = _run_config(cell, dataclasses.replace(opts.node, faults=""), watched)
-    # The cell node plays the scenario's faults; the central node only its commands.
-    config = dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, faults=()))
-    if opts.node.commands is not None:
-        console.print(f"scenario: {opts.node.commands}", highlight=False)
+    config = _up_config(cell, options, roles)
+    if options.commands is not None:
+        console.print(f"scenario: {options.commands}", highlight=False)
     heartbeat_of = {"sim-cell": "cell", "planner": "planner", "recogniser": "recogniser"}
     # SIGTERM would end this process without stopping the nodes it started (their own session
     # keeps Ctrl-C from reaching them): turn it into an exit that runs the clean-up below.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     children: list[Child] = []
-    view = LiveView()
     with ZenohBus(ZenohConfig(listen=(endpoint,))) as bus:
         server = None
         try:
             for role in roles:
-                cmd = node_command(role, cell.path, endpoint, node_opts)
-                children.append(start_child(role, cmd, opts.logs))
+                cmd = node_command(role, cell.path, endpoint, options)
+                children.append(start_child(role, cmd, options.logs))
             console.print(
                 f"nodes on {endpoint}: "
                 + ", ".join(f"{c.role} (pid {c.proc.pid})" for c in children),
                 highlight=False,
             )
             listeners: list[Callable[[Event], None]] = []
-            if opts.dashboard is not None:
+            if options.dashboard is not None:
                 from hatp.web.hub import DashboardHub
                 from hatp.web.serve import command_sender, start_server
 
                 hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
-                server = start_server(hub, port=opts.dashboard)
+                server = start_server(hub, port=options.dashboard)
                 console.print(f"dashboard: {server.command_url}", highlight=False)
                 listeners.append(hub.push)
             wait_for = tuple(heartbeat_of[r] for r in roles if r in heartbeat_of)
 
-            def run() -> RunResult:
+            def run(show: Callable[[Event], None]) -> RunResult:
                 def on_event(event: Event) -> None:
-                    for listener in listeners:
+                    for listener in (*listeners, show):
                         listener(event)
 
                 try:
@@ -461,23 +767,13 @@ def up(
                     logs = ", ".join(f"{c.role}: {c.describe()}" for c in children)
                     raise ModelError(Issue(f"{exc} ({logs})", field="hatp up")) from None
 
-            if live:
-                with Live(view.render(), console=console, refresh_per_second=8) as screen:
-
-                    def show(event: Event) -> None:
-                        view.update(event)
-                        screen.update(view.render())
-
-                    listeners.append(show)
-                    result = run()
-            else:
-                result = run()
+            result = showing(console, live, log, run)
         except BaseException:
             if server is not None:
                 server.stop()
             raise
         finally:
-            stop_children(children)
+            stop_processes([c.proc for c in children])
     for child in children:
         console.print(f"{child.role}: {child.describe()}", highlight=False)
     summary(console, result, gantt)

@@ -1,111 +1,106 @@
-"""``hatp run``: the simulated cell end to end, with a live view and a summary."""
+"""``hatp run``: the simulated cell end to end, with a live view (or a line per event) and a
+summary."""
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
 
-from rich.console import Console, Group
-from rich.live import Live
-from rich.panel import Panel
-from rich.table import Table
+import typer
 
-from hatp.execution.central import RunResult
-from hatp.execution.commands import Scenario, load_scenario, random_scenario
-from hatp.execution.events import Event, EventKind
-from hatp.execution.runner import RunConfig, run_cell
-from hatp.execution.sim import Faults
-from hatp.model.cell import Cell, load_cell
-from hatp.model.gestures import CommandKind
-from hatp.planning.objective import Objective, ObjectiveKind
-from hatp.planning.problem import Agent
-from hatp.planning.solvers.registry import get_solver
-
-_STYLE = {
-    EventKind.PLAN: "bold cyan",
-    EventKind.FAILURE: "red",
-    EventKind.TASK_FAILED: "bold red",
-    EventKind.PRECONDITION: "yellow",
-    EventKind.RECOVERY: "magenta",
-    EventKind.COMMAND: "bold green",
-    EventKind.INTERRUPTED: "yellow",
-    EventKind.GOAL: "bold green",
-    EventKind.SAFE_STOP: "bold red",
-}
+from hatp.cli.common import CellDir, console, output
+from hatp.planning.objective import ObjectiveKind
 
 
-class LiveView:
-    """The two lanes, current actions, recent events and replans."""
+def run(
+    cell: CellDir,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated cell.")] = 0,
+    faults: Annotated[
+        str, typer.Option(help="Fault rates, e.g. grasp=0.1,detect=0.2,human_slow=1.3,timeout=0.01")
+    ] = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
+    ] = None,
+    random_commands: Annotated[
+        int, typer.Option(help="Add N operator gestures at random times (seeded by --seed).")
+    ] = 0,
+    plan: Annotated[
+        Path | None,
+        typer.Option(help="Execute this plan (JSON, checked against the cell) before replanning."),
+    ] = None,
+    realtime: Annotated[bool, typer.Option(help="Run on the wall clock (a demo).")] = False,
+    speed: Annotated[float, typer.Option(help="Real-time factor with --realtime.")] = 1.0,
+    journal: Annotated[Path | None, typer.Option(help="SQLite journal file.")] = None,
+    resume: Annotated[bool, typer.Option(help="Resume the run recorded in --journal.")] = False,
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    objective: Annotated[
+        ObjectiveKind, typer.Option(help="What plans minimise.")
+    ] = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
+    gantt: Annotated[
+        Path | None, typer.Option(help="Gantt picture of planned against executed.")
+    ] = Path("out/run-gantt.png"),
+    live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
+    log: Annotated[
+        bool, typer.Option(help="Print every event as one line (always off a terminal).")
+    ] = False,
+    skeletons: Annotated[
+        Path | None,
+        typer.Option(help="A recorded skeleton stream (.npz): its gestures drive the cell."),
+    ] = None,
+    model: Annotated[
+        Path | None, typer.Option(help="Gesture model for --skeletons (default: the shipped one).")
+    ] = None,
+    dashboard: Annotated[
+        bool,
+        typer.Option(help="Serve the web dashboard on 127.0.0.1:8765 (web extra) until Ctrl-C."),
+    ] = False,
+) -> None:
+    """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
+    from hatp.cli.view import showing, summary
+    from hatp.errors import Issue, ModelError
+    from hatp.execution.config import RunOptions
+    from hatp.execution.runner import run_cell
+    from hatp.model.cell import load_cell
 
-    def __init__(self) -> None:
-        self.current: dict[Agent, str] = {}
-        self.recent: deque[Event] = deque(maxlen=14)
-        self.replans: list[float] = []
-        self.time = 0.0
-
-    def update(self, event: Event) -> None:
-        """Take one event into the view."""
-        self.time = event.time
-        if event.kind is EventKind.DISPATCH and event.task:
-            for a in Agent:
-                if a.value in event.data.get("mode", "") or event.data.get("mode") == "both":
-                    self.current[a] = event.task
-        elif event.kind in (EventKind.TASK_DONE, EventKind.INTERRUPTED, EventKind.TASK_FAILED):
-            for a in Agent:
-                if self.current.get(a) == event.task:
-                    self.current.pop(a)
-        if event.kind is EventKind.PLAN:
-            self.replans.append(float(event.data.get("planning_ms", 0.0)))
-        if event.kind not in (EventKind.STEP, EventKind.SENSOR):
-            self.recent.append(event)
-
-    def render(self) -> Group:
-        """The current picture."""
-        lanes = Table(title=f"t = {self.time:.1f} s", title_justify="left", expand=True)
-        lanes.add_column("lane")
-        lanes.add_column("current action")
-        for a in Agent:
-            lanes.add_row(a.value, self.current.get(a, "-"))
-        log = "\n".join(
-            f"[{_STYLE.get(e.kind, '')}]{e.describe()}[/]" if e.kind in _STYLE else e.describe()
-            for e in self.recent
-        )
-        plans = ", ".join(f"{ms:.2f}" for ms in self.replans[-8:])
-        return Group(lanes, Panel(log or "-", title="events"), f"plans (ms): {plans}\n")
-
-
-def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
-    """Print the end-of-run summary and draw planned against executed."""
-    t = Table(title="Summary", title_justify="left")
-    t.add_column("figure")
-    t.add_column("value", justify="right")
-    ms = result.planning_ms
-    t.add_row("outcome", "goal reached" if result.reached_goal else f"safe stop: {result.reason}")
-    t.add_row("makespan (s)", f"{result.makespan:.1f}")
-    t.add_row("human effort (done work)", f"{result.human_effort:.2f}")
-    t.add_row("plans (first + replans)", f"1 + {max(0, len(ms) - 1)}")
-    t.add_row("recoveries", str(result.count(EventKind.RECOVERY)))
-    t.add_row(
-        "failures", str(result.count(EventKind.FAILURE) + result.count(EventKind.PRECONDITION))
+    options = RunOptions(
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        random_commands=random_commands,
+        realtime=realtime,
+        speed=speed,
+        journal=output(journal) if journal is not None else None,
+        resume=resume,
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+        plan=plan,
     )
-    t.add_row("operator commands", str(result.count(EventKind.COMMAND)))
-    if ms:
-        t.add_row("first plan (ms)", f"{ms[0]:.2f}")
-    if len(ms) > 1:
-        rest = sorted(ms[1:])
-        t.add_row("replan median (ms)", f"{rest[len(rest) // 2]:.2f}")
-    t.add_row("dispatches with unmet preconditions", str(result.unmet_dispatches))
-    console.print(t)
-    if gantt is not None and result.first_plan is not None:
-        from hatp.planning.gantt import draw_gantt
+    if dashboard:
+        from hatp.web.serve import run_with_dashboard
 
-        draw_gantt(
-            [("planned", result.first_plan), ("executed", result.executed)],
-            gantt,
-            title="first plan against execution",
+        if skeletons is not None:
+            raise ModelError(
+                Issue("--dashboard does not take --skeletons: use the dashboard's buttons")
+            )
+        result = run_with_dashboard(
+            console, cell, options, report=lambda r: summary(console, r, gantt)
         )
-        console.print(f"Gantt chart (planned against executed): {gantt}")
+    else:
+        loaded = load_cell(cell)
+        gestures: tuple[tuple[float, str], ...] = ()
+        if skeletons is not None:
+            gestures = gestures_from_skeletons(skeletons, model, set(loaded.gestures))
+            console.print(
+                f"{len(gestures)} gestures recognised in {skeletons}: "
+                + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
+            )
+        config = options.config(loaded, gestures)
+        result = showing(console, live, log, lambda listener: run_cell(loaded, config, listener))
+        summary(console, result, gantt)
+    if not result.reached_goal:
+        raise typer.Exit(1)
 
 
 def gestures_from_skeletons(
@@ -116,80 +111,7 @@ def gestures_from_skeletons(
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
     from hatp.recognition.stream import StreamingRecogniser, load_recording
 
-    model = GestureModel.load(model_path or DRAPING_MODEL)
+    gesture_model = GestureModel.load(model_path or DRAPING_MODEL)
     recording = load_recording(path)
-    events = StreamingRecogniser(model).run(recording.frames())
+    events = StreamingRecogniser(gesture_model).run(recording.frames())
     return tuple((e.time, e.label) for e in events if e.label in known)
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """What ``hatp run`` was asked for (the command line, parsed)."""
-
-    seed: int = 0
-    faults: str = ""
-    commands: Path | None = None
-    random_commands: int = 0
-    realtime: bool = False
-    speed: float = 1.0
-    journal: Path | None = None
-    resume: bool = False
-    solver: str = "auto"
-    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
-    time_limit: float = 2.0
-
-    def config(self, cell: Cell, gestures: tuple[tuple[float, str], ...] = ()) -> RunConfig:
-        """The run configuration for ``cell``: scenario file plus seeded random commands."""
-        scenario = load_scenario(self.commands, set(cell.gestures)) if self.commands else Scenario()
-        if self.random_commands:
-            labels = [g for g, c in cell.gestures.items() if c.kind is not CommandKind.IGNORE]
-            extra = random_scenario(self.seed, labels, self.random_commands)
-            scenario = Scenario(scenario.commands + extra.commands, scenario.faults)
-        return RunConfig(
-            get_solver(self.solver),
-            Objective(self.objective),
-            self.time_limit,
-            self.seed,
-            Faults.parse(self.faults),
-            scenario,
-            gestures,
-            self.realtime,
-            self.speed,
-            self.journal,
-            self.resume,
-        )
-
-
-def run(
-    console: Console,
-    cell_dir: Path,
-    options: RunOptions,
-    *,
-    gantt: Path | None,
-    live: bool,
-    skeletons: Path | None = None,
-    model: Path | None = None,
-) -> RunResult:
-    """Run the cell and print the summary; returns the result."""
-    cell = load_cell(cell_dir)
-    gestures: tuple[tuple[float, str], ...] = ()
-    if skeletons is not None:
-        gestures = gestures_from_skeletons(skeletons, model, set(cell.gestures))
-        console.print(
-            f"{len(gestures)} gestures recognised in {skeletons}: "
-            + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
-        )
-    config = options.config(cell, gestures)
-    view = LiveView()
-    if live:
-        with Live(view.render(), console=console, refresh_per_second=8, transient=False) as screen:
-
-            def listener(event: Event) -> None:
-                view.update(event)
-                screen.update(view.render())
-
-            result = run_cell(cell, config, listener)
-    else:
-        result = run_cell(cell, config, None)
-    summary(console, result, gantt)
-    return result

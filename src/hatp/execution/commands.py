@@ -4,7 +4,7 @@ relative to events, and scripted faults."""
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,16 +46,35 @@ class Scenario:
     faults: tuple[ScriptedFault, ...] = ()
 
 
-def load_scenario(path: Path, gestures: set[str]) -> Scenario:
+def load_scenario(
+    path: Path,
+    gestures: set[str],
+    tasks: Collection[str] | None = None,
+    actions: Collection[str] = (),
+) -> Scenario:
     """Read a scenario file.
 
+    Args:
+        path: The file.
+        gestures: The cell's gesture labels.
+        tasks: The cell's tasks, which triggers may name (None: not checked); a task of one of
+            ``actions`` (the actions gestures insert) may be named too.
+        actions: The actions the cell's gestures insert.
+
     Raises:
-        ModelError: unknown gestures, bad triggers or numbers; every issue found.
+        ModelError: not a scenario, unknown gestures or trigger tasks, bad triggers or numbers;
+            every issue found.
     """
     data = load_yaml(path)
-    if not isinstance(data, YDict):
-        raise ModelError(Issue("expected a mapping with commands and faults", path, 1))
-    issues: list[Issue] = []
+    if not isinstance(data, YDict) or not {"commands", "faults"} & set(data):
+        raise ModelError(
+            Issue("not a scenario: expected a mapping with commands and faults", path, 1)
+        )
+    issues: list[Issue] = [
+        Issue(f"unknown key {key!r} (commands, faults)", path, line_of(data, key), key)
+        for key in data
+        if key not in {"commands", "faults"}
+    ]
     commands: list[ScriptEntry] = []
     raw = data.get("commands") or []
     for k, item in enumerate(raw if isinstance(raw, list) else []):
@@ -63,6 +82,9 @@ def load_scenario(path: Path, gestures: set[str]) -> Scenario:
         line = line_of(raw, k)
         if not isinstance(item, dict) or "gesture" not in item:
             issues.append(Issue("expected {gesture, at} or {gesture, when, delay}", path, line, f))
+            continue
+        if not gestures:
+            issues.append(Issue("the cell has no gestures (gestures.yaml) to play", path, line, f))
             continue
         if item["gesture"] not in gestures:
             issues.append(
@@ -81,6 +103,12 @@ def load_scenario(path: Path, gestures: set[str]) -> Scenario:
             issues.append(
                 Issue("when: must be 'start:TASK' or 'done:TASK'", path, line, f"{f}.when")
             )
+            continue
+        trigger = on.partition(":")[2] if isinstance(on, str) else ""
+        # A trigger names a task of the process, or one a gesture inserts (its action's).
+        known = tasks is None or trigger in tasks or trigger.partition("(")[0] in actions
+        if on is not None and not known:
+            issues.append(Issue(f"unknown task {trigger!r}", path, line, f"{f}.when"))
             continue
         at, delay = item.get("at"), item.get("delay", 0.0)
         if (at is None) == (on is None):

@@ -16,6 +16,7 @@ from hatp.execution.journal import Journal, resume_point
 from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.cell import Cell
 from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.plan import Plan
 from hatp.planning.replan import Planner
 from hatp.planning.solvers.base import SolveOptions, Solver
 
@@ -38,6 +39,7 @@ class RunConfig:
         journal: SQLite journal file (None: in memory).
         resume: Resume the run recorded in ``journal``.
         deadlines: Node role -> seconds of silence before the robot lane stops (heartbeats).
+        plan: A given plan to execute first instead of planning from scratch.
     """
 
     solver: Solver
@@ -52,6 +54,7 @@ class RunConfig:
     journal: Path | None = None
     resume: bool = False
     deadlines: Mapping[str, float] = field(default_factory=dict)
+    plan: Plan | None = None
 
 
 async def run_node(

@@ -1,12 +1,17 @@
-"""A node as a process: its bus on Zenoh, its work on an asyncio loop, until SIGTERM or Ctrl-C."""
+"""A node as a process: its bus on Zenoh, its work on an asyncio loop, until SIGTERM or Ctrl-C.
+
+One signal, one stop: whoever ends a node sends it one SIGTERM and waits; the node closes its
+bus and exits 0. A second signal while it closes is ignored, not fatal (see :func:`run_process`).
+"""
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import signal
 import subprocess
-from collections.abc import Awaitable, Callable
+import time
+from collections.abc import Awaitable, Callable, Sequence
+from types import FrameType
 from typing import Any, TypeVar
 
 from hatp.transport.bus import Bus
@@ -16,30 +21,76 @@ T = TypeVar("T")
 NodeMain = Callable[[Bus, asyncio.Event], Awaitable[T]]
 """A node's work: runs on ``bus`` until it is done or the event (stop) is set."""
 
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGINT)
+"""The signals that stop a node."""
+
+
+def stop_processes(procs: Sequence[subprocess.Popen[Any]], timeout: float = 10.0) -> None:
+    """End node processes: one SIGTERM each, all at once (they close their buses together),
+    then wait; SIGKILL only for those not gone within ``timeout`` seconds."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.terminate()
+    deadline = time.monotonic() + timeout
+    for proc in procs:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
 
 def stop_process(proc: subprocess.Popen[Any], timeout: float = 10.0) -> None:
-    """End a node process: SIGTERM (it closes its bus), SIGKILL if it is not gone in time."""
-    if proc.poll() is None:
-        proc.terminate()
-    try:
-        proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    """End one node process (:func:`stop_processes`)."""
+    stop_processes([proc], timeout)
+
+
+class _Stop:
+    """The stop of one node process, whatever signal asks for it and whenever it comes: before
+    the loop runs (remembered), while it runs (the stop event), and after (already stopping:
+    ignored, where the default action would kill the node while it closes its bus)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.event: asyncio.Event | None = None
+
+    def on_signal(self, _signum: int, _frame: FrameType | None) -> None:
+        self.requested = True
+
+    def request(self) -> None:
+        self.requested = True
+        if self.event is not None:
+            self.event.set()
 
 
 def run_process(main: NodeMain[T], listen: tuple[str, ...], connect: tuple[str, ...]) -> T:
-    """Open a Zenoh bus and run ``main`` on it; SIGTERM and SIGINT set its stop event, so the
-    node closes its bus cleanly when ``hatp up`` (or a test) ends it."""
+    """Open a Zenoh bus and run ``main`` on it until it returns; SIGTERM and SIGINT set its
+    stop event, so the node closes its bus cleanly when ``hatp up`` (or a test) ends it. Call
+    it once, from the main thread of a node process: it keeps the signals for the node."""
     from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
 
-    async def body(bus: Bus) -> T:
-        stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            with contextlib.suppress(NotImplementedError, RuntimeError):
-                loop.add_signal_handler(sig, stop.set)
-        return await main(bus, stop)
+    stop = _Stop()
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, stop.on_signal)
 
+    async def body(bus: Bus) -> T:
+        stop.event = asyncio.Event()
+        if stop.requested:
+            stop.event.set()
+        loop = asyncio.get_running_loop()
+        for sig in STOP_SIGNALS:
+            # The loop's own handler wakes it at once, whichever thread the signal lands on.
+            loop.add_signal_handler(sig, stop.request)
+        try:
+            return await main(bus, stop.event)
+        finally:
+            for sig in STOP_SIGNALS:
+                # Removing the loop's handler resets the signal to its default (a kill):
+                # the node's own handler takes over again until the bus is closed.
+                loop.remove_signal_handler(sig)
+                signal.signal(sig, stop.on_signal)
+
+    # The node's handler stays on after the bus is closed: the process is on its way out, and
+    # a late signal must not turn its exit code 0 into -15.
     with ZenohBus(ZenohConfig(listen=listen, connect=connect)) as bus:
         return asyncio.run(body(bus))

@@ -23,7 +23,7 @@ from hatp.web.app import create_app, new_token
 from hatp.web.hub import DashboardHub
 
 if TYPE_CHECKING:
-    from hatp.cli_run import RunOptions
+    from hatp.execution.config import RunOptions
 
 DEFAULT_PORT = 8765
 
@@ -112,14 +112,15 @@ def run_with_dashboard(
     cell_dir: Path,
     options: RunOptions,
     *,
-    gantt: Path | None,
+    report: Callable[[RunResult], None],
     host: str = "127.0.0.1",
     port: int = DEFAULT_PORT,
     linger: bool = True,
 ) -> RunResult:
     """``hatp run --dashboard``: the run on an in-process bus that the dashboard watches and
-    sends commands to; the dashboard stays up after the run until Ctrl-C (``linger``)."""
-    from hatp.cli_run import summary
+    sends commands to, every event printed as a line, ``report`` called with the result; the
+    dashboard stays up after the run until Ctrl-C (``linger``)."""
+    from hatp.execution.eventlog import format_event
     from hatp.nodes.central import run_on_bus
     from hatp.transport.inproc import InProcBus
 
@@ -133,8 +134,10 @@ def run_with_dashboard(
         _announce(console, server, live=True)
         if not options.realtime:
             console.print("simulated time: the run ends at once; --realtime to watch it live")
-        result = run_on_bus(cell, config, bus, keys, lambda e: console.print(e.describe()))
-        summary(console, result, gantt)
+        result = run_on_bus(
+            cell, config, bus, keys, lambda e: console.print(format_event(e), markup=False)
+        )
+        report(result)
         if linger:
             wait_for_ctrl_c(console, server)
         else:
