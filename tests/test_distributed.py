@@ -7,6 +7,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import importlib.util
+import re
+import signal
 import subprocess
 import sys
 import threading
@@ -148,10 +150,11 @@ def test_the_scenario_with_a_cell_node_process_gives_the_in_process_events() -> 
     try:
         with node(
             "sim-cell", endpoint, "--seed", "3", "--speed", str(SPEED), "--commands", str(SCENARIO)
-        ):
+        ) as cell_node:
             result = central.join(120)
     finally:
         central.stop()
+    assert cell_node.returncode == 0, "the cell node did not stop cleanly on one SIGTERM"
     assert result.reached_goal and reference.reached_goal
     assert len(result.events) == len(reference.events)
     assert _threads(result.events) == _threads(reference.events)
@@ -232,7 +235,7 @@ def test_the_planner_node_answers_over_zenoh() -> None:
     keys = CellKeys("draping")
     with (
         ZenohBus(ZenohConfig(listen=(endpoint,))) as bus,
-        node("planner", endpoint, "--solver", "exact"),
+        node("planner", endpoint, "--solver", "exact") as planner,
     ):
         from hatp.transport.heartbeat import wait_for_nodes
 
@@ -242,6 +245,7 @@ def test_the_planner_node_answers_over_zenoh() -> None:
             request_plan(bus, keys, PlanRequest(None, ("transport(ply9)",)), timeout=30)
     assert validate_plan(load_cell(DRAPING), plan) == []
     assert plan.status.value == "optimal"
+    assert planner.returncode == 0, "the planner node did not stop cleanly on one SIGTERM"
 
 
 @pytest.mark.slow
@@ -262,3 +266,34 @@ def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     served = (logs / "sim-cell.log").read_text()
     assert "executions served" in served and " 0 executions" not in served
     assert (tmp_path / "gantt.png").stat().st_size > 0
+    assert node_exit_codes(done.stdout) == dict.fromkeys(NODES, 0), done.stdout
+
+
+NODES = ("sim-cell", "planner", "recogniser", "pose")
+
+
+def node_exit_codes(summary: str) -> dict[str, int]:
+    """Each node's exit code from ``hatp up``'s summary (``ROLE: exited with code N``)."""
+    found = re.findall(r"^(\S+): exited with code (-?\d+)", summary, re.MULTILINE)
+    return {role: int(code) for role, code in found}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(tmp_path: Path, signum: int) -> None:
+    # Stopped mid-run (Ctrl-C or SIGTERM), hatp up stops its nodes with one SIGTERM each: none
+    # is killed while it closes its bus.
+    cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--no-recogniser", "--no-live"]
+    cmd += ["--speed", "2", "--gantt", str(tmp_path / "gantt.png")]
+    up = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    assert up.stdout is not None
+    for line in up.stdout:
+        lines.append(line)
+        if " dispatch " in line:  # the run is on: every node is up
+            break
+    up.send_signal(signum)
+    rest, _ = up.communicate(timeout=60)
+    out = "".join(lines) + rest
+    assert up.returncode != 0, out  # it did not reach the goal
+    assert node_exit_codes(out) == {"sim-cell": 0, "planner": 0}, out

@@ -9,6 +9,7 @@ both are costed with hatp's cost model, so the figures compare like with like.
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing as mp
 import tempfile
 import time
@@ -25,8 +26,15 @@ from hatp.planning.problem import Mode, SchedulingProblem
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.registry import get_solver
 
-PEERS = (("fast-downward", False), ("fast-downward-opt", False), ("tamer", True))
-"""(unified-planning engine, temporal?)."""
+PEERS = (
+    ("fast-downward", False, "up_fast_downward"),
+    ("fast-downward-opt", False, "up_fast_downward"),
+    ("tamer", True, "up_tamer"),
+)
+"""(unified-planning engine, temporal?, the module that brings the engine)."""
+
+NOT_INSTALLED = "not installed (pip install '.[peers]')"
+"""The status of a peer whose engine is missing."""
 
 
 def _worker(domain: str, problem: str, engine: str, temporal: bool, out: Any) -> None:
@@ -94,18 +102,21 @@ def peers_benchmark(
     try:
         import unified_planning  # noqa: F401
     except ImportError:
-        return {"skipped": "unified-planning is not installed (pip install '.[peers]')"}, (
+        return {"skipped": f"unified-planning is {NOT_INSTALLED}"}, (
             "## Peers\n\nskipped: unified-planning is not installed (`pip install '.[peers]'`)\n"
         )
     problem = PlanDAG(cell).problem()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        for engine, temporal in PEERS:
+        for engine, temporal, module in PEERS:
             d, p = task_level_pddl(problem, temporal=temporal)
             dom, prob = Path(tmp) / f"d{temporal}.pddl", Path(tmp) / f"p{temporal}.pddl"
             dom.write_text(d)
             prob.write_text(p)
-            res = _run_peer(dom, prob, engine, temporal, 30.0 if quick else timeout)
+            res: dict[str, Any] = {"status": NOT_INSTALLED, "time_s": 0.0}
+            # A missing engine would only show as the worker's crash (exit 1): name it instead.
+            if importlib.util.find_spec(module) is not None:
+                res = _run_peer(dom, prob, engine, temporal, 30.0 if quick else timeout)
             row: dict[str, Any] = {
                 "planner": engine,
                 "kind": "temporal" if temporal else "sequential",

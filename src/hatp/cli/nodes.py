@@ -270,7 +270,7 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
         config,
         listen,
         connect,
-        lambda e: console.print(format_event(e), markup=False, highlight=False),
+        lambda e: console.print(format_event(e), markup=False, highlight=False, soft_wrap=True),
         remote_cell=options.remote_cell,
         wait_for=options.wait_for,
     )
@@ -774,8 +774,9 @@ def run_up(
             raise
         finally:
             stop_processes([c.proc for c in children])
-    for child in children:
-        console.print(f"{child.role}: {child.describe()}", highlight=False)
+            # Also when the run is cut short (Ctrl-C, SIGTERM): how each node ended.
+            for child in children:
+                console.print(f"{child.role}: {child.describe()}", highlight=False)
     summary(console, result, gantt)
     if server is not None:
         wait_for_ctrl_c(console, server)

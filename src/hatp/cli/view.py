@@ -73,7 +73,11 @@ class LiveView:
 
 def event_lines(console: Console) -> Callable[[Event], None]:
     """A listener that prints every event as one line (:func:`format_event`)."""
-    return lambda event: console.print(format_event(event), markup=False, highlight=False)
+
+    def listener(event: Event) -> None:
+        console.print(format_event(event), markup=False, highlight=False, soft_wrap=True)
+
+    return listener
 
 
 def showing(

@@ -4,7 +4,7 @@ relative to events, and scripted faults."""
 from __future__ import annotations
 
 import random
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,17 +49,15 @@ class Scenario:
 def load_scenario(
     path: Path,
     gestures: set[str],
-    tasks: Collection[str] | None = None,
-    actions: Collection[str] = (),
+    is_task: Callable[[str], bool] | None = None,
 ) -> Scenario:
     """Read a scenario file.
 
     Args:
         path: The file.
         gestures: The cell's gesture labels.
-        tasks: The cell's tasks, which triggers may name (None: not checked); a task of one of
-            ``actions`` (the actions gestures insert) may be named too.
-        actions: The actions the cell's gestures insert.
+        is_task: Whether a name is a task of the cell that a trigger may name (None: not
+            checked).
 
     Raises:
         ModelError: not a scenario, unknown gestures or trigger tasks, bad triggers or numbers;
@@ -77,14 +75,16 @@ def load_scenario(
     ]
     commands: list[ScriptEntry] = []
     raw = data.get("commands") or []
+    if raw and not gestures:
+        where = line_of(data, "commands")
+        message = "the cell has no gestures.yaml: no command to play"
+        issues.append(Issue(message, path, where, "commands"))
+        raw = []
     for k, item in enumerate(raw if isinstance(raw, list) else []):
         f = f"commands[{k}]"
         line = line_of(raw, k)
         if not isinstance(item, dict) or "gesture" not in item:
             issues.append(Issue("expected {gesture, at} or {gesture, when, delay}", path, line, f))
-            continue
-        if not gestures:
-            issues.append(Issue("the cell has no gestures (gestures.yaml) to play", path, line, f))
             continue
         if item["gesture"] not in gestures:
             issues.append(
@@ -105,9 +105,7 @@ def load_scenario(
             )
             continue
         trigger = on.partition(":")[2] if isinstance(on, str) else ""
-        # A trigger names a task of the process, or one a gesture inserts (its action's).
-        known = tasks is None or trigger in tasks or trigger.partition("(")[0] in actions
-        if on is not None and not known:
+        if on is not None and is_task is not None and not is_task(trigger):
             issues.append(Issue(f"unknown task {trigger!r}", path, line, f"{f}.when"))
             continue
         at, delay = item.get("at"), item.get("delay", 0.0)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 from hatp.errors import Issue, ModelError
@@ -14,9 +15,25 @@ from hatp.execution.runner import RunConfig
 from hatp.execution.sim import Faults
 from hatp.model.cell import Cell
 from hatp.model.gestures import CommandKind
+from hatp.model.refs import parse_ref
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
 from hatp.planning.solvers.registry import get_solver
+
+
+def _is_task(cell: Cell, name: str) -> bool:
+    """A task of the process, or one a gesture can insert (its action on the cell's objects)."""
+    if name in cell.tasks:
+        return True
+    ref = parse_ref(name)
+    inserted = {g.action for g in cell.gestures.values() if g.action is not None}
+    if ref is None or ref.action not in inserted:
+        return False
+    try:
+        cell.ground(ref)
+    except ModelError:
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -64,12 +81,7 @@ class RunOptions:
             raise ModelError(Issue("--resume needs --journal FILE", field="--resume"))
         scenario = Scenario()
         if self.commands is not None:
-            scenario = load_scenario(
-                self.commands,
-                set(cell.gestures),
-                tasks=set(cell.tasks),
-                actions={g.action for g in cell.gestures.values() if g.action is not None},
-            )
+            scenario = load_scenario(self.commands, set(cell.gestures), partial(_is_task, cell))
         if self.random_commands:
             labels = [g for g, c in cell.gestures.items() if c.kind is not CommandKind.IGNORE]
             if not labels:

@@ -11,8 +11,10 @@ from typing import Any
 from hatp.errors import Issue, ModelError
 from hatp.execution.events import Event, EventKind
 
-_SHOWN_ELSEWHERE = {"mode", "tasks"}
-"""Data keys with a column of their own (the agent) or summarised (a plan's tasks)."""
+_NOT_DATA = {"mode", "tasks", "state"}
+"""Data keys not listed as ``key=value``: the agent has a column, a plan's tasks are counted,
+and the whole world state after a step stays in the journal (the step's name says what
+changed)."""
 
 
 def _value(value: Any) -> str:
@@ -31,7 +33,7 @@ def format_event(event: Event) -> str:
     bits.append(f"{agent:<5}")
     if event.kind is EventKind.PLAN and "tasks" in event.data:
         bits.append(f"tasks={len(event.data['tasks'])}")
-    bits += [f"{k}={_value(v)}" for k, v in event.data.items() if k not in _SHOWN_ELSEWHERE]
+    bits += [f"{k}={_value(v)}" for k, v in event.data.items() if k not in _NOT_DATA]
     return " ".join(bits).rstrip()
 
 

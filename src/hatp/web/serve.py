@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 
 from hatp.execution.central import RunResult
+from hatp.execution.events import Event
 from hatp.execution.journal import Journal
 from hatp.model.cell import load_cell
 from hatp.model.gestures import GestureCommand
@@ -134,9 +135,11 @@ def run_with_dashboard(
         _announce(console, server, live=True)
         if not options.realtime:
             console.print("simulated time: the run ends at once; --realtime to watch it live")
-        result = run_on_bus(
-            cell, config, bus, keys, lambda e: console.print(format_event(e), markup=False)
-        )
+
+        def show(event: Event) -> None:
+            console.print(format_event(event), markup=False, highlight=False, soft_wrap=True)
+
+        result = run_on_bus(cell, config, bus, keys, show)
         report(result)
         if linger:
             wait_for_ctrl_c(console, server)

@@ -48,7 +48,8 @@ class EnumerateSolver(Solver):
         if n > limit:
             raise PlanningError(
                 f"enumerate tries every topological order and mode assignment; {problem.name!r} "
-                f"has {n} tasks, above its limit of {limit} (raise max_tasks or use 'exact')"
+                f"has {n} tasks, above its limit of {limit} (raise SolveOptions.max_tasks, "
+                "hatp plan --max-tasks, or use 'exact')"
             )
         c = compile_problem(problem)
         objective = options.objective
