@@ -248,6 +248,40 @@ def test_the_planner_node_answers_over_zenoh() -> None:
     assert planner.returncode == 0, "the planner node did not stop cleanly on one SIGTERM"
 
 
+def test_a_node_signalled_again_while_it_stops_still_exits_0() -> None:
+    # SIGTERM after SIGTERM, every millisecond until the node has closed its bus and says so:
+    # none of them may kill it halfway (exit -15).
+    endpoint = free_endpoint()
+    keys = CellKeys("draping")
+    cmd = [sys.executable, "-m", "hatp.cli", "node", "planner", str(DRAPING), "--connect", endpoint]
+    with ZenohBus(ZenohConfig(listen=(endpoint,))) as bus:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            from hatp.transport.heartbeat import wait_for_nodes
+
+            asyncio.run(wait_for_nodes(bus, keys, {"planner"}, 60))
+            closed = threading.Event()
+            out: list[str] = []
+
+            def read() -> None:
+                assert proc.stdout is not None
+                for line in proc.stdout:
+                    out.append(line)
+                    if "plans served" in line:
+                        closed.set()
+
+            reader = threading.Thread(target=read, daemon=True)
+            reader.start()
+            while not closed.is_set() and proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                time.sleep(0.001)
+            proc.wait(30)
+            reader.join(5)
+        finally:
+            stop_process(proc)
+    assert proc.returncode == 0, "".join(out)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("torch") is None, reason="torch is not installed")
 def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(

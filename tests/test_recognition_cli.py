@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from hatp.cli import app
@@ -98,3 +99,15 @@ def test_synth_stream_writes_a_recording(tmp_path: Path) -> None:
     assert rec.joints.shape[1:] == (19, 3)
     result = runner.invoke(app, ["synth-stream", str(out), "--script", "juggling"])
     assert result.exit_code == 2
+
+
+def test_train_writes_its_model_under_out_by_default(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    monkeypatch.chdir(tmp_path)
+    args = ["train", "--data", str(data), "--epochs", "1", "--threads", "1"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "out" / "toy.pt").exists()
+    assert not (tmp_path / "toy.pt").exists()

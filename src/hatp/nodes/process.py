@@ -66,7 +66,8 @@ class _Stop:
 def run_process(main: NodeMain[T], listen: tuple[str, ...], connect: tuple[str, ...]) -> T:
     """Open a Zenoh bus and run ``main`` on it until it returns; SIGTERM and SIGINT set its
     stop event, so the node closes its bus cleanly when ``hatp up`` (or a test) ends it. Call
-    it once, from the main thread of a node process: it keeps the signals for the node."""
+    it once, from the main thread of a node process: the process ignores both signals after
+    it (it is ending)."""
     from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
 
     stop = _Stop()
@@ -90,7 +91,12 @@ def run_process(main: NodeMain[T], listen: tuple[str, ...], connect: tuple[str, 
                 loop.remove_signal_handler(sig)
                 signal.signal(sig, stop.on_signal)
 
-    # The node's handler stays on after the bus is closed: the process is on its way out, and
-    # a late signal must not turn its exit code 0 into -15.
-    with ZenohBus(ZenohConfig(listen=listen, connect=connect)) as bus:
-        return asyncio.run(body(bus))
+    try:
+        with ZenohBus(ZenohConfig(listen=listen, connect=connect)) as bus:
+            return asyncio.run(body(bus))
+    finally:
+        # The node is on its way out: a late signal must not turn its exit code 0 into -15.
+        # Ignored, not handled: Python's finalization restores the default action (a kill) of
+        # a signal with a handler, but leaves an ignored one ignored.
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
