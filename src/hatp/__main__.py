@@ -1,0 +1,5 @@
+"""``python -m hatp``: the ``hatp`` command."""
+
+from hatp.cli import main
+
+main()
