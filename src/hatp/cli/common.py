@@ -24,6 +24,13 @@ CellDir = Annotated[
     Path, typer.Argument(help="Cell directory (domain.pddl, actions.yaml, process.yaml).")
 ]
 
+# The options of a run, the same for hatp run and hatp up.
+GanttOpt = Annotated[Path | None, typer.Option(help="Gantt picture of planned against executed.")]
+LiveOpt = Annotated[bool, typer.Option(help="Live terminal view.")]
+LogOpt = Annotated[
+    bool, typer.Option(help="Print every event as one line (always off a terminal).")
+]
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 

@@ -12,19 +12,22 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, NoReturn
+from typing import TYPE_CHECKING, Annotated, NoReturn, TypeVar
 
 import typer
 from rich.console import Console
 
-from hatp.cli.common import DASHBOARD_PORT, CellDir, console
+from hatp.cli.common import DASHBOARD_PORT, CellDir, GanttOpt, LiveOpt, LogOpt, console
 from hatp.errors import Issue, ModelError
 from hatp.planning.objective import ObjectiveKind
+
+T = TypeVar("T")
 
 if TYPE_CHECKING:
     from hatp.execution.central import RunResult
     from hatp.execution.runner import RunConfig
     from hatp.model.cell import Cell
+    from hatp.nodes.process import NodeMain
     from hatp.transport.keys import CellKeys
 
 POSE_ENV = Path(".venv-pose")
@@ -196,6 +199,21 @@ def _keys(cell: Cell) -> CellKeys:
     return CellKeys(check_chunk(cell.path.name))
 
 
+def _serve(
+    console: Console,
+    role: str,
+    endpoints: Endpoints,
+    main: NodeMain[T],
+    report: Callable[[T], str],
+) -> int:
+    """Run a node's ``main`` on its bus until it is stopped, then print ``report`` of what it
+    returned; the exit code."""
+    from hatp.nodes.process import run_process
+
+    console.print(report(run_process(main, *endpoints.of(role))), highlight=False)
+    return 0
+
+
 def _exit(code: int) -> None:
     if code:
         raise typer.Exit(code)
@@ -301,7 +319,6 @@ def run_planner_node(console: Console, cell_dir: Path, options: PlannerOptions) 
 
     from hatp.model.cell import load_cell
     from hatp.nodes.planner import PlannerService, run_planner
-    from hatp.nodes.process import run_process
     from hatp.planning.objective import Objective
     from hatp.planning.replan import Planner
     from hatp.planning.solvers.base import SolveOptions
@@ -316,9 +333,7 @@ def run_planner_node(console: Console, cell_dir: Path, options: PlannerOptions) 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await run_planner(service, bus, keys, stop)
 
-    served = run_process(main, *options.endpoints.of("planner"))
-    console.print(f"planner: {served} plans served")
-    return 0
+    return _serve(console, "planner", options.endpoints, main, "planner: {} plans served".format)
 
 
 def sim_cell(
@@ -350,7 +365,6 @@ def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions)
     from hatp.execution.config import RunOptions
     from hatp.execution.runner import simulated_cell
     from hatp.model.cell import load_cell
-    from hatp.nodes.process import run_process
     from hatp.nodes.sim_cell import run_sim_cell
     from hatp.transport.bus import Bus
 
@@ -368,9 +382,8 @@ def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions)
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await run_sim_cell(cell, sim, bus, keys, stop)
 
-    served = run_process(main, *options.endpoints.of("sim-cell"))
-    console.print(f"sim-cell: {served} executions served")
-    return 0
+    report = "sim-cell: {} executions served".format
+    return _serve(console, "sim-cell", options.endpoints, main, report)
 
 
 def recogniser(
@@ -398,7 +411,6 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     if importlib.util.find_spec("torch") is None:
         raise ModelError(Issue("the recogniser needs the recognition extra (torch)", field="ROLE"))
     from hatp.model.cell import load_cell
-    from hatp.nodes.process import run_process
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
     from hatp.transport.bus import Bus
@@ -409,11 +421,12 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
         return await run_recogniser(RecogniserNode(gesture_model, bus, keys), stop)
 
-    node = run_process(main, *options.endpoints.of("recogniser"))
-    console.print(
-        f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, {node.dropped} dropped"
-    )
-    return 0
+    def report(node: RecogniserNode) -> str:
+        return f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, " + (
+            f"{node.dropped} dropped"
+        )
+
+    return _serve(console, "recogniser", options.endpoints, main, report)
 
 
 def pose(
@@ -453,7 +466,6 @@ def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
     import asyncio
 
     from hatp.model.cell import load_cell
-    from hatp.nodes.process import run_process
     from hatp.nodes.replay import replay
     from hatp.recognition.stream import load_recording
     from hatp.transport.bus import Bus
@@ -475,9 +487,7 @@ def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
             after_plan=options.after_plan,
         )
 
-    sent = run_process(main, *options.endpoints.of("pose"))
-    console.print(f"pose (replay): {sent} frames sent")
-    return 0
+    return _serve(console, "pose", options.endpoints, main, "pose (replay): {} frames sent".format)
 
 
 def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoReturn:
@@ -577,13 +587,9 @@ def up(
     port: Annotated[int, typer.Option(help="The dashboard's port (0: any free one).")] = (
         DASHBOARD_PORT
     ),
-    gantt: Annotated[
-        Path | None, typer.Option(help="Gantt picture of planned against executed.")
-    ] = Path("out/up-gantt.png"),
-    live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
-    log: Annotated[
-        bool, typer.Option(help="Print every event as one line (always off a terminal).")
-    ] = False,
+    gantt: GanttOpt = Path("out/up-gantt.png"),
+    live: LiveOpt = True,
+    log: LogOpt = False,
 ) -> None:
     """The cell distributed on loopback: sim-cell, planner, recogniser and a pose node (playing
     --skeletons, or MediaPipe on --video) as processes, the central node here with the live

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from hatp.cli.common import CellDir, console, output
+from hatp.cli.common import CellDir, GanttOpt, LiveOpt, LogOpt, console, output
 from hatp.planning.objective import ObjectiveKind
 
 
@@ -37,13 +37,9 @@ def run(
         ObjectiveKind, typer.Option(help="What plans minimise.")
     ] = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
-    gantt: Annotated[
-        Path | None, typer.Option(help="Gantt picture of planned against executed.")
-    ] = Path("out/run-gantt.png"),
-    live: Annotated[bool, typer.Option(help="Live terminal view.")] = True,
-    log: Annotated[
-        bool, typer.Option(help="Print every event as one line (always off a terminal).")
-    ] = False,
+    gantt: GanttOpt = Path("out/run-gantt.png"),
+    live: LiveOpt = True,
+    log: LogOpt = False,
     skeletons: Annotated[
         Path | None,
         typer.Option(help="A recorded skeleton stream (.npz): its gestures drive the cell."),
