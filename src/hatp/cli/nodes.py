@@ -283,6 +283,8 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
         deadlines=parse_watch(options.watch),
     ).config(cell)
     listen, connect = options.endpoints.of("central")
+    # Stopped before its run ends, the node still closes its bus on the way out.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     result = serve_node(
         cell,
         config,
