@@ -4,7 +4,7 @@ relative to events, and scripted faults."""
 from __future__ import annotations
 
 import random
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,18 +46,40 @@ class Scenario:
     faults: tuple[ScriptedFault, ...] = ()
 
 
-def load_scenario(path: Path, gestures: set[str]) -> Scenario:
+def load_scenario(
+    path: Path,
+    gestures: set[str],
+    is_task: Callable[[str], bool] | None = None,
+) -> Scenario:
     """Read a scenario file.
 
+    Args:
+        path: The file.
+        gestures: The cell's gesture labels.
+        is_task: Whether a name is a task of the cell that a trigger may name (None: not
+            checked).
+
     Raises:
-        ModelError: unknown gestures, bad triggers or numbers; every issue found.
+        ModelError: not a scenario, unknown gestures or trigger tasks, bad triggers or numbers;
+            every issue found.
     """
     data = load_yaml(path)
-    if not isinstance(data, YDict):
-        raise ModelError(Issue("expected a mapping with commands and faults", path, 1))
-    issues: list[Issue] = []
+    if not isinstance(data, YDict) or not {"commands", "faults"} & set(data):
+        raise ModelError(
+            Issue("not a scenario: expected a mapping with commands and faults", path, 1)
+        )
+    issues: list[Issue] = [
+        Issue(f"unknown key {key!r} (commands, faults)", path, line_of(data, key), key)
+        for key in data
+        if key not in {"commands", "faults"}
+    ]
     commands: list[ScriptEntry] = []
     raw = data.get("commands") or []
+    if raw and not gestures:
+        where = line_of(data, "commands")
+        message = "the cell has no gestures.yaml: no command to play"
+        issues.append(Issue(message, path, where, "commands"))
+        raw = []
     for k, item in enumerate(raw if isinstance(raw, list) else []):
         f = f"commands[{k}]"
         line = line_of(raw, k)
@@ -81,6 +103,10 @@ def load_scenario(path: Path, gestures: set[str]) -> Scenario:
             issues.append(
                 Issue("when: must be 'start:TASK' or 'done:TASK'", path, line, f"{f}.when")
             )
+            continue
+        trigger = on.partition(":")[2] if isinstance(on, str) else ""
+        if on is not None and is_task is not None and not is_task(trigger):
+            issues.append(Issue(f"unknown task {trigger!r}", path, line, f"{f}.when"))
             continue
         at, delay = item.get("at"), item.get("delay", 0.0)
         if (at is None) == (on is None):

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 from rich.console import Console
 
 from hatp.execution.central import RunResult
+from hatp.execution.events import Event
 from hatp.execution.journal import Journal
 from hatp.model.cell import load_cell
 from hatp.model.gestures import GestureCommand
@@ -23,7 +24,7 @@ from hatp.web.app import create_app, new_token
 from hatp.web.hub import DashboardHub
 
 if TYPE_CHECKING:
-    from hatp.cli_run import RunOptions
+    from hatp.execution.config import RunOptions
 
 DEFAULT_PORT = 8765
 
@@ -112,14 +113,15 @@ def run_with_dashboard(
     cell_dir: Path,
     options: RunOptions,
     *,
-    gantt: Path | None,
+    report: Callable[[RunResult], None],
     host: str = "127.0.0.1",
     port: int = DEFAULT_PORT,
     linger: bool = True,
 ) -> RunResult:
     """``hatp run --dashboard``: the run on an in-process bus that the dashboard watches and
-    sends commands to; the dashboard stays up after the run until Ctrl-C (``linger``)."""
-    from hatp.cli_run import summary
+    sends commands to, every event printed as a line, ``report`` called with the result; the
+    dashboard stays up after the run until Ctrl-C (``linger``)."""
+    from hatp.execution.eventlog import format_event
     from hatp.nodes.central import run_on_bus
     from hatp.transport.inproc import InProcBus
 
@@ -133,8 +135,12 @@ def run_with_dashboard(
         _announce(console, server, live=True)
         if not options.realtime:
             console.print("simulated time: the run ends at once; --realtime to watch it live")
-        result = run_on_bus(cell, config, bus, keys, lambda e: console.print(e.describe()))
-        summary(console, result, gantt)
+
+        def show(event: Event) -> None:
+            console.print(format_event(event), markup=False, highlight=False, soft_wrap=True)
+
+        result = run_on_bus(cell, config, bus, keys, show)
+        report(result)
         if linger:
             wait_for_ctrl_c(console, server)
         else:

@@ -1,9 +1,10 @@
-"""``hatp run``: the simulated cell end to end, with a live view and a summary."""
+"""What a run shows on the terminal: the live view, one line per event, the summary. Shared by
+``hatp run`` and ``hatp up``; imported inside their commands (it loads the execution part)."""
 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 
 from rich.console import Console, Group
@@ -11,16 +12,11 @@ from rich.live import Live
 from rich.panel import Panel
 from rich.table import Table
 
+from hatp.cli.common import output
 from hatp.execution.central import RunResult
-from hatp.execution.commands import Scenario, load_scenario, random_scenario
+from hatp.execution.eventlog import format_event
 from hatp.execution.events import Event, EventKind
-from hatp.execution.runner import RunConfig, run_cell
-from hatp.execution.sim import Faults
-from hatp.model.cell import Cell, load_cell
-from hatp.model.gestures import CommandKind
-from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.problem import Agent
-from hatp.planning.solvers.registry import get_solver
 
 _STYLE = {
     EventKind.PLAN: "bold cyan",
@@ -75,6 +71,35 @@ class LiveView:
         return Group(lanes, Panel(log or "-", title="events"), f"plans (ms): {plans}\n")
 
 
+def event_lines(console: Console) -> Callable[[Event], None]:
+    """A listener that prints every event as one line (:func:`format_event`)."""
+
+    def listener(event: Event) -> None:
+        console.print(format_event(event), markup=False, highlight=False, soft_wrap=True)
+
+    return listener
+
+
+def showing(
+    console: Console, live: bool, log: bool, run: Callable[[Callable[[Event], None]], RunResult]
+) -> RunResult:
+    """``run(listener)`` shown as asked: every event as a line with ``log`` or off a terminal
+    (a pipe, a CI log), else the live view on a terminal with ``live``, else nothing until the
+    summary."""
+    if log or not console.is_terminal:
+        return run(event_lines(console))
+    if not live:
+        return run(lambda _event: None)
+    view = LiveView()
+    with Live(view.render(), console=console, refresh_per_second=8, transient=False) as screen:
+
+        def listener(event: Event) -> None:
+            view.update(event)
+            screen.update(view.render())
+
+        return run(listener)
+
+
 def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
     """Print the end-of-run summary and draw planned against executed."""
     t = Table(title="Summary", title_justify="left")
@@ -103,95 +128,8 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
 
         draw_gantt(
             [("planned", result.first_plan)],
-            gantt,
+            output(gantt),
             title="first plan against execution",
             run=("executed", run_chart(result.events)),
         )
         console.print(f"Gantt chart (planned against executed): {gantt}")
-
-
-def gestures_from_skeletons(
-    path: Path, model_path: Path | None, known: set[str]
-) -> tuple[tuple[float, str], ...]:
-    """Recognise the gestures of a recorded skeleton stream: ``(time, label)`` for every event
-    whose label the cell's ``gestures.yaml`` knows (the stream's clock is the cell's)."""
-    from hatp.recognition.model import DRAPING_MODEL, GestureModel
-    from hatp.recognition.stream import StreamingRecogniser, load_recording
-
-    model = GestureModel.load(model_path or DRAPING_MODEL)
-    recording = load_recording(path)
-    events = StreamingRecogniser(model).run(recording.frames())
-    return tuple((e.time, e.label) for e in events if e.label in known)
-
-
-@dataclass(frozen=True)
-class RunOptions:
-    """What ``hatp run`` was asked for (the command line, parsed)."""
-
-    seed: int = 0
-    faults: str = ""
-    commands: Path | None = None
-    random_commands: int = 0
-    realtime: bool = False
-    speed: float = 1.0
-    journal: Path | None = None
-    resume: bool = False
-    solver: str = "auto"
-    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
-    time_limit: float = 2.0
-
-    def config(self, cell: Cell, gestures: tuple[tuple[float, str], ...] = ()) -> RunConfig:
-        """The run configuration for ``cell``: scenario file plus seeded random commands."""
-        scenario = load_scenario(self.commands, set(cell.gestures)) if self.commands else Scenario()
-        if self.random_commands:
-            labels = [g for g, c in cell.gestures.items() if c.kind is not CommandKind.IGNORE]
-            extra = random_scenario(self.seed, labels, self.random_commands)
-            scenario = Scenario(scenario.commands + extra.commands, scenario.faults)
-        return RunConfig(
-            get_solver(self.solver),
-            Objective(self.objective),
-            self.time_limit,
-            self.seed,
-            Faults.parse(self.faults),
-            scenario,
-            gestures,
-            self.realtime,
-            self.speed,
-            self.journal,
-            self.resume,
-        )
-
-
-def run(
-    console: Console,
-    cell_dir: Path,
-    options: RunOptions,
-    *,
-    gantt: Path | None,
-    live: bool,
-    skeletons: Path | None = None,
-    model: Path | None = None,
-) -> RunResult:
-    """Run the cell and print the summary; returns the result."""
-    cell = load_cell(cell_dir)
-    gestures: tuple[tuple[float, str], ...] = ()
-    if skeletons is not None:
-        gestures = gestures_from_skeletons(skeletons, model, set(cell.gestures))
-        console.print(
-            f"{len(gestures)} gestures recognised in {skeletons}: "
-            + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
-        )
-    config = options.config(cell, gestures)
-    view = LiveView()
-    if live:
-        with Live(view.render(), console=console, refresh_per_second=8, transient=False) as screen:
-
-            def listener(event: Event) -> None:
-                view.update(event)
-                screen.update(view.render())
-
-            result = run_cell(cell, config, listener)
-    else:
-        result = run_cell(cell, config, None)
-    summary(console, result, gantt)
-    return result

@@ -1,0 +1,800 @@
+"""``hatp node ROLE`` (one node of a distributed cell as a process, each role with its own
+options) and ``hatp up`` (all of them on loopback, the central node in the foreground with the
+live view)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated, NoReturn, TypeVar
+
+import typer
+from rich.console import Console
+
+from hatp.cli.common import DASHBOARD_PORT, CellDir, GanttOpt, LiveOpt, LogOpt, console
+from hatp.errors import Issue, ModelError
+from hatp.planning.objective import ObjectiveKind
+
+T = TypeVar("T")
+
+if TYPE_CHECKING:
+    from hatp.execution.central import RunResult
+    from hatp.execution.runner import RunConfig
+    from hatp.model.cell import Cell
+    from hatp.nodes.process import NodeMain
+    from hatp.transport.keys import CellKeys
+
+POSE_ENV = Path(".venv-pose")
+"""The pose node's own environment (``make pose-env``): MediaPipe needs numpy<2, protobuf<5."""
+
+# The options the roles share, so that each role's command lists only its own.
+ListenOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to listen on.")]
+ConnectOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to connect to.")]
+SpeedOpt = Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")]
+SeedOpt = Annotated[int, typer.Option(help="Seed of the simulated cell.")]
+FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.")]
+SolverOpt = Annotated[str, typer.Option(help="Solver name.")]
+ObjectiveOpt = Annotated[ObjectiveKind, typer.Option(help="What plans minimise.")]
+TimeLimitOpt = Annotated[float, typer.Option(help="Planning budget per plan, seconds.")]
+
+
+@dataclass(frozen=True)
+class Endpoints:
+    """Where a node's bus listens and connects.
+
+    Attributes:
+        listen: Zenoh endpoints to listen on (empty: the role's default).
+        connect: Zenoh endpoints to connect to (empty: the role's default).
+    """
+
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+
+    def of(self, role: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """(listen, connect). By default the central node listens on the default endpoint and
+        the others connect to it; every node also listens on a free loopback port, which
+        Zenoh's gossip tells the others, so that nodes reach each other directly (a peer does
+        not forward between two peers: the pose node's frames would never reach the
+        recogniser through the central node)."""
+        from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT
+
+        if role == "central":
+            return self.listen or (DEFAULT_ENDPOINT,), self.connect
+        return self.listen or ("tcp/127.0.0.1:0",), self.connect or (DEFAULT_ENDPOINT,)
+
+
+def _endpoints(listen: list[str] | None, connect: list[str] | None) -> Endpoints:
+    return Endpoints(listen=tuple(listen or ()), connect=tuple(connect or ()))
+
+
+@dataclass(frozen=True)
+class CentralOptions:
+    """``hatp node central``.
+
+    Attributes:
+        endpoints: Its bus.
+        speed: Real-time factor (the cell node must agree).
+        seed: Seed of the simulated cell (when it executes here).
+        faults: Fault rates of the simulated cell (when it executes here).
+        commands: Scenario file whose commands it plays.
+        solver: Solver name.
+        objective: What plans minimise.
+        time_limit: Planning budget per plan (seconds).
+        watch: ``NODE=SECONDS`` heartbeat deadlines.
+        remote_cell: Execute on the cell node (``sim-cell``) over the bus.
+        wait_for: Nodes to hear from before the run starts.
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    speed: float = 1.0
+    seed: int = 0
+    faults: str = ""
+    commands: Path | None = None
+    solver: str = "auto"
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
+    time_limit: float = 2.0
+    watch: tuple[str, ...] = ()
+    remote_cell: bool = False
+    wait_for: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """``hatp node planner``: the plan service.
+
+    Attributes:
+        endpoints: Its bus.
+        solver: Solver name.
+        objective: What plans minimise.
+        time_limit: Planning budget per plan (seconds).
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    solver: str = "auto"
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
+    time_limit: float = 2.0
+
+
+@dataclass(frozen=True)
+class SimCellOptions:
+    """``hatp node sim-cell``: the simulated cell's executors and sensors.
+
+    Attributes:
+        endpoints: Its bus.
+        speed: Real-time factor (the central node must agree).
+        seed: Seed of the simulated cell.
+        faults: Fault rates (``grasp=0.1,...``).
+        commands: Scenario file whose scripted faults it plays.
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    speed: float = 1.0
+    seed: int = 0
+    faults: str = ""
+    commands: Path | None = None
+
+
+@dataclass(frozen=True)
+class RecogniserOptions:
+    """``hatp node recogniser``: skeleton frames in, gestures out.
+
+    Attributes:
+        endpoints: Its bus.
+        model: Gesture model (None: the shipped one).
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    model: Path | None = None
+
+
+@dataclass(frozen=True)
+class PoseOptions:
+    """``hatp node pose``: skeleton frames from a recording, or from MediaPipe on a video.
+
+    Attributes:
+        endpoints: Its bus.
+        replay: A recorded skeleton stream to play.
+        source: A video file or camera index (MediaPipe, in its own environment).
+        camera: The camera name its frames carry.
+        speed: Real-time factor of a replay.
+        after_plan: Play once the central node made its first plan.
+    """
+
+    endpoints: Endpoints = field(default_factory=Endpoints)
+    replay: Path | None = None
+    source: str | None = None
+    camera: str = "cam0"
+    speed: float = 1.0
+    after_plan: bool = False
+
+
+def parse_watch(items: tuple[str, ...]) -> dict[str, float]:
+    """``NODE=SECONDS`` items -> deadlines.
+
+    Raises:
+        ModelError: an item that is not ``NODE=SECONDS`` with SECONDS > 0.
+    """
+    deadlines: dict[str, float] = {}
+    for item in items:
+        node, _, seconds = item.partition("=")
+        try:
+            value = float(seconds)
+        except ValueError:
+            raise ModelError(Issue(f"{item!r}: expected NODE=SECONDS", field="--watch")) from None
+        if not node or not value > 0:
+            raise ModelError(Issue(f"{item!r}: expected SECONDS > 0", field="--watch"))
+        deadlines[node] = value
+    return deadlines
+
+
+def _keys(cell: Cell) -> CellKeys:
+    from hatp.transport.keys import CellKeys, check_chunk
+
+    return CellKeys(check_chunk(cell.path.name))
+
+
+def _serve(
+    console: Console,
+    role: str,
+    endpoints: Endpoints,
+    main: NodeMain[T],
+    report: Callable[[T], str],
+) -> int:
+    """Run a node's ``main`` on its bus until it is stopped, then print ``report`` of what it
+    returned; the exit code."""
+    from hatp.nodes.process import run_process
+
+    console.print(report(run_process(main, *endpoints.of(role))), highlight=False)
+    return 0
+
+
+def _exit(code: int) -> None:
+    if code:
+        raise typer.Exit(code)
+
+
+# --- hatp node ROLE ---------------------------------------------------------------------------
+
+
+def central(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    speed: SpeedOpt = 1.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file whose commands the node plays.")
+    ] = None,
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: TimeLimitOpt = 2.0,
+    watch: Annotated[
+        list[str] | None,
+        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE is silent."),
+    ] = None,
+    remote_cell: Annotated[
+        bool, typer.Option(help="Execute on the sim-cell node over the bus.")
+    ] = False,
+    wait_for: Annotated[
+        list[str] | None, typer.Option(help="Start once NODE sent a heartbeat.")
+    ] = None,
+) -> None:
+    """The central node: plans, dispatches and recovers; every event printed as a line."""
+    options = CentralOptions(
+        endpoints=_endpoints(listen, connect),
+        speed=speed,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+        watch=tuple(watch or ()),
+        remote_cell=remote_cell,
+        wait_for=tuple(wait_for or ()),
+    )
+    _exit(run_central(console, cell, options))
+
+
+def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> int:
+    """Run the central node until the goal or a safe stop; 0 at the goal, else 1."""
+    from hatp.execution.config import RunOptions
+    from hatp.execution.eventlog import format_event
+    from hatp.model.cell import load_cell
+    from hatp.nodes.central import serve_node
+
+    cell = load_cell(cell_dir)
+    config = RunOptions(
+        seed=options.seed,
+        faults=options.faults,
+        commands=options.commands,
+        realtime=True,
+        speed=options.speed,
+        solver=options.solver,
+        objective=options.objective,
+        time_limit=options.time_limit,
+        deadlines=parse_watch(options.watch),
+    ).config(cell)
+    listen, connect = options.endpoints.of("central")
+    # Stopped before its run ends, the node still closes its bus on the way out.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    result = serve_node(
+        cell,
+        config,
+        listen,
+        connect,
+        lambda e: console.print(format_event(e), markup=False, highlight=False, soft_wrap=True),
+        remote_cell=options.remote_cell,
+        wait_for=options.wait_for,
+    )
+    return 0 if result.reached_goal else 1
+
+
+def planner(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: TimeLimitOpt = 2.0,
+) -> None:
+    """The planner node: plans on request until stopped."""
+    options = PlannerOptions(
+        endpoints=_endpoints(listen, connect),
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+    )
+    _exit(run_planner_node(console, cell, options))
+
+
+def run_planner_node(console: Console, cell_dir: Path, options: PlannerOptions) -> int:
+    """Serve plans until stopped; the exit code."""
+    import asyncio
+
+    from hatp.model.cell import load_cell
+    from hatp.nodes.planner import PlannerService, run_planner
+    from hatp.planning.objective import Objective
+    from hatp.planning.replan import Planner
+    from hatp.planning.solvers.base import SolveOptions
+    from hatp.planning.solvers.registry import get_solver
+    from hatp.transport.bus import Bus
+
+    cell = load_cell(cell_dir)
+    keys = _keys(cell)
+    solve = SolveOptions(Objective(options.objective), options.time_limit)
+    service = PlannerService(Planner(cell, get_solver(options.solver), solve))
+
+    async def main(bus: Bus, stop: asyncio.Event) -> int:
+        return await run_planner(service, bus, keys, stop)
+
+    return _serve(console, "planner", options.endpoints, main, "planner: {} plans served".format)
+
+
+def sim_cell(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    speed: SpeedOpt = 1.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file whose scripted faults the cell plays.")
+    ] = None,
+) -> None:
+    """The simulated cell's executors and sensors: executes until stopped."""
+    options = SimCellOptions(
+        endpoints=_endpoints(listen, connect),
+        speed=speed,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+    )
+    _exit(run_sim_cell_node(console, cell, options))
+
+
+def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions) -> int:
+    """Serve executions until stopped; the exit code."""
+    import asyncio
+
+    from hatp.execution.config import RunOptions
+    from hatp.execution.runner import simulated_cell
+    from hatp.model.cell import load_cell
+    from hatp.nodes.sim_cell import run_sim_cell
+    from hatp.transport.bus import Bus
+
+    cell = load_cell(cell_dir)
+    keys = _keys(cell)
+    config = RunOptions(
+        seed=options.seed,
+        faults=options.faults,
+        commands=options.commands,
+        realtime=True,
+        speed=options.speed,
+    ).config(cell)
+    sim = simulated_cell(config)
+
+    async def main(bus: Bus, stop: asyncio.Event) -> int:
+        return await run_sim_cell(cell, sim, bus, keys, stop)
+
+    report = "sim-cell: {} executions served".format
+    return _serve(console, "sim-cell", options.endpoints, main, report)
+
+
+def recogniser(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    model: Annotated[
+        Path | None, typer.Option(help="Gesture model (default: the shipped one).")
+    ] = None,
+) -> None:
+    """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
+    options = RecogniserOptions(endpoints=_endpoints(listen, connect), model=model)
+    _exit(run_recogniser_node(console, cell, options))
+
+
+def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOptions) -> int:
+    """Recognise until stopped; the exit code.
+
+    Raises:
+        ModelError: torch is not installed.
+    """
+    import asyncio
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None:
+        raise ModelError(Issue("the recogniser needs the recognition extra (torch)", field="ROLE"))
+    from hatp.model.cell import load_cell
+    from hatp.nodes.recogniser import RecogniserNode, run_recogniser
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.transport.bus import Bus
+
+    keys = _keys(load_cell(cell_dir))
+    gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
+
+    async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
+        return await run_recogniser(RecogniserNode(gesture_model, bus, keys), stop)
+
+    def report(node: RecogniserNode) -> str:
+        return f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, " + (
+            f"{node.dropped} dropped"
+        )
+
+    return _serve(console, "recogniser", options.endpoints, main, report)
+
+
+def pose(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    replay: Annotated[
+        Path | None, typer.Option(help="Play a recorded skeleton stream (.npz).")
+    ] = None,
+    source: Annotated[
+        str | None, typer.Option(help="Video file or camera index (MediaPipe env).")
+    ] = None,
+    camera: Annotated[str, typer.Option(help="The camera name of its frames.")] = "cam0",
+    speed: Annotated[float, typer.Option(help="Real-time factor of a replay.")] = 1.0,
+    after_plan: Annotated[
+        bool, typer.Option(help="Play once the central node made its first plan.")
+    ] = False,
+) -> None:
+    """The pose node: skeleton frames from a recording (--replay) or MediaPipe (--source)."""
+    options = PoseOptions(
+        endpoints=_endpoints(listen, connect),
+        replay=replay,
+        source=source,
+        camera=camera,
+        speed=speed,
+        after_plan=after_plan,
+    )
+    _exit(run_pose(console, cell, options))
+
+
+def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
+    """Play a recording until stopped, or hand over to the MediaPipe pose node; the exit code.
+
+    Raises:
+        ModelError: neither --replay nor --source, or no pose environment for --source.
+    """
+    import asyncio
+
+    from hatp.model.cell import load_cell
+    from hatp.nodes.replay import replay
+    from hatp.recognition.stream import load_recording
+    from hatp.transport.bus import Bus
+
+    if options.replay is None:
+        _pose_env(console, cell_dir, options)
+    assert options.replay is not None
+    keys = _keys(load_cell(cell_dir))
+    recording = load_recording(options.replay)
+
+    async def main(bus: Bus, stop: asyncio.Event) -> int:
+        return await replay(
+            recording,
+            bus,
+            keys,
+            stop,
+            camera=options.camera,
+            speed=options.speed,
+            after_plan=options.after_plan,
+        )
+
+    return _serve(console, "pose", options.endpoints, main, "pose (replay): {} frames sent".format)
+
+
+def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoReturn:
+    """The MediaPipe pose node runs in its own environment: this process becomes its Python,
+    so that the signal that stops the node reaches it (one process, one signal).
+
+    Raises:
+        ModelError: no --source, or no pose environment.
+    """
+    from hatp.transport.keys import check_chunk
+
+    if options.source is None:
+        raise ModelError(Issue("the pose node needs --source VIDEO|CAMERA or --replay FILE"))
+    python = POSE_ENV / "bin" / "python"
+    if not python.exists():
+        raise ModelError(
+            Issue(f"no pose environment at {POSE_ENV}: run `make pose-env` first", field="pose")
+        )
+    listen, connect = options.endpoints.of("pose")
+    cmd = [str(python), "-m", "hatp.nodes.pose", "--source", options.source]
+    cmd += ["--cell", check_chunk(cell_dir.resolve().name), "--camera", options.camera]
+    for endpoint in connect:
+        cmd += ["--connect", endpoint]
+    for endpoint in listen:
+        cmd += ["--listen", endpoint]
+    console.print("pose: " + " ".join(cmd), highlight=False)
+    sys.stdout.flush()
+    os.execv(cmd[0], cmd)
+    raise AssertionError("unreachable")  # os.execv does not return; mypy's stub says None
+
+
+# --- hatp up ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class UpOptions:
+    """What ``hatp up`` was asked for.
+
+    Attributes:
+        speed: Real-time factor of every node.
+        seed: Seed of the simulated cell.
+        faults: Fault rates of the simulated cell.
+        commands: Scenario file: the central node plays its commands, the cell node its faults.
+        solver: Solver of the central and planner nodes.
+        objective: What plans minimise.
+        skeletons: A recorded skeleton stream for the pose node to play.
+        video: A video file or camera index for the MediaPipe pose node (its own env).
+        recogniser: Start the recogniser node (needs torch).
+        deadline: Seconds of silence after which a watched node stops the robot lane.
+        logs: Folder for the nodes' output.
+        dashboard: Serve the dashboard on this port (None: no dashboard; 0: any free port).
+    """
+
+    speed: float = 10.0
+    seed: int = 0
+    faults: str = ""
+    commands: Path | None = None
+    solver: str = "auto"
+    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
+    skeletons: Path | None = None
+    video: str | None = None
+    recogniser: bool = True
+    deadline: float = 2.0
+    logs: Path = Path("out/up")
+    dashboard: int | None = None
+
+
+def up(
+    cell: CellDir,
+    commands: Annotated[
+        Path | None,
+        typer.Option(
+            help="Scenario file: scripted gestures and faults (default: the cell's scenario.yaml)."
+        ),
+    ] = None,
+    scenario: Annotated[bool, typer.Option(help="Play the cell's scenario.yaml.")] = True,
+    skeletons: Annotated[
+        Path | None,
+        typer.Option(help="A recorded skeleton stream for a pose node to play (.npz)."),
+    ] = None,
+    video: Annotated[
+        str | None,
+        typer.Option(help="A video file or camera index for the MediaPipe pose node."),
+    ] = None,
+    speed: Annotated[float, typer.Option(help="Real-time factor.")] = 10.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    recogniser: Annotated[bool, typer.Option(help="Start the recogniser node.")] = True,
+    deadline: Annotated[
+        float, typer.Option(help="Seconds a cell or recogniser node may stay silent.")
+    ] = 2.0,
+    dashboard: Annotated[
+        bool, typer.Option(help="Serve the dashboard on 127.0.0.1 (web extra) until Ctrl-C.")
+    ] = False,
+    port: Annotated[int, typer.Option(help="The dashboard's port (0: any free one).")] = (
+        DASHBOARD_PORT
+    ),
+    gantt: GanttOpt = Path("out/up-gantt.png"),
+    live: LiveOpt = True,
+    log: LogOpt = False,
+) -> None:
+    """The cell distributed on loopback: sim-cell, planner, recogniser and a pose node (playing
+    --skeletons, or MediaPipe on --video) as processes, the central node here with the live
+    view."""
+    if commands is None and scenario and (cell / "scenario.yaml").exists():
+        commands = cell / "scenario.yaml"
+    options = UpOptions(
+        speed=speed,
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        solver=solver,
+        objective=objective,
+        skeletons=skeletons,
+        video=video,
+        recogniser=recogniser,
+        deadline=deadline,
+        dashboard=port if dashboard else None,
+    )
+    result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
+    if not result.reached_goal:
+        raise typer.Exit(1)
+
+
+@dataclass
+class Child:
+    """A node process started by ``hatp up``."""
+
+    role: str
+    proc: subprocess.Popen[bytes]
+    log: Path
+
+    def describe(self) -> str:
+        """How it stands."""
+        code = self.proc.poll()
+        return "running" if code is None else f"exited with code {code} (log: {self.log})"
+
+
+def free_endpoint() -> str:
+    """A free TCP endpoint on loopback."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -> list[str]:
+    """The command line that starts ``role`` connected to ``endpoint`` (its own options only)."""
+    cmd = [sys.executable, "-m", "hatp.cli", "node", role, str(cell_dir), "--connect", endpoint]
+    if role == "sim-cell":
+        cmd += ["--speed", repr(options.speed), "--seed", str(options.seed)]
+        if options.faults:
+            cmd += ["--faults", options.faults]
+        if options.commands is not None:
+            cmd += ["--commands", str(options.commands)]
+    if role == "planner":
+        cmd += ["--solver", options.solver, "--objective", options.objective.value]
+    if role == "pose" and options.skeletons is not None:
+        cmd += ["--replay", str(options.skeletons), "--speed", repr(options.speed)]
+        cmd += ["--after-plan"]
+    elif role == "pose" and options.video is not None:
+        cmd += ["--source", options.video]
+    return cmd
+
+
+def start_child(role: str, cmd: list[str], logs: Path) -> Child:
+    """Start a node with its output in ``logs/<role>.log``."""
+    logs.mkdir(parents=True, exist_ok=True)
+    log = logs / f"{role}.log"
+    with log.open("wb") as out:
+        # Its own process group: Ctrl-C in the terminal reaches hatp up, which stops the nodes.
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+    return Child(role, proc, log)
+
+
+def _exit_on_sigterm(signum: int, _frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
+def _up_config(cell: Cell, options: UpOptions, roles: list[str]) -> RunConfig:
+    """The central node's configuration: the scenario's commands (the cell node plays its
+    faults), the watched nodes' deadlines, on the wall clock."""
+    import dataclasses
+
+    from hatp.execution.config import RunOptions
+
+    watched = {"cell": options.deadline}
+    if "recogniser" in roles:
+        watched["recogniser"] = options.deadline
+    config = RunOptions(
+        seed=options.seed,
+        commands=options.commands,
+        realtime=True,
+        speed=options.speed,
+        solver=options.solver,
+        objective=options.objective,
+        deadlines=watched,
+    ).config(cell)
+    return dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, faults=()))
+
+
+def run_up(
+    console: Console,
+    cell_dir: Path,
+    options: UpOptions,
+    *,
+    live: bool = True,
+    log: bool = False,
+    gantt: Path | None = None,
+) -> RunResult:
+    """Start the nodes on loopback, run the central node here, stop the nodes at the end and
+    print each node's exit code and the summary; with the dashboard, it stays up until Ctrl-C.
+
+    Raises:
+        ModelError: the cell does not load, or a node never sent a heartbeat (named, with its
+            log).
+    """
+    import importlib.util
+
+    from hatp.cli.view import showing, summary
+    from hatp.execution.events import Event
+    from hatp.model.cell import load_cell
+    from hatp.nodes.central import run_on_bus
+    from hatp.nodes.process import stop_processes
+    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+    from hatp.web.serve import wait_for_ctrl_c
+
+    cell = load_cell(cell_dir)
+    keys = _keys(cell)
+    endpoint = free_endpoint()
+    roles = ["sim-cell", "planner"]
+    if options.recogniser:
+        if importlib.util.find_spec("torch") is None:
+            raise ModelError(Issue("the recogniser needs torch: --no-recogniser, or install it"))
+        roles.append("recogniser")
+    if options.skeletons is not None and options.video is not None:
+        raise ModelError(Issue("give --skeletons or --video, not both", field="hatp up"))
+    if options.video is not None and not (POSE_ENV / "bin" / "python").exists():
+        raise ModelError(Issue(f"--video needs {POSE_ENV}: run `make pose-env`", field="hatp up"))
+    if options.skeletons is not None or options.video is not None:
+        roles.append("pose")
+    config = _up_config(cell, options, roles)
+    if options.commands is not None:
+        console.print(f"scenario: {options.commands}", highlight=False)
+    heartbeat_of = {"sim-cell": "cell", "planner": "planner", "recogniser": "recogniser"}
+    # SIGTERM would end this process without stopping the nodes it started (their own session
+    # keeps Ctrl-C from reaching them): turn it into an exit that runs the clean-up below.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    children: list[Child] = []
+    with ZenohBus(ZenohConfig(listen=(endpoint,))) as bus:
+        server = None
+        try:
+            for role in roles:
+                cmd = node_command(role, cell.path, endpoint, options)
+                children.append(start_child(role, cmd, options.logs))
+            console.print(
+                f"nodes on {endpoint}: "
+                + ", ".join(f"{c.role} (pid {c.proc.pid})" for c in children),
+                highlight=False,
+            )
+            listeners: list[Callable[[Event], None]] = []
+            if options.dashboard is not None:
+                from hatp.web.hub import DashboardHub
+                from hatp.web.serve import command_sender, start_server
+
+                hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
+                server = start_server(hub, port=options.dashboard)
+                console.print(f"dashboard: {server.command_url}", highlight=False)
+                listeners.append(hub.push)
+            wait_for = tuple(heartbeat_of[r] for r in roles if r in heartbeat_of)
+
+            def run(show: Callable[[Event], None]) -> RunResult:
+                def on_event(event: Event) -> None:
+                    for listener in (*listeners, show):
+                        listener(event)
+
+                try:
+                    return run_on_bus(
+                        cell,
+                        config,
+                        bus,
+                        keys,
+                        on_event,
+                        remote_cell=True,
+                        wait_for=wait_for,
+                        planner_node=True,
+                    )
+                except TimeoutError as exc:
+                    logs = ", ".join(f"{c.role}: {c.describe()}" for c in children)
+                    raise ModelError(Issue(f"{exc} ({logs})", field="hatp up")) from None
+
+            result = showing(console, live, log, run)
+        except BaseException:
+            if server is not None:
+                server.stop()
+            raise
+        finally:
+            stop_processes([c.proc for c in children])
+            # Also when the run is cut short (Ctrl-C, SIGTERM): how each node ended.
+            for child in children:
+                console.print(f"{child.role}: {child.describe()}", highlight=False)
+    served = result.planned_by.count("planner node")
+    console.print(f"plans: {len(result.planned_by)}, served by the planner node: {served}")
+    summary(console, result, gantt)
+    if server is not None:
+        wait_for_ctrl_c(console, server)
+    return result

@@ -1,0 +1,113 @@
+"""``hatp run``: the simulated cell end to end, with a live view (or a line per event) and a
+summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hatp.cli.common import CellDir, GanttOpt, LiveOpt, LogOpt, console, output
+from hatp.planning.objective import ObjectiveKind
+
+
+def run(
+    cell: CellDir,
+    seed: Annotated[int, typer.Option(help="Seed of the simulated cell.")] = 0,
+    faults: Annotated[
+        str, typer.Option(help="Fault rates, e.g. grasp=0.1,detect=0.2,human_slow=1.3,timeout=0.01")
+    ] = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file: scripted gestures and faults.")
+    ] = None,
+    random_commands: Annotated[
+        int, typer.Option(help="Add N operator gestures at random times (seeded by --seed).")
+    ] = 0,
+    plan: Annotated[
+        Path | None,
+        typer.Option(help="Execute this plan (JSON, checked against the cell) before replanning."),
+    ] = None,
+    realtime: Annotated[bool, typer.Option(help="Run on the wall clock (a demo).")] = False,
+    speed: Annotated[float, typer.Option(help="Real-time factor with --realtime.")] = 1.0,
+    journal: Annotated[Path | None, typer.Option(help="SQLite journal file.")] = None,
+    resume: Annotated[bool, typer.Option(help="Resume the run recorded in --journal.")] = False,
+    solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
+    objective: Annotated[
+        ObjectiveKind, typer.Option(help="What plans minimise.")
+    ] = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
+    gantt: GanttOpt = Path("out/run-gantt.png"),
+    live: LiveOpt = True,
+    log: LogOpt = False,
+    skeletons: Annotated[
+        Path | None,
+        typer.Option(help="A recorded skeleton stream (.npz): its gestures drive the cell."),
+    ] = None,
+    model: Annotated[
+        Path | None, typer.Option(help="Gesture model for --skeletons (default: the shipped one).")
+    ] = None,
+    dashboard: Annotated[
+        bool,
+        typer.Option(help="Serve the web dashboard on 127.0.0.1:8765 (web extra) until Ctrl-C."),
+    ] = False,
+) -> None:
+    """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
+    from hatp.cli.view import showing, summary
+    from hatp.errors import Issue, ModelError
+    from hatp.execution.config import RunOptions
+    from hatp.execution.runner import run_cell
+    from hatp.model.cell import load_cell
+
+    options = RunOptions(
+        seed=seed,
+        faults=faults,
+        commands=commands,
+        random_commands=random_commands,
+        realtime=realtime,
+        speed=speed,
+        journal=output(journal) if journal is not None else None,
+        resume=resume,
+        solver=solver,
+        objective=objective,
+        time_limit=time_limit,
+        plan=plan,
+    )
+    if dashboard:
+        from hatp.web.serve import run_with_dashboard
+
+        if skeletons is not None:
+            raise ModelError(
+                Issue("--dashboard does not take --skeletons: use the dashboard's buttons")
+            )
+        result = run_with_dashboard(
+            console, cell, options, report=lambda r: summary(console, r, gantt)
+        )
+    else:
+        loaded = load_cell(cell)
+        gestures: tuple[tuple[float, str], ...] = ()
+        if skeletons is not None:
+            gestures = gestures_from_skeletons(skeletons, model, set(loaded.gestures))
+            console.print(
+                f"{len(gestures)} gestures recognised in {skeletons}: "
+                + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
+            )
+        config = options.config(loaded, gestures)
+        result = showing(console, live, log, lambda listener: run_cell(loaded, config, listener))
+        summary(console, result, gantt)
+    if not result.reached_goal:
+        raise typer.Exit(1)
+
+
+def gestures_from_skeletons(
+    path: Path, model_path: Path | None, known: set[str]
+) -> tuple[tuple[float, str], ...]:
+    """Recognise the gestures of a recorded skeleton stream: ``(time, label)`` for every event
+    whose label the cell's ``gestures.yaml`` knows (the stream's clock is the cell's)."""
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamingRecogniser, load_recording
+
+    gesture_model = GestureModel.load(model_path or DRAPING_MODEL)
+    recording = load_recording(path)
+    events = StreamingRecogniser(gesture_model).run(recording.frames())
+    return tuple((e.time, e.label) for e in events if e.label in known)
