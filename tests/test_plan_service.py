@@ -216,3 +216,37 @@ def test_hatp_up_plans_every_plan_through_the_planner_node(tmp_path: Path) -> No
     plans, served = int(counts.group(1)), int(counts.group(2))
     # The scenario's requests and faults make replans: all of them came from the node.
     assert plans > 1 and served == plans
+
+
+def test_a_planner_node_whose_heartbeats_stopped_is_not_asked_until_they_come_back(
+    cell: Cell,
+) -> None:
+    from hatp.transport.messages import Heartbeat
+
+    planner = Planner(cell, ExactSolver())
+    plan = planner.plan()
+    asked: list[Message] = []
+
+    def answer(message: Message) -> Message:
+        asked.append(message)
+        return PlanReply(plan)
+
+    with InProcBus() as bus:
+        bus.serve(KEYS.planner, answer)
+        service = BusPlanService(bus, KEYS, planner, 5.0, silence=0.2)
+        # Never heard: asked all the same (its first heartbeat may be on its way).
+        assert service.replan(None) == plan and len(asked) == 1
+        bus.publish(KEYS.heartbeat("planner"), Heartbeat("planner", time.monotonic(), 0))
+        assert service.replan(None) == plan and len(asked) == 2
+        time.sleep(0.3)
+        t0 = time.perf_counter()
+        with pytest.raises(PlanServiceUnavailable, match=r"silent \(no heartbeat for 0\.\d s\)"):
+            service.replan(None)
+        # Not asked, no deadline waited out.
+        assert len(asked) == 2 and time.perf_counter() - t0 < 1.0
+        bus.publish(KEYS.heartbeat("planner"), Heartbeat("planner", time.monotonic(), 1))
+        assert service.replan(None) == plan and len(asked) == 3
+        service.close()
+        time.sleep(0.3)
+        # Closed: the watch is off, beats or not.
+        assert service.replan(None) == plan and len(asked) == 4

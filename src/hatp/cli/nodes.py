@@ -89,6 +89,8 @@ class CentralOptions:
         watch: ``NODE=SECONDS`` heartbeat deadlines.
         remote_cell: Execute on the cell node (``sim-cell``) over the bus.
         wait_for: Nodes to hear from before the run starts.
+        planner_node: Plan through the planner node (``hatp node planner``), falling back to
+            the local planner when it is silent or slow.
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
@@ -102,6 +104,7 @@ class CentralOptions:
     watch: tuple[str, ...] = ()
     remote_cell: bool = False
     wait_for: tuple[str, ...] = ()
+    planner_node: bool = False
 
 
 @dataclass(frozen=True)
@@ -245,6 +248,10 @@ def central(
     wait_for: Annotated[
         list[str] | None, typer.Option(help="Start once NODE sent a heartbeat.")
     ] = None,
+    planner_node: Annotated[
+        bool,
+        typer.Option(help="Plan through the planner node (local planner when it is silent)."),
+    ] = False,
 ) -> None:
     """The central node: plans, dispatches and recovers; every event printed as a line."""
     options = CentralOptions(
@@ -259,6 +266,7 @@ def central(
         watch=tuple(watch or ()),
         remote_cell=remote_cell,
         wait_for=tuple(wait_for or ()),
+        planner_node=planner_node,
     )
     _exit(run_central(console, cell, options))
 
@@ -293,6 +301,7 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
         lambda e: console.print(format_event(e), markup=False, highlight=False, soft_wrap=True),
         remote_cell=options.remote_cell,
         wait_for=options.wait_for,
+        planner_node=options.planner_node,
     )
     return 0 if result.reached_goal else 1
 

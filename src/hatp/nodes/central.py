@@ -23,6 +23,10 @@ from hatp.transport.executor import BusExecutor
 from hatp.transport.heartbeat import wait_for_nodes
 from hatp.transport.keys import CellKeys
 
+PLANNER_SILENCE = 3.0
+"""Seconds without a heartbeat of the planner node (4 a second) after which the central node
+stops asking it: a loaded 2-core machine can delay a few beats, a node that is gone sends none."""
+
 
 async def run_central(
     cell: Cell,
@@ -65,8 +69,13 @@ async def run_central(
     executor = BusExecutor(bus, keys) if remote_cell else None
     deadline = plan_deadline if plan_deadline is not None else 2 * config.time_limit + 2.0
 
+    services: list[BusPlanService] = []
+
     def bus_plans(planner: Planner) -> BusPlanService:
-        return BusPlanService(bus, keys, planner, deadline)
+        # A silent planner node is gone: plans come from the local planner at once (not after
+        # a deadline on every plan) until it beats again.
+        services.append(BusPlanService(bus, keys, planner, deadline, silence=PLANNER_SILENCE))
+        return services[-1]
 
     def connect(node: CentralNode) -> None:
         subs.extend(attach_commands(bus, keys, loop, node.command))
@@ -84,6 +93,8 @@ async def run_central(
     finally:
         for sub in subs:
             sub.close()
+        for service in services:
+            service.close()
         if executor is not None:
             executor.close()
 
@@ -124,6 +135,7 @@ def serve_node(
     *,
     remote_cell: bool = False,
     wait_for: Collection[str] = (),
+    planner_node: bool = False,
 ) -> RunResult:
     """``hatp node central``: the central node as a process on Zenoh, on the wall clock."""
     from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
@@ -138,4 +150,5 @@ def serve_node(
             listener,
             remote_cell=remote_cell,
             wait_for=wait_for,
+            planner_node=planner_node,
         )

@@ -23,10 +23,10 @@ from hatp.planning.replan import InvalidPlanError, Planner
 from hatp.planning.service import LocalPlanService, PlanServiceUnavailable
 from hatp.planning.snapshot import ExecutionSnapshot
 from hatp.planning.solvers.base import SolveOptions
-from hatp.transport.bus import Bus, TransportError
+from hatp.transport.bus import Bus, Subscription, TransportError
 from hatp.transport.heartbeat import beating
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import Message, PlanErrorKind, PlanReply, PlanRequest
+from hatp.transport.messages import Heartbeat, Message, PlanErrorKind, PlanReply, PlanRequest
 
 ROLE = "planner"
 """The heartbeat name of the planner node."""
@@ -111,15 +111,44 @@ class BusPlanService:
             snapshot it was asked for (it never solves).
         deadline: Seconds the node has to answer (the planning time included); a later answer
             counts as none.
+        silence: Seconds without a heartbeat of the planner node after which it counts as
+            gone: a request is then not sent at all (the local planner answers at once instead
+            of after a deadline on every plan) until its heartbeats come back. ``None``: no
+            heartbeat watch. A node never heard is asked all the same (its first heartbeat may
+            still be on its way).
     """
 
     name = "planner node"
 
-    def __init__(self, bus: Bus, keys: CellKeys, checker: Planner, deadline: float) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        keys: CellKeys,
+        checker: Planner,
+        deadline: float,
+        silence: float | None = None,
+    ) -> None:
         self.bus = bus
         self.keys = keys
         self.checker = checker
         self.deadline = deadline
+        self.silence = silence
+        # Written by the bus's thread, read by the central node's: one float, no lock needed.
+        self._last_beat: float | None = None
+        self._beats: Subscription | None = None
+        if silence is not None:
+            self._beats = bus.subscribe(keys.heartbeat(ROLE), self._on_beat)
+
+    def _on_beat(self, key: str, message: Message) -> None:
+        if isinstance(message, Heartbeat):
+            self._last_beat = time.monotonic()
+
+    def close(self) -> None:
+        """Stop watching the planner node's heartbeats (it is then always asked)."""
+        if self._beats is not None:
+            self._beats.close()
+            self._beats = None
+        self.silence = None
 
     def replan(
         self, snapshot: ExecutionSnapshot | None, options: SolveOptions | None = None
@@ -137,6 +166,12 @@ class BusPlanService:
             None if options is None else options.objective.kind.value,
             None if options is None else options.time_limit,
         )
+        if self.silence is not None and self._last_beat is not None:
+            quiet = time.monotonic() - self._last_beat
+            if quiet > self.silence:
+                raise PlanServiceUnavailable(
+                    f"the planner node is silent (no heartbeat for {quiet:.1f} s)"
+                )
         t0 = time.perf_counter()
         try:
             reply = self.bus.request(self.keys.planner, request, self.deadline)
