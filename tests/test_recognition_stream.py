@@ -15,7 +15,7 @@ import pytest
 from hatp.errors import ModelError
 from hatp.recognition.model import DRAPING_MODEL, GestureModel
 from hatp.recognition.stream import (
-    GestureEvent,
+    RecognisedGesture,
     Recording,
     StreamConfig,
     StreamingRecogniser,
@@ -37,7 +37,7 @@ def perform(script: list[str], seed: int, pause: tuple[float, float] = (1.5, 2.5
     return synthetic_performance(script, Subject.sample(100 + seed, rng), rng, pause_s=pause)
 
 
-def events(model: GestureModel, rec: Recording, **cfg: Any) -> list[GestureEvent]:
+def events(model: GestureModel, rec: Recording, **cfg: Any) -> list[RecognisedGesture]:
     return list(StreamingRecogniser(model, StreamConfig(**cfg)).run(rec.frames()))
 
 
@@ -96,7 +96,7 @@ def test_missing_joints_and_frames_do_not_crash(model: GestureModel) -> None:
 
 
 def test_callback_receives_the_events_and_bad_frames_are_refused(model: GestureModel) -> None:
-    seen: list[GestureEvent] = []
+    seen: list[RecognisedGesture] = []
     recogniser = StreamingRecogniser(model, on_event=seen.append)
     returned = list(recogniser.run(perform(["Detection"], seed=7).frames()))
     assert seen == returned and len(seen) == 1

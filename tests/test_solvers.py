@@ -35,7 +35,7 @@ from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.enumerate import EnumerateSolver
 from hatp.planning.solvers.exact import ExactSolver, solve_compiled
 from hatp.planning.solvers.greedy import GreedySolver
-from hatp.planning.solvers.registry import SOLVERS, get_solver
+from hatp.planning.solvers.registry import SOLVERS, get_solver, solver_class
 from tests.conftest import EXAMPLES
 
 OBJECTIVES = (
@@ -393,7 +393,8 @@ def test_empty_problem() -> None:
 
 def test_registry() -> None:
     assert set(SOLVERS) == {"auto", "exact", "cpsat", "greedy", "enumerate"}
-    for name, cls in SOLVERS.items():
+    for name in SOLVERS:
+        cls = solver_class(name)
         assert cls.name == name
         assert isinstance(get_solver(name), cls)
     assert get_solver("exact") is not get_solver("exact")

@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hatp.common import Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.domain import Domain, Parameter
 from hatp.model.refs import ActionRef, parse_ref
 from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
-from hatp.planning.problem import Mode
 
 
 @dataclass(frozen=True)

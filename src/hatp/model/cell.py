@@ -12,8 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import networkx as nx
-
+from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.actions import ActionLibrary, Cost, load_actions
 from hatp.model.conditions import (
@@ -32,7 +31,6 @@ from hatp.model.gestures import GestureCommand, load_gestures
 from hatp.model.process import AtomSpec, Process, load_process
 from hatp.model.refs import ActionRef, task_name
 from hatp.model.state import WorldState
-from hatp.planning.problem import Agent, Mode
 
 
 @dataclass(frozen=True)
@@ -467,6 +465,8 @@ def load_cell(path: Path | str) -> Cell:
                 )
             elif (before, after) not in precedence:
                 precedence.append((before, after))
+    import networkx as nx  # deferred: keeps `import hatp` light
+
     g = nx.DiGraph()
     g.add_nodes_from(known_names)
     g.add_edges_from(precedence)

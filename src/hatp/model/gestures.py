@@ -7,9 +7,9 @@ from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
+from hatp.common import Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.yamlio import YDict, line_of, load_yaml
-from hatp.planning.problem import Mode
 
 
 class CommandKind(StrEnum):

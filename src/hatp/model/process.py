@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.refs import ActionRef, parse_ref, task_name
 from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
-from hatp.planning.problem import Agent, Mode
 
 _MODES = {m.value: m for m in Mode}
 

@@ -16,8 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
-
-import networkx as nx
+from typing import TYPE_CHECKING
 
 from hatp.model.actions import Cost
 from hatp.model.cell import Cell, GroundAction
@@ -30,6 +29,9 @@ from hatp.planning.problem import (
     SchedulingProblem,
     TaskNode,
 )
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,8 @@ class PlanDAG:
         actions = {n: t.action for n, t in cell.tasks.items()}
         arcs = [Arc(a, b, "process") for a, b in cell.precedence]
         arcs += causal_arcs(cell, actions)
+        import networkx as nx  # deferred: keeps `import hatp` light
+
         g = nx.DiGraph()
         g.add_nodes_from(cell.tasks)
         for arc in arcs:

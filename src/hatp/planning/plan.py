@@ -25,13 +25,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
-from typing import Any
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from hatp.errors import Issue, ModelError
 from hatp.planning.objective import CostTerms, Objective, ObjectiveKind
 from hatp.planning.problem import Agent, Mode, SchedulingProblem
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 class ProofStatus(StrEnum):
@@ -139,6 +140,8 @@ class Plan:
     def to_graph(self) -> nx.DiGraph:
         """The plan as a networkx graph: nodes are tasks (mode, start, end); an edge joins
         consecutive tasks of each lane (attribute ``agent``)."""
+        import networkx as nx  # deferred: keeps `import hatp` light
+
         g = nx.DiGraph()
         for t in self.tasks:
             g.add_node(t.task, mode=t.mode.value, start=t.start, end=t.end)

@@ -13,39 +13,15 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from enum import StrEnum
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import networkx as nx
+# re-exported: Agent and Mode lived here before hatp.common
+from hatp.common import Agent as Agent
+from hatp.common import Mode as Mode
 
-
-class Agent(StrEnum):
-    """An agent of the cell."""
-
-    HUMAN = "human"
-    """The operator."""
-    ROBOT = "robot"
-    """The robot (arm, gripper and camera)."""
-
-
-class Mode(StrEnum):
-    """Who executes a task."""
-
-    HUMAN = "human"
-    """The operator alone; occupies the human lane."""
-    ROBOT = "robot"
-    """The robot alone; occupies the robot lane."""
-    BOTH = "both"
-    """Human and robot together (e.g. collaborative transport); occupies both lanes."""
-
-    @property
-    def agents(self) -> tuple[Agent, ...]:
-        """The agents this mode occupies."""
-        if self is Mode.HUMAN:
-            return (Agent.HUMAN,)
-        if self is Mode.ROBOT:
-            return (Agent.ROBOT,)
-        return (Agent.HUMAN, Agent.ROBOT)
+if TYPE_CHECKING:
+    import networkx as nx
 
 
 @dataclass(frozen=True)
@@ -198,6 +174,8 @@ class SchedulingProblem:
 
     def graph(self) -> nx.DiGraph:
         """The DAG as a networkx graph: nodes are task names with their options."""
+        import networkx as nx  # deferred: keeps `import hatp` light
+
         g = nx.DiGraph(name=self.name)
         for t in self.tasks:
             g.add_node(t.name, options=t.options, release=t.release)
@@ -207,6 +185,8 @@ class SchedulingProblem:
 
     def find_cycle(self) -> list[int]:
         """Indices of the tasks on one precedence cycle, in order; empty when acyclic."""
+        import networkx as nx  # deferred: keeps `import hatp` light
+
         g = nx.DiGraph()
         g.add_nodes_from(range(len(self.tasks)))
         g.add_edges_from(self.precedence)
@@ -218,6 +198,8 @@ class SchedulingProblem:
 
     def topological_order(self) -> list[int]:
         """One topological order (lexicographically smallest index first)."""
+        import networkx as nx  # deferred: keeps `import hatp` light
+
         g = nx.DiGraph()
         g.add_nodes_from(range(len(self.tasks)))
         g.add_edges_from(self.precedence)

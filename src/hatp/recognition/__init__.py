@@ -6,9 +6,10 @@
   (one model file: weights, layout, classes, preprocessing).
 - :mod:`~hatp.recognition.data`: the ``.npz`` dataset format, loaders, preprocessing, augmentation.
 - :mod:`~hatp.recognition.synthetic`: synthetic draping-cell gestures (the shipped model's data).
+- :mod:`~hatp.recognition.datasets`: datasets by name (public, synthetic, or a ``.npz``).
 - :mod:`~hatp.recognition.train` and :mod:`~hatp.recognition.evaluate`: training and figures.
-- :mod:`~hatp.recognition.stream`: live frames in, :class:`~hatp.recognition.stream.GestureEvent`
-  out.
+- :mod:`~hatp.recognition.stream`: live frames in,
+  :class:`~hatp.recognition.stream.RecognisedGesture` out.
 
 torch is needed by everything but :mod:`~hatp.recognition.layouts` and
 :mod:`~hatp.recognition.graph`; install the ``recognition`` extra.

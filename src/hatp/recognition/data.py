@@ -40,7 +40,6 @@ from hatp.recognition.layouts import Layout
 
 FloatArray = NDArray[np.float32]
 SplitName = Literal["subject", "given"]
-DATASETS = ("natops", "msrc12", "msr_action3d", "synthetic")
 
 
 @dataclass(frozen=True)
@@ -572,32 +571,4 @@ def load_msr_action3d(root: Path | None = None) -> SkeletonDataset:
     split = ["train" if s % 2 else "test" for s in subjects]
     return from_sequences(
         sequences, labels, MSR_ACTION3D_CLASSES, subjects, "kinect_v1", split=split
-    )
-
-
-def load_dataset(name_or_path: str | Path, root: Path | None = None) -> SkeletonDataset:
-    """A dataset by name (``natops``, ``msrc12``, ``msr_action3d``, ``synthetic``) or a ``.npz``.
-
-    ``synthetic`` is the default synthetic draping-gesture set of :mod:`hatp.recognition.synthetic`.
-
-    Raises:
-        ModelError: Unknown name, missing folder or invalid file.
-    """
-    key = str(name_or_path)
-    if key == "natops":
-        return load_natops(root)
-    if key == "msrc12":
-        return load_msrc12(root)
-    if key == "msr_action3d":
-        return load_msr_action3d(root)
-    if key == "synthetic":
-        from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
-
-        return synthetic_dataset(SyntheticConfig())
-    if key.endswith(".npz"):
-        return load_npz(key)
-    raise ModelError(
-        Issue(
-            f"unknown dataset {key!r} (one of {', '.join(DATASETS)}, or a .npz file)", field="data"
-        )
     )

@@ -1,4 +1,4 @@
-"""Streaming gesture recognition: live skeleton frames in, one :class:`GestureEvent` per gesture.
+"""Streaming gesture recognition: skeleton frames in, one :class:`RecognisedGesture` per gesture.
 
 Frames arrive with timestamps and may miss joints (NaN) or whole frames. Every ``hop_s`` seconds the
 last ``window_s`` seconds are resampled onto a regular time grid and classified; probabilities are
@@ -30,8 +30,9 @@ DEFAULT_WINDOW_S = 2.6
 
 
 @dataclass(frozen=True)
-class GestureEvent:
-    """A recognised gesture.
+class RecognisedGesture:
+    """A recognised gesture, as the recogniser emits it (the recogniser node publishes it on the
+    bus as a :class:`hatp.transport.messages.GestureEvent`).
 
     Attributes:
         label: Class name (``DrapeNext``).
@@ -82,7 +83,7 @@ class StreamingRecogniser:
         self,
         model: GestureModel,
         config: StreamConfig | None = None,
-        on_event: Callable[[GestureEvent], None] | None = None,
+        on_event: Callable[[RecognisedGesture], None] | None = None,
     ) -> None:
         self.model = model
         self.config = config or StreamConfig()
@@ -102,7 +103,7 @@ class StreamingRecogniser:
         self._last_event = -np.inf
         self._last_inference = -np.inf
 
-    def push(self, time: float, joints: ArrayLike) -> list[GestureEvent]:
+    def push(self, time: float, joints: ArrayLike) -> list[RecognisedGesture]:
         """Add one frame ``(V, 3)`` (NaN = missing joint); returns the events it triggers.
 
         Frames older than the newest one are ignored (a stream does not go back in time).
@@ -140,7 +141,7 @@ class StreamingRecogniser:
             self.on_event(event)
         return [event]
 
-    def run(self, frames: Iterable[tuple[float, ArrayLike]]) -> Iterator[GestureEvent]:
+    def run(self, frames: Iterable[tuple[float, ArrayLike]]) -> Iterator[RecognisedGesture]:
         """Events of a whole stream of ``(time, joints)`` frames, as they fire."""
         for time, joints in frames:
             yield from self.push(time, joints)
@@ -167,7 +168,7 @@ class StreamingRecogniser:
         smoothed: NDArray[np.float32] = np.mean(self._recent, axis=0)
         return smoothed
 
-    def _decide(self, probs: NDArray[np.float32], now: float) -> GestureEvent | None:
+    def _decide(self, probs: NDArray[np.float32], now: float) -> RecognisedGesture | None:
         self._armed |= probs < self.config.release
         best = int(np.argmax(probs))
         confidence = float(probs[best])
@@ -180,7 +181,7 @@ class StreamingRecogniser:
             return None
         self._armed[best] = False
         self._last_event = now
-        return GestureEvent(self.model.class_names[best], confidence, now)
+        return RecognisedGesture(self.model.class_names[best], confidence, now)
 
 
 @dataclass(frozen=True)

@@ -25,10 +25,10 @@ from hatp.recognition.data import (
     SkeletonDataset,
     SplitName,
     augment,
-    load_dataset,
     preprocess,
     split_indices,
 )
+from hatp.recognition.datasets import load_dataset
 from hatp.recognition.evaluate import Evaluation, evaluate
 from hatp.recognition.layouts import Layout, get_layout
 from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
