@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
 import pytest
+
+# torch's intra-op thread pool, on the recogniser's small windows, spins against the other
+# processes on a 2-core machine: the streaming tests ran 25x slower with two threads than with
+# one. Set before torch is imported, and inherited by the node processes the tests start.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
