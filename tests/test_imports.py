@@ -1,4 +1,4 @@
-"""The package's import structure: a light ``import hatp``, a lazy solver registry, layers, no circles."""
+"""Import structure: a light ``import hatp``, a lazy solver registry, layers, no circles."""
 
 from __future__ import annotations
 
@@ -28,9 +28,7 @@ def _python(code: str) -> str:
 
 
 def test_import_hatp_loads_no_heavy_library() -> None:
-    loaded = _python(
-        f"import sys, hatp; print(sorted(m for m in {HEAVY!r} if m in sys.modules))"
-    )
+    loaded = _python(f"import sys, hatp; print(sorted(m for m in {HEAVY!r} if m in sys.modules))")
     assert loaded == "[]"
 
 

@@ -223,7 +223,7 @@ def _ancestor_transition_case() -> SchedulingProblem:
 
 
 @settings(max_examples=250, deadline=None)
-@given(problems(), WEIGHTS)
+@given(problems(max_leaves=5_000), WEIGHTS)
 @example(_ancestor_transition_case(), (1.0, 0.5))
 def test_exact_equals_enumerate_for_every_objective(
     problem: SchedulingProblem, weights: tuple[float, float]

@@ -5,6 +5,7 @@ that respect precedence and preconditions."""
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
@@ -152,7 +153,9 @@ def test_goal_must_hold(draping: Cell) -> None:
 # --- cross-check against unified-planning's sequential validator -------------------------------
 
 
-def _up_valid(cell: Cell, order: list[str], tmp: Path) -> bool:
+def _up_validator(cell: Cell, tmp: Path) -> Callable[[list[str]], bool]:
+    """unified-planning's verdict on sequential orders of ``cell``'s tasks (the problem is parsed
+    once: parsing took half the time of this cross-check)."""
     pytest.importorskip("unified_planning", reason="unified-planning (dev extra) not installed")
     from unified_planning.engines import SequentialPlanValidator
     from unified_planning.io import PDDLReader
@@ -164,13 +167,18 @@ def _up_valid(cell: Cell, order: list[str], tmp: Path) -> bool:
     pfile.write_text(problem_pddl(cell))
     prob = PDDLReader().parse_problem(str(cell.path / "domain.pddl"), str(pfile))
     objs = {o.name: o for o in prob.all_objects}
-    steps = [
-        ActionInstance(prob.action(s.action), [objs[x] for x in s.args])
-        for n in order
-        for s in cell.tasks[n].action.steps
-    ]
-    result = SequentialPlanValidator().validate(prob, SequentialPlan(steps))
-    return str(result.status).endswith("VALID") and not str(result.status).endswith("INVALID")
+    validator = SequentialPlanValidator()
+
+    def valid(order: list[str]) -> bool:
+        steps = [
+            ActionInstance(prob.action(s.action), [objs[x] for x in s.args])
+            for n in order
+            for s in cell.tasks[n].action.steps
+        ]
+        status = str(validator.validate(prob, SequentialPlan(steps)).status)
+        return status.endswith("VALID") and not status.endswith("INVALID")
+
+    return valid
 
 
 @pytest.mark.parametrize("name", ["draping", "kitting"])
@@ -183,13 +191,14 @@ def test_agrees_with_unified_planning_on_sequential_plans(name: str, tmp_path: P
         i, j = sorted(rng.sample(range(len(o)), 2))
         o[i], o[j] = o[j], o[i]
         orders.append(o)
+    up_valid = _up_validator(cell, tmp_path)
     verdicts = []
     for order in orders:
         ours = {v.kind for v in validate_plan(cell, _sequential(cell, order))} & {
             ViolationKind.PRECONDITION,
             ViolationKind.GOAL,
         }
-        theirs = _up_valid(cell, order, tmp_path)
+        theirs = up_valid(order)
         assert (not ours) == theirs, order
         verdicts.append(theirs)
     assert True in verdicts and False in verdicts  # both outcomes were exercised
