@@ -39,10 +39,10 @@ lint: $(STAMP)
 	$(BIN)/mypy src/hatp
 
 # The pose node's own environment: MediaPipe 0.10.21 needs numpy<2 and protobuf<5, which OR-Tools
-# >= 9.10 in .venv (protobuf 5 or later) cannot share. `import hatp` loads the planner, so hatp's
-# core dependencies come too, with the last OR-Tools built for protobuf 4; hatp itself goes in
-# editable without its pins. The pose model ships in the MediaPipe wheel: nothing is downloaded at
-# run time.
+# >= 9.10 in .venv (protobuf 5 or later) cannot share. `import hatp` loads OR-Tools only when a
+# solver that needs it is asked for, so hatp's core dependencies come without it; hatp itself goes
+# in editable without its pins. The pose model ships in the MediaPipe wheel: nothing is downloaded
+# at run time.
 POSE_VENV := .venv-pose
 POSE_STAMP := $(POSE_VENV)/.hatp-pose-installed
 
@@ -51,7 +51,7 @@ $(POSE_STAMP): pyproject.toml
 	@test -x $(POSE_VENV)/bin/python || $(PYTHON) -m venv $(POSE_VENV)
 	$(POSE_VENV)/bin/python -m pip install -q --upgrade pip
 	$(POSE_VENV)/bin/python -m pip install -q mediapipe==0.10.21 'numpy<2' 'protobuf<5' \
-		'ortools<9.10' eclipse-zenoh $$($(POSE_VENV)/bin/python -c 'import tomllib; \
+		eclipse-zenoh $$($(POSE_VENV)/bin/python -c 'import tomllib; \
 		deps = tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]; \
 		print(" ".join(d for d in deps if not d.startswith("ortools")))')
 	$(POSE_VENV)/bin/python -m pip install -q --no-deps -e .
