@@ -87,10 +87,12 @@ def _imports(body: list[ast.stmt], deferred: bool) -> Iterator[ast.Import | ast.
         elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
             if deferred:
                 yield from _imports(node.body, deferred)
-        else:
+        else:  # if/try/with/for/match: their blocks run at import too
             for child in ast.iter_child_nodes(node):
                 if isinstance(child, ast.stmt):
                     yield from _imports([child], deferred)
+                elif isinstance(child, ast.excepthandler | ast.match_case):
+                    yield from _imports(child.body, deferred)
 
 
 def import_graph(deferred: bool) -> nx.DiGraph:
