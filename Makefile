@@ -18,7 +18,8 @@ run: $(STAMP)
 	$(BIN)/hatp validate examples/draping
 	$(BIN)/hatp plan examples/draping --gantt out/plan-gantt.png --json out/plan.json
 	$(BIN)/hatp validate examples/draping --plan out/plan.json
-	$(BIN)/hatp run examples/draping --commands examples/draping/scenario.yaml --gantt out/run-gantt.png
+	$(BIN)/hatp run examples/draping --plan out/plan.json --commands examples/draping/scenario.yaml \
+		--gantt out/run-gantt.png
 
 # The dashboard's browser test drives Debian's chromium; without it that one test skips.
 browser:

@@ -235,6 +235,7 @@ def test_run_takes_a_plan_file(tmp_path: Path) -> None:
     _ok(["plan", str(KITTING), "--solver", "exact", "--json", str(plan)])
     out = _ok(["run", str(KITTING), "--plan", str(plan), "--gantt", str(tmp_path / "g.png")])
     assert "goal reached" in out
+    assert "given (--plan), validated" in out
 
 
 def test_scenario_files_are_checked_against_the_cell(tmp_path: Path) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import importlib.util
+import os
 import re
 import signal
 import subprocess
@@ -293,12 +294,16 @@ def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     stream = DRAPING / "skeletons" / "synthetic_stream.npz"
     cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--skeletons", str(stream)]
     cmd += ["--speed", str(SPEED), "--no-live", "--gantt", str(tmp_path / "gantt.png")]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    # Without the tests' OMP_NUM_THREADS: the recogniser node sets its own thread count.
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
     assert done.returncode == 0, done.stdout + done.stderr
     assert "goal reached" in done.stdout
     logs = tmp_path / "out" / "up"
     recogniser = (logs / "recogniser.log").read_text()
     assert "0 gestures" not in recogniser and "gestures" in recogniser
+    # Inference on one thread, as the node sets it.
+    assert "(1 torch thread)" in recogniser
     assert "frames sent" in (logs / "pose.log").read_text()
     served = (logs / "sim-cell.log").read_text()
     assert "executions served" in served and " 0 executions" not in served

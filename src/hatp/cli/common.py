@@ -77,9 +77,7 @@ class OneLineUsageErrors(TyperGroup):
     ) -> Any:
         """Run the command; usage errors as one line."""
         try:
-            code = super().main(
-                args, prog_name, complete_var, False, windows_expand_args, **extra
-            )
+            code = super().main(args, prog_name, complete_var, False, windows_expand_args, **extra)
         except _ClickException as exc:
             code = getattr(exc, "exit_code", 2)
             # Typer has printed the help for a group called without a command.

@@ -150,10 +150,15 @@ class RecogniserOptions:
     Attributes:
         endpoints: Its bus.
         model: Gesture model (None: the shipped one).
+        threads: torch CPU threads for inference. One by default: the node shares a 2-core
+            cell computer with the central node and the planner, and on such a machine a
+            second thread made inference slower, not faster (the pool spins against the other
+            nodes).
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
     model: Path | None = None
+    threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -404,9 +409,10 @@ def recogniser(
     model: Annotated[
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
+    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads for inference.")] = 1,
 ) -> None:
     """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
-    options = RecogniserOptions(endpoints=_endpoints(listen, connect), model=model)
+    options = RecogniserOptions(endpoints=_endpoints(listen, connect), model=model, threads=threads)
     _exit(run_recogniser_node(console, cell, options))
 
 
@@ -421,11 +427,14 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
 
     if importlib.util.find_spec("torch") is None:
         raise ModelError(Issue("the recogniser needs the recognition extra (torch)", field="ROLE"))
+    import torch
+
     from hatp.model.cell import load_cell
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
     from hatp.transport.bus import Bus
 
+    torch.set_num_threads(options.threads)
     keys = _keys(load_cell(cell_dir))
     gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
 
@@ -433,8 +442,9 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
         return await run_recogniser(RecogniserNode(gesture_model, bus, keys), stop)
 
     def report(node: RecogniserNode) -> str:
-        return f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, " + (
-            f"{node.dropped} dropped"
+        return (
+            f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, "
+            f"{node.dropped} dropped ({torch.get_num_threads()} torch thread)"
         )
 
     return _serve(console, "recogniser", options.endpoints, main, report)

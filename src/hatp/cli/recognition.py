@@ -47,9 +47,7 @@ def train(
     layout: Annotated[
         str | None, typer.Option(help="Layout name or YAML file (default: the dataset's).")
     ] = None,
-    epochs: Annotated[
-        int | None, typer.Option(help="Most epochs (default: the recipe's).")
-    ] = None,
+    epochs: Annotated[int | None, typer.Option(help="Most epochs (default: the recipe's).")] = None,
     out: Annotated[
         Path | None, typer.Option(help="Model file to write (default: out/DATA.pt).")
     ] = None,

@@ -115,7 +115,9 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
         "failures", str(result.count(EventKind.FAILURE) + result.count(EventKind.PRECONDITION))
     )
     t.add_row("operator commands", str(result.count(EventKind.COMMAND)))
-    if ms:
+    if result.planned_by[:1] == ["given"]:
+        t.add_row("first plan", "given (--plan), validated")
+    elif ms:
         t.add_row("first plan (ms)", f"{ms[0]:.2f}")
     if len(ms) > 1:
         rest = sorted(ms[1:])
