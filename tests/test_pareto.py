@@ -69,7 +69,7 @@ def test_front_of_a_draping_cell_trades_effort_for_time() -> None:
     makespans = [p.terms.makespan for p in front if p.terms]
     assert efforts == sorted(efforts) and makespans == sorted(makespans, reverse=True)
     statuses = [p.status for p in front]
-    assert statuses[0] is ProofStatus.OPTIMAL  # labelled with the default effort objective
+    assert statuses[0] is ProofStatus.OPTIMAL  # the least-effort end, proven
     assert statuses.count(ProofStatus.OPTIMAL) == 1
 
 

@@ -214,6 +214,18 @@ def test_default_objective_is_lexicographic(cell: Cell) -> None:
     assert planner.plan(effort).objective.kind is ObjectiveKind.EFFORT
 
 
+
+def test_every_entry_point_defaults_to_the_lexicographic_objective(cell: Cell) -> None:
+    from hatp.execution.runner import RunConfig
+    from hatp.planning.dag import PlanDAG
+    from hatp.planning.facade import solve
+
+    lexicographic = ObjectiveKind.LEXICOGRAPHIC
+    assert SolveOptions().objective.kind is lexicographic
+    assert RunConfig(ExactSolver()).objective.kind is lexicographic
+    assert solve(PlanDAG(cell).problem(), "exact").objective.kind is lexicographic
+
+
 def test_check_refuses_a_plan_that_does_not_fit_the_snapshot(cell: Cell, planner: Planner) -> None:
     plan = planner.plan()
     planner.check(plan)

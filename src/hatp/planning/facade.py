@@ -1,4 +1,4 @@
-"""One call to plan: ``solve(problem, solver="auto", objective="effort", time_limit=10)``."""
+"""One call to plan: ``solve(problem, solver="auto", objective="lexicographic", time_limit=10)``."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from hatp.planning.solvers.registry import get_solver
 def solve(
     problem: SchedulingProblem,
     solver: str = "auto",
-    objective: Objective | ObjectiveKind | str = ObjectiveKind.EFFORT,
+    objective: Objective | ObjectiveKind | str = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: float = 10.0,
     **kw: Any,
 ) -> Plan:
@@ -24,7 +24,8 @@ def solve(
     Args:
         problem: What to plan.
         solver: A registry name (:data:`hatp.planning.solvers.registry.SOLVERS`).
-        objective: An :class:`Objective`, or a kind (``"makespan"``) with default weights.
+        objective: An :class:`Objective`, or a kind (``"makespan"``) with default weights;
+            lexicographic (effort, then makespan) by default, as everywhere in hatp.
         time_limit: Wall-clock budget, seconds.
         **kw: The other :class:`SolveOptions` fields (``seed``, ``max_tasks``, ``threads``).
 
