@@ -214,7 +214,6 @@ def test_default_objective_is_lexicographic(cell: Cell) -> None:
     assert planner.plan(effort).objective.kind is ObjectiveKind.EFFORT
 
 
-
 def test_every_entry_point_defaults_to_the_lexicographic_objective(cell: Cell) -> None:
     from hatp.execution.runner import RunConfig
     from hatp.planning.dag import PlanDAG
