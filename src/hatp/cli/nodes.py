@@ -18,6 +18,7 @@ import typer
 from rich.console import Console
 
 from hatp.cli.common import DASHBOARD_PORT, CellDir, GanttOpt, LiveOpt, LogOpt, console
+from hatp.cli.run import real_time_factor
 from hatp.errors import Issue, ModelError
 from hatp.planning.objective import ObjectiveKind
 
@@ -36,7 +37,10 @@ POSE_ENV = Path(".venv-pose")
 # The options the roles share, so that each role's command lists only its own.
 ListenOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to listen on.")]
 ConnectOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to connect to.")]
-SpeedOpt = Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")]
+SpeedOpt = Annotated[
+    float,
+    typer.Option(help="Real-time factor (central and cell agree).", callback=real_time_factor),
+]
 SeedOpt = Annotated[int, typer.Option(help="Seed of the simulated cell.")]
 FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.")]
 SolverOpt = Annotated[str, typer.Option(help="Solver name.")]
@@ -461,7 +465,9 @@ def pose(
         str | None, typer.Option(help="Video file or camera index (MediaPipe env).")
     ] = None,
     camera: Annotated[str, typer.Option(help="The camera name of its frames.")] = "cam0",
-    speed: Annotated[float, typer.Option(help="Real-time factor of a replay.")] = 1.0,
+    speed: Annotated[
+        float, typer.Option(help="Real-time factor of a replay.", callback=real_time_factor)
+    ] = 1.0,
     after_plan: Annotated[
         bool, typer.Option(help="Play once the central node made its first plan.")
     ] = False,
@@ -593,7 +599,9 @@ def up(
         str | None,
         typer.Option(help="A video file or camera index for the MediaPipe pose node."),
     ] = None,
-    speed: Annotated[float, typer.Option(help="Real-time factor.")] = 10.0,
+    speed: Annotated[
+        float, typer.Option(help="Real-time factor.", callback=real_time_factor)
+    ] = 10.0,
     seed: SeedOpt = 0,
     faults: FaultsOpt = "",
     solver: SolverOpt = "auto",

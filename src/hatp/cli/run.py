@@ -3,13 +3,22 @@ summary."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from hatp.cli.common import CellDir, GanttOpt, LiveOpt, LogOpt, console, output
+from hatp.cli.common import CellDir, GanttOpt, LiveOpt, LogOpt, console
 from hatp.planning.objective import ObjectiveKind
+
+
+def real_time_factor(value: float) -> float:
+    """A ``--speed`` option's check (a typer callback, also for ``hatp up`` and the nodes):
+    the wall clock is divided by it, so 0, a negative number, NaN and infinity are refused."""
+    if not math.isfinite(value) or value <= 0:
+        raise typer.BadParameter(f"{value} is not a real-time factor: give a number above 0")
+    return value
 
 
 def run(
@@ -29,7 +38,9 @@ def run(
         typer.Option(help="Execute this plan (JSON, checked against the cell) before replanning."),
     ] = None,
     realtime: Annotated[bool, typer.Option(help="Run on the wall clock (a demo).")] = False,
-    speed: Annotated[float, typer.Option(help="Real-time factor with --realtime.")] = 1.0,
+    speed: Annotated[
+        float, typer.Option(help="Real-time factor with --realtime.", callback=real_time_factor)
+    ] = 1.0,
     journal: Annotated[Path | None, typer.Option(help="SQLite journal file.")] = None,
     resume: Annotated[bool, typer.Option(help="Resume the run recorded in --journal.")] = False,
     solver: Annotated[str, typer.Option(help="Solver name.")] = "auto",
@@ -51,13 +62,27 @@ def run(
         bool,
         typer.Option(help="Serve the web dashboard on 127.0.0.1:8765 (web extra) until Ctrl-C."),
     ] = False,
+    allow_host: Annotated[
+        list[str] | None,
+        typer.Option(help="A name the dashboard answers to besides 127.0.0.1, localhost, [::1]."),
+    ] = None,
 ) -> None:
     """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
     from hatp.cli.view import showing, summary
     from hatp.errors import Issue, ModelError
     from hatp.execution.config import RunOptions
+    from hatp.execution.journal import JournalFinished, check_journal
     from hatp.execution.runner import run_cell
     from hatp.model.cell import load_cell
+
+    if journal is not None:
+        # Checked before anything starts (the dashboard too); the run checks it again as it
+        # opens it.
+        try:
+            check_journal(journal, cell.resolve().name, resume)
+        except JournalFinished as done:
+            console.print(f"{done}: nothing to resume", highlight=False, soft_wrap=True)
+            return
 
     options = RunOptions(
         seed=seed,
@@ -66,7 +91,7 @@ def run(
         random_commands=random_commands,
         realtime=realtime,
         speed=speed,
-        journal=output(journal) if journal is not None else None,
+        journal=journal,
         resume=resume,
         solver=solver,
         objective=objective,
@@ -81,7 +106,11 @@ def run(
                 Issue("--dashboard does not take --skeletons: use the dashboard's buttons")
             )
         result = run_with_dashboard(
-            console, cell, options, report=lambda r: summary(console, r, gantt)
+            console,
+            cell,
+            options,
+            report=lambda r: summary(console, r, gantt),
+            allowed_hosts=allow_host or [],
         )
     else:
         loaded = load_cell(cell)

@@ -23,6 +23,10 @@ def serve(
     ] = None,
     host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port.")] = DASHBOARD_PORT,
+    allow_host: Annotated[
+        list[str] | None,
+        typer.Option(help="A name the dashboard answers to besides 127.0.0.1, localhost, [::1]."),
+    ] = None,
 ) -> None:
     """The web dashboard: replay a journal, or follow a live distributed run (web extra)."""
     from hatp.errors import ModelError
@@ -30,4 +34,4 @@ def serve(
 
     if cell is None and journal is None:
         raise ModelError("give a CELL directory to follow, or --journal FILE to replay")
-    serve_dashboard(console, cell, journal, connect or [], host, port)
+    serve_dashboard(console, cell, journal, connect or [], host, port, allow_host or [])

@@ -3,13 +3,12 @@
 
 from __future__ import annotations
 
-import json
-import sqlite3
-from pathlib import Path
 from typing import Any
 
-from hatp.errors import Issue, ModelError
 from hatp.execution.events import Event, EventKind
+from hatp.execution.journal import read_journal
+
+__all__ = ["format_event", "read_journal"]
 
 _NOT_DATA = {"mode", "tasks", "state"}
 """Data keys not listed as ``key=value``: the agent has a column, a plan's tasks are counted,
@@ -35,24 +34,3 @@ def format_event(event: Event) -> str:
         bits.append(f"tasks={len(event.data['tasks'])}")
     bits += [f"{k}={_value(v)}" for k, v in event.data.items() if k not in _NOT_DATA]
     return " ".join(bits).rstrip()
-
-
-def read_journal(path: Path) -> list[Event]:
-    """Every event of a journal file, read only (the file is left as it is).
-
-    Raises:
-        ModelError: no such file, or not a journal.
-    """
-    if not path.is_file():
-        raise ModelError(Issue("no such journal file", path))
-    try:
-        db = sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True)
-        try:
-            rows = db.execute(
-                "SELECT seq, time, kind, task, data FROM events ORDER BY seq"
-            ).fetchall()
-        finally:
-            db.close()
-        return [Event(t, EventKind(k), task, json.loads(d), seq) for seq, t, k, task, d in rows]
-    except (sqlite3.Error, ValueError) as exc:
-        raise ModelError(Issue(f"not a hatp journal ({exc})", path)) from None

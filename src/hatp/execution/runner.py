@@ -12,7 +12,7 @@ from hatp.execution.clock import run_simulated
 from hatp.execution.commands import OperatorCommand, Scenario
 from hatp.execution.events import Event, EventKind
 from hatp.execution.executor import Executor
-from hatp.execution.journal import Journal, resume_point
+from hatp.execution.journal import open_journal
 from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.cell import Cell
 from hatp.planning.objective import Objective, ObjectiveKind
@@ -88,17 +88,20 @@ async def run_node(
 
     Raises:
         InvalidPlanError: ``config.plan`` does not validate against the cell (nothing ran).
+        ModelError: the journal cannot take this run (see :func:`check_journal`; nothing ran).
+        JournalFinished: resuming a journal whose run has ended (nothing ran).
     """
     planner = local_planner(cell, config)
     if config.plan is not None:
         planner.check(config.plan)
     if executor is None:
         executor = simulated_cell(config)
-    journal = Journal(config.journal) if config.journal is not None else None
+    journal, point = (
+        open_journal(config.journal, cell.path.resolve().name, config.resume)
+        if config.journal is not None
+        else (None, None)
+    )
     try:
-        point = resume_point(journal.events()) if journal is not None and config.resume else None
-        if journal is not None and not config.resume and journal.events():
-            raise FileExistsError(f"journal {config.journal} has events: pass resume or a new file")
         loop = asyncio.get_running_loop()
         scale = 1.0 / config.speed if config.realtime else 1.0
         fired: set[int] = set()

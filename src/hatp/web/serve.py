@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -14,7 +14,7 @@ from rich.console import Console
 
 from hatp.execution.central import RunResult
 from hatp.execution.events import Event
-from hatp.execution.journal import Journal
+from hatp.execution.journal import read_journal
 from hatp.model.cell import load_cell
 from hatp.model.gestures import GestureCommand
 from hatp.transport.bus import Bus
@@ -43,8 +43,14 @@ class Server:
         return f"{self.url}/?token={self.token}"
 
 
-def start_server(hub: DashboardHub, host: str = "127.0.0.1", port: int = DEFAULT_PORT) -> Server:
-    """Serve ``hub`` in the background (port 0: any free port).
+def start_server(
+    hub: DashboardHub,
+    host: str = "127.0.0.1",
+    port: int = DEFAULT_PORT,
+    allowed_hosts: Sequence[str] = (),
+) -> Server:
+    """Serve ``hub`` in the background (port 0: any free port), answering to loopback names,
+    ``allowed_hosts`` and the address it is bound to.
 
     Raises:
         OSError: the port is taken.
@@ -52,7 +58,10 @@ def start_server(hub: DashboardHub, host: str = "127.0.0.1", port: int = DEFAULT
     import uvicorn
 
     token = new_token()
-    config = uvicorn.Config(create_app(hub, token), host=host, port=port, log_level="warning")
+    own = [] if host in ("0.0.0.0", "::") else [f"[{host}]" if ":" in host else host]
+    names = [*allowed_hosts, *own]
+    app = create_app(hub, token, names)
+    config = uvicorn.Config(app, host=host, port=port, log_level="warning")
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, name="hatp-dashboard", daemon=True)
     thread.start()
@@ -74,10 +83,10 @@ def start_server(hub: DashboardHub, host: str = "127.0.0.1", port: int = DEFAULT
 
 
 def _announce(console: Console, server: Server, live: bool) -> None:
-    console.print(f"dashboard: {server.url}/", highlight=False)
+    # Reads need the token too: the URL with it is the one to open.
+    console.print(f"dashboard: {server.command_url}", highlight=False)
     if live:
         console.print(f"command token: {server.token}", highlight=False)
-        console.print(f"with commands: {server.command_url}", highlight=False)
 
 
 def wait_for_ctrl_c(console: Console, server: Server) -> None:
@@ -117,6 +126,7 @@ def run_with_dashboard(
     host: str = "127.0.0.1",
     port: int = DEFAULT_PORT,
     linger: bool = True,
+    allowed_hosts: Sequence[str] = (),
 ) -> RunResult:
     """``hatp run --dashboard``: the run on an in-process bus that the dashboard watches and
     sends commands to, every event printed as a line, ``report`` called with the result; the
@@ -131,7 +141,7 @@ def run_with_dashboard(
     with InProcBus() as bus:
         hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
         follow_bus(hub, bus, keys)
-        server = start_server(hub, host, port)
+        server = start_server(hub, host, port, allowed_hosts)
         _announce(console, server, live=True)
         if not options.realtime:
             console.print("simulated time: the run ends at once; --realtime to watch it live")
@@ -152,17 +162,11 @@ def replay_hub(journal: Path, cell: str, gestures: Mapping[str, GestureCommand])
     """A hub holding every event of ``journal`` (a replay: it takes no commands).
 
     Raises:
-        FileNotFoundError: no such journal.
+        ModelError: no such journal, or not one (as ``hatp journal show`` says).
     """
-    if not journal.exists():
-        raise FileNotFoundError(f"no journal {journal}")
     hub = DashboardHub(cell, gestures)
-    store = Journal(journal)
-    try:
-        for event in store.events():
-            hub.push(event)
-    finally:
-        store.close()
+    for event in read_journal(journal):
+        hub.push(event)
     return hub
 
 
@@ -173,6 +177,7 @@ def serve(
     connect: list[str],
     host: str,
     port: int,
+    allowed_hosts: Sequence[str] = (),
 ) -> None:
     """``hatp serve``: replay ``journal``, or follow the run of the cell over Zenoh."""
     cell = load_cell(cell_dir) if cell_dir is not None else None
@@ -181,7 +186,7 @@ def serve(
     gestures = cell.gestures if cell is not None else {}
     if journal is not None:
         hub = replay_hub(journal, keys.cell, gestures)
-        server = start_server(hub, host, port)
+        server = start_server(hub, host, port, allowed_hosts)
         _announce(console, server, live=False)
         wait_for_ctrl_c(console, server)
         return
@@ -191,7 +196,7 @@ def serve(
     try:
         hub = DashboardHub(keys.cell, gestures, command_sender(bus, keys))
         follow_bus(hub, bus, keys)
-        server = start_server(hub, host, port)
+        server = start_server(hub, host, port, allowed_hosts)
         _announce(console, server, live=True)
         wait_for_ctrl_c(console, server)
     finally:

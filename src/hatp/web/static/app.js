@@ -3,7 +3,9 @@
 
 const SVG_NS = "http://www.w3.org/2000/svg";
 const LANES = ["human", "robot"];
-const token = new URLSearchParams(location.search).get("token");
+// The token came in the URL printed at start and is now a cookie the script cannot read (sent
+// with every request of the page): out of the address bar, history and bookmarks it goes.
+if (new URLSearchParams(location.search).has("token")) history.replaceState(null, "", "/");
 let events = [];
 let live = false;
 let shown = null; // null: every event; a number: the replay's position
@@ -323,7 +325,7 @@ async function send(gesture) {
   const note = document.getElementById("command-note");
   const res = await fetch("/api/command", {
     method: "POST",
-    headers: { "Content-Type": "application/json", "X-HATP-Token": token || "" },
+    headers: { "Content-Type": "application/json" },
     body: JSON.stringify({ gesture }),
   });
   note.textContent = res.ok ? `sent ${gesture}` : `refused (${res.status}): ${(await res.json()).detail}`;
@@ -337,13 +339,11 @@ function setupButtons(info) {
     btn.title = b.action ? `${b.command} ${b.action}` : b.command;
     btn.dataset.gesture = b.gesture;
     if (b.command === "stop") btn.className = "stop";
-    btn.disabled = !info.live || !token;
+    btn.disabled = !info.live;
     btn.addEventListener("click", () => send(b.gesture));
     box.append(btn);
   }
-  document.getElementById("command-note").textContent = !info.live
-    ? "a replay: commands are off"
-    : token ? "" : "open the URL printed at start (with ?token=...) to send commands";
+  document.getElementById("command-note").textContent = info.live ? "" : "a replay: commands are off";
 }
 
 function setupReplay() {
