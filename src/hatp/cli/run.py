@@ -16,8 +16,11 @@ from hatp.planning.objective import ObjectiveKind
 def real_time_factor(value: float) -> float:
     """A ``--speed`` option's check (a typer callback, also for ``hatp up`` and the nodes):
     the wall clock is divided by it, so 0, a negative number, NaN and infinity are refused."""
-    if not math.isfinite(value) or value <= 0:
-        raise typer.BadParameter(f"{value} is not a real-time factor: give a number above 0")
+    # Short messages: the usage error line carries the command and the option before them.
+    if not math.isfinite(value):
+        raise typer.BadParameter(f"{value}: not a finite number")
+    if value <= 0:
+        raise typer.BadParameter(f"{value} is not above 0")
     return value
 
 
