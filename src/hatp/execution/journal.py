@@ -174,7 +174,9 @@ def read_journal(path: Path, cell: str | None = None) -> list[Event]:
     try:
         db = sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True)
         try:
-            meta = dict(db.execute("SELECT key, value FROM meta").fetchall())
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master")}
+            # A journal of an older hatp has no meta table: the format check names it.
+            meta = dict(db.execute("SELECT key, value FROM meta")) if "meta" in tables else {}
             rows = db.execute(
                 "SELECT seq, time, kind, task, data FROM events ORDER BY seq"
             ).fetchall()
@@ -183,7 +185,7 @@ def read_journal(path: Path, cell: str | None = None) -> list[Event]:
     except sqlite3.Error as exc:
         raise ModelError(Issue(f"not a hatp journal ({exc})", path)) from None
     if meta.get("format") != str(JOURNAL_FORMAT):
-        found = f"format {meta['format']}" if "format" in meta else "no format recorded"
+        found = f"format {meta['format']}" if "format" in meta else "no format recorded: older?"
         raise ModelError(Issue(f"not a journal of format {JOURNAL_FORMAT} ({found})", path))
     if cell is not None and meta.get("cell") != cell:
         theirs = meta.get("cell", "?")
@@ -211,16 +213,25 @@ def _event(path: Path, row: tuple[Any, ...]) -> Event:
 
 
 def check_journal(path: Path, cell: str, resume: bool) -> ResumePoint | None:
-    """Whether a run of ``cell`` may append to ``path``, read only: where it resumes from
-    (``resume``; a new file resumes from the start), or ``None`` for a new run.
+    """Whether a run of ``cell`` may append to ``path`` (only the folder of a new journal is
+    made): where it resumes from (``resume``; a new file resumes from the start), or ``None``
+    for a new run.
 
     Raises:
-        ModelError: no such folder; not a journal, a bad row, another cell's journal; a
-            journal with events and not ``resume``.
+        ModelError: no folder to resume from, or one that cannot be made; not a journal, a bad
+            row, another cell's journal; a journal with events and not ``resume``.
         JournalFinished: ``resume`` and the journal's run has ended.
     """
     if not path.parent.is_dir():
-        raise ModelError(Issue(f"no such folder {str(path.parent)!r} for the journal", path))
+        if resume:
+            raise ModelError(Issue("no such folder: there is no journal to resume", path))
+        # Like every file a command writes, a new journal gets its folder.
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ModelError(
+                Issue(f"cannot make its folder {str(path.parent)!r} ({exc.strerror})", path)
+            ) from None
     # SQLite takes an empty file for an empty database: it is a new journal.
     new = not path.exists() or (path.is_file() and path.stat().st_size == 0)
     events = [] if new else read_journal(path, cell)
