@@ -42,6 +42,7 @@ LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")
 """The names the dashboard answers to unless more are allowed: a page that reaches it under
 any other name (a DNS-rebinding attack's ``evil.example``) is refused."""
 
+_HEX = frozenset("0123456789abcdefABCDEF:.")
 _DEFAULT_PORTS = {"http": 80, "ws": 80, "https": 443, "wss": 443}
 
 _NO_TOKEN_PAGE = """<!doctype html><meta charset="utf-8"><title>hatp dashboard</title>
@@ -83,15 +84,20 @@ def served_port(scope: Scope) -> int:
 def split_host(value: str) -> tuple[str, int | None] | None:
     """A ``Host`` header (or an origin's authority) as ``(name, port)``, the name in lower case
     and IPv6 addresses in brackets; ``None`` when it is not one."""
-    name, sep, port = value.rpartition(":")
-    if not sep or name.endswith(":") or (value.startswith("[") and not name.endswith("]")):
-        # No port (IPv6 addresses have colons of their own, in brackets).
-        name, port = value, ""
-    if not name or (port and not (port.isascii() and port.isdigit() and len(port) <= 5)):
-        return None
-    if not all(c.isascii() and (c.isalnum() or c in ".-_[]:") for c in name):
+    if value.startswith("["):
+        inside, closed, rest = value[1:].partition("]")
+        name, port = f"[{inside}]", rest[1:]
+        good = bool(closed) and rest[:1] in ("", ":") and all(c in _HEX for c in inside)
+    else:
+        name, _, port = value.partition(":")
+        good = all(c.isascii() and (c.isalnum() or c in ".-_") for c in name)
+    if not good or name in ("", "[]") or not (port == "" or _is_port(port)):
         return None
     return name.lower(), int(port) if port else None
+
+
+def _is_port(text: str) -> bool:
+    return text.isascii() and text.isdigit() and len(text) <= 5
 
 
 class Guard:
@@ -142,7 +148,7 @@ class Guard:
         if not self._ours(where, scheme, port):
             return Refusal(403, f"this dashboard is not served as {host[0]!r} (--allow-host)")
         for origin in headers.get(b"origin", []):
-            if not self._our_origin(origin, port):
+            if not self._our_origin(origin, scheme, port):
                 return Refusal(403, f"requests from the page of {origin!r} are refused")
         if not self._has_token(headers, scope, port):
             return Refusal(401, "the dashboard's token is needed: open the URL printed at start")
@@ -155,14 +161,16 @@ class Guard:
         # Port 0: served where no port is known (a Unix socket); the name alone is checked.
         return name in self.hosts and (port == 0 or given == port)
 
-    def _our_origin(self, origin: str, port: int) -> bool:
+    def _our_origin(self, origin: str, scheme: str, port: int) -> bool:
         # A browser sends "null" from sandboxed frames and files: no page of ours.
         try:
             parts = urlsplit(origin)
         except ValueError:
             return False
+        page_scheme = {"ws": "http", "wss": "https"}.get(scheme, scheme)
         where = split_host(parts.netloc) if parts.netloc else None
-        return where is not None and self._ours(where, parts.scheme, port)
+        ours = where is not None and self._ours(where, parts.scheme, port)
+        return ours and parts.scheme == page_scheme
 
     def _has_token(self, headers: dict[bytes, list[str]], scope: Scope, port: int) -> bool:
         offered = list(headers.get(b"x-hatp-token", []))
