@@ -80,6 +80,8 @@ def test_the_gantt_renders_its_marks_and_legend_and_a_button_causes_a_replan(
             page = browser.new_page(viewport={"width": 1280, "height": 1000})
             page.goto(server.command_url)
             page.wait_for_selector("button[data-gesture=Detection]:not([disabled])")
+            # The token became a cookie no script reads, and left the address bar.
+            assert "token" not in page.url and page.evaluate("document.cookie") == ""
             # The run starts once the page watches, so the button is pressed early in it.
             run.start()
             assert started.wait(10)
@@ -159,7 +161,11 @@ def test_a_replay_draws_stops_and_interrupted_attempts_as_the_run_gantt_does() -
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
             page = browser.new_page(viewport={"width": 1280, "height": 800})
-            page.goto(server.url)
+            # Without the token the page is not served, with it the replay is.
+            refused = page.goto(server.url + "/")
+            assert refused is not None and refused.status == 401
+            assert "URL printed at start" in page.inner_text("body")
+            page.goto(server.command_url)
             page.wait_for_selector("svg#gantt g.mark.stop")
             assert page.locator("svg#gantt rect.stop-span").count() == 1
             assert page.locator("svg#gantt rect.executed.interrupted").count() == 1
