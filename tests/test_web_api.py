@@ -208,7 +208,8 @@ def test_the_token_url_sets_an_httponly_samesite_strict_cookie_for_its_port() ->
 
 
 def test_only_loopback_names_on_the_served_port_are_served_unless_allowed() -> None:
-    client = TestClient(_replay_app(("cell-pc.lan",)), base_url=BASE)
+    client = TestClient(_replay_app(("Cell-PC.lan", "fd00::7")), base_url=BASE)
+    assert client.get("/api/events", headers={**AUTH, "Host": "[fd00::7]:8765"}).status_code == 200
     for host in ("127.0.0.1:8765", "localhost:8765", "LOCALHOST:8765", "[::1]:8765"):
         assert client.get("/api/events", headers={**AUTH, "Host": host}).status_code == 200, host
     assert (

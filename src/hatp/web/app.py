@@ -193,10 +193,12 @@ def create_app(hub: DashboardHub, token: str, allowed_hosts: Iterable[str] = ())
     Args:
         hub: What it shows and where its buttons go.
         token: Needed by every request (the cookie set by ``/?token=...``, or a header).
-        allowed_hosts: Names it answers to besides :data:`LOOPBACK_HOSTS` (IPv6 in brackets).
+        allowed_hosts: Names (or addresses) it answers to besides :data:`LOOPBACK_HOSTS`.
     """
     app = FastAPI(title=f"hatp dashboard: {hub.cell}", docs_url=None, redoc_url=None)
-    app.add_middleware(Guard, token=token, hosts=(*LOOPBACK_HOSTS, *allowed_hosts))
+    # An IPv6 address comes in a Host header in brackets.
+    extra = [f"[{h}]" if ":" in h and not h.startswith("[") else h for h in allowed_hosts]
+    app.add_middleware(Guard, token=token, hosts=(*LOOPBACK_HOSTS, *extra))
     static = resources.files("hatp.web") / "static"
     app.mount("/static", StaticFiles(directory=str(static)), name="static")
     labels = {b.gesture for b in hub.buttons}

@@ -58,9 +58,9 @@ def start_server(
     import uvicorn
 
     token = new_token()
-    own = [] if host in ("0.0.0.0", "::") else [f"[{host}]" if ":" in host else host]
-    names = [*allowed_hosts, *own]
-    app = create_app(hub, token, names)
+    # The address it is bound to is a name for it; a wildcard is none.
+    own = [] if host in ("0.0.0.0", "::") else [host]
+    app = create_app(hub, token, [*allowed_hosts, *own])
     config = uvicorn.Config(app, host=host, port=port, log_level="warning")
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, name="hatp-dashboard", daemon=True)
