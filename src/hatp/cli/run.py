@@ -37,6 +37,10 @@ def run(
         ObjectiveKind, typer.Option(help="What plans minimise.")
     ] = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
+    max_retries: Annotated[
+        int, typer.Option(help="Retries of a failed task, every agent counted; then a safe stop.")
+    ] = 4,
+    max_replans: Annotated[int, typer.Option(help="Replans per run; then a safe stop.")] = 100,
     gantt: GanttOpt = Path("out/run-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -72,6 +76,8 @@ def run(
         objective=objective,
         time_limit=time_limit,
         plan=plan,
+        max_retries=max_retries,
+        max_replans=max_replans,
     )
     if dashboard:
         from hatp.web.serve import run_with_dashboard

@@ -10,6 +10,14 @@ arrive at any time (:mod:`.binding` finds what a gesture means): a requested act
 first, ``done`` ends the current human action, ``stop`` pauses the robot lane, ``resume`` lets it
 go on. Watched nodes that fall silent stop the robot lane (:mod:`.watchdog`).
 
+Every run ends: a task is tried again at most ``max_retries`` times after failing, whoever
+tries it (:class:`~.recovery.Retries`), and a run replans at most ``max_replans`` times; past
+either budget it stops safely and says why. Command storms are bounded: each source is
+rate-limited (:class:`~.commands.RateLimit`), a request repeated while the first is pending is
+merged into it (no replan), and a request that stops the robot interrupts it at most once per
+``interrupt_interval`` seconds; an explicit ``stop`` is always obeyed. Each is counted in the
+:class:`RunResult` and journaled (``command-limited``).
+
 It never dispatches a primitive whose precondition fails, and every plan it uses was validated
 against the current state. When the plan service (the planner node) does not answer, it says so
 (``planner-fallback``) and plans with its local planner.
@@ -26,12 +34,18 @@ from typing import Any
 
 from hatp.errors import ModelError, PlanningError
 from hatp.execution.binding import BindingContext, bind
-from hatp.execution.commands import OperatorCommand
+from hatp.execution.commands import (
+    DEFAULT_COMMAND_BURST,
+    DEFAULT_COMMAND_RATE,
+    DEFAULT_INTERRUPT_INTERVAL,
+    OperatorCommand,
+    RateLimit,
+)
 from hatp.execution.dispatch import Active, Outcome, dispatchable, precedence, task_action
 from hatp.execution.events import Event, EventKind
 from hatp.execution.executor import ExecutionRequest, ExecutionStatus, Executor, SensorEvent
 from hatp.execution.journal import Journal, ResumePoint
-from hatp.execution.recovery import Retries, restart_point, run_task
+from hatp.execution.recovery import DEFAULT_MAX_RETRIES, Retries, restart_point, run_task
 from hatp.execution.watchdog import Watchdog
 from hatp.model.cell import Cell, GroundPrimitive
 from hatp.model.conditions import atom_str
@@ -44,7 +58,11 @@ from hatp.planning.replan import InvalidPlanError, Planner
 from hatp.planning.service import LocalPlanService, PlanService, PlanServiceUnavailable
 from hatp.planning.snapshot import ExecutionSnapshot, Failure, Request
 
-__all__ = ["CentralNode", "Outcome", "RunResult"]
+__all__ = ["DEFAULT_MAX_REPLANS", "CentralNode", "Outcome", "RunResult"]
+
+DEFAULT_MAX_REPLANS = 100
+"""Default replan budget of a run (first plan aside). Runs of ``hatp bench cell`` with fault
+rates up to 0.3 and a few commands replan under 30 times; a run that needs more stops safely."""
 
 
 @dataclass
@@ -64,6 +82,10 @@ class RunResult:
         human_effort: Effort of the human and joint work done (effort points).
         makespan: Time of the end of the run.
         planned_by: Who made each plan (``local``, ``planner node``, ``given``), first first.
+        coalesced_commands: Requests merged into the same request still pending (no replan).
+        rate_limited_commands: Commands dropped by their source's rate limit.
+        skipped_interruptions: Requests that would have stopped the robot within
+            ``interrupt_interval`` of its last interruption (planned without stopping it).
     """
 
     reached_goal: bool
@@ -78,6 +100,14 @@ class RunResult:
     human_effort: float
     makespan: float
     planned_by: list[str] = field(default_factory=list)
+    coalesced_commands: int = 0
+    rate_limited_commands: int = 0
+    skipped_interruptions: int = 0
+
+    @property
+    def replans(self) -> int:
+        """Plans made after the first."""
+        return max(0, len(self.planning_ms) - 1)
 
     def count(self, kind: EventKind) -> int:
         """Number of events of ``kind``."""
@@ -99,7 +129,14 @@ class CentralNode:
             ``timeout_margin`` seconds) is cancelled and counts as failed.
         resume: Where a crashed run stood (from its journal).
         time_scale: Cell seconds per loop second (the speed-up of a real-time demo).
-        max_retries: How often a task that no other agent can do is tried again after failing.
+        max_retries: How often a task is tried again after failing, by any agent (alternating
+            agents counted); past it the run stops safely naming the task.
+        max_replans: How often the run may replan (first plan aside); past it a failure stops
+            the run safely and an operator request is refused.
+        command_rate: Commands per second (cell time) accepted from each source, on average.
+        command_burst: Commands a source may send at once before its rate applies.
+        interrupt_interval: Seconds (cell time) a request that stops the robot waits after the
+            robot's last interruption; a request within it is planned without stopping it.
         deadlines: Node role -> seconds it may stay silent (heartbeats, :meth:`heartbeat`);
             past it the robot lane stops safely until every watched node is heard again.
             Seconds of the loop's clock, not cell time: a sped-up demo keeps real deadlines.
@@ -117,7 +154,11 @@ class CentralNode:
     timeout_margin: float = 10.0
     resume: ResumePoint | None = None
     time_scale: float = 1.0
-    max_retries: int = 2
+    max_retries: int = DEFAULT_MAX_RETRIES
+    max_replans: int = DEFAULT_MAX_REPLANS
+    command_rate: float = DEFAULT_COMMAND_RATE
+    command_burst: int = DEFAULT_COMMAND_BURST
+    interrupt_interval: float = DEFAULT_INTERRUPT_INTERVAL
     deadlines: Mapping[str, float] = field(default_factory=dict)
     plans: PlanService | None = None
     given_plan: Plan | None = None
@@ -152,6 +193,15 @@ class CentralNode:
         self.refused_requests = 0
         self.human_effort = 0.0
         self._retries = Retries(self.cell, self.max_retries)
+        if self.max_replans < 0 or self.interrupt_interval < 0:
+            raise ValueError("max_replans and interrupt_interval must be >= 0")
+        self._rate = RateLimit(self.command_rate, self.command_burst)
+        # Sources whose drops since their last accepted command are already journaled (once).
+        self._limited: set[str] = set()
+        self._last_interrupt: float | None = None
+        self.coalesced_commands = 0
+        self.rate_limited_commands = 0
+        self.skipped_interruptions = 0
         self._watchdog = Watchdog(self.deadlines, 0.0)
         if self.resume is not None:
             self._offset = self.resume.time
@@ -296,6 +346,9 @@ class CentralNode:
             self.human_effort,
             self.now(),
             list(self.planned_by),
+            self.coalesced_commands,
+            self.rate_limited_commands,
+            self.skipped_interruptions,
         )
 
     # --- planning -----------------------------------------------------------------------------
@@ -349,7 +402,13 @@ class CentralNode:
         requested: Request | None = None,
         reason: str = "",
     ) -> None:
-        """Plan or replan; a plan the validator refuses ends the run (raises _Stop)."""
+        """Plan or replan; a plan the validator refuses, or a replan past the budget, ends the
+        run (raises _Stop)."""
+        if not first and len(self.planning_ms) > self.max_replans:
+            raise _Stop(
+                f"replan budget of {self.max_replans} per run used up"
+                + (f" (next: {reason})" if reason else "")
+            )
         t0 = time.perf_counter()
         repeated = requested is not None and self._repeated(requested)
         snapshot = None if first else self.snapshot(failed, requested)
@@ -436,8 +495,7 @@ class CentralNode:
         if act.name in self.cell.tasks:
             failure = self._retries.failed(act.name, act.mode, postpone)
             if failure is None:
-                n = self._retries.failures[act.name]
-                raise _Stop(f"{act.name} failed {n} times and no other agent can do it")
+                raise _Stop(self._retries.exhausted(act.name))
             self._replan(failed=failure, reason=f"{act.name} failed")
         else:
             # An inserted task that failed is dropped: the process does not need it.
@@ -494,6 +552,9 @@ class CentralNode:
 
     async def _on_command(self, cmd: OperatorCommand) -> None:
         spec = self.cell.gestures.get(cmd.gesture)
+        # A stop is always obeyed (it never interrupts twice: a paused robot runs nothing).
+        if (spec is None or spec.kind is not CommandKind.STOP) and not self._admit(cmd):
+            return
         if spec is None or spec.kind is CommandKind.IGNORE:
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="ignore")
             return
@@ -506,7 +567,8 @@ class CentralNode:
             return
         if spec.kind is CommandKind.STOP:
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="stop")
-            await self._interrupt(Agent.ROBOT)
+            if await self._interrupt(Agent.ROBOT):
+                self._last_interrupt = self.now()
             self.robot_paused = True
             self.emit(EventKind.STOP, None, reason="operator")
             return
@@ -537,11 +599,37 @@ class CentralNode:
                 ignored="already running or done",
             )
             return
+        if any(r.task == name for r in self.requests):
+            # The same request is still pending: one request, one plan.
+            self.coalesced_commands += 1
+            self.emit(
+                EventKind.COMMAND_LIMITED,
+                name,
+                gesture=cmd.gesture,
+                source=cmd.source,
+                limit="coalesced",
+                count=self.coalesced_commands,
+            )
+            return
         self.emit(
             EventKind.COMMAND, name, gesture=cmd.gesture, command="request", action=spec.action
         )
         if spec.stop_robot:
-            await self._interrupt(Agent.ROBOT)
+            last = self._last_interrupt
+            if last is not None and self.now() - last < self.interrupt_interval:
+                self.skipped_interruptions += 1
+                self.emit(
+                    EventKind.COMMAND_LIMITED,
+                    name,
+                    gesture=cmd.gesture,
+                    source=cmd.source,
+                    limit="interrupt",
+                    count=self.skipped_interruptions,
+                    reason=f"robot interrupted {self.now() - last:.1f} s ago "
+                    f"(interval {self.interrupt_interval:g} s)",
+                )
+            elif await self._interrupt(Agent.ROBOT):
+                self._last_interrupt = self.now()
         try:
             self._replan(requested=Request(ref, spec.mode), reason=f"{cmd.gesture}: {name}")
         except _Stop as stop:
@@ -550,6 +638,26 @@ class CentralNode:
             self.emit(
                 EventKind.COMMAND, name, gesture=cmd.gesture, command="request", ignored=str(stop)
             )
+
+    def _admit(self, cmd: OperatorCommand) -> bool:
+        """Whether ``cmd`` is within its source's rate; a drop is counted, and journaled once
+        per run of drops of that source."""
+        if self._rate.allow(cmd.source, self.now()):
+            self._limited.discard(cmd.source)
+            return True
+        self.rate_limited_commands += 1
+        if cmd.source not in self._limited:
+            self._limited.add(cmd.source)
+            self.emit(
+                EventKind.COMMAND_LIMITED,
+                None,
+                gesture=cmd.gesture,
+                source=cmd.source,
+                limit="rate",
+                count=self.rate_limited_commands,
+                reason=f"over {self._rate.rate:g}/s (burst {self._rate.burst})",
+            )
+        return False
 
     def _binding_context(self) -> BindingContext:
         done = set(self.done)
@@ -563,7 +671,8 @@ class CentralNode:
             planned=[t for t in planned if t not in done and t not in self.running],
         )
 
-    async def _interrupt(self, agent: Agent) -> None:
+    async def _interrupt(self, agent: Agent) -> int:
+        """Stop ``agent``'s running tasks (their done steps are kept): how many."""
         targets = [a for a in self.running.values() if agent in a.mode.agents]
         for act in targets:
             if act.handle is not None:
@@ -573,6 +682,7 @@ class CentralNode:
                 with contextlib.suppress(asyncio.CancelledError):
                     await act.runner
                 self._on_runner_done(act.runner)
+        return len(targets)
 
     async def _cancel_all(self) -> None:
         for act in list(self.running.values()):

@@ -3,22 +3,70 @@ relative to events, and scripted faults."""
 
 from __future__ import annotations
 
+import math
 import random
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from hatp.errors import Issue, ModelError
 from hatp.execution.sim import ScriptedFault
 from hatp.model.yamlio import YDict, line_of, load_yaml
 
+DEFAULT_COMMAND_RATE = 2.0
+"""Default commands per second accepted from one source (cell time), on average."""
+DEFAULT_COMMAND_BURST = 5
+"""Default commands one source may send at once before its rate applies."""
+DEFAULT_INTERRUPT_INTERVAL = 5.0
+"""Default seconds (cell time) between two interruptions of the robot by operator requests."""
+
 
 @dataclass(frozen=True)
 class OperatorCommand:
-    """A gesture the cell should react to (from the recogniser, a button or a script)."""
+    """A gesture the cell should react to (from the recogniser, a button or a script).
+
+    Attributes:
+        gesture: The label (a key of ``gestures.yaml``).
+        confidence: The recogniser's confidence.
+        source: Who sent it (the recogniser, the dashboard, a script): each source has its
+            own rate limit.
+    """
 
     gesture: str
     confidence: float = 1.0
+    source: str = "operator"
+
+
+@dataclass
+class RateLimit:
+    """A token bucket per source: ``burst`` commands at once, then ``rate`` per second.
+
+    Args:
+        rate: Commands per second, on average (> 0).
+        burst: Commands accepted at once (>= 1).
+    """
+
+    rate: float = DEFAULT_COMMAND_RATE
+    burst: int = DEFAULT_COMMAND_BURST
+    _tokens: dict[str, float] = field(init=False, default_factory=dict)
+    _seen: dict[str, float] = field(init=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate) and self.rate > 0) or self.burst < 1:
+            raise ValueError(f"rate must be > 0 and burst >= 1, not {self.rate}, {self.burst}")
+
+    def allow(self, source: str, now: float) -> bool:
+        """Whether a command of ``source`` at time ``now`` (seconds) is accepted."""
+        last = self._seen.get(source, now)
+        tokens = min(
+            float(self.burst), self._tokens.get(source, self.burst) + (now - last) * self.rate
+        )
+        self._seen[source] = now
+        if tokens >= 1.0:
+            self._tokens[source] = tokens - 1.0
+            return True
+        self._tokens[source] = tokens
+        return False
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,9 @@ from functools import partial
 from pathlib import Path
 
 from hatp.errors import Issue, ModelError
+from hatp.execution.central import DEFAULT_MAX_REPLANS
 from hatp.execution.commands import Scenario, load_scenario, random_scenario
+from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.execution.runner import RunConfig
 from hatp.execution.sim import Faults
 from hatp.model.cell import Cell
@@ -54,6 +56,8 @@ class RunOptions:
         time_limit: Planning budget per plan (seconds).
         plan: A plan file to execute first instead of planning from scratch.
         deadlines: Node role -> seconds of silence before the robot lane stops.
+        max_retries: Retry budget of each task (every agent counted).
+        max_replans: Replan budget of the run.
     """
 
     seed: int = 0
@@ -69,6 +73,8 @@ class RunOptions:
     time_limit: float = 2.0
     plan: Path | None = None
     deadlines: Mapping[str, float] = field(default_factory=dict)
+    max_retries: int = DEFAULT_MAX_RETRIES
+    max_replans: int = DEFAULT_MAX_REPLANS
 
     def config(self, cell: Cell, gestures: tuple[tuple[float, str], ...] = ()) -> RunConfig:
         """The run configuration for ``cell``: the scenario file (checked against the cell's
@@ -77,6 +83,12 @@ class RunOptions:
         Raises:
             ModelError: a bad option or file, named with its field.
         """
+        for name, value in (
+            ("--max-retries", self.max_retries),
+            ("--max-replans", self.max_replans),
+        ):
+            if value < 0:
+                raise ModelError(Issue(f"must be >= 0, not {value}", field=name))
         if self.resume and self.journal is None:
             raise ModelError(Issue("--resume needs --journal FILE", field="--resume"))
         scenario = Scenario()
@@ -108,4 +120,6 @@ class RunOptions:
             resume=self.resume,
             deadlines=self.deadlines,
             plan=Plan.from_json(self.plan) if self.plan is not None else None,
+            max_retries=self.max_retries,
+            max_replans=self.max_replans,
         )

@@ -35,6 +35,12 @@ class EventKind(StrEnum):
     """A running task was stopped (operator command); its done steps are kept."""
     COMMAND = "command"
     """An operator command arrived; data: gesture, kind, action."""
+    COMMAND_LIMITED = "command-limited"
+    """Operator commands were held back so a storm cannot flood the cell; data: gesture,
+    source, limit (``rate``: dropped by the source's rate limit, journaled once per run of drops
+    of that source; ``coalesced``: the same request was still pending, merged into it;
+    ``interrupt``: planned without stopping the robot, interrupted too recently), count (of
+    that limit so far in the run), reason."""
     SENSOR = "sensor"
     """A sensor event changed the world state; data: name, add, delete."""
     STOP = "stop"

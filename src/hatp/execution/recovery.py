@@ -184,28 +184,50 @@ async def _run_recovery(
     return True
 
 
-class Retries:
-    """How a task that failed after its recoveries is planned again.
+DEFAULT_MAX_RETRIES = 4
+"""Default retry budget of a task: tries after its first failure, whoever does them. Enough for
+every run of ``hatp bench cell``'s fault rates up to 0.3 to reach the goal; a grasp that always
+fails ends in a safe stop after 5 tries (robot, both, robot, ...) instead of alternating
+forever."""
 
-    With another agent for it, without the mode it failed in; with none, as it was, at most
-    ``max_retries`` times; postponed when a recovery asked for it.
+
+class Retries:
+    """How a task that failed after its recoveries is planned again, within its retry budget.
+
+    With another agent for it, without the mode it failed in; with none, as it was; postponed
+    when a recovery asked for it. Every failure of a task counts against one budget whatever
+    mode it was tried in, so a task alternating between the robot and joint work cannot be
+    retried forever.
 
     Args:
         cell: The cell.
-        max_retries: How often a task that no other agent can do is tried again.
+        max_retries: How often a task is tried again after failing (every mode together).
     """
 
-    def __init__(self, cell: Cell, max_retries: int) -> None:
+    def __init__(self, cell: Cell, max_retries: int = DEFAULT_MAX_RETRIES) -> None:
+        if max_retries < 0:
+            raise ValueError(f"max_retries must be >= 0, not {max_retries}")
         self.cell = cell
         self.max_retries = max_retries
         self.failures: Counter[str] = Counter()
         """Process task -> times it failed."""
+        self.tried: dict[str, list[Mode]] = {}
+        """Process task -> the mode of each failed try, in order (what a safe stop reports)."""
 
     def failed(self, name: str, mode: Mode, postpone: bool) -> Failure | None:
-        """The failure to replan with; None when the task has failed too often."""
+        """The failure to replan with; None when the task has used up its retry budget."""
         self.failures[name] += 1
+        self.tried.setdefault(name, []).append(mode)
+        if self.failures[name] > self.max_retries:
+            return None
         others = [m for m in self.cell.tasks[name].modes if m is not mode]
         exclude = mode if others and not postpone else None
-        if exclude is None and not postpone and self.failures[name] > self.max_retries:
-            return None
         return Failure(name, exclude, postpone)
+
+    def exhausted(self, name: str) -> str:
+        """Why ``name`` is not tried again (the reason of the safe stop)."""
+        modes = ", ".join(m.value for m in self.tried.get(name, []))
+        return (
+            f"{name} failed {self.failures[name]} times ({modes}): "
+            f"retry budget of {self.max_retries} per task used up"
+        )

@@ -7,12 +7,19 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hatp.execution.central import CentralNode, RunResult
+from hatp.execution.central import DEFAULT_MAX_REPLANS, CentralNode, RunResult
 from hatp.execution.clock import run_simulated
-from hatp.execution.commands import OperatorCommand, Scenario
+from hatp.execution.commands import (
+    DEFAULT_COMMAND_BURST,
+    DEFAULT_COMMAND_RATE,
+    DEFAULT_INTERRUPT_INTERVAL,
+    OperatorCommand,
+    Scenario,
+)
 from hatp.execution.events import Event, EventKind
 from hatp.execution.executor import Executor
 from hatp.execution.journal import Journal, resume_point
+from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.execution.sim import Faults, SimulatedCell
 from hatp.model.cell import Cell
 from hatp.planning.objective import Objective, ObjectiveKind
@@ -43,6 +50,13 @@ class RunConfig:
         plan: A plan to execute first instead of a first plan from the planner (``hatp run
             --plan``); validated against the cell before anything runs. A resumed run replans
             from its journal instead.
+        max_retries: Retry budget of each task: tries after it failed, every agent counted
+            (default 4); past it a safe stop names the task.
+        max_replans: Replan budget of the run (default 100); past it a safe stop.
+        command_rate: Commands per second accepted from each source (default 2).
+        command_burst: Commands a source may send at once (default 5).
+        interrupt_interval: Seconds between two interruptions of the robot by operator
+            requests (default 5).
     """
 
     solver: Solver
@@ -58,6 +72,11 @@ class RunConfig:
     resume: bool = False
     deadlines: Mapping[str, float] = field(default_factory=dict)
     plan: Plan | None = None
+    max_retries: int = DEFAULT_MAX_RETRIES
+    max_replans: int = DEFAULT_MAX_REPLANS
+    command_rate: float = DEFAULT_COMMAND_RATE
+    command_burst: int = DEFAULT_COMMAND_BURST
+    interrupt_interval: float = DEFAULT_INTERRUPT_INTERVAL
 
 
 def local_planner(cell: Cell, config: RunConfig) -> Planner:
@@ -130,6 +149,11 @@ async def run_node(
             deadlines=config.deadlines,
             plans=None if plans is None else plans(planner),
             given_plan=config.plan,
+            max_retries=config.max_retries,
+            max_replans=config.max_replans,
+            command_rate=config.command_rate,
+            command_burst=config.command_burst,
+            interrupt_interval=config.interrupt_interval,
         )
         offset = point.time if point is not None else 0.0
         for entry in config.scenario.commands:
