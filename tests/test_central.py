@@ -320,28 +320,17 @@ def test_random_commands_are_seeded_and_reach_the_node(cell: Cell) -> None:
     assert [t for t, _ in got] == pytest.approx(times)
 
 
-def test_a_repeated_request_is_planned_once_in_its_first_place(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    from hatp.planning.replan import Planner
-
+def test_a_repeated_request_is_planned_once_in_its_first_place() -> None:
     cell = load_cell(EXAMPLES / "draping")
-    asked: list[list[str]] = []
-    replan = Planner.replan
-
-    def recording(self: Planner, *args: object, **kwargs: object) -> object:
-        # The real planner plans; this only records which requests it was given.
-        requested = kwargs.get("requested") or []
-        asked.append([r.task for r in requested])  # type: ignore[union-attr]
-        return replan(self, *args, **kwargs)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(Planner, "replan", recording)
     # The operator presses Detection five times while the robot is busy with the first ply.
     presses = tuple(ScriptEntry("Detection", at=1.0 + k * 0.5) for k in range(5))
     config = RunConfig(ExactSolver(), scenario=Scenario(presses), faults=Faults(spread=0.0))
     result = run_cell(cell, config)
     assert result.reached_goal
-    assert len(asked) >= 5 and all(len(tasks) == len(set(tasks)) for tasks in asked)
+    # One request, one replan: the four repeats are merged into the pending one.
+    assert result.replans == 1 and result.coalesced_commands == 4
+    merged = [e for e in result.events if e.kind is EventKind.COMMAND_LIMITED]
+    assert [e.data["limit"] for e in merged] == ["coalesced"] * 4
     scans = Counter(
         e.task for e in result.events if e.kind is EventKind.DISPATCH and "scan" in str(e.task)
     )

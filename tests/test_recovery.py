@@ -71,12 +71,27 @@ def test_a_failed_task_restarts_from_the_latest_step_it_can_run_from(cell: Cell)
 
 
 def test_retries_change_agent_when_another_can_and_give_up_after_the_limit(cell: Cell) -> None:
-    retries = Retries(cell, max_retries=1)
+    retries = Retries(cell, max_retries=2)
     assert retries.failed(TRANSPORT, Mode.ROBOT, postpone=False) == Failure(TRANSPORT, Mode.ROBOT)
     assert retries.failed(TRANSPORT, Mode.ROBOT, postpone=True) == Failure(TRANSPORT, None, True)
     only_human = next(n for n, t in cell.tasks.items() if t.modes == (Mode.HUMAN,))
     assert retries.failed(only_human, Mode.HUMAN, postpone=False) == Failure(only_human)
+    assert retries.failed(only_human, Mode.HUMAN, postpone=False) == Failure(only_human)
     assert retries.failed(only_human, Mode.HUMAN, postpone=False) is None
+
+
+def test_alternating_agents_use_up_one_retry_budget(cell: Cell) -> None:
+    # Robot and joint transport take turns on a failing grasp: every try counts.
+    retries = Retries(cell, max_retries=3)
+    tries = [Mode.ROBOT, Mode.BOTH, Mode.ROBOT, Mode.BOTH]
+    got = [retries.failed(TRANSPORT, mode, postpone=False) for mode in tries]
+    assert got[:3] == [Failure(TRANSPORT, m) for m in tries[:3]]
+    assert got[3] is None
+    assert retries.exhausted(TRANSPORT) == (
+        f"{TRANSPORT} failed 4 times (robot, both, robot, both): retry budget of 3 per task used up"
+    )
+    with pytest.raises(ValueError, match="max_retries"):
+        Retries(cell, max_retries=-1)
 
 
 def _run_transport(cell: Cell, faults: Faults) -> tuple[Outcome, int, list[EventKind]]:

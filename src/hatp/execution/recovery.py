@@ -227,7 +227,8 @@ class Retries:
     def exhausted(self, name: str) -> str:
         """Why ``name`` is not tried again (the reason of the safe stop)."""
         modes = ", ".join(m.value for m in self.tried.get(name, []))
+        n = self.failures[name]
         return (
-            f"{name} failed {self.failures[name]} times ({modes}): "
+            f"{name} failed {n} time{'s' if n != 1 else ''} ({modes}): "
             f"retry budget of {self.max_retries} per task used up"
         )
