@@ -115,6 +115,11 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
         "failures", str(result.count(EventKind.FAILURE) + result.count(EventKind.PRECONDITION))
     )
     t.add_row("operator commands", str(result.count(EventKind.COMMAND)))
+    held = (result.coalesced_commands, result.rate_limited_commands, result.skipped_interruptions)
+    if any(held):
+        t.add_row(
+            "commands merged / rate-limited / robot not re-stopped", " / ".join(map(str, held))
+        )
     if result.planned_by[:1] == ["given"]:
         t.add_row("first plan", "given (--plan), validated")
     elif ms:
