@@ -47,6 +47,11 @@ def test_cell_benchmark_counts_what_happened() -> None:
     assert f["trials"] == 4
     assert f["reached_goal"] + f["safe_stop"] == pytest.approx(1.0)
     assert f["unmet_precondition_dispatches"] == 0 and f["journal_events_lost"] == 0
+    # Both fault regimes take turns; every run ends in the goal or a safe stop with a reason.
+    assert [r["trials"] for r in f["regimes"].values()] == [2, 2]
+    assert f["goal_or_safe_stop_with_reason"] == 1.0 and f["ended_otherwise"] == 0
+    assert f["runs_past_budget"] == 0 and f["invalid_plans"] == 0
+    assert "rates up to 1.0" in md and "runs past the budget" in md
     m = data["manual"]
     # The robot takes work off the operator: less effort than doing it all by hand.
     assert m["hrc"]["human_effort"] < m["manual"]["human_effort"]

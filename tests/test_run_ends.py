@@ -19,6 +19,10 @@ from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.execution.runner import RunConfig, run_cell
 from hatp.execution.sim import Faults, ScriptedFault
 from hatp.model.cell import Cell, load_cell
+from hatp.model.refs import parse_ref
+from hatp.planning.problem import Mode
+from hatp.planning.replan import Planner
+from hatp.planning.snapshot import ExecutionSnapshot, Failure, Running
 from hatp.planning.solvers.exact import ExactSolver
 from hatp.planning.solvers.greedy import GreedySolver
 from tests.conftest import EXAMPLES
@@ -131,3 +135,20 @@ def test_hatp_run_takes_the_budgets_and_stops_safely(tmp_path: Path) -> None:
     assert "failed 1 time (robot): retry budget of 0 per task used up" in result.output
     bad = CliRunner().invoke(app, [*args, "--max-replans", "-1"])
     assert bad.exit_code == 2 and "--max-replans: must be >= 0" in bad.output
+
+
+def test_a_task_failing_while_a_requested_scan_runs_is_replanned(cell: Cell) -> None:
+    # Found by the fault trials at rates up to 1.0: the replan refused the running inserted
+    # scan as an unknown task and the run stopped with "no valid plan".
+    scan = "piece-detection-scan(ply4)"
+    ref = parse_ref(scan)
+    assert ref is not None
+    snapshot = ExecutionSnapshot(
+        state=cell.init,
+        running={scan: Running(Mode.ROBOT, 2.0), "draping(ply2)": Running(Mode.HUMAN, 5.0)},
+        inserted=(ref,),
+        failed=Failure("transport(ply1)", Mode.ROBOT),
+    )
+    plan = Planner(cell, GreedySolver()).replan(snapshot)
+    tasks = [e.task for e in plan.tasks]
+    assert scan not in tasks and "transport(ply1)" in tasks

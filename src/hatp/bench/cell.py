@@ -2,9 +2,10 @@
 
 - Table III protocol in execution: 20 trials of 5 plies with operator commands at random times;
   first-plan time, mean replan time per trial, validity of every plan.
-- Randomised trials with faults: share reaching the goal, share ending in a safe stop (with the
-  reasons), primitives dispatched with unmet preconditions (must be 0), events lost from the
-  journal (must be 0).
+- Randomised trials with faults, rates up to 0.3 and up to 1.0 in turn: share reaching the goal,
+  share ending in a safe stop (with the reasons), primitives dispatched with unmet preconditions,
+  invalid plans, events lost from the journal and runs past their retry or replan budget (each
+  must be 0).
 - The HRC plan against the manual process (the same cell, the human does everything): process
   time and operator effort, as the DrapeBot evaluations report them.
 """
@@ -15,6 +16,7 @@ import random
 import sqlite3
 import statistics
 import tempfile
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import replace
@@ -82,30 +84,60 @@ def protocol(
     }
 
 
+_REGIMES = ("rates up to 0.3", "rates up to 1.0")
+"""The two fault regimes, taking turns trial by trial: the cell as it usually fails, and faults
+up to always (a grasp that never holds, a detection that never finds, an executor that never
+answers), where only the retry and replan budgets end the run."""
+
+
+def _trial_faults(rng: random.Random, high: bool) -> Faults:
+    if high:
+        return Faults(
+            grasp=rng.uniform(0, 1.0),
+            detect=rng.uniform(0, 1.0),
+            human_slow=rng.uniform(1.0, 4.0),
+            timeout=rng.uniform(0, 1.0),
+            spread=None,
+        )
+    return Faults(
+        grasp=rng.uniform(0, 0.3),
+        detect=rng.uniform(0, 0.3),
+        human_slow=rng.uniform(1.0, 1.5),
+        timeout=rng.uniform(0, 0.02),
+        spread=None,
+    )
+
+
+def _reason_kind(reason: str) -> str:
+    """A safe stop's reason without the task it names (what the table groups by)."""
+    for kind in ("retry budget", "replan budget"):
+        if kind in reason:
+            return f"{kind} used up"
+    return reason.split(":")[0]
+
+
 def faults_trials(
     cell: Cell, solver: str, trials: int, progress: Callable[[], None] | None = None
 ) -> dict[str, Any]:
-    """Randomised faults and commands; every run journaled to SQLite and read back."""
-    goal = safe = unmet = lost = 0
+    """Randomised faults and commands, the two regimes of ``_REGIMES`` in turn; every run
+    journaled to SQLite and read back, and checked to end within its budgets."""
+    unmet = lost = invalid = past_budget = unexplained = 0
+    max_replans = 0
     reasons: Counter[str] = Counter()
+    regimes = {r: {"trials": 0, "reached_goal": 0, "safe_stop": 0} for r in _REGIMES}
     makespans = []
+    t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for trial in range(trials):
             rng = random.Random(10_000 + trial)
-            faults = Faults(
-                grasp=rng.uniform(0, 0.3),
-                detect=rng.uniform(0, 0.3),
-                human_slow=rng.uniform(1.0, 1.5),
-                timeout=rng.uniform(0, 0.02),
-                spread=None,
-            )
+            regime = _REGIMES[trial % 2]
             path = Path(tmp) / f"trial{trial}.sqlite"
             config = RunConfig(
                 get_solver(solver),
                 Objective(ObjectiveKind.LEXICOGRAPHIC),
                 time_limit=1.0,
                 seed=trial,
-                faults=faults,
+                faults=_trial_faults(rng, high=trial % 2 == 1),
                 scenario=_random_commands(rng, 700.0, rng.randint(0, 3)),
                 journal=path,
             )
@@ -113,23 +145,44 @@ def faults_trials(
             db = sqlite3.connect(path)
             stored = db.execute("SELECT COUNT(*) FROM events").fetchone()[0]
             db.close()
+            path.unlink()
             lost += len(result.events) - int(stored)
             unmet += result.unmet_dispatches
-            if result.reached_goal:
-                goal += 1
+            invalid += result.invalid_plans
+            max_replans = max(max_replans, result.replans)
+            failures = Counter(e.task for e in result.events if e.kind is EventKind.TASK_FAILED)
+            if result.replans > config.max_replans or any(
+                n > config.max_retries + 1 for n in failures.values()
+            ):
+                past_budget += 1
+            last = result.events[-1].kind if result.events else None
+            regimes[regime]["trials"] += 1
+            if result.reached_goal and last is EventKind.GOAL:
+                regimes[regime]["reached_goal"] += 1
                 makespans.append(result.makespan)
+            elif last is EventKind.SAFE_STOP and result.reason:
+                regimes[regime]["safe_stop"] += 1
+                reasons[_reason_kind(result.reason)] += 1
             else:
-                safe += 1
-                reasons[result.reason.split(":")[0]] += 1
+                unexplained += 1
             if progress:
                 progress()
+    goal = sum(r["reached_goal"] for r in regimes.values())
+    safe = sum(r["safe_stop"] for r in regimes.values())
     return {
         "trials": trials,
+        "wall_s": time.perf_counter() - t0,
         "reached_goal": goal / trials,
         "safe_stop": safe / trials,
+        "goal_or_safe_stop_with_reason": (goal + safe) / trials,
+        "ended_otherwise": unexplained,
         "safe_stop_reasons": dict(reasons),
+        "regimes": regimes,
         "unmet_precondition_dispatches": unmet,
+        "invalid_plans": invalid,
         "journal_events_lost": lost,
+        "runs_past_budget": past_budget,
+        "max_replans": max_replans,
         "makespan_s": summarize(makespans).as_dict(1.0) if makespans else None,
     }
 
@@ -197,21 +250,46 @@ def cell_benchmark(
     )
     md += ["", f"## {faults['trials']} randomised trials with faults", ""]
     md.append(
+        "Two regimes in turn: fault rates up to 0.3 (the cell as it usually fails) and up to "
+        "1.0 (faults that always happen: only the retry and replan budgets end the run). "
+        f"Fault trials took {faults['wall_s']:.0f} s."
+    )
+    md.append("")
+    md.append(
+        markdown_table(
+            ["regime", "trials", "reached goal", "safe stop with a reason"],
+            [
+                [
+                    name,
+                    r["trials"],
+                    f"{r['reached_goal'] / max(1, r['trials']):.1%}",
+                    f"{r['safe_stop'] / max(1, r['trials']):.1%}",
+                ]
+                for name, r in faults["regimes"].items()
+            ],
+        )
+    )
+    md.append("")
+    md.append(
         markdown_table(
             [
-                "reached goal",
-                "safe stop",
+                "goal or safe stop with a reason",
                 "safe-stop reasons",
                 "unmet-precondition dispatches",
+                "invalid plans",
                 "journal events lost",
+                "runs past the budget",
+                "most replans in a run",
             ],
             [
                 [
-                    f"{faults['reached_goal']:.1%}",
-                    f"{faults['safe_stop']:.1%}",
+                    f"{faults['goal_or_safe_stop_with_reason']:.1%}",
                     "; ".join(f"{k} ({v})" for k, v in faults["safe_stop_reasons"].items()) or "-",
                     faults["unmet_precondition_dispatches"],
+                    faults["invalid_plans"],
                     faults["journal_events_lost"],
+                    faults["runs_past_budget"],
+                    faults["max_replans"],
                 ]
             ],
         )

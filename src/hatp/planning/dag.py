@@ -173,7 +173,9 @@ class PlanDAG:
         extra = dict(extra or {})
         restrict = {k: set(v) for k, v in (modes or {}).items()}
         firsts = [first] if isinstance(first, str) else list(first or ())
-        for n in [*done_set, *running, *restrict, *firsts, *last]:
+        # A running task may also be an inserted action (a scan the operator asked for): it is
+        # neither planned nor in ``extra``, only waited for.
+        for n in [*done_set, *restrict, *firsts, *last]:
             if n not in cell.tasks and n not in extra:
                 raise ValueError(f"unknown task {n!r}")
         names = [n for n in cell.tasks if n not in done_set and n not in running]
