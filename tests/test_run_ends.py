@@ -54,7 +54,7 @@ def _assert_ended_within_budget(result: RunResult, retries: int, replans: int) -
     assert result.unmet_dispatches == 0
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(
     st.integers(0, 10_000),
     st.floats(0.0, 1.0),

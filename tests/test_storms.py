@@ -4,6 +4,7 @@ pending one, the robot interrupted at most once per interval; each counted and j
 
 from __future__ import annotations
 
+import math
 import random
 from asyncio import get_running_loop
 from pathlib import Path
@@ -63,6 +64,8 @@ def test_a_source_gets_its_burst_then_its_rate() -> None:
     assert limit.allow("b", 0.0)  # another source has its own bucket
     assert not limit.allow("a", 0.2) and limit.allow("a", 0.5)
     assert [limit.allow("a", 10.0) for _ in range(4)] == [True, True, True, False]
+    unlimited = RateLimit(rate=math.inf, burst=1)
+    assert all(unlimited.allow("a", 0.0) for _ in range(100))
     with pytest.raises(ValueError, match="rate"):
         RateLimit(rate=0.0)
 

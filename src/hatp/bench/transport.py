@@ -17,6 +17,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import math
 import socket
 import statistics
 import subprocess
@@ -163,7 +164,14 @@ def inprocess(
 
         bus.subscribe(keys.plan, on_message)
         bus.subscribe(keys.event, on_message)
-        config = RunConfig(get_solver(solver), realtime=True, speed=1.0)
+        # Every press is timed to its replan: no rate limit, no merging of repeated requests.
+        config = RunConfig(
+            get_solver(solver),
+            realtime=True,
+            speed=1.0,
+            command_rate=math.inf,
+            coalesce_requests=False,
+        )
         if planner_node:
             bus.serve(keys.planner, PlannerService(Planner(cell, get_solver(solver))))
         node = asyncio.ensure_future(

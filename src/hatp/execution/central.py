@@ -137,6 +137,8 @@ class CentralNode:
         command_burst: Commands a source may send at once before its rate applies.
         interrupt_interval: Seconds (cell time) a request that stops the robot waits after the
             robot's last interruption; a request within it is planned without stopping it.
+        coalesce_requests: Merge a request into the same one still pending (off only to time
+            each request's replan, as ``hatp bench transport`` does).
         deadlines: Node role -> seconds it may stay silent (heartbeats, :meth:`heartbeat`);
             past it the robot lane stops safely until every watched node is heard again.
             Seconds of the loop's clock, not cell time: a sped-up demo keeps real deadlines.
@@ -159,6 +161,7 @@ class CentralNode:
     command_rate: float = DEFAULT_COMMAND_RATE
     command_burst: int = DEFAULT_COMMAND_BURST
     interrupt_interval: float = DEFAULT_INTERRUPT_INTERVAL
+    coalesce_requests: bool = True
     deadlines: Mapping[str, float] = field(default_factory=dict)
     plans: PlanService | None = None
     given_plan: Plan | None = None
@@ -599,7 +602,7 @@ class CentralNode:
                 ignored="already running or done",
             )
             return
-        if any(r.task == name for r in self.requests):
+        if self.coalesce_requests and any(r.task == name for r in self.requests):
             # The same request is still pending: one request, one plan.
             self.coalesced_commands += 1
             self.emit(

@@ -42,7 +42,7 @@ class RateLimit:
     """A token bucket per source: ``burst`` commands at once, then ``rate`` per second.
 
     Args:
-        rate: Commands per second, on average (> 0).
+        rate: Commands per second, on average (> 0; ``math.inf``: no limit).
         burst: Commands accepted at once (>= 1).
     """
 
@@ -52,11 +52,13 @@ class RateLimit:
     _seen: dict[str, float] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.rate) and self.rate > 0) or self.burst < 1:
+        if not self.rate > 0 or self.burst < 1:
             raise ValueError(f"rate must be > 0 and burst >= 1, not {self.rate}, {self.burst}")
 
     def allow(self, source: str, now: float) -> bool:
         """Whether a command of ``source`` at time ``now`` (seconds) is accepted."""
+        if math.isinf(self.rate):
+            return True
         last = self._seen.get(source, now)
         tokens = min(
             float(self.burst), self._tokens.get(source, self.burst) + (now - last) * self.rate

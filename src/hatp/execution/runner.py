@@ -57,6 +57,7 @@ class RunConfig:
         command_burst: Commands a source may send at once (default 5).
         interrupt_interval: Seconds between two interruptions of the robot by operator
             requests (default 5).
+        coalesce_requests: Merge a request repeated while pending into the first (default on).
     """
 
     solver: Solver
@@ -77,6 +78,7 @@ class RunConfig:
     command_rate: float = DEFAULT_COMMAND_RATE
     command_burst: int = DEFAULT_COMMAND_BURST
     interrupt_interval: float = DEFAULT_INTERRUPT_INTERVAL
+    coalesce_requests: bool = True
 
 
 def local_planner(cell: Cell, config: RunConfig) -> Planner:
@@ -154,6 +156,7 @@ async def run_node(
             command_rate=config.command_rate,
             command_burst=config.command_burst,
             interrupt_interval=config.interrupt_interval,
+            coalesce_requests=config.coalesce_requests,
         )
         offset = point.time if point is not None else 0.0
         for entry in config.scenario.commands:
