@@ -12,7 +12,10 @@ from typing import Annotated
 
 import typer
 
-from hatp.cli.common import console, output
+from hatp.cli.common import console, err_console, output
+
+LONG_STREAM_FRAMES = 9_000
+"""Progress is printed every this many frames (5 minutes at 30 fps)."""
 
 
 class Split(StrEnum):
@@ -146,7 +149,13 @@ def recognise(
     rec = load_recording(stream)
     gm = GestureModel.load(model or DRAPING_MODEL)
     recogniser = StreamingRecogniser(gm, StreamConfig(threshold=threshold))
-    for ev in recogniser.run(rec.frames()):
+    total = len(rec.times)
+
+    def progress(done: int) -> None:
+        # On stderr, so the events on stdout stay one per line for scripts.
+        err_console.print(f"recognising: {done}/{total} frames ({100 * done // total} %)")
+
+    for ev in recogniser.run(rec.frames(), progress, every=LONG_STREAM_FRAMES):
         console.print(f"{ev.time:7.2f} s  {ev.label:<12} {ev.confidence:.2f}")
     if rec.segments:
         console.print(

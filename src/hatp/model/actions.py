@@ -4,11 +4,19 @@ composites (ordered primitive steps), read from ``actions.yaml``.
 Units: ``duration`` in seconds; ``effort`` in effort points, one scale for human and robot
 (documented per cell; the draping cell uses Borg CR-10 exertion x minutes for the operator and
 the same number scale for the robot's load).
+
+Ranges (checked by :func:`quantity`, here and in ``process.yaml``): a duration is positive and at
+most :data:`MAX_DURATION_S` (a zero-length task would start and end at one instant with its
+successors, and the plan's symbolic check would fail); an effort is not negative and at most
+:data:`MAX_EFFORT`. Efforts are unsigned by design: each is an exertion (the operator's) or a load
+(the robot's); the objective's Eq. 1 subtracts the robot's effort itself, so a negative figure
+would count twice in the wrong direction.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -135,6 +143,45 @@ class ActionLibrary:
 
 _MODE_NAMES = {m.value: m for m in Mode}
 
+MAX_DURATION_S = 1e6
+"""Longest duration of an action or task, seconds (11.6 days): beyond it, a typo."""
+MAX_EFFORT = 1e6
+"""Largest effort of an action, task or transition, effort points."""
+MAX_SPREAD = 10.0
+"""Largest coefficient of variation of a simulated duration."""
+
+_YAML_TEXT_NUMBER = re.compile(r"^[-+]?[0-9]+(\.[0-9]*)?[eE][-+]?[0-9]+$")
+"""A number in exponent form that YAML 1.1 reads as a string (no dot or no exponent sign)."""
+
+_RANGES: dict[str, tuple[float, bool, float, str]] = {
+    # kind: (lowest, lowest allowed, highest, why the lowest)
+    "duration": (0.0, False, MAX_DURATION_S, "seconds; a task takes time"),
+    "effort": (0.0, True, MAX_EFFORT, "effort is unsigned: Eq. 1 subtracts the robot's itself"),
+    "spread": (0.0, True, MAX_SPREAD, "a coefficient of variation"),
+}
+
+
+def quantity(raw: Any, kind: str) -> float | str:
+    """``raw`` as a ``kind`` (``duration``, ``effort`` or ``spread``) in its documented range;
+    otherwise the message saying why not."""
+    if isinstance(raw, bool) or not isinstance(raw, int | float):
+        if isinstance(raw, str) and _YAML_TEXT_NUMBER.match(raw):
+            return f"expected a number, got {raw!r} (YAML reads 1e3 as text: write 1.0e+3)"
+        return f"expected a number, got {raw!r:.60}"
+    try:
+        value = float(raw)
+    except OverflowError:
+        value = math.inf
+    if not math.isfinite(value):
+        return f"must be a finite number, got {value}"
+    low, low_ok, high, why = _RANGES[kind]
+    if value < low or (value == low and not low_ok):
+        bound = "negative" if low_ok else "zero or negative"
+        return f"must not be {bound}, got {value:g} ({why})"
+    if value > high:
+        return f"must be at most {high:g}, got {value:g}"
+    return value
+
 
 class _Reader(IssueCollector):
     """Reads one file, collecting every issue."""
@@ -156,16 +203,10 @@ class _Reader(IssueCollector):
                 out.append(mode)
         return out
 
-    def number(self, raw: Any, container: Any, key: str, fieldname: str, *, signed: bool) -> float:
-        if isinstance(raw, bool) or not isinstance(raw, int | float):
-            self.error(f"expected a number, got {raw!r}", container, key, fieldname)
-            return 0.0
-        value = float(raw)
-        if math.isnan(value) or math.isinf(value):
-            self.error(f"must be a finite number, got {raw}", container, key, fieldname)
-            return 0.0
-        if value < 0 and not signed:
-            self.error(f"must not be negative, got {raw}", container, key, fieldname)
+    def number(self, raw: Any, container: Any, key: str, fieldname: str, *, kind: str) -> float:
+        value = quantity(raw, kind)
+        if isinstance(value, str):
+            self.error(value, container, key, fieldname)
             return 0.0
         return value
 
@@ -174,7 +215,7 @@ class _Reader(IssueCollector):
     ) -> tuple[dict[Mode, float], dict[Mode, float]]:
         """Read ``duration`` and ``effort``, each a number or a per-agent mapping."""
         out: list[dict[Mode, float]] = []
-        for what, signed in (("duration", False), ("effort", True)):
+        for what in ("duration", "effort"):
             raw = node.get(what)
             vals: dict[Mode, float] = {}
             if raw is None:
@@ -191,14 +232,14 @@ class _Reader(IssueCollector):
                             f"agent {agent!r} is not among the allowed agents", raw, agent, f
                         )
                     else:
-                        vals[mode] = self.number(v, raw, agent, f, signed=signed)
+                        vals[mode] = self.number(v, raw, agent, f, kind=what)
                 for m in modes if required else ():
                     if m not in vals:
                         self.error(
                             f"missing {what} for agent {m.value}", node, what, f"{fieldname}.{what}"
                         )
             else:
-                v = self.number(raw, node, what, f"{fieldname}.{what}", signed=signed)
+                v = self.number(raw, node, what, f"{fieldname}.{what}", kind=what)
                 vals = dict.fromkeys(modes, v)
             out.append(vals)
         return out[0], out[1]
@@ -339,7 +380,7 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
             r.error("executor is a name or {name, params}", node, "executor", f"{f}.executor")
         spread = None
         if "spread" in node:
-            spread = r.number(node["spread"], node, "spread", f"{f}.spread", signed=False)
+            spread = r.number(node["spread"], node, "spread", f"{f}.spread", kind="spread")
         schema = domain.actions[name]
         primitives[name] = PrimitiveSpec(
             name,

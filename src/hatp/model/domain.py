@@ -17,6 +17,7 @@ from typing import Any, TypeAlias
 
 from hatp.errors import Issue, ModelError
 from hatp.model.conditions import FALSE, TRUE, Atom, Cond, Lit, conj, disj
+from hatp.model.yamlio import MAX_DEPTH, read_text
 
 SUPPORTED_REQUIREMENTS = frozenset(
     {"strips", "typing", "negative-preconditions", "disjunctive-preconditions", "equality"}
@@ -145,6 +146,52 @@ class Domain:
         return sup == "object"
 
 
+_REFUSED_BEFORE_PARSING = (
+    ("durative-actions", "durative actions"),
+    ("duration-inequalities", "duration inequalities"),
+    ("timed-initial-literals", "timed initial literals"),
+)
+"""Requirements the ``pddl`` package cannot parse into anything hatp could name: refused by
+name before parsing, so the author reads what is unsupported, not a grammar error."""
+
+
+def _check_nesting(text: str, path: Path) -> None:
+    """Refuse parentheses nested deeper than :data:`MAX_DEPTH` (the parser would recurse into a
+    RecursionError) before parsing; comments (``;`` to the end of the line) are skipped."""
+    depth = 0
+    line = 1
+    for raw_line in text.split("\n"):
+        for ch in raw_line.split(";", 1)[0]:
+            if ch == "(":
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ModelError(
+                        Issue(f"refused: parentheses nested deeper than {MAX_DEPTH}", path, line)
+                    )
+            elif ch == ")":
+                depth -= 1
+        line += 1
+
+
+def _with_preconditions(text: str) -> str:
+    """``text`` with ``:precondition ()`` before the ``:effect`` of every action that has none.
+
+    PDDL makes the precondition optional; the ``pddl`` package fails on its absence with
+    "'NoneType' object is not subscriptable". The insertion adds no line, so lines stay right."""
+    starts = [m.start() for m in re.finditer(r"\(\s*:action\b", text, re.IGNORECASE)]
+    out: list[str] = []
+    prev = 0
+    for k, start in enumerate(starts):
+        end = starts[k + 1] if k + 1 < len(starts) else len(text)
+        body = text[start:end]
+        effect = re.search(r":effect\b", body, re.IGNORECASE)
+        if effect is not None and not re.search(r":precondition\b", body, re.IGNORECASE):
+            out.append(text[prev : start + effect.start()] + ":precondition () ")
+            prev = start + effect.start()
+    out.append(text[prev:])
+    return "".join(out)
+
+
 def _line_of_action(text: str, name: str) -> int | None:
     m = re.search(r"\(\s*:action\s+" + re.escape(name) + r"\b", text, re.IGNORECASE)
     return text.count("\n", 0, m.start()) + 1 if m else None
@@ -162,14 +209,18 @@ def load_domain(path: Path) -> Domain:
         ModelError: syntax errors (with line), refused requirements, unknown predicates, types or
             variables, wrong arities, unsupported constructs; every issue found.
     """
-    from pddl import parse_domain
+    from pddl.parser.domain import DomainParser
 
+    text = read_text(path, "PDDL file")
+    _check_nesting(text, path)
+    for name, what in _REFUSED_BEFORE_PARSING:
+        line = _line_of_requirement(text, name)
+        if line is not None:
+            raise ModelError(
+                Issue(f":{name} ({what}) is not supported by hatp", path, line, "requirements")
+            )
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(Issue(f"cannot read: {exc.strerror}", path)) from None
-    try:
-        raw = parse_domain(str(path))
+        raw = DomainParser()(_with_preconditions(text))
     except Exception as exc:  # the pddl package raises lark errors and plain exceptions
         line = getattr(exc, "line", None)
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

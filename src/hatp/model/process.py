@@ -9,7 +9,6 @@ precedence takes pairs ``[a, b]``, chains ``{chain: [a, b, c]}`` and complete or
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,10 +16,12 @@ from typing import Any
 
 from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
-from hatp.model.refs import ActionRef, parse_ref, task_name
+from hatp.model.actions import quantity
+from hatp.model.refs import ActionRef, is_name, parse_ref, task_name
 from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
 
 _MODES = {m.value: m for m in Mode}
+_NAME_RULE = "a letter, then letters, digits, '-' or '_'"
 
 
 @dataclass(frozen=True)
@@ -137,15 +138,13 @@ def _substitute(entry: Any, binding: Mapping[str, str]) -> Any:
 
 
 def _number(
-    raw: Any, r: IssueCollector, container: Any, key: str, f: str, signed: bool
+    raw: Any, r: IssueCollector, container: Any, key: str, f: str, kind: str
 ) -> float | None:
-    if isinstance(raw, bool) or not isinstance(raw, int | float) or not math.isfinite(raw):
-        r.error(f"must be a finite number, got {raw!r}", container, key, f)
+    value = quantity(raw, kind)
+    if isinstance(value, str):
+        r.error(value, container, key, f)
         return None
-    if raw < 0 and not signed:
-        r.error(f"must not be negative, got {raw}", container, key, f)
-        return None
-    return float(raw)
+    return value
 
 
 def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | None:
@@ -181,7 +180,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
         else:
             modes = tuple(_MODES[a] for a in raw)
     per: list[dict[Mode, float]] = []
-    for what, signed in (("duration", False), ("effort", True)):
+    for what in ("duration", "effort"):
         vals: dict[Mode, float] = {}
         raw = item.get(what)
         if isinstance(raw, dict):
@@ -189,7 +188,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
                 if agent not in _MODES:
                     r.error(f"unknown agent {agent!r}", raw, agent, f"{f}.{what}.{agent}")
                     continue
-                x = _number(v, r, raw, agent, f"{f}.{what}.{agent}", signed)
+                x = _number(v, r, raw, agent, f"{f}.{what}.{agent}", what)
                 if x is not None:
                     vals[_MODES[agent]] = x
         elif raw is not None:
@@ -236,11 +235,26 @@ def load_process(path: Path) -> Process:
         if not isinstance(names, list):
             r.error("expected a list of object names", raw_objects, typ, f"objects.{typ}")
             continue
+        if not is_name(typ):
+            r.error(
+                f"type {typ!r} is not a name ({_NAME_RULE})", raw_objects, typ, f"objects.{typ}"
+            )
+            continue
         for k, obj in enumerate(names):
-            obj = str(obj)
+            if not is_name(obj):
+                # Refused here: tasks and atoms could never mention it, each use an error.
+                r.error(
+                    f"object {obj!r} is not a name ({_NAME_RULE})", names, k, f"objects.{typ}[{k}]"
+                )
+                continue
             if obj in objects:
                 r.error(f"duplicate object {obj!r}", names, k, f"objects.{typ}[{k}]")
             objects[obj] = str(typ)
+
+    if r.issues:
+        # Every later section names objects: with the declarations wrong, each use would be
+        # one more error about the same mistake.
+        raise ModelError(r.issues)
 
     init: list[AtomSpec] = []
     for item, line, f in _expand(data.get("init"), "atoms", objects, r, "init", data):
@@ -268,14 +282,22 @@ def load_process(path: Path) -> Process:
 
     tasks: list[TaskSpec] = []
     seen: dict[str, int | None] = {}
+    repeated: set[tuple[str, int | None]] = set()
     for item, line, f in _expand(data.get("tasks"), "tasks", objects, r, "tasks", data):
         t = _task(item, line, f, r)
         if t is None:
             continue
         if t.name in seen:
-            r.issues.append(
-                Issue(f"duplicate task {t.name!r} (first at line {seen[t.name]})", path, line, f)
-            )
+            message = f"duplicate task {t.name!r} (first at line {seen[t.name]})"
+            if seen[t.name] == line:
+                if (t.name, line) in repeated:
+                    continue
+                repeated.add((t.name, line))
+                message = (
+                    f"{t.name!r} mentions no variable of its foreach, which repeats the same task "
+                    "for every object: give it the foreach's variables or list it once outside"
+                )
+            r.issues.append(Issue(message, path, line, f))
             continue
         seen[t.name] = line
         tasks.append(t)
@@ -353,7 +375,7 @@ def load_process(path: Path) -> Process:
                 continue
             src = None if item["from"] == "start" else _name_of(item["from"])
             dst = _name_of(item["to"])
-            eff = _number(item["effort"], r, item, "effort", f"{f}.effort", True)
+            eff = _number(item["effort"], r, item, "effort", f"{f}.effort", "effort")
             if (src is None and item["from"] != "start") or dst is None or eff is None:
                 if eff is not None:
                     r.issues.append(
@@ -362,6 +384,8 @@ def load_process(path: Path) -> Process:
                 continue
             transitions[(agent, src, dst)] = eff
 
+    if not tasks and not r.issues:
+        r.error("the process has no tasks: nothing to plan", data, "tasks", "tasks")
     if r.issues:
         raise ModelError(r.issues)
     return Process(

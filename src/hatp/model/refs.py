@@ -43,6 +43,12 @@ def parse_ref(text: object) -> ActionRef | None:
     return ActionRef(m.group(1), args)
 
 
+def is_name(text: object) -> bool:
+    """Whether ``text`` is a plain name (an object, a type): a letter, then letters, digits,
+    ``-`` or ``_``; the only names an action reference can mention."""
+    return isinstance(text, str) and bool(_NAME.match(text)) and not text.startswith("?")
+
+
 def task_name(action: str, args: tuple[str, ...]) -> str:
     """The canonical task name of an action instance."""
     return str(ActionRef(action, args))

@@ -211,14 +211,14 @@ class Plan:
             if not _is_time(start) or not _is_time(end):
                 issues.append(Issue("start and end must be finite numbers", source, None, where))
                 continue
-            assert isinstance(start, int | float) and isinstance(end, int | float)
+            start, end = float(start), float(end)  # type: ignore[arg-type]
             if end < start:
                 issues.append(
                     Issue(f"ends ({end}) before it starts ({start})", source, None, where)
                 )
                 continue
             if mode is not None:
-                tasks.append(PlannedTask(name, mode, float(start), float(end)))
+                tasks.append(PlannedTask(name, mode, start, end))
         objective = Objective()
         obj = data.get("objective")
         if isinstance(obj, dict):
@@ -228,14 +228,26 @@ class Plan:
                     float(obj.get("effort_weight", 1.0)),
                     float(obj.get("makespan_weight", 1.0)),
                 )
-            except (ValueError, TypeError):
-                issues.append(Issue(f"bad objective {obj!r}", source, None, "objective"))
+            except (ValueError, TypeError, OverflowError):
+                issues.append(Issue(f"bad objective {obj!r:.80}", source, None, "objective"))
         status = ProofStatus.HEURISTIC
         if "status" in data:
             try:
                 status = ProofStatus(data["status"])
             except ValueError:
-                issues.append(Issue(f"unknown status {data['status']!r}", source, None, "status"))
+                issues.append(
+                    Issue(f"unknown status {data['status']!r:.80}", source, None, "status")
+                )
+        solve_time = data.get("solve_time") or 0.0
+        if not _is_time(solve_time) or solve_time < 0:
+            issues.append(
+                Issue(
+                    f"must be a finite number of seconds, got {solve_time!r:.80}",
+                    source,
+                    None,
+                    "solve_time",
+                )
+            )
         if issues:
             raise ModelError(issues)
         terms = None
@@ -249,7 +261,7 @@ class Plan:
                     float(t["makespan"]),
                     float(t.get("human_time", 0.0)),
                 )
-            except (KeyError, TypeError, ValueError):
+            except (KeyError, TypeError, ValueError, OverflowError):
                 terms = None
         bound = data.get("bound")
         return cls(
@@ -259,7 +271,7 @@ class Plan:
             status=status,
             bound=float(bound) if isinstance(bound, int | float) and _is_time(bound) else None,
             solver=str(data.get("solver", "")),
-            solve_time=float(data.get("solve_time", 0.0) or 0.0),
+            solve_time=float(solve_time),
             info=dict(data["info"]) if isinstance(data.get("info"), dict) else {},
         )
 
@@ -268,38 +280,91 @@ class Plan:
         """Read a plan file; a syntax error names the file and line."""
         p = Path(path)
         try:
-            data = json.loads(p.read_text())
+            with p.open("rb") as f:
+                raw = f.read(MAX_PLAN_BYTES + 1)
         except OSError as exc:
             raise ModelError(Issue(f"cannot read plan: {exc.strerror}", p)) from None
+        if len(raw) > MAX_PLAN_BYTES:
+            raise ModelError(
+                Issue(f"plan file larger than {MAX_PLAN_BYTES // 2**20} MiB: refused", p)
+            )
+        try:
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            line = raw.count(b"\n", 0, exc.start) + 1
+            raise ModelError(
+                Issue(f"not UTF-8 text (byte 0x{raw[exc.start]:02x}): not a plan file", p, line)
+            ) from None
+        try:
+            data = json.loads(text)
         except json.JSONDecodeError as exc:
             raise ModelError(Issue(f"invalid JSON: {exc.msg}", p, exc.lineno)) from None
+        except RecursionError:
+            raise ModelError(Issue("refused: JSON nested too deep for a plan", p)) from None
+        except ValueError as exc:
+            # An integer of thousands of digits (Python refuses to convert it).
+            raise ModelError(Issue(f"invalid number: {exc}", p)) from None
         return cls.from_dict(data, str(p))
 
 
+MAX_PLAN_BYTES = 64 * 2**20
+"""Largest plan file read (bytes); a plan of 10 000 tasks takes about 1.5 MB."""
+
+
 def _is_time(x: object) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an int too large for a float
+        return False
+
+
+_MODE_OF_AGENTS = {
+    frozenset({"human"}): Mode.HUMAN,
+    frozenset({"robot"}): Mode.ROBOT,
+    frozenset({"human", "robot"}): Mode.BOTH,
+}
 
 
 def _parse_mode(raw: dict[str, Any], source: str, where: str, issues: list[Issue]) -> Mode | None:
-    if "mode" in raw:
-        try:
-            return Mode(raw["mode"])
-        except ValueError:
+    by_agents: Mode | None = None
+    if "agents" in raw:
+        agents = raw["agents"]
+        if isinstance(agents, list) and all(isinstance(a, str) for a in agents):
+            by_agents = _MODE_OF_AGENTS.get(frozenset(agents))
+        if by_agents is None:
             issues.append(
-                Issue(f"unknown mode {raw['mode']!r} (human, robot, both)", source, None, where)
+                Issue(
+                    f"agents must be a list of 'human' and/or 'robot', got {agents!r:.80}",
+                    source,
+                    None,
+                    f"{where}.agents",
+                )
             )
             return None
-    agents = raw.get("agents")
-    if isinstance(agents, list) and agents:
-        names = set(agents)
-        if names == {"human"}:
-            return Mode.HUMAN
-        if names == {"robot"}:
-            return Mode.ROBOT
-        if names == {"human", "robot"}:
-            return Mode.BOTH
-    issues.append(Issue("give 'mode' or 'agents' (human, robot)", source, None, where))
-    return None
+    if "mode" not in raw:
+        if by_agents is None:
+            issues.append(Issue("give 'mode' or 'agents' (human, robot)", source, None, where))
+        return by_agents
+    try:
+        mode = Mode(raw["mode"])
+    except (ValueError, TypeError):
+        issues.append(
+            Issue(f"unknown mode {raw['mode']!r:.80} (human, robot, both)", source, None, where)
+        )
+        return None
+    if by_agents is not None and by_agents is not mode:
+        issues.append(
+            Issue(
+                f"mode {mode.value!r} contradicts agents {raw['agents']!r}",
+                source,
+                None,
+                f"{where}.agents",
+            )
+        )
+        return None
+    return mode
 
 
 def decode(

@@ -84,18 +84,142 @@ class SkeletonDataset:
         np.savez_compressed(Path(path), **arrays)  # type: ignore[arg-type]
 
 
+MAX_COORDINATE = 100.0
+"""Largest joint coordinate accepted, in absolute value. Joint positions are metres (MediaPipe
+world landmarks, Kinect, the synthetic generator) or normalised image coordinates (0..1); a value
+beyond 100 is millimetres, pixels or garbage, and would make the recogniser see gestures that
+nobody made."""
+MAX_DATASET_BYTES = 2**30
+"""Most bytes the arrays of a dataset file may take once decompressed (checked on the headers,
+before anything is decompressed)."""
+
+_NPY_MAGIC = b"\x93NUMPY"
+
+
+def read_npz(
+    path: Path, what: str, max_bytes: int, hint: str = ""
+) -> dict[str, NDArray[np.generic]]:
+    """The arrays of an ``.npz`` archive, refused before decompression when they would take more
+    than ``max_bytes`` (``hint`` says what that means for the file) or hold Python objects.
+
+    Raises:
+        ModelError: unreadable, empty, a lone ``.npy``, not an archive, too large, corrupt.
+    """
+    import zipfile
+    import zlib
+
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(_NPY_MAGIC))
+    except OSError as exc:
+        raise ModelError(Issue(f"cannot read {what}: {exc.strerror}", file=path)) from None
+    if not head:
+        raise ModelError(Issue(f"empty file: not a {what}", file=path))
+    if head == _NPY_MAGIC:
+        raise ModelError(
+            Issue(
+                f"a single .npy array, not an .npz archive of named arrays: not a {what}",
+                file=path,
+            )
+        )
+    try:
+        with zipfile.ZipFile(path) as zf:
+            total = 0
+            for info in zf.infolist():
+                with zf.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+                    else:
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+                key = info.filename.removesuffix(".npy")
+                if dtype.hasobject:
+                    raise ModelError(Issue("holds Python objects: refused", file=path, field=key))
+                total += math.prod(shape) * dtype.itemsize
+                if total > max_bytes:
+                    raise ModelError(
+                        Issue(
+                            f"arrays larger than {max_bytes // 2**20} MiB once decompressed: "
+                            f"refused{'; ' + hint if hint else ''}",
+                            file=path,
+                            field=key,
+                        )
+                    )
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ModelError(Issue(f"cannot read {what}: {exc}", file=path)) from None
+
+
+def check_joints(x: NDArray[np.generic], path: Path, key: str) -> None:
+    """Refuse joint positions that are not floats, hold infinities, or exceed
+    :data:`MAX_COORDINATE` (NaN stays: a missing joint).
+
+    Raises:
+        ModelError: naming the file, the array and the unit.
+    """
+    if not np.issubdtype(x.dtype, np.floating):
+        raise ModelError(
+            Issue(
+                f"joint positions of type {x.dtype}: expected floats, metres "
+                "(or normalised image coordinates), NaN for a missing joint",
+                file=path,
+                field=key,
+            )
+        )
+    if np.isinf(x).any():
+        raise ModelError(Issue("joint positions include infinity", file=path, field=key))
+    largest = float(np.nanmax(np.abs(x))) if np.isfinite(x).any() else 0.0
+    if largest > MAX_COORDINATE:
+        raise ModelError(
+            Issue(
+                f"joint positions up to {largest:.3g}: expected metres (or normalised image "
+                f"coordinates), at most {MAX_COORDINATE:g} in absolute value "
+                "(millimetres or pixels?)",
+                file=path,
+                field=key,
+            )
+        )
+
+
+def check_layout(name: str, joints: int, path: Path, key: str) -> None:
+    """Refuse a built-in layout label that does not match the file's joint count (a layout YAML
+    file named by path is checked where it is loaded).
+
+    Raises:
+        ModelError: the label, its joint count and the file's.
+    """
+    from hatp.recognition.layouts import BUILTIN_LAYOUTS
+
+    layout = BUILTIN_LAYOUTS.get(name)
+    if layout is None and not name.endswith((".yaml", ".yml")):
+        known = ", ".join(BUILTIN_LAYOUTS)
+        raise ModelError(
+            Issue(
+                f"unknown layout {name!r} (built in: {known}; or a YAML file)",
+                file=path,
+                field="layout",
+            )
+        )
+    if layout is not None and layout.num_joints != joints:
+        raise ModelError(
+            Issue(
+                f"layout {name!r} has {layout.num_joints} joints, the file's {key} have {joints}",
+                file=path,
+                field="layout",
+            )
+        )
+
+
 def load_npz(path: Path | str) -> SkeletonDataset:
     """Read and check a dataset file in the documented format.
 
     Raises:
-        ModelError: Unreadable file, missing key or inconsistent shapes (file and key named).
+        ModelError: Unreadable file, missing key, inconsistent shapes, a layout that does not
+            fit the joints, joint values out of range (file and key named).
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays: dict[str, NDArray[np.generic]] = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise ModelError(Issue(f"cannot read dataset: {exc}", file=path)) from None
+    arrays = read_npz(path, "skeleton dataset", MAX_DATASET_BYTES)
 
     def need(key: str) -> NDArray[np.generic]:
         if key not in arrays:
@@ -114,6 +238,12 @@ def load_npz(path: Path | str) -> SkeletonDataset:
     ):
         if arr.shape != shape:
             raise ModelError(Issue(f"shape {arr.shape}, expected {shape}", file=path, field=key))
+    if layout.ndim != 0 or not np.issubdtype(layout.dtype, np.str_):
+        raise ModelError(Issue("expected one string", file=path, field="layout"))
+    check_layout(str(layout), x.shape[2], path, "X")
+    check_joints(x, path, "X")
+    if not np.issubdtype(labels.dtype, np.integer):
+        raise ModelError(Issue(f"expected integers, got {labels.dtype}", file=path, field="labels"))
     if n and (labels.min() < 0 or labels.max() >= len(names)):
         raise ModelError(Issue("label outside class_names", file=path, field="labels"))
     split = arrays.get("split")

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hatp.errors import Issue, ModelError
-from hatp.recognition.data import FloatArray, present
+from hatp.recognition.data import FloatArray, check_joints, check_layout, present, read_npz
 from hatp.recognition.model import GestureModel
 
 DEFAULT_WINDOW_S = 2.6
@@ -141,10 +141,18 @@ class StreamingRecogniser:
             self.on_event(event)
         return [event]
 
-    def run(self, frames: Iterable[tuple[float, ArrayLike]]) -> Iterator[RecognisedGesture]:
-        """Events of a whole stream of ``(time, joints)`` frames, as they fire."""
-        for time, joints in frames:
+    def run(
+        self,
+        frames: Iterable[tuple[float, ArrayLike]],
+        progress: Callable[[int], None] | None = None,
+        every: int = 30_000,
+    ) -> Iterator[RecognisedGesture]:
+        """Events of a whole stream of ``(time, joints)`` frames, as they fire; ``progress`` is
+        called with the number of frames done every ``every`` frames."""
+        for k, (time, joints) in enumerate(frames, 1):
             yield from self.push(time, joints)
+            if progress is not None and k % every == 0:
+                progress(k)
 
     def _classify(self, now: float) -> NDArray[np.float32] | None:
         times = np.fromiter(self._times, dtype=np.float64)
@@ -218,22 +226,35 @@ class Recording:
         )
 
 
+MAX_STREAM_FRAMES = 432_000
+"""Most frames of a recorded stream: four hours at 30 frames per second (a longer recording is
+split into files)."""
+MAX_STREAM_START_S = 86_400.0
+"""Latest first timestamp of a recorded stream, seconds. The stream's clock is the cell's (seconds
+from the start of the run): a stream stamped with wall-clock time (1.7e9 s) would put every
+gesture long after the run has ended, so it is refused with the fix, not silently ignored."""
+
+
 def load_recording(path: Path | str) -> Recording:
-    """Read a recorded stream.
+    """Read and check a recorded stream (module docstring: the format).
 
     Raises:
-        ModelError: Unreadable file or missing/inconsistent arrays (file and key named).
+        ModelError: Unreadable file, missing/inconsistent arrays, a layout label that does not
+            fit the joints, joint values out of range, timestamps that are not finite, go back,
+            or start too late, more than :data:`MAX_STREAM_FRAMES` frames (file and key named).
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as exc:
-        raise ModelError(Issue(f"cannot read skeleton stream: {exc}", file=path)) from None
+    # float32 joints of the widest layout (33 joints) for the longest stream, plus times.
+    arrays = read_npz(
+        path,
+        "skeleton stream",
+        MAX_STREAM_FRAMES * (33 * 3 * 4 + 8) + 2**20,
+        f"at most {MAX_STREAM_FRAMES} frames (4 h at 30 fps): split the recording",
+    )
     for key in ("times", "joints", "layout"):
         if key not in arrays:
             raise ModelError(Issue("missing array", file=path, field=key))
-    times, joints = arrays["times"], arrays["joints"]
+    times, joints, layout = arrays["times"], arrays["joints"], arrays["layout"]
     if joints.ndim != 3 or joints.shape[2] != 3 or times.shape != (len(joints),):
         raise ModelError(
             Issue(
@@ -242,12 +263,60 @@ def load_recording(path: Path | str) -> Recording:
                 field="joints",
             )
         )
+    if not len(times):
+        raise ModelError(Issue("no frames", file=path, field="times"))
+    if len(times) > MAX_STREAM_FRAMES:
+        raise ModelError(
+            Issue(
+                f"{len(times)} frames, more than {MAX_STREAM_FRAMES} (4 h at 30 fps): "
+                "split the recording",
+                file=path,
+                field="times",
+            )
+        )
+    if layout.ndim != 0 or not np.issubdtype(layout.dtype, np.str_):
+        raise ModelError(Issue("expected one string", file=path, field="layout"))
+    check_layout(str(layout), joints.shape[1], path, "joints")
+    check_joints(joints, path, "joints")
+    _check_times(times, path)
     names = arrays.get("segment_names", np.array([], dtype=np.str_))
     start = arrays.get("segment_start", np.array([]))
     end = arrays.get("segment_end", np.array([]))
-    segments = tuple(
-        (str(n), float(s), float(e)) for n, s, e in zip(names, start, end, strict=True)
-    )
-    return Recording(
-        times.astype(np.float64), joints.astype(np.float32), str(arrays["layout"]), segments
-    )
+    try:
+        segments = tuple(
+            (str(n), float(s), float(e)) for n, s, e in zip(names, start, end, strict=True)
+        )
+    except (ValueError, TypeError):
+        raise ModelError(
+            Issue(
+                "segment_names, segment_start and segment_end must be equally long lists "
+                "of names and seconds",
+                file=path,
+                field="segment_names",
+            )
+        ) from None
+    return Recording(times.astype(np.float64), joints.astype(np.float32), str(layout), segments)
+
+
+def _check_times(times: NDArray[np.generic], path: Path) -> None:
+    if not np.issubdtype(times.dtype, np.integer) and not np.issubdtype(times.dtype, np.floating):
+        raise ModelError(
+            Issue(f"timestamps of type {times.dtype}: expected seconds", file=path, field="times")
+        )
+    t = times.astype(np.float64)
+    if not np.isfinite(t).all():
+        raise ModelError(Issue("timestamps must be finite seconds", file=path, field="times"))
+    if (np.diff(t) < 0).any():
+        k = int(np.argmax(np.diff(t) < 0)) + 1
+        raise ModelError(
+            Issue(f"timestamps go back in time at frame {k}", file=path, field="times")
+        )
+    if abs(t[0]) > MAX_STREAM_START_S:
+        raise ModelError(
+            Issue(
+                f"the first timestamp is {t[0]:.6g} s: a recorded stream's clock is the cell's "
+                "(seconds from the start of the run); subtract the first timestamp",
+                file=path,
+                field="times",
+            )
+        )
