@@ -86,7 +86,7 @@ CELL_CASES = {
     "utf16-process": ("process.yaml", 1, "UTF-16 text: save the YAML file as UTF-8"),
     "zero-duration": ("actions.yaml", None, "primitives.move.duration.robot: must not be zero"),
     "huge-duration": ("actions.yaml", None, "must be at most 1e+06, got 1e+308"),
-    "huge-integer-duration": ("actions.yaml", None, "bad value"),
+    "huge-integer-duration": ("actions.yaml", None, "an integer of more than 4300 digits"),
     "negative-effort": ("actions.yaml", None, "effort is unsigned"),
     "empty-process": ("process.yaml", None, "tasks: the process has no tasks"),
     "bad-object-name": ("process.yaml", 6, "object 'ply 5!' is not a name"),
@@ -151,7 +151,7 @@ def test_file_size_limit_is_the_documented_one() -> None:
 PLAN_CASES = {
     "agents-nested": "tasks[0].agents: agents must be a list of 'human' and/or 'robot'",
     "solve-time-word": "solve_time: must be a finite number of seconds, got 'fast'",
-    "huge-time": "invalid number",
+    "huge-time": "invalid number: more than 4300 digits",
     "huge-float-time": "start and end must be finite numbers",
     "binary": "not UTF-8 text",
     "mode-contradicts-agents": "mode 'robot' contradicts agents ['human']",
@@ -271,20 +271,22 @@ def _mutate(doc: Any, path: list[int], value: Any) -> Any:
     return [*doc[:k], _mutate(doc[k], path[1:], value), *doc[k + 1 :]]
 
 
-_PROCESS = yaml.safe_load((DRAPING / "process.yaml").read_text())
-_ACTIONS = yaml.safe_load((DRAPING / "actions.yaml").read_text())
+_DOCUMENTS = {
+    name: yaml.safe_load((DRAPING / name).read_text())
+    for name in ("process.yaml", "actions.yaml", "gestures.yaml")
+}
 
 
 @FUZZ
 @given(
-    which=st.sampled_from(["process.yaml", "actions.yaml"]),
+    which=st.sampled_from(sorted(_DOCUMENTS)),
     path=st.lists(st.integers(0, 50), max_size=6),
     value=VALUES,
 )
 def test_mutated_cell_loads_or_is_a_model_error(
     tmp_path_factory: pytest.TempPathFactory, which: str, path: list[int], value: Any
 ) -> None:
-    doc = _mutate(_PROCESS if which == "process.yaml" else _ACTIONS, path, value)
+    doc = _mutate(_DOCUMENTS[which], path, value)
     cell = cell_with(tmp_path_factory.mktemp("c"))
     (cell / which).write_text(yaml.safe_dump(doc, allow_unicode=True))
     try:
@@ -488,3 +490,18 @@ def test_arbitrary_bytes_as_journal_are_a_model_error(
     path.write_bytes(data)
     with contextlib.suppress(ModelError):
         read_journal(path)
+
+
+def test_control_character_in_yaml_is_one_line(tmp_path: Path) -> None:
+    cell = cell_with(tmp_path, process_yaml="name: x\n\x01tasks: []\n")
+    one_line_exit_2(["validate", str(cell)], "process.yaml:2:", "character U+0001 is not allowed")
+
+
+def test_long_streams_report_progress() -> None:
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamingRecogniser
+
+    rec = load_recording(CORPUS / "skeleton" / "valid.npz")
+    done: list[int] = []
+    list(StreamingRecogniser(GestureModel.load(DRAPING_MODEL)).run(rec.frames(), done.append, 25))
+    assert done == [25, 50]

@@ -175,7 +175,11 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
     modes: tuple[Mode, ...] | None = None
     if "agents" in item:
         raw = item["agents"]
-        if not isinstance(raw, list) or not raw or any(a not in _MODES for a in raw):
+        if (
+            not isinstance(raw, list)
+            or not raw
+            or any(not isinstance(a, str) or a not in _MODES for a in raw)
+        ):
             r.error("agents must be a list of human, robot, both", item, "agents", f"{f}.agents")
         else:
             modes = tuple(_MODES[a] for a in raw)

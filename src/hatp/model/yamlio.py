@@ -177,7 +177,8 @@ def _convert(node: yaml.Node, path: Path) -> Any:
     except (ValueError, OverflowError, yaml.YAMLError) as exc:
         # A timestamp like 2024-13-45 or an integer of thousands of digits.
         line = node.start_mark.line + 1
-        raise ModelError(Issue(f"bad value {node.value[:40]!r}: {exc}", path, line)) from None
+        why = "an integer of more than 4300 digits" if "4300" in str(exc) else str(exc)
+        raise ModelError(Issue(f"bad value {node.value[:40]!r}: {why}", path, line)) from None
 
 
 def load_yaml(path: Path) -> Any:
@@ -190,7 +191,8 @@ def load_yaml(path: Path) -> Any:
     except yaml.reader.ReaderError as exc:
         raise ModelError(
             Issue(
-                f"character {exc.character!r} is not allowed in YAML",
+                # Text in, so the reader reports the code point.
+                f"character U+{int(exc.character):04X} is not allowed in YAML",
                 path,
                 text.count("\n", 0, exc.position) + 1,
             )

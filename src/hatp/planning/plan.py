@@ -301,9 +301,10 @@ class Plan:
             raise ModelError(Issue(f"invalid JSON: {exc.msg}", p, exc.lineno)) from None
         except RecursionError:
             raise ModelError(Issue("refused: JSON nested too deep for a plan", p)) from None
-        except ValueError as exc:
-            # An integer of thousands of digits (Python refuses to convert it).
-            raise ModelError(Issue(f"invalid number: {exc}", p)) from None
+        except ValueError:
+            # The one ValueError json.loads raises besides JSONDecodeError: Python refuses to
+            # convert an integer of more than 4300 digits.
+            raise ModelError(Issue("invalid number: more than 4300 digits", p)) from None
         return cls.from_dict(data, str(p))
 
 
