@@ -505,3 +505,18 @@ def test_long_streams_report_progress() -> None:
     done: list[int] = []
     list(StreamingRecogniser(GestureModel.load(DRAPING_MODEL)).run(rec.frames(), done.append, 25))
     assert done == [25, 50]
+
+
+def test_generated_foreach_explosion_is_refused(tmp_path: Path) -> None:
+    # 60 plies over four variables: 13 million tasks before the limit.
+    process = (DRAPING / "process.yaml").read_text()
+    names = ", ".join(f"ply{k}" for k in range(1, 61))
+    process = process.replace("ply: [ply1, ply2, ply3, ply4, ply5]", f"ply: [{names}]")
+    process = process.replace(
+        "  - foreach: {?p: ply}\n    tasks:",
+        "  - foreach: {?p: ply, ?q: ply, ?r: ply, ?s: ply}\n    tasks:",
+    )
+    # Without the override, which names a task the refused foreach would have made.
+    process = process.replace("  - {task: transport(ply5), agents: [both, human]}\n", "")
+    cell = cell_with(tmp_path, process_yaml=process)
+    one_line_exit_2(["validate", str(cell)], "process.yaml:14:", "more than 100000: refused")

@@ -9,6 +9,7 @@ precedence takes pairs ``[a, b]``, chains ``{chain: [a, b, c]}`` and complete or
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +23,9 @@ from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
 
 _MODES = {m.value: m for m in Mode}
 _NAME_RULE = "a letter, then letters, digits, '-' or '_'"
+MAX_EXPANDED = 100_000
+"""Most entries one ``foreach`` may expand to (the product of its types' object counts times its
+list): a larger one is a mistake that would exhaust memory."""
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,15 @@ def _expand(
                     r.error(f"no object of type {typ!r} for {v}", spec, var, f"{f}.foreach.{var}")
                 variables.append(v)
                 domains.append(members)
+            count = math.prod(len(d) for d in domains) * len(body)
+            if count > MAX_EXPANDED:
+                r.error(
+                    f"foreach expands to {count} entries, more than {MAX_EXPANDED}: refused",
+                    raw,
+                    k,
+                    f,
+                )
+                continue
             for combo in itertools.product(*domains):
                 binding = dict(zip(variables, combo, strict=True))
                 for j, entry in enumerate(body):
