@@ -92,6 +92,7 @@ CELL_CASES = {
     "bad-object-name": ("process.yaml", 6, "object 'ply 5!' is not a name"),
     "take-picture-in-foreach": ("process.yaml", 15, "'take-picture()' mentions no variable"),
     "bad-date": ("process.yaml", 4, "bad value '2024-13-45'"),
+    "tagged-empty-int": ("process.yaml", 4, "bad value ''"),
     "durative-actions": ("domain.pddl", 5, ":durative-actions (durative actions) is not supported"),
 }
 
@@ -300,8 +301,52 @@ def test_mutated_cell_loads_or_is_a_model_error(
                 assert 0 < cost.duration <= 1e6 and 0 <= cost.effort <= 1e6
 
 
+YAML_PIECES = st.sampled_from(
+    [
+        "a: ",
+        "- ",
+        "\n",
+        "  ",
+        "[",
+        "]",
+        "{",
+        "}",
+        ", ",
+        "&x ",
+        "*x",
+        "&y ",
+        "*y",
+        "!!binary ",
+        "!!timestamp ",
+        "!!int ",
+        "!!float ",
+        "!!python/object:os.system ",
+        "!!set ",
+        "? ",
+        "2024-13-45",
+        "9" * 5000,
+        "1.0e+999",
+        ".nan",
+        "'q",
+        '"\\u00',
+        "\t",
+        "#c",
+        "---\n",
+        "...\n",
+        "\ufeff",
+        "%YAML 1.1\n",
+        "|\n",
+        ">\n",
+        "~",
+    ]
+)
+
+
 @FUZZ
-@given(data=st.binary(max_size=300))
+@given(
+    data=st.binary(max_size=300)
+    | st.lists(YAML_PIECES, max_size=30).map(lambda p: "".join(p).encode())
+)
 def test_arbitrary_bytes_as_yaml_load_or_are_a_model_error(
     tmp_path_factory: pytest.TempPathFactory, data: bytes
 ) -> None:

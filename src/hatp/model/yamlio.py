@@ -174,8 +174,10 @@ def _convert(node: yaml.Node, path: Path) -> Any:
         return node.value
     try:
         return yaml.SafeLoader(node.value).construct_object(node)
-    except (ValueError, OverflowError, yaml.YAMLError) as exc:
-        # A timestamp like 2024-13-45 or an integer of thousands of digits.
+    except Exception as exc:
+        # PyYAML's scalar constructors do not guard their input: a timestamp like 2024-13-45
+        # (ValueError), an integer of thousands of digits (ValueError), "!!int ''" (IndexError),
+        # "!!timestamp x" (AttributeError). Whatever they raise, the value is bad.
         line = node.start_mark.line + 1
         why = "an integer of more than 4300 digits" if "4300" in str(exc) else str(exc)
         raise ModelError(Issue(f"bad value {node.value[:40]!r}: {why}", path, line)) from None

@@ -91,6 +91,11 @@ def cells() -> None:
         _replaced(process, "name: draping-5-plies", "name: 2024-13-45"),
     )
     _cell_file(
+        "tagged-empty-int",
+        process,
+        _replaced(process, "name: draping-5-plies", "name: !!int ''"),
+    )
+    _cell_file(
         "durative-actions",
         domain,
         _replaced(domain, "(:requirements :strips", "(:requirements :durative-actions :strips"),
