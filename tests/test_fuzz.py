@@ -565,3 +565,55 @@ def test_generated_foreach_explosion_is_refused(tmp_path: Path) -> None:
     process = process.replace("  - {task: transport(ply5), agents: [both, human]}\n", "")
     cell = cell_with(tmp_path, process_yaml=process)
     one_line_exit_2(["validate", str(cell)], "process.yaml:14:", "more than 100000: refused")
+
+
+PDDL_PIECES = st.sampled_from(
+    [
+        "(",
+        ")",
+        " ?p",
+        " - ply",
+        "(and",
+        "(or",
+        "(not",
+        "(=",
+        "(forall (?x)",
+        "(exists (?x)",
+        "(when",
+        "(imply",
+        "(increase (total-cost) 1)",
+        ":effect",
+        ":precondition",
+        ":parameters",
+        "(:action a",
+        "(:derived (d ?x)",
+        "(:functions (f))",
+        ":durative-actions",
+        ":adl",
+        "(ply-at ?p table)",
+        "(gripped ?q)",
+        "mould",
+        "; c\n",
+        "\n",
+    ]
+)
+_DOMAIN = (DRAPING / "domain.pddl").read_text()
+
+
+@FUZZ
+@given(
+    at=st.integers(0, len(_DOMAIN)),
+    cut=st.integers(0, 40),
+    pieces=st.lists(PDDL_PIECES, max_size=6),
+)
+def test_mutated_domain_loads_or_is_a_model_error(
+    tmp_path_factory: pytest.TempPathFactory, at: int, cut: int, pieces: list[str]
+) -> None:
+    from hatp.model.domain import load_domain
+
+    path = tmp_path_factory.mktemp("d") / "domain.pddl"
+    path.write_text(_DOMAIN[:at] + "".join(pieces) + _DOMAIN[at + cut :])
+    try:
+        load_domain(path)
+    except ModelError as exc:
+        assert all(i.file == path for i in exc.issues)
