@@ -95,7 +95,9 @@ def test_bus_executor_finishes_cancels_and_ignores_other_runs() -> None:
         cancelled = await ex.result(robot)
         # A result of another run with the same handle changes nothing.
         third = await ex.start(_request(cell, "move(ply2, home, table)", Mode.ROBOT, 5.0))
-        bus.publish(keys.exec_result, ExecResult("another-run", third, "failed", "stale"))
+        bus.publish(
+            keys.exec_result, ExecResult("another-run", third, "failed", "stale", (), "cell")
+        )
         last = await ex.result(third)
         t = asyncio.get_running_loop().time()
         service.close()

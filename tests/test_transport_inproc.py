@@ -156,9 +156,16 @@ def test_malformed_messages_and_failing_handlers_are_dropped(
         bus.publish_raw("hatp/c/gesture", b"{garbage")
         bus.publish_raw("hatp/c/gesture", b'{"type": "telepathy", "body": {}}')
         bus.publish("hatp/c/gesture", GestureEvent(1.0, "Inspection"))
+        bus.publish_raw("hatp/c/command", b'{"type": "telepathy", "body": {}}')
     assert got == [GestureEvent(1.0, "Inspection")]
     text = caplog.text
     assert "malformed" in text and "telepathy" in text and "handler failed" in text
+    # Logged once per kind (here: per key), every drop counted.
+    assert text.count("malformed message on hatp/c/gesture") == 1
+    assert bus.drops.counts == {
+        "a malformed message on hatp/c/gesture": 2,
+        "a malformed message on hatp/c/command": 1,
+    }
 
 
 def test_request_reply() -> None:

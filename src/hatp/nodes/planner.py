@@ -24,9 +24,9 @@ from hatp.planning.service import LocalPlanService, PlanServiceUnavailable
 from hatp.planning.snapshot import ExecutionSnapshot
 from hatp.planning.solvers.base import SolveOptions
 from hatp.transport.bus import Bus, Subscription, TransportError
-from hatp.transport.heartbeat import beating
+from hatp.transport.heartbeat import beating, heartbeat_of
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import Heartbeat, Message, PlanErrorKind, PlanReply, PlanRequest
+from hatp.transport.messages import Message, PlanErrorKind, PlanReply, PlanRequest
 
 ROLE = "planner"
 """The heartbeat name of the planner node."""
@@ -140,7 +140,7 @@ class BusPlanService:
             self._beats = bus.subscribe(keys.heartbeat(ROLE), self._on_beat)
 
     def _on_beat(self, key: str, message: Message) -> None:
-        if isinstance(message, Heartbeat):
+        if heartbeat_of(self.bus.drops, key, message) == ROLE:
             self._last_beat = time.monotonic()
 
     def close(self) -> None:

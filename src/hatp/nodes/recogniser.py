@@ -66,6 +66,7 @@ class RecogniserNode:
         """Take one frame (on the node's loop)."""
         if not isinstance(message, SkeletonFrame):
             return
+        # A coordinate not seen travels as None: numpy makes it the NaN the recogniser expects.
         joints = np.asarray(message.joints, dtype=np.float32)
         if message.layout != self.model.layout.name:
             mapping = self._mapping(message.layout)

@@ -4,6 +4,7 @@ as a pose node would send it (no camera, no MediaPipe; the stand-in of ``hatp up
 from __future__ import annotations
 
 import asyncio
+import math
 from collections.abc import Awaitable
 from typing import Any
 
@@ -18,8 +19,10 @@ ROLE = "pose"
 
 
 def frame_message(recording: Recording, k: int, camera: str) -> SkeletonFrame:
-    """Frame ``k`` of ``recording`` as a bus message (missing joints stay NaN)."""
-    joints = tuple(tuple(float(c) for c in joint) for joint in recording.joints[k])
+    """Frame ``k`` of ``recording`` as a bus message (a missing joint's NaN becomes ``None``)."""
+    joints = tuple(
+        tuple(None if math.isnan(c) else float(c) for c in joint) for joint in recording.joints[k]
+    )
     return SkeletonFrame(float(recording.times[k]), camera, recording.layout, joints, k)
 
 

@@ -9,13 +9,13 @@ from collections.abc import Callable
 from hatp.execution.commands import OperatorCommand
 from hatp.execution.events import Event, EventKind
 from hatp.transport.bus import Bus, Subscription, on_loop
+from hatp.transport.heartbeat import heartbeat_of
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import (
     ActionStatus,
     Command,
     Dispatch,
     GestureEvent,
-    Heartbeat,
     JournalEvent,
     Message,
     PlanEntry,
@@ -134,10 +134,12 @@ def attach_heartbeats(
     loop: asyncio.AbstractEventLoop,
     heartbeat: Callable[[str], None],
 ) -> Subscription:
-    """Feed every node's heartbeats to ``heartbeat`` (``CentralNode.heartbeat``) on ``loop``."""
+    """Feed every node's heartbeats to ``heartbeat`` (``CentralNode.heartbeat``) on ``loop``;
+    a heartbeat on another node's key is dropped."""
 
-    def on_message(_key: str, message: Message) -> None:
-        if isinstance(message, Heartbeat):
-            heartbeat(message.node)
+    def on_message(key: str, message: Message) -> None:
+        node = heartbeat_of(bus.drops, key, message)
+        if node is not None:
+            heartbeat(node)
 
     return bus.subscribe(keys.heartbeat("*"), on_loop(loop, on_message))

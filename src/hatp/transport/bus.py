@@ -6,14 +6,18 @@ in-process one included, so what a node receives is what it would receive over t
 
 Handlers run on the transport's thread: the publisher's for the in-process bus, a Zenoh thread for
 Zenoh. An asyncio node hands messages over to its loop with :func:`on_loop`. A handler that raises
-is logged, never propagated: one bad message must not take a node down.
+is logged, never propagated: one bad message must not take a node down. Dropped messages are
+counted per kind (:class:`Drops`) and the first of each kind is logged: a stranger flooding the
+bus with garbage must not flood the log too.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import threading
 from abc import ABC, abstractmethod
+from collections import Counter
 from collections.abc import Callable
 from typing import Protocol
 
@@ -39,8 +43,35 @@ class Subscription(Protocol):
         """Stop receiving."""
 
 
+class Drops:
+    """The messages a node dropped, counted per kind; the first drop of each kind is logged
+    (a warning naming the kind and why), the others only counted.
+
+    Thread-safe: the transport's threads and the node's loop drop messages.
+    """
+
+    def __init__(self) -> None:
+        self.counts: Counter[str] = Counter()
+        self._lock = threading.Lock()
+
+    def drop(self, kind: str, why: str) -> None:
+        """Count a dropped message of ``kind``; log it if it is the first of its kind."""
+        with self._lock:
+            self.counts[kind] += 1
+            first = self.counts[kind] == 1
+        if first:
+            log.warning("dropped %s: %s (more of this kind are counted, not logged)", kind, why)
+
+
 class Bus(ABC):
-    """Publish/subscribe and request/reply between the nodes of a cell."""
+    """Publish/subscribe and request/reply between the nodes of a cell.
+
+    Attributes:
+        drops: What this bus and the nodes on it dropped (malformed, forged, stale messages).
+    """
+
+    def __init__(self) -> None:
+        self.drops = Drops()
 
     def publish(self, key: str, message: Message) -> None:
         """Send ``message`` to every subscriber whose expression matches ``key``."""
@@ -81,12 +112,12 @@ class Bus(ABC):
         self.close()
 
 
-def decode_or_drop(key: str, payload: bytes) -> Message | None:
-    """The message in ``payload``; ``None`` (logged) when it is malformed."""
+def decode_or_drop(drops: Drops, key: str, payload: bytes) -> Message | None:
+    """The message in ``payload``; ``None`` (counted in ``drops``) when it is malformed."""
     try:
         return decode(payload)
     except MessageError as exc:
-        log.warning("dropped a malformed message on %s: %s", key, exc)
+        drops.drop(f"a malformed message on {key}", str(exc)[:200])
         return None
 
 
@@ -98,10 +129,10 @@ def call_safely(handler: MessageHandler, key: str, message: Message) -> None:
         log.exception("a handler failed on %s; message dropped", key)
 
 
-def deliver(handler: MessageHandler, key: str, payload: bytes) -> None:
+def deliver(drops: Drops, handler: MessageHandler, key: str, payload: bytes) -> None:
     """Decode ``payload`` and call ``handler``; malformed payloads and handler errors are
     logged and dropped."""
-    message = decode_or_drop(key, payload)
+    message = decode_or_drop(drops, key, payload)
     if message is not None:
         call_safely(handler, key, message)
 

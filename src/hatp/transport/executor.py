@@ -4,7 +4,11 @@
 as an :class:`~hatp.transport.messages.ExecRequest` and waits for the matching
 :class:`~hatp.transport.messages.ExecResult`; :class:`ExecutorService` is the other end, running
 the requests on any local executor (the simulated cell, a robot driver). Requests carry the
-central node's run id, so the results of an earlier run never land in a new one.
+central node's run id, so the results of an earlier run never land in a new one, and results
+name their sender: the central node takes them from the cell node only, and only with sensor
+readings that change what the primitive being executed may change (a reading that says a ply
+lying on the table is draped is a forgery, or a broken sensor, and refused). Every refusal is
+counted in the bus's drops and logged once per kind.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from hatp.execution.executor import (
 )
 from hatp.model.actions import ExecutorBinding
 from hatp.model.cell import Cell
+from hatp.model.conditions import atom_str
 from hatp.model.refs import parse_ref
 from hatp.planning.problem import Agent, Mode
 from hatp.transport.bus import Bus, Subscription, on_loop
@@ -43,6 +48,8 @@ CANCEL = "cancel"
 """:class:`ExecControl` op: stop the execution, no effects."""
 FINISH = "finish"
 """:class:`ExecControl` op: the operator says the human action is done now."""
+SENDER = "cell"
+"""The role whose results the central node takes (the cell node's heartbeat name)."""
 
 
 @dataclass
@@ -74,8 +81,15 @@ class BusExecutor(Executor):
             loop = asyncio.get_running_loop()
             self._sub = self.bus.subscribe(self.keys.exec_result, on_loop(loop, self._on_result))
 
-    def _on_result(self, _key: str, message: Message) -> None:
-        if not isinstance(message, ExecResult) or message.run != self.run:
+    def _on_result(self, key: str, message: Message) -> None:
+        if not isinstance(message, ExecResult):
+            return
+        drops = self.bus.drops
+        if message.run != self.run:
+            drops.drop(f"a result of another run on {key}", f"run {message.run!r}")
+            return
+        if message.sender != SENDER:
+            drops.drop(f"a result not from the {SENDER} node on {key}", repr(message.sender))
             return
         pending = self._pending.get(message.handle)
         if pending is None or pending.outcome.done():
@@ -83,11 +97,22 @@ class BusExecutor(Executor):
         try:
             status = ExecutionStatus(message.status)
         except ValueError:
-            log.warning("dropped a result with unknown status %r", message.status)
+            drops.drop(f"a result with an unknown status on {key}", repr(message.status))
             return
         sensors = tuple(
             SensorEvent(s.name, frozenset(s.add), frozenset(s.delete)) for s in message.sensors
         )
+        primitive = pending.request.primitive
+        may_change = primitive.add | primitive.delete
+        for reading in sensors:
+            beyond = (reading.add | reading.delete) - may_change
+            if beyond:
+                atoms = ", ".join(atom_str(a) for a in sorted(beyond))
+                drops.drop(
+                    f"a result whose reading contradicts the plan on {key}",
+                    f"{reading.name!r} during {primitive.name} changes {atoms}",
+                )
+                return
         pending.outcome.set_result(ExecutionResult(status, message.message, sensors))
 
     async def start(self, request: ExecutionRequest) -> int:
@@ -229,7 +254,7 @@ class ExecutorService:
         )
         self.bus.publish(
             self.keys.exec_result,
-            ExecResult(run, handle, result.status.value, result.message, sensors),
+            ExecResult(run, handle, result.status.value, result.message, sensors, SENDER),
         )
 
     def _on_control(self, _key: str, message: Message) -> None:
@@ -244,7 +269,7 @@ class ExecutorService:
             if local.done():
                 self.executor.finish(local.result())
         else:
-            log.warning("dropped an unknown control op %r", message.op)
+            self.bus.drops.drop("an unknown control op", repr(message.op))
 
     async def _cancel(self, local: asyncio.Future[int]) -> None:
         await self.executor.cancel(await local)

@@ -1,5 +1,7 @@
 """Heartbeats: every node says it is alive a few times per second (``hatp/<cell>/heartbeat/<n>``);
-the central node stops the robot lane when a watched node goes silent past its deadline."""
+the central node stops the robot lane when a watched node goes silent past its deadline. A
+heartbeat counts only on its node's own key (:func:`heartbeat_of`): one node cannot keep another
+alive."""
 
 from __future__ import annotations
 
@@ -9,12 +11,23 @@ import threading
 import time
 from collections.abc import AsyncIterator
 
-from hatp.transport.bus import Bus, on_loop
+from hatp.transport.bus import Bus, Drops, on_loop
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import Heartbeat
+from hatp.transport.messages import Heartbeat, Message
 
 PERIOD = 0.25
 """Seconds between two heartbeats: a deadline of 1 s tolerates three lost ones."""
+
+
+def heartbeat_of(drops: Drops, key: str, message: Message) -> str | None:
+    """The node a heartbeat on ``key`` says is alive; ``None`` for another message, and for a
+    heartbeat whose node is not the one its key names (a forgery: dropped and counted)."""
+    if not isinstance(message, Heartbeat):
+        return None
+    if key.rsplit("/", 1)[-1] != message.node:
+        drops.drop(f"a forged heartbeat on {key}", f"it says it is from {message.node!r}")
+        return None
+    return message.node
 
 
 async def beat(bus: Bus, keys: CellKeys, node: str, period: float = PERIOD) -> None:
@@ -81,9 +94,10 @@ async def wait_for_nodes(bus: Bus, keys: CellKeys, nodes: set[str], timeout: flo
     heard: set[str] = set()
     changed = asyncio.Event()
 
-    def on_beat(_key: str, message: object) -> None:
-        if isinstance(message, Heartbeat) and message.node in nodes:
-            heard.add(message.node)
+    def on_beat(key: str, message: Message) -> None:
+        node = heartbeat_of(bus.drops, key, message)
+        if node in nodes:
+            heard.add(node)
             changed.set()
 
     sub = bus.subscribe(keys.heartbeat("*"), on_loop(loop, on_beat))

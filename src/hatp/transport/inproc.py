@@ -47,6 +47,7 @@ class InProcBus(Bus):
     """
 
     def __init__(self) -> None:
+        super().__init__()
         self._lock = threading.Lock()
         self._subs: list[_Entry] = []
         self._services: dict[str, _Service] = {}
@@ -61,7 +62,7 @@ class InProcBus(Bus):
         if not targets:
             return
         # Decoded once for all subscribers (handlers must not mutate what they get).
-        message = decode_or_drop(key, payload)
+        message = decode_or_drop(self.drops, key, payload)
         if message is not None:
             for sub in targets:
                 call_safely(sub.handler, key, message)
@@ -95,7 +96,7 @@ class InProcBus(Bus):
         try:
             reply = answer(service.handler, key, encode(message))
         except MessageError as exc:
-            log.warning("dropped a malformed request on %s: %s", key, exc)
+            self.drops.drop(f"a malformed request on {key}", str(exc)[:200])
             raise TransportError(f"malformed request on {key}: {exc}") from None
         except Exception as exc:
             log.exception("the service on %s failed", key)

@@ -7,13 +7,16 @@ Every message is a frozen dataclass with a ``TYPE`` tag. On the wire it is UTF-8
 :func:`decode` checks the tag and every field against the dataclass's type hints (``float``
 accepts integers, lists become tuples, nested dataclasses are decoded recursively) and raises
 :class:`MessageError` on anything else, so a bus can log and drop a malformed message instead of
-handing a half-valid one to a node.
+handing a half-valid one to a node. Numbers must be finite (no ``NaN``, ``Infinity`` or a literal
+too large for a float), and free-form objects (an event's data, a binding's parameters) may nest
+at most :data:`MAX_DEPTH` levels.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -31,6 +34,10 @@ class MessageError(ValueError):
     """A payload that is not a valid message (bad JSON, unknown type, wrong field)."""
 
 
+MAX_DEPTH = 32
+"""How deep the free-form values of a message (``dict[str, Any]`` fields) may nest."""
+
+
 @dataclass(frozen=True)
 class SkeletonFrame:
     """One 3D skeleton from a pose node.
@@ -39,7 +46,8 @@ class SkeletonFrame:
         time: Capture time (seconds, the camera's clock).
         camera: Which camera saw it.
         layout: Joint layout name (``hatp.recognition.layouts``).
-        joints: One ``(x, y, z)`` per joint, metres.
+        joints: One ``(x, y, z)`` per joint, metres; a coordinate the camera did not see is
+            ``None`` (``null`` on the wire: NaN is no JSON, and the decoder refuses it).
         frame: Frame number in the stream.
     """
 
@@ -47,7 +55,7 @@ class SkeletonFrame:
     time: float
     camera: str
     layout: str
-    joints: tuple[tuple[float, ...], ...]
+    joints: tuple[tuple[float | None, ...], ...]
     frame: int = 0
 
 
@@ -324,6 +332,8 @@ class ExecResult:
         status: ``succeeded``, ``failed`` or ``cancelled``.
         message: Why it failed.
         sensors: What the sensors saw meanwhile.
+        sender: The role of the node that executed it (``cell``); the central node takes
+            results from the cell node only.
     """
 
     TYPE: ClassVar[str] = "exec-result"
@@ -332,6 +342,7 @@ class ExecResult:
     status: str
     message: str = ""
     sensors: tuple[SensorReading, ...] = ()
+    sender: str = ""
 
 
 Message = (
@@ -373,7 +384,7 @@ def _converter(tp: Any) -> Converter:
     """The checking converter of values of type ``tp``."""
     origin = typing.get_origin(tp)
     if tp is Any:
-        return lambda value, where: value
+        return _free_form
     if origin in (types.UnionType, typing.Union):
         options = [a for a in typing.get_args(tp) if a is not type(None)]
         nullable = len(options) < len(typing.get_args(tp))
@@ -429,11 +440,33 @@ def _converter(tp: Any) -> Converter:
 
         def mapping(value: object, where: str) -> Any:
             if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+                _check_depth(value, where)
                 return dict(value)
             raise MessageError(f"{where}: {value!r} is not an object")
 
         return mapping
     raise TypeError(f"unsupported message field type {tp}")
+
+
+def _free_form(value: object, where: str) -> Any:
+    _check_depth(value, where)
+    return value
+
+
+def _check_depth(value: object, where: str) -> None:
+    """Refuse a free-form value nested deeper than :data:`MAX_DEPTH` (walked without recursion:
+    the value is what a stranger sent)."""
+    level: list[object] = [value]
+    for _ in range(MAX_DEPTH):
+        level = [
+            child
+            for item in level
+            if isinstance(item, dict | list)
+            for child in (item.values() if isinstance(item, dict) else item)
+        ]
+        if not level:
+            return
+    raise MessageError(f"{where}: nested deeper than {MAX_DEPTH} levels")
 
 
 def _documented(tp: type[ExecutionSnapshot] | type[Plan]) -> Converter:
@@ -449,8 +482,16 @@ def _documented(tp: type[ExecutionSnapshot] | type[Plan]) -> Converter:
 def _scalar(tp: type[Any]) -> Converter:
     def scalar(value: object, where: str) -> Any:
         # bool is an int in Python, not on the wire; a float field takes integers.
-        if type(value) is tp or (tp is float and type(value) is int):
-            return tp(value) if tp is float else value
+        if tp is float and type(value) in (float, int):
+            try:
+                number = float(value)  # type: ignore[arg-type]
+            except OverflowError:
+                number = math.inf
+            if not math.isfinite(number):
+                raise MessageError(f"{where}: {value!r} is not a finite number")
+            return number
+        if type(value) is tp:
+            return value
         raise MessageError(f"{where}: {value!r} is not a {tp.__name__}")
 
     return scalar
@@ -535,14 +576,28 @@ def encode(message: Message) -> bytes:
     return json.dumps({"type": message.TYPE, "body": body}, separators=(",", ":")).encode()
 
 
+def _no_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a finite number")
+
+
+def _finite(text: str) -> float:
+    number = float(text)
+    if not math.isfinite(number):
+        raise ValueError(f"{text[:20]} is not a finite number")
+    return number
+
+
 def decode(payload: bytes | str) -> Message:
     """Parse and check a wire payload.
 
     Raises:
-        MessageError: not JSON, an unknown type, a missing, unknown or mistyped field.
+        MessageError: not JSON, nested too deeply, an unknown type, a missing, unknown or
+            mistyped field, a number that is not finite.
     """
     try:
-        raw = json.loads(payload)
+        raw = json.loads(payload, parse_constant=_no_constant, parse_float=_finite)
+    except RecursionError:
+        raise MessageError("nested too deeply") from None
     except (ValueError, UnicodeDecodeError) as exc:
         raise MessageError(f"not JSON: {exc}") from None
     if not isinstance(raw, dict) or not isinstance(raw.get("type"), str):

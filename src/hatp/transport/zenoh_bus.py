@@ -4,7 +4,10 @@
 Sessions run in peer mode. Multicast scouting is off unless asked for, so a node only talks to
 the endpoints it is given: by default it listens on an ephemeral port of 127.0.0.1 and connects to
 nothing; ``hatp up`` gives the central node a fixed loopback port and the others connect to it.
-On a real cell, list the other computers' endpoints (``tcp/192.0.2.10:7447``) in ``connect``.
+On a real cell, list the other computers' endpoints (``tcp/192.0.2.10:7447``) in ``connect``
+and give every node the cell's credentials (:mod:`hatp.transport.security`): peers then log in
+with user and password, and each node takes a message kind on a key only from the roles that own
+it.
 """
 
 from __future__ import annotations
@@ -24,7 +27,9 @@ from hatp.transport.bus import (
     deliver,
     log,
 )
+from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Message, MessageError, decode, encode
+from hatp.transport.security import Credentials, access_control
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``hatp up`` and ``hatp node central`` listen unless told otherwise."""
@@ -38,11 +43,16 @@ class ZenohConfig:
         listen: Endpoints to listen on (``tcp/127.0.0.1:7447``; port 0: any free port).
         connect: Endpoints of other peers to connect to.
         multicast_scouting: Find peers by UDP multicast on the LAN (off: explicit endpoints only).
+        credentials: Log in with these and let in only the dictionary's users (None: anyone
+            who reaches the endpoints, fine on loopback only).
+        keys: The cell whose keys access control guards (with ``credentials``).
     """
 
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
+    credentials: Credentials | None = None
+    keys: CellKeys | None = None
 
     def to_zenoh(self) -> Any:
         """The ``zenoh.Config`` of a peer-mode session."""
@@ -55,6 +65,14 @@ class ZenohConfig:
         )
         cfg.insert_json5("listen/endpoints", json.dumps(list(self.listen)))
         cfg.insert_json5("connect/endpoints", json.dumps(list(self.connect)))
+        creds = self.credentials
+        if creds is not None:
+            login = {"user": creds.user, "password": creds.password}
+            login["dictionary_file"] = str(creds.dictionary)
+            cfg.insert_json5("transport/auth/usrpwd", json.dumps(login))
+            if self.keys is not None:
+                acl = access_control(self.keys, creds.users)
+                cfg.insert_json5("access_control", json.dumps(acl))
         return cfg
 
 
@@ -82,6 +100,7 @@ class ZenohBus(Bus):
     def __init__(self, config: ZenohConfig | None = None) -> None:
         import zenoh
 
+        super().__init__()
         self.config = config or ZenohConfig()
         try:
             self._session: Any = zenoh.open(self.config.to_zenoh())
@@ -103,7 +122,7 @@ class ZenohBus(Bus):
         """Declare a subscriber; ``handler`` runs on a Zenoh thread."""
 
         def on_sample(sample: Any) -> None:
-            deliver(handler, str(sample.key_expr), sample.payload.to_bytes())
+            deliver(self.drops, handler, str(sample.key_expr), sample.payload.to_bytes())
 
         return _Declared(self._session.declare_subscriber(key_expr, on_sample))
 
@@ -115,7 +134,7 @@ class ZenohBus(Bus):
             try:
                 query.reply(query.key_expr, answer(handler, key, payload))
             except MessageError as exc:
-                log.warning("dropped a malformed request on %s: %s", key, exc)
+                self.drops.drop(f"a malformed request on {key}", str(exc)[:200])
             except Exception:
                 log.exception("the service on %s failed", key)
 
@@ -130,7 +149,7 @@ class ZenohBus(Bus):
             try:
                 return decode(reply.ok.payload.to_bytes())
             except MessageError as exc:
-                log.warning("dropped a malformed reply on %s: %s", key, exc)
+                self.drops.drop(f"a malformed reply on {key}", str(exc)[:200])
         raise TransportError(f"no reply on {key} within {timeout:g} s")
 
     def peers(self) -> list[str]:
