@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from hatp.model.cell import Cell
     from hatp.nodes.process import NodeMain
     from hatp.transport.keys import CellKeys
+    from hatp.transport.zenoh_bus import ZenohConfig
 
 POSE_ENV = Path(".venv-pose")
 """The pose node's own environment (``make pose-env``): MediaPipe needs numpy<2, protobuf<5."""
@@ -36,6 +37,13 @@ POSE_ENV = Path(".venv-pose")
 # The options the roles share, so that each role's command lists only its own.
 ListenOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to listen on.")]
 ConnectOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to connect to.")]
+AuthOpt = Annotated[
+    Path | None,
+    typer.Option(
+        help="The cell's user:password file (one user per role): log in as this node's role "
+        "and let in only its users, each on its own keys (needed to listen beyond loopback)."
+    ),
+]
 SpeedOpt = Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")]
 SeedOpt = Annotated[int, typer.Option(help="Seed of the simulated cell.")]
 FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.")]
@@ -51,10 +59,13 @@ class Endpoints:
     Attributes:
         listen: Zenoh endpoints to listen on (empty: the role's default).
         connect: Zenoh endpoints to connect to (empty: the role's default).
+        auth: The cell's dictionary file (:mod:`hatp.transport.security`); None: no
+            authentication, loopback only.
     """
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
+    auth: Path | None = None
 
     def of(self, role: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """(listen, connect). By default the central node listens on the default endpoint and
@@ -68,9 +79,35 @@ class Endpoints:
             return self.listen or (DEFAULT_ENDPOINT,), self.connect
         return self.listen or ("tcp/127.0.0.1:0",), self.connect or (DEFAULT_ENDPOINT,)
 
+    def config(self, role: str, keys: CellKeys) -> ZenohConfig:
+        """The bus of ``role``: its endpoints, and its credentials and access control with
+        :attr:`auth`.
 
-def _endpoints(listen: list[str] | None, connect: list[str] | None) -> Endpoints:
-    return Endpoints(listen=tuple(listen or ()), connect=tuple(connect or ()))
+        Raises:
+            ModelError: a listen endpoint beyond loopback without :attr:`auth`, or a
+                dictionary file that is unreadable, malformed or lacks the role's user.
+        """
+        from hatp.transport.security import check_listen, load_credentials
+        from hatp.transport.zenoh_bus import ZenohConfig
+
+        listen, connect = self.of(role)
+        creds = None if self.auth is None else load_credentials(self.auth, USER_OF[role])
+        check_listen(listen, creds)
+        return ZenohConfig(listen=listen, connect=connect, credentials=creds, keys=keys)
+
+
+USER_OF = {
+    "central": "central",
+    "sim-cell": "cell",
+    "planner": "planner",
+    "recogniser": "recogniser",
+    "pose": "pose",
+}
+"""Node role -> its user in the cell's dictionary file (the sim-cell node by its heartbeat name)."""
+
+
+def _endpoints(listen: list[str] | None, connect: list[str] | None, auth: Path | None) -> Endpoints:
+    return Endpoints(listen=tuple(listen or ()), connect=tuple(connect or ()), auth=auth)
 
 
 @dataclass(frozen=True)
@@ -210,7 +247,7 @@ def _keys(cell: Cell) -> CellKeys:
 def _serve(
     console: Console,
     role: str,
-    endpoints: Endpoints,
+    bus: ZenohConfig,
     main: NodeMain[T],
     report: Callable[[T], str],
 ) -> int:
@@ -218,7 +255,7 @@ def _serve(
     returned; the exit code."""
     from hatp.nodes.process import run_process
 
-    console.print(report(run_process(main, *endpoints.of(role))), highlight=False)
+    console.print(report(run_process(main, bus)), highlight=False)
     return 0
 
 
@@ -234,6 +271,7 @@ def central(
     cell: CellDir,
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    auth: AuthOpt = None,
     speed: SpeedOpt = 1.0,
     seed: SeedOpt = 0,
     faults: FaultsOpt = "",
@@ -260,7 +298,7 @@ def central(
 ) -> None:
     """The central node: plans, dispatches and recovers; every event printed as a line."""
     options = CentralOptions(
-        endpoints=_endpoints(listen, connect),
+        endpoints=_endpoints(listen, connect, auth),
         speed=speed,
         seed=seed,
         faults=faults,
@@ -284,6 +322,7 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
     from hatp.nodes.central import serve_node
 
     cell = load_cell(cell_dir)
+    bus_config = options.endpoints.config("central", _keys(cell))
     config = RunOptions(
         seed=options.seed,
         faults=options.faults,
@@ -295,14 +334,12 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
         time_limit=options.time_limit,
         deadlines=parse_watch(options.watch),
     ).config(cell)
-    listen, connect = options.endpoints.of("central")
     # Stopped before its run ends, the node still closes its bus on the way out.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     result = serve_node(
         cell,
         config,
-        listen,
-        connect,
+        bus_config,
         lambda e: console.print(format_event(e), markup=False, highlight=False, soft_wrap=True),
         remote_cell=options.remote_cell,
         wait_for=options.wait_for,
@@ -315,13 +352,14 @@ def planner(
     cell: CellDir,
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    auth: AuthOpt = None,
     solver: SolverOpt = "auto",
     objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: TimeLimitOpt = 2.0,
 ) -> None:
     """The planner node: plans on request until stopped."""
     options = PlannerOptions(
-        endpoints=_endpoints(listen, connect),
+        endpoints=_endpoints(listen, connect, auth),
         solver=solver,
         objective=objective,
         time_limit=time_limit,
@@ -343,19 +381,21 @@ def run_planner_node(console: Console, cell_dir: Path, options: PlannerOptions) 
 
     cell = load_cell(cell_dir)
     keys = _keys(cell)
+    bus_config = options.endpoints.config("planner", keys)
     solve = SolveOptions(Objective(options.objective), options.time_limit)
     service = PlannerService(Planner(cell, get_solver(options.solver), solve))
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await run_planner(service, bus, keys, stop)
 
-    return _serve(console, "planner", options.endpoints, main, "planner: {} plans served".format)
+    return _serve(console, "planner", bus_config, main, "planner: {} plans served".format)
 
 
 def sim_cell(
     cell: CellDir,
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    auth: AuthOpt = None,
     speed: SpeedOpt = 1.0,
     seed: SeedOpt = 0,
     faults: FaultsOpt = "",
@@ -365,7 +405,7 @@ def sim_cell(
 ) -> None:
     """The simulated cell's executors and sensors: executes until stopped."""
     options = SimCellOptions(
-        endpoints=_endpoints(listen, connect),
+        endpoints=_endpoints(listen, connect, auth),
         speed=speed,
         seed=seed,
         faults=faults,
@@ -386,6 +426,7 @@ def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions)
 
     cell = load_cell(cell_dir)
     keys = _keys(cell)
+    bus_config = options.endpoints.config("sim-cell", keys)
     config = RunOptions(
         seed=options.seed,
         faults=options.faults,
@@ -399,20 +440,23 @@ def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions)
         return await run_sim_cell(cell, sim, bus, keys, stop)
 
     report = "sim-cell: {} executions served".format
-    return _serve(console, "sim-cell", options.endpoints, main, report)
+    return _serve(console, "sim-cell", bus_config, main, report)
 
 
 def recogniser(
     cell: CellDir,
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    auth: AuthOpt = None,
     model: Annotated[
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
     threads: Annotated[int, typer.Option(min=1, help="torch CPU threads for inference.")] = 1,
 ) -> None:
     """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
-    options = RecogniserOptions(endpoints=_endpoints(listen, connect), model=model, threads=threads)
+    options = RecogniserOptions(
+        endpoints=_endpoints(listen, connect, auth), model=model, threads=threads
+    )
     _exit(run_recogniser_node(console, cell, options))
 
 
@@ -436,6 +480,7 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
 
     torch.set_num_threads(options.threads)
     keys = _keys(load_cell(cell_dir))
+    bus_config = options.endpoints.config("recogniser", keys)
     gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
 
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
@@ -447,13 +492,14 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
             f"{node.dropped} dropped ({torch.get_num_threads()} torch thread)"
         )
 
-    return _serve(console, "recogniser", options.endpoints, main, report)
+    return _serve(console, "recogniser", bus_config, main, report)
 
 
 def pose(
     cell: CellDir,
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
+    auth: AuthOpt = None,
     replay: Annotated[
         Path | None, typer.Option(help="Play a recorded skeleton stream (.npz).")
     ] = None,
@@ -468,7 +514,7 @@ def pose(
 ) -> None:
     """The pose node: skeleton frames from a recording (--replay) or MediaPipe (--source)."""
     options = PoseOptions(
-        endpoints=_endpoints(listen, connect),
+        endpoints=_endpoints(listen, connect, auth),
         replay=replay,
         source=source,
         camera=camera,
@@ -495,6 +541,7 @@ def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
         _pose_env(console, cell_dir, options)
     assert options.replay is not None
     keys = _keys(load_cell(cell_dir))
+    bus_config = options.endpoints.config("pose", keys)
     recording = load_recording(options.replay)
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
@@ -508,7 +555,7 @@ def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
             after_plan=options.after_plan,
         )
 
-    return _serve(console, "pose", options.endpoints, main, "pose (replay): {} frames sent".format)
+    return _serve(console, "pose", bus_config, main, "pose (replay): {} frames sent".format)
 
 
 def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoReturn:
@@ -534,6 +581,8 @@ def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoRetur
         cmd += ["--connect", endpoint]
     for endpoint in listen:
         cmd += ["--listen", endpoint]
+    if options.endpoints.auth is not None:
+        cmd += ["--auth", str(options.endpoints.auth)]
     console.print("pose: " + " ".join(cmd), highlight=False)
     sys.stdout.flush()
     os.execv(cmd[0], cmd)
@@ -560,6 +609,8 @@ class UpOptions:
         deadline: Seconds of silence after which a watched node stops the robot lane.
         logs: Folder for the nodes' output.
         dashboard: Serve the dashboard on this port (None: no dashboard; 0: any free port).
+        auth: The cell's dictionary file: every node logs in as its role and takes each key
+            only from its owners (None: loopback without authentication).
     """
 
     speed: float = 10.0
@@ -574,6 +625,7 @@ class UpOptions:
     deadline: float = 2.0
     logs: Path = Path("out/up")
     dashboard: int | None = None
+    auth: Path | None = None
 
 
 def up(
@@ -608,6 +660,7 @@ def up(
     port: Annotated[int, typer.Option(help="The dashboard's port (0: any free one).")] = (
         DASHBOARD_PORT
     ),
+    auth: AuthOpt = None,
     gantt: GanttOpt = Path("out/up-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -629,6 +682,7 @@ def up(
         recogniser=recogniser,
         deadline=deadline,
         dashboard=port if dashboard else None,
+        auth=auth,
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
     if not result.reached_goal:
@@ -659,6 +713,8 @@ def free_endpoint() -> str:
 def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -> list[str]:
     """The command line that starts ``role`` connected to ``endpoint`` (its own options only)."""
     cmd = [sys.executable, "-m", "hatp.cli", "node", role, str(cell_dir), "--connect", endpoint]
+    if options.auth is not None:
+        cmd += ["--auth", str(options.auth)]
     if role == "sim-cell":
         cmd += ["--speed", repr(options.speed), "--seed", str(options.seed)]
         if options.faults:
@@ -734,12 +790,13 @@ def run_up(
     from hatp.model.cell import load_cell
     from hatp.nodes.central import run_on_bus
     from hatp.nodes.process import stop_processes
-    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+    from hatp.transport.zenoh_bus import ZenohBus
     from hatp.web.serve import wait_for_ctrl_c
 
     cell = load_cell(cell_dir)
     keys = _keys(cell)
     endpoint = free_endpoint()
+    bus_config = Endpoints((endpoint,), auth=options.auth).config("central", keys)
     roles = ["sim-cell", "planner"]
     if options.recogniser:
         if importlib.util.find_spec("torch") is None:
@@ -759,7 +816,7 @@ def run_up(
     # keeps Ctrl-C from reaching them): turn it into an exit that runs the clean-up below.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     children: list[Child] = []
-    with ZenohBus(ZenohConfig(listen=(endpoint,))) as bus:
+    with ZenohBus(bus_config) as bus:
         server = None
         try:
             for role in roles:

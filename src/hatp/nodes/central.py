@@ -8,7 +8,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 from collections.abc import Callable, Collection
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from hatp.execution.central import CentralNode, RunResult
 from hatp.execution.clock import run_simulated
@@ -22,6 +22,9 @@ from hatp.transport.bus import Bus
 from hatp.transport.executor import BusExecutor
 from hatp.transport.heartbeat import wait_for_nodes
 from hatp.transport.keys import CellKeys
+
+if TYPE_CHECKING:
+    from hatp.transport.zenoh_bus import ZenohConfig
 
 PLANNER_SILENCE = 3.0
 """Seconds without a heartbeat of the planner node (4 a second) after which the central node
@@ -129,19 +132,19 @@ def run_on_bus(
 def serve_node(
     cell: Cell,
     config: RunConfig,
-    listen: tuple[str, ...],
-    connect: tuple[str, ...],
+    bus_config: ZenohConfig,
     listener: Callable[[Event], None] | None = None,
     *,
     remote_cell: bool = False,
     wait_for: Collection[str] = (),
     planner_node: bool = False,
 ) -> RunResult:
-    """``hatp node central``: the central node as a process on Zenoh, on the wall clock."""
-    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+    """``hatp node central``: the central node as a process on Zenoh (``bus_config``: endpoints,
+    credentials), on the wall clock."""
+    from hatp.transport.zenoh_bus import ZenohBus
 
     keys = CellKeys(cell.path.name)
-    with ZenohBus(ZenohConfig(listen=listen, connect=connect)) as bus:
+    with ZenohBus(bus_config) as bus:
         return run_on_bus(
             cell,
             dataclasses.replace(config, realtime=True),

@@ -355,6 +355,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on"
     )
+    p.add_argument(
+        "--auth",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the cell's user:password file: log in as pose (needed to listen beyond loopback)",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames read")
     p.add_argument(
         "--min-visibility",
@@ -418,19 +425,27 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _publish(source: str | int, args: argparse.Namespace, options: dict[str, Any]) -> int:
+    from hatp.errors import ModelError
     from hatp.transport.bus import TransportError
     from hatp.transport.heartbeat import HeartbeatThread
     from hatp.transport.keys import CellKeys
+    from hatp.transport.security import check_listen, load_credentials
     from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
 
     keys = CellKeys(args.cell)
     key = keys.skeleton(args.camera)
-    config = ZenohConfig(
-        listen=tuple(args.listen), connect=tuple(args.connect or [DEFAULT_ENDPOINT])
-    )
+    listen = tuple(args.listen)
     try:
+        credentials = None if args.auth is None else load_credentials(args.auth, "pose")
+        check_listen(listen, credentials)
+        config = ZenohConfig(
+            listen=listen,
+            connect=tuple(args.connect or [DEFAULT_ENDPOINT]),
+            credentials=credentials,
+            keys=keys,
+        )
         bus = ZenohBus(config)
-    except TransportError as exc:
+    except (TransportError, ModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:

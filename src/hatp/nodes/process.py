@@ -12,9 +12,12 @@ import subprocess
 import time
 from collections.abc import Awaitable, Callable, Sequence
 from types import FrameType
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from hatp.transport.bus import Bus
+
+if TYPE_CHECKING:
+    from hatp.transport.zenoh_bus import ZenohConfig
 
 T = TypeVar("T")
 
@@ -63,12 +66,13 @@ class _Stop:
             self.event.set()
 
 
-def run_process(main: NodeMain[T], listen: tuple[str, ...], connect: tuple[str, ...]) -> T:
-    """Open a Zenoh bus and run ``main`` on it until it returns; SIGTERM and SIGINT set its
+def run_process(main: NodeMain[T], config: ZenohConfig) -> T:
+    """Open a Zenoh bus (``config``: endpoints, credentials) and run ``main`` on it until it
+    returns; SIGTERM and SIGINT set its
     stop event, so the node closes its bus cleanly when ``hatp up`` (or a test) ends it. Call
     it once, from the main thread of a node process: the process ignores both signals after
     it (it is ending)."""
-    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
+    from hatp.transport.zenoh_bus import ZenohBus
 
     stop = _Stop()
     for sig in STOP_SIGNALS:
@@ -92,7 +96,7 @@ def run_process(main: NodeMain[T], listen: tuple[str, ...], connect: tuple[str, 
                 signal.signal(sig, stop.on_signal)
 
     try:
-        with ZenohBus(ZenohConfig(listen=listen, connect=connect)) as bus:
+        with ZenohBus(config) as bus:
             return asyncio.run(body(bus))
     finally:
         # The node is on its way out: a late signal must not turn its exit code 0 into -15.
