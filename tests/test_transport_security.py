@@ -7,6 +7,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import secrets
+import shutil
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -46,6 +48,7 @@ from hatp.transport.security import (
     check_listen,
     is_loopback,
     load_credentials,
+    load_tls,
 )
 
 DRAPING = Path(__file__).resolve().parents[1] / "examples" / "draping"
@@ -349,3 +352,99 @@ def test_a_deeply_nested_payload_over_zenoh_is_dropped() -> None:
             assert _wait(lambda: bool(got))
         assert got == [Command("DrapeNext")]
         assert receiver.drops.counts == {f"a malformed message on {KEYS.gesture}": 1}
+
+
+# --- TLS: certificates of the cell's CA, checked both ways ------------------------------------
+
+
+def _openssl(*args: str) -> None:
+    subprocess.run(["openssl", *args], check=True, capture_output=True)
+
+
+def _tls_folder(folder: Path, names: tuple[str, ...], ca_name: str = "hatp test CA") -> Path:
+    """A throwaway CA and one certificate per name (common name: the name), in ``folder``."""
+    folder.mkdir()
+    ec = ["-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1", "-nodes"]
+    _openssl(
+        "req",
+        "-x509",
+        *ec,
+        "-keyout",
+        str(folder / "ca.key"),
+        "-out",
+        str(folder / "ca.pem"),
+        "-days",
+        "1",
+        "-subj",
+        f"/CN={ca_name}",
+    )
+    ext = folder / "ext.cnf"
+    ext.write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\nbasicConstraints=CA:FALSE\n")
+    for name in names:
+        key, csr, pem = (folder / f"{name}.{x}" for x in ("key", "csr", "pem"))
+        _openssl("req", *ec, "-keyout", str(key), "-out", str(csr), "-subj", f"/CN={name}")
+        _openssl(
+            "x509",
+            "-req",
+            "-in",
+            str(csr),
+            "-CA",
+            str(folder / "ca.pem"),
+            "-CAkey",
+            str(folder / "ca.key"),
+            "-CAcreateserial",
+            "-out",
+            str(pem),
+            "-days",
+            "1",
+            "-extfile",
+            str(ext),
+        )
+    return folder
+
+
+def test_over_tls_only_certificates_of_the_cells_ca_get_in_each_on_its_keys(
+    tmp_path: Path,
+) -> None:
+    pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not on PATH (it makes the test's throwaway certificates)")
+    from hatp.cli.nodes import Endpoints, free_endpoint
+    from hatp.transport.zenoh_bus import ZenohBus
+
+    tls = _tls_folder(tmp_path / "tls", ("central", "cell", "recogniser"))
+    other = _tls_folder(tmp_path / "other", ("cell",), "another CA")
+    endpoint = free_endpoint()
+    config = Endpoints((endpoint,), tls=tls).config("central", KEYS)
+    assert config.listen == (endpoint.replace("tcp/", "tls/"),)
+    seen: list[tuple[str, Message]] = []
+    with ZenohBus(config) as central:
+        central.subscribe(KEYS.all, lambda k, m: seen.append((k, m)))
+
+        def connected(folder: Path, role: str) -> tuple[ZenohBus, bool]:
+            bus = ZenohBus(Endpoints(connect=(endpoint,), tls=folder).config(role, KEYS))
+            return bus, _wait(lambda: bool(bus.peers()), 1.0 if folder == other else 5.0)
+
+        intruder, intruder_in = connected(other, "sim-cell")
+        intruder.publish(KEYS.exec_result, ExecResult("r", 1, "succeeded", sender="cell"))
+        recogniser, recogniser_in = connected(tls, "recogniser")
+        recogniser.publish(KEYS.exec_result, ExecResult("r", 2, "succeeded", sender="cell"))
+        cell, cell_in = connected(tls, "sim-cell")
+        cell.publish(KEYS.exec_result, ExecResult("r", 3, "succeeded", sender="cell"))
+        assert _wait(lambda: bool(seen))
+        time.sleep(0.3)
+        for bus in (intruder, recogniser, cell):
+            bus.close()
+    assert not intruder_in and recogniser_in and cell_in
+    assert seen == [(KEYS.exec_result, ExecResult("r", 3, "succeeded", sender="cell"))]
+
+
+def test_tls_needs_its_files_and_makes_a_public_listen_possible(tmp_path: Path) -> None:
+    with pytest.raises(ModelError, match="no such file"):
+        load_tls(tmp_path, "central")
+    for name in ("ca.pem", "central.pem", "central.key"):
+        (tmp_path / name).write_text("")
+    tls = load_tls(tmp_path, "central")
+    check_listen(("tls/0.0.0.0:7447",), None, tls)
+    with pytest.raises(ModelError, match="reachable from other computers"):
+        check_listen(("tcp/0.0.0.0:7447",), None, tls)

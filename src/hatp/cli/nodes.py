@@ -44,6 +44,13 @@ AuthOpt = Annotated[
         "and let in only its users, each on its own keys (needed to listen beyond loopback)."
     ),
 ]
+TlsOpt = Annotated[
+    Path | None,
+    typer.Option(
+        help="Folder with the cell's ca.pem and this role's ROLE.pem/ROLE.key (common name: the "
+        "role): every link TLS, certificates checked both ways, each role on its own keys."
+    ),
+]
 SpeedOpt = Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")]
 SeedOpt = Annotated[int, typer.Option(help="Seed of the simulated cell.")]
 FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.")]
@@ -59,13 +66,15 @@ class Endpoints:
     Attributes:
         listen: Zenoh endpoints to listen on (empty: the role's default).
         connect: Zenoh endpoints to connect to (empty: the role's default).
-        auth: The cell's dictionary file (:mod:`hatp.transport.security`); None: no
+        auth: The cell's dictionary file (:mod:`hatp.transport.security`).
+        tls: The cell's TLS folder (every endpoint becomes ``tls/``). Neither: no
             authentication, loopback only.
     """
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     auth: Path | None = None
+    tls: Path | None = None
 
     def of(self, role: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """(listen, connect). By default the central node listens on the default endpoint and
@@ -81,19 +90,25 @@ class Endpoints:
 
     def config(self, role: str, keys: CellKeys) -> ZenohConfig:
         """The bus of ``role``: its endpoints, and its credentials and access control with
-        :attr:`auth`.
+        :attr:`auth` or :attr:`tls`.
 
         Raises:
-            ModelError: a listen endpoint beyond loopback without :attr:`auth`, or a
-                dictionary file that is unreadable, malformed or lacks the role's user.
+            ModelError: a listen endpoint beyond loopback without authentication, a
+                dictionary file that is unreadable, malformed or lacks the role's user, or a
+                TLS file missing.
         """
-        from hatp.transport.security import check_listen, load_credentials
+        from hatp.transport.security import check_listen, load_credentials, load_tls, tls_endpoint
         from hatp.transport.zenoh_bus import ZenohConfig
 
         listen, connect = self.of(role)
-        creds = None if self.auth is None else load_credentials(self.auth, USER_OF[role])
-        check_listen(listen, creds)
-        return ZenohConfig(listen=listen, connect=connect, credentials=creds, keys=keys)
+        user = USER_OF[role]
+        creds = None if self.auth is None else load_credentials(self.auth, user)
+        tls = None if self.tls is None else load_tls(self.tls, user)
+        if tls is not None:
+            listen = tuple(tls_endpoint(e) for e in listen)
+            connect = tuple(tls_endpoint(e) for e in connect)
+        check_listen(listen, creds, tls)
+        return ZenohConfig(listen, connect, credentials=creds, tls=tls, keys=keys)
 
 
 USER_OF = {
@@ -106,8 +121,10 @@ USER_OF = {
 """Node role -> its user in the cell's dictionary file (the sim-cell node by its heartbeat name)."""
 
 
-def _endpoints(listen: list[str] | None, connect: list[str] | None, auth: Path | None) -> Endpoints:
-    return Endpoints(listen=tuple(listen or ()), connect=tuple(connect or ()), auth=auth)
+def _endpoints(
+    listen: list[str] | None, connect: list[str] | None, auth: Path | None, tls: Path | None
+) -> Endpoints:
+    return Endpoints(tuple(listen or ()), tuple(connect or ()), auth=auth, tls=tls)
 
 
 @dataclass(frozen=True)
@@ -272,6 +289,7 @@ def central(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     auth: AuthOpt = None,
+    tls: TlsOpt = None,
     speed: SpeedOpt = 1.0,
     seed: SeedOpt = 0,
     faults: FaultsOpt = "",
@@ -298,7 +316,7 @@ def central(
 ) -> None:
     """The central node: plans, dispatches and recovers; every event printed as a line."""
     options = CentralOptions(
-        endpoints=_endpoints(listen, connect, auth),
+        endpoints=_endpoints(listen, connect, auth, tls),
         speed=speed,
         seed=seed,
         faults=faults,
@@ -353,13 +371,14 @@ def planner(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     auth: AuthOpt = None,
+    tls: TlsOpt = None,
     solver: SolverOpt = "auto",
     objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: TimeLimitOpt = 2.0,
 ) -> None:
     """The planner node: plans on request until stopped."""
     options = PlannerOptions(
-        endpoints=_endpoints(listen, connect, auth),
+        endpoints=_endpoints(listen, connect, auth, tls),
         solver=solver,
         objective=objective,
         time_limit=time_limit,
@@ -396,6 +415,7 @@ def sim_cell(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     auth: AuthOpt = None,
+    tls: TlsOpt = None,
     speed: SpeedOpt = 1.0,
     seed: SeedOpt = 0,
     faults: FaultsOpt = "",
@@ -405,7 +425,7 @@ def sim_cell(
 ) -> None:
     """The simulated cell's executors and sensors: executes until stopped."""
     options = SimCellOptions(
-        endpoints=_endpoints(listen, connect, auth),
+        endpoints=_endpoints(listen, connect, auth, tls),
         speed=speed,
         seed=seed,
         faults=faults,
@@ -448,6 +468,7 @@ def recogniser(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     auth: AuthOpt = None,
+    tls: TlsOpt = None,
     model: Annotated[
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
@@ -455,7 +476,7 @@ def recogniser(
 ) -> None:
     """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
     options = RecogniserOptions(
-        endpoints=_endpoints(listen, connect, auth), model=model, threads=threads
+        endpoints=_endpoints(listen, connect, auth, tls), model=model, threads=threads
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -500,6 +521,7 @@ def pose(
     listen: ListenOpt = None,
     connect: ConnectOpt = None,
     auth: AuthOpt = None,
+    tls: TlsOpt = None,
     replay: Annotated[
         Path | None, typer.Option(help="Play a recorded skeleton stream (.npz).")
     ] = None,
@@ -514,7 +536,7 @@ def pose(
 ) -> None:
     """The pose node: skeleton frames from a recording (--replay) or MediaPipe (--source)."""
     options = PoseOptions(
-        endpoints=_endpoints(listen, connect, auth),
+        endpoints=_endpoints(listen, connect, auth, tls),
         replay=replay,
         source=source,
         camera=camera,
@@ -583,6 +605,8 @@ def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoRetur
         cmd += ["--listen", endpoint]
     if options.endpoints.auth is not None:
         cmd += ["--auth", str(options.endpoints.auth)]
+    if options.endpoints.tls is not None:
+        cmd += ["--tls", str(options.endpoints.tls)]
     console.print("pose: " + " ".join(cmd), highlight=False)
     sys.stdout.flush()
     os.execv(cmd[0], cmd)
@@ -610,7 +634,9 @@ class UpOptions:
         logs: Folder for the nodes' output.
         dashboard: Serve the dashboard on this port (None: no dashboard; 0: any free port).
         auth: The cell's dictionary file: every node logs in as its role and takes each key
-            only from its owners (None: loopback without authentication).
+            only from its owners.
+        tls: The cell's TLS folder: the same with certificates, every link TLS. Neither:
+            loopback without authentication.
     """
 
     speed: float = 10.0
@@ -626,6 +652,7 @@ class UpOptions:
     logs: Path = Path("out/up")
     dashboard: int | None = None
     auth: Path | None = None
+    tls: Path | None = None
 
 
 def up(
@@ -661,6 +688,7 @@ def up(
         DASHBOARD_PORT
     ),
     auth: AuthOpt = None,
+    tls: TlsOpt = None,
     gantt: GanttOpt = Path("out/up-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -683,6 +711,7 @@ def up(
         deadline=deadline,
         dashboard=port if dashboard else None,
         auth=auth,
+        tls=tls,
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
     if not result.reached_goal:
@@ -715,6 +744,8 @@ def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -
     cmd = [sys.executable, "-m", "hatp.cli", "node", role, str(cell_dir), "--connect", endpoint]
     if options.auth is not None:
         cmd += ["--auth", str(options.auth)]
+    if options.tls is not None:
+        cmd += ["--tls", str(options.tls)]
     if role == "sim-cell":
         cmd += ["--speed", repr(options.speed), "--seed", str(options.seed)]
         if options.faults:
@@ -796,7 +827,7 @@ def run_up(
     cell = load_cell(cell_dir)
     keys = _keys(cell)
     endpoint = free_endpoint()
-    bus_config = Endpoints((endpoint,), auth=options.auth).config("central", keys)
+    bus_config = Endpoints((endpoint,), auth=options.auth, tls=options.tls).config("central", keys)
     roles = ["sim-cell", "planner"]
     if options.recogniser:
         if importlib.util.find_spec("torch") is None:

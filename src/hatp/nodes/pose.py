@@ -362,6 +362,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE",
         help="the cell's user:password file: log in as pose (needed to listen beyond loopback)",
     )
+    p.add_argument(
+        "--tls",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the cell's TLS folder (ca.pem, pose.pem, pose.key): every link TLS",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames read")
     p.add_argument(
         "--min-visibility",
@@ -429,21 +436,20 @@ def _publish(source: str | int, args: argparse.Namespace, options: dict[str, Any
     from hatp.transport.bus import TransportError
     from hatp.transport.heartbeat import HeartbeatThread
     from hatp.transport.keys import CellKeys
-    from hatp.transport.security import check_listen, load_credentials
+    from hatp.transport.security import check_listen, load_credentials, load_tls, tls_endpoint
     from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
 
     keys = CellKeys(args.cell)
     key = keys.skeleton(args.camera)
-    listen = tuple(args.listen)
+    listen, connect = tuple(args.listen), tuple(args.connect or [DEFAULT_ENDPOINT])
     try:
         credentials = None if args.auth is None else load_credentials(args.auth, "pose")
-        check_listen(listen, credentials)
-        config = ZenohConfig(
-            listen=listen,
-            connect=tuple(args.connect or [DEFAULT_ENDPOINT]),
-            credentials=credentials,
-            keys=keys,
-        )
+        tls = None if args.tls is None else load_tls(args.tls, "pose")
+        if tls is not None:
+            listen = tuple(tls_endpoint(e) for e in listen)
+            connect = tuple(tls_endpoint(e) for e in connect)
+        check_listen(listen, credentials, tls)
+        config = ZenohConfig(listen, connect, credentials=credentials, tls=tls, keys=keys)
         bus = ZenohBus(config)
     except (TransportError, ModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -1,12 +1,17 @@
-"""A bus closed to strangers: Zenoh user/password authentication and access control per key.
+"""A bus closed to strangers: Zenoh authentication (user/password, TLS certificates or both) and
+access control per key.
 
-Every computer of a cell gets the same dictionary file, one ``user:password`` per line, with one
-user per role (:data:`ROLES`). A node logs in as its role; a peer that brings no credentials, or
-wrong ones, is refused before it can say anything. Each node then accepts a message kind on a key
-only from the roles that own it (:func:`owners`): only the cell node puts execution results, only
-the central node puts execution requests and queries the planner, only the recogniser puts
-gestures, a heartbeat only from the node it names. Loopback needs none of this; a node that
-listens on another address refuses to start without it (:func:`check_listen`).
+User/password: every computer of a cell gets the same dictionary file, one ``user:password`` per
+line, with one user per role (:data:`ROLES`). TLS: a folder with the cell's CA certificate
+(``ca.pem``) and, per role, a certificate signed by it whose common name is the role
+(``<role>.pem``, ``<role>.key``); every link is then TLS with certificates checked both ways.
+A node logs in as its role; a peer that brings no credentials, or wrong ones (a password not in
+the dictionary, a certificate of another CA), is refused before it can say anything. Each node
+then accepts a message kind on a key only from the roles that own it (:func:`owners`): only the
+cell node puts execution results, only the central node puts execution requests and queries the
+planner, only the recogniser puts gestures, a heartbeat only from the node it names. Loopback
+needs none of this; a node that listens on another address refuses to start without it
+(:func:`check_listen`).
 """
 
 from __future__ import annotations
@@ -39,6 +44,52 @@ class Credentials:
     password: str
     dictionary: Path
     users: frozenset[str]
+
+
+@dataclass(frozen=True)
+class TlsFiles:
+    """A node's TLS material (PEM files).
+
+    Attributes:
+        ca: The cell's CA certificate: peers must present a certificate it signed.
+        certificate: This node's certificate (common name: its role).
+        key: Its private key.
+    """
+
+    ca: Path
+    certificate: Path
+    key: Path
+
+    def to_zenoh(self) -> dict[str, Any]:
+        """Zenoh's ``transport/link/tls`` section: mutual TLS, both ways."""
+        cert, key = str(self.certificate), str(self.key)
+        return {
+            "root_ca_certificate": str(self.ca),
+            "listen_certificate": cert,
+            "listen_private_key": key,
+            "connect_certificate": cert,
+            "connect_private_key": key,
+            "enable_mtls": True,
+        }
+
+
+def load_tls(folder: Path, user: str) -> TlsFiles:
+    """The TLS files of ``user`` in ``folder``: ``ca.pem``, ``<user>.pem``, ``<user>.key``.
+
+    Raises:
+        ModelError: one of them is missing (named).
+    """
+    files = TlsFiles(folder / "ca.pem", folder / f"{user}.pem", folder / f"{user}.key")
+    for path in (files.ca, files.certificate, files.key):
+        if not path.is_file():
+            raise ModelError(Issue("no such file", file=path, field="--tls"))
+    return TlsFiles(files.ca.resolve(), files.certificate.resolve(), files.key.resolve())
+
+
+def tls_endpoint(endpoint: str) -> str:
+    """``endpoint`` over TLS (``tcp/h:p`` -> ``tls/h:p``): with certificates, every link is TLS."""
+    scheme, sep, address = endpoint.partition("/")
+    return f"tls/{address}" if sep and scheme == "tcp" else endpoint
 
 
 def load_credentials(path: Path, user: str) -> Credentials:
@@ -95,10 +146,20 @@ def owners(keys: CellKeys) -> dict[tuple[str, str], frozenset[str]]:
     return out
 
 
-def access_control(keys: CellKeys, users: frozenset[str]) -> dict[str, Any]:
+def access_control(
+    keys: CellKeys, users: frozenset[str], *, passwords: bool = True, certificates: bool = False
+) -> dict[str, Any]:
     """Zenoh's ``access_control`` section: incoming messages of an owned kind and key are denied
-    from every user that does not own them; the rest is allowed (only authenticated users get
-    this far)."""
+    from every user that does not own them; the rest is allowed (only authenticated peers get
+    this far).
+
+    Args:
+        keys: The cell's keys.
+        users: Every user that can log in (the dictionary's; with certificates only, the roles).
+        passwords: Peers are known by their user name (user/password authentication).
+        certificates: Peers are known by their certificate's common name (TLS); with both, a
+            peer is a user when both name it.
+    """
     rules: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
     for (kind, key), allowed in sorted(owners(keys).items()):
@@ -120,7 +181,14 @@ def access_control(keys: CellKeys, users: frozenset[str]) -> dict[str, Any]:
         "enabled": True,
         "default_permission": "allow",
         "rules": rules,
-        "subjects": [{"id": f"user {u}", "usernames": [u]} for u in sorted(users)],
+        "subjects": [
+            {
+                "id": f"user {u}",
+                **({"usernames": [u]} if passwords else {}),
+                **({"cert_common_names": [u]} if certificates else {}),
+            }
+            for u in sorted(users)
+        ],
         "policies": policies,
     }
 
@@ -138,20 +206,22 @@ def is_loopback(endpoint: str) -> bool:
         return False
 
 
-def check_listen(listen: tuple[str, ...], credentials: Credentials | None) -> None:
-    """Refuse to listen beyond loopback without authentication.
+def check_listen(
+    listen: tuple[str, ...], credentials: Credentials | None, tls: TlsFiles | None = None
+) -> None:
+    """Refuse to listen beyond loopback without authentication (user/password, or TLS
+    certificates on a ``tls/`` endpoint).
 
     Raises:
-        ModelError: an endpoint that is not on loopback, and no credentials.
+        ModelError: an endpoint that is not on loopback, and no authentication on it.
     """
-    if credentials is not None:
-        return
     for endpoint in listen:
-        if not is_loopback(endpoint):
+        authenticated = credentials is not None or (tls is not None and endpoint.startswith("tls/"))
+        if not authenticated and not is_loopback(endpoint):
             raise ModelError(
                 Issue(
                     f"{endpoint} is reachable from other computers: give --auth FILE "
-                    "(user:password lines, one user per role) to listen there",
+                    "(user:password lines, one user per role) or --tls DIR to listen there",
                     field="--listen",
                 )
             )

@@ -29,7 +29,7 @@ from hatp.transport.bus import (
 )
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Message, MessageError, decode, encode
-from hatp.transport.security import Credentials, access_control
+from hatp.transport.security import ROLES, Credentials, TlsFiles, access_control
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 """Where ``hatp up`` and ``hatp node central`` listen unless told otherwise."""
@@ -45,13 +45,15 @@ class ZenohConfig:
         multicast_scouting: Find peers by UDP multicast on the LAN (off: explicit endpoints only).
         credentials: Log in with these and let in only the dictionary's users (None: anyone
             who reaches the endpoints, fine on loopback only).
-        keys: The cell whose keys access control guards (with ``credentials``).
+        tls: Certificates for ``tls/`` endpoints: peers must present one the cell's CA signed.
+        keys: The cell whose keys access control guards (with ``credentials`` or ``tls``).
     """
 
     listen: tuple[str, ...] = ("tcp/127.0.0.1:0",)
     connect: tuple[str, ...] = ()
     multicast_scouting: bool = False
     credentials: Credentials | None = None
+    tls: TlsFiles | None = None
     keys: CellKeys | None = None
 
     def to_zenoh(self) -> Any:
@@ -70,9 +72,14 @@ class ZenohConfig:
             login = {"user": creds.user, "password": creds.password}
             login["dictionary_file"] = str(creds.dictionary)
             cfg.insert_json5("transport/auth/usrpwd", json.dumps(login))
-            if self.keys is not None:
-                acl = access_control(self.keys, creds.users)
-                cfg.insert_json5("access_control", json.dumps(acl))
+        if self.tls is not None:
+            cfg.insert_json5("transport/link/tls", json.dumps(self.tls.to_zenoh()))
+        if self.keys is not None and (creds is not None or self.tls is not None):
+            users = creds.users if creds is not None else frozenset(ROLES)
+            acl = access_control(
+                self.keys, users, passwords=creds is not None, certificates=self.tls is not None
+            )
+            cfg.insert_json5("access_control", json.dumps(acl))
         return cfg
 
 
