@@ -9,6 +9,7 @@ import contextlib
 import importlib.util
 import os
 import re
+import secrets
 import signal
 import subprocess
 import sys
@@ -321,12 +322,20 @@ def node_exit_codes(summary: str) -> dict[str, int]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
-def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(tmp_path: Path, signum: int) -> None:
+@pytest.mark.parametrize(("signum", "auth"), [(signal.SIGTERM, False), (signal.SIGINT, True)])
+def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(
+    tmp_path: Path, signum: int, auth: bool
+) -> None:
     # Stopped mid-run (Ctrl-C or SIGTERM), hatp up stops its nodes with one SIGTERM each: none
-    # is killed while it closes its bus.
+    # is killed while it closes its bus. With --auth every node logs in as its role and the
+    # access control lets each do its part (the planner node's plans reach the central node).
     cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--no-recogniser", "--no-live"]
     cmd += ["--speed", "2", "--gantt", str(tmp_path / "gantt.png")]
+    if auth:
+        users = tmp_path / "users.txt"
+        roles = ("central", "cell", "planner", "recogniser", "pose", "operator")
+        users.write_text("".join(f"{r}:{secrets.token_hex(8)}\n" for r in roles))
+        cmd += ["--auth", str(users)]
     up = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
     assert up.stdout is not None
@@ -339,3 +348,4 @@ def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(tmp_path: Path, signum
     out = "".join(lines) + rest
     assert up.returncode != 0, out  # it did not reach the goal
     assert node_exit_codes(out) == {"sim-cell": 0, "planner": 0}, out
+    assert "planner=planner node" in out, out

@@ -854,7 +854,7 @@ def run_up(
                 cmd = node_command(role, cell.path, endpoint, options)
                 children.append(start_child(role, cmd, options.logs))
             console.print(
-                f"nodes on {endpoint}: "
+                f"nodes on {bus_config.listen[0]}: "
                 + ", ".join(f"{c.role} (pid {c.proc.pid})" for c in children),
                 highlight=False,
             )
