@@ -448,3 +448,11 @@ def test_tls_needs_its_files_and_makes_a_public_listen_possible(tmp_path: Path) 
     check_listen(("tls/0.0.0.0:7447",), None, tls)
     with pytest.raises(ModelError, match="reachable from other computers"):
         check_listen(("tcp/0.0.0.0:7447",), None, tls)
+
+
+def test_hatp_serve_logs_in_as_operator(tmp_path: Path) -> None:
+    pytest.importorskip("fastapi", reason="the web extra is not installed")
+    path = tmp_path / "users.txt"
+    path.write_text("central:pw\n")
+    result = CliRunner().invoke(app, ["serve", str(DRAPING), "--auth", str(path)])
+    assert result.exit_code == 2 and "no password for user 'operator'" in result.output

@@ -23,6 +23,12 @@ def serve(
     ] = None,
     host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port.")] = DASHBOARD_PORT,
+    auth: Annotated[
+        Path | None, typer.Option(help="The cell's user:password file: log in as operator.")
+    ] = None,
+    tls: Annotated[
+        Path | None, typer.Option(help="The cell's TLS folder (ca.pem, operator.pem/.key).")
+    ] = None,
 ) -> None:
     """The web dashboard: replay a journal, or follow a live distributed run (web extra)."""
     from hatp.errors import ModelError
@@ -30,4 +36,4 @@ def serve(
 
     if cell is None and journal is None:
         raise ModelError("give a CELL directory to follow, or --journal FILE to replay")
-    serve_dashboard(console, cell, journal, connect or [], host, port)
+    serve_dashboard(console, cell, journal, connect or [], host, port, auth=auth, tls=tls)

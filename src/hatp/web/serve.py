@@ -173,8 +173,17 @@ def serve(
     connect: list[str],
     host: str,
     port: int,
+    *,
+    auth: Path | None = None,
+    tls: Path | None = None,
 ) -> None:
-    """``hatp serve``: replay ``journal``, or follow the run of the cell over Zenoh."""
+    """``hatp serve``: replay ``journal``, or follow the run of the cell over Zenoh (on a cell
+    closed to strangers, logged in as ``operator`` with ``auth`` (the cell's user/password file)
+    and/or ``tls`` (its TLS folder), see :mod:`hatp.transport.security`).
+
+    Raises:
+        ModelError: the cell, the journal or the credentials do not load.
+    """
     cell = load_cell(cell_dir) if cell_dir is not None else None
     name = cell.path.name if cell is not None else (journal.stem if journal else "cell")
     keys = CellKeys(check_chunk(name))
@@ -185,9 +194,15 @@ def serve(
         _announce(console, server, live=False)
         wait_for_ctrl_c(console, server)
         return
+    from hatp.transport.security import load_credentials, load_tls, tls_endpoint
     from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
 
-    bus = ZenohBus(ZenohConfig(connect=tuple(connect or [DEFAULT_ENDPOINT])))
+    creds = None if auth is None else load_credentials(auth, "operator")
+    tls_files = None if tls is None else load_tls(tls, "operator")
+    listen, endpoints = ("tcp/127.0.0.1:0",), tuple(connect or [DEFAULT_ENDPOINT])
+    if tls_files is not None:
+        listen, endpoints = (tls_endpoint(listen[0]),), tuple(tls_endpoint(e) for e in endpoints)
+    bus = ZenohBus(ZenohConfig(listen, endpoints, credentials=creds, tls=tls_files, keys=keys))
     try:
         hub = DashboardHub(keys.cell, gestures, command_sender(bus, keys))
         follow_bus(hub, bus, keys)
