@@ -456,3 +456,29 @@ def test_hatp_serve_logs_in_as_operator(tmp_path: Path) -> None:
     path.write_text("central:pw\n")
     result = CliRunner().invoke(app, ["serve", str(DRAPING), "--auth", str(path)])
     assert result.exit_code == 2 and "no password for user 'operator'" in result.output
+
+
+def test_gestures_out_of_range_and_messages_of_another_kind_are_dropped_and_counted() -> None:
+    from hatp.execution.commands import OperatorCommand
+    from hatp.transport.bridge import attach_commands
+
+    async def main(bus: Bus) -> list[OperatorCommand]:
+        got: list[OperatorCommand] = []
+        attach_commands(bus, KEYS, asyncio.get_running_loop(), got.append)
+        bus.publish(KEYS.gesture, GestureEvent(1.0, "Stop", 1.5, "recogniser"))
+        bus.publish(KEYS.gesture, GestureEvent(1.0, "Stop", -0.1, "recogniser"))
+        bus.publish(KEYS.gesture, Heartbeat("recogniser", 0.0))
+        bus.publish(KEYS.command, GestureEvent(1.0, "Stop", 0.9, "recogniser"))
+        bus.publish(KEYS.gesture, GestureEvent(2.0, "Inspection", 0.9, "recogniser"))
+        bus.publish(KEYS.command, Command("DrapeNext"))
+        await asyncio.sleep(0.05)
+        return got
+
+    bus = InProcBus()
+    got = asyncio.run(main(bus))
+    assert [c.gesture for c in got] == ["Inspection", "DrapeNext"]
+    assert bus.drops.counts == {
+        f"a gesture out of range on {KEYS.gesture}": 2,
+        f"a heartbeat message on {KEYS.gesture}": 1,
+        f"a gesture message on {KEYS.command}": 1,
+    }

@@ -62,9 +62,10 @@ class RecogniserNode:
                 self._maps[layout] = None
         return self._maps[layout]
 
-    def on_frame(self, _key: str, message: Message) -> None:
+    def on_frame(self, key: str, message: Message) -> None:
         """Take one frame (on the node's loop)."""
         if not isinstance(message, SkeletonFrame):
+            self.bus.drops.other_kind(key, message)
             return
         # A coordinate not seen travels as None: numpy makes it the NaN the recogniser expects.
         joints = np.asarray(message.joints, dtype=np.float32)
@@ -81,7 +82,7 @@ class RecogniserNode:
             events = stream.push(message.time, joints)
         except ModelError as exc:
             self.dropped += 1
-            log.warning("dropped a frame from %s: %s", message.camera, exc)
+            self.bus.drops.drop(f"a frame the recogniser cannot use on {key}", str(exc))
             return
         self.frames += 1
         for e in events:

@@ -56,9 +56,11 @@ async def replay(
         if after_plan:
             planned = asyncio.Event()
 
-            def on_plan(_key: str, message: Message) -> None:
+            def on_plan(key: str, message: Message) -> None:
                 if isinstance(message, PlanMessage):
                     planned.set()
+                else:
+                    bus.drops.other_kind(key, message)
 
             sub = bus.subscribe(keys.plan, on_loop(loop, on_plan))
             try:

@@ -116,13 +116,19 @@ def attach_commands(
     command: Callable[[OperatorCommand], None],
 ) -> list[Subscription]:
     """Feed gestures and operator commands from the bus to ``command`` (``CentralNode.command``)
-    on ``loop``'s thread; other messages on those keys are ignored."""
+    on ``loop``'s thread; other messages on those keys, and gestures whose confidence is not in
+    [0, 1], are dropped."""
 
-    def on_message(_key: str, message: Message) -> None:
-        if isinstance(message, GestureEvent):
+    def on_message(key: str, message: Message) -> None:
+        if isinstance(message, GestureEvent) and key == keys.gesture:
+            if not 0.0 <= message.confidence <= 1.0:
+                bus.drops.drop(f"a gesture out of range on {key}", f"{message.confidence!r}")
+                return
             command(OperatorCommand(message.label, message.confidence))
-        elif isinstance(message, Command):
+        elif isinstance(message, Command) and key == keys.command:
             command(OperatorCommand(message.gesture))
+        else:
+            bus.drops.other_kind(key, message)
 
     handler = on_loop(loop, on_message)
     return [bus.subscribe(keys.gesture, handler), bus.subscribe(keys.command, handler)]

@@ -62,6 +62,11 @@ class Drops:
         if first:
             log.warning("dropped %s: %s (more of this kind are counted, not logged)", kind, why)
 
+    def other_kind(self, key: str, message: Message) -> None:
+        """Count a valid message that is not what ``key`` carries (a gesture on the heartbeat
+        key)."""
+        self.drop(f"a {message.TYPE} message on {key}", "another kind of message than the key's")
+
 
 class Bus(ABC):
     """Publish/subscribe and request/reply between the nodes of a cell.

@@ -83,6 +83,7 @@ class BusExecutor(Executor):
 
     def _on_result(self, key: str, message: Message) -> None:
         if not isinstance(message, ExecResult):
+            self.bus.drops.other_kind(key, message)
             return
         drops = self.bus.drops
         if message.run != self.run:
@@ -220,8 +221,9 @@ class ExecutorService:
             message.spread,
         )
 
-    def _on_request(self, _key: str, message: Message) -> None:
+    def _on_request(self, key: str, message: Message) -> None:
         if not isinstance(message, ExecRequest):
+            self.bus.drops.other_kind(key, message)
             return
         try:
             request = self._request(message)
@@ -257,8 +259,9 @@ class ExecutorService:
             ExecResult(run, handle, result.status.value, result.message, sensors, SENDER),
         )
 
-    def _on_control(self, _key: str, message: Message) -> None:
+    def _on_control(self, key: str, message: Message) -> None:
         if not isinstance(message, ExecControl):
+            self.bus.drops.other_kind(key, message)
             return
         local = self._local.get((message.run, message.handle))
         if local is None:

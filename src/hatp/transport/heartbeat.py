@@ -21,8 +21,9 @@ PERIOD = 0.25
 
 def heartbeat_of(drops: Drops, key: str, message: Message) -> str | None:
     """The node a heartbeat on ``key`` says is alive; ``None`` for another message, and for a
-    heartbeat whose node is not the one its key names (a forgery: dropped and counted)."""
+    heartbeat whose node is not the one its key names (a forgery); both dropped and counted."""
     if not isinstance(message, Heartbeat):
+        drops.other_kind(key, message)
         return None
     if key.rsplit("/", 1)[-1] != message.node:
         drops.drop(f"a forged heartbeat on {key}", f"it says it is from {message.node!r}")

@@ -19,7 +19,7 @@ from hatp.model.cell import load_cell
 from hatp.model.gestures import GestureCommand
 from hatp.transport.bus import Bus
 from hatp.transport.keys import CellKeys, check_chunk
-from hatp.transport.messages import Command, JournalEvent, Message
+from hatp.transport.messages import Command, JournalEvent, Message, MessageError
 from hatp.web.app import create_app, new_token
 from hatp.web.hub import DashboardHub
 
@@ -96,9 +96,16 @@ def follow_bus(hub: DashboardHub, bus: Bus, keys: CellKeys) -> None:
     """Feed ``hub`` with the events on ``bus`` (every event; a replay of none missed is the
     journal's job)."""
 
-    def on_event(_key: str, message: Message) -> None:
-        if isinstance(message, JournalEvent):
-            hub.push(message.to_event())
+    def on_event(key: str, message: Message) -> None:
+        if not isinstance(message, JournalEvent):
+            bus.drops.other_kind(key, message)
+            return
+        try:
+            event = message.to_event()
+        except MessageError as exc:
+            bus.drops.drop(f"an event of an unknown kind on {key}", str(exc))
+            return
+        hub.push(event)
 
     bus.subscribe(keys.event, on_event)
 
