@@ -20,6 +20,9 @@ key                            message             who publishes
 ``hatp/<cell>/exec/result``     ExecResult          cell node (how an execution ended)
 =============================  ==================  =====================================
 
+On a cell closed to strangers (``--auth``, ``--tls``: :mod:`hatp.transport.security`) the
+"who publishes" column is enforced: each node takes a key only from its owners.
+
 ``*`` matches one chunk (the text between two ``/``) and ``**`` any number of chunks, zero
 included: ``hatp/draping/**`` is everything of the draping cell, ``hatp/*/heartbeat/*`` every
 heartbeat of every cell.
