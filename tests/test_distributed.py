@@ -327,7 +327,7 @@ def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(
     tmp_path: Path, signum: int, auth: bool
 ) -> None:
     # Stopped mid-run (Ctrl-C or SIGTERM), hatp up stops its nodes with one SIGTERM each: none
-    # is killed while it closes its bus. With --auth every node logs in as its role and the
+    # is killed while it closes its bus. With --auth-file every node logs in as its role and the
     # access control lets each do its part (the planner node's plans reach the central node).
     cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--no-recogniser", "--no-live"]
     cmd += ["--speed", "2", "--gantt", str(tmp_path / "gantt.png")]
@@ -335,7 +335,7 @@ def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(
         users = tmp_path / "users.txt"
         roles = ("central", "cell", "planner", "recogniser", "pose", "operator")
         users.write_text("".join(f"{r}:{secrets.token_hex(8)}\n" for r in roles))
-        cmd += ["--auth", str(users)]
+        cmd += ["--auth-file", str(users)]
     up = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
     assert up.stdout is not None

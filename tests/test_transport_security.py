@@ -82,7 +82,7 @@ def test_only_the_owners_of_a_key_reach_an_authenticated_central_node(tmp_path: 
     users = _dictionary(tmp_path)
     endpoint = free_endpoint()
 
-    # The central node's bus as `hatp up --auth` and `hatp node central --auth` open it.
+    # The central node's bus as `hatp up --auth-file` and `hatp node central --auth-file` open it.
     central = ZenohBus(Endpoints((endpoint,), auth=users).config("central", KEYS))
     seen: list[tuple[str, Message]] = []
     central.subscribe(KEYS.all, lambda k, m: seen.append((k, m)))
@@ -176,7 +176,7 @@ def test_loopback_endpoints(endpoint: str, loopback: bool) -> None:
 
 
 def test_listening_beyond_loopback_needs_credentials(tmp_path: Path) -> None:
-    with pytest.raises(ModelError, match="--auth"):
+    with pytest.raises(ModelError, match="--auth-file"):
         check_listen(("tcp/127.0.0.1:0", "tcp/0.0.0.0:7447"), None)
     check_listen(("tcp/0.0.0.0:7447",), load_credentials(_dictionary(tmp_path), "central"))
     check_listen(("tcp/127.0.0.1:7447",), None)
@@ -196,7 +196,7 @@ def test_hatp_node_refuses_a_public_listen_without_auth(role: str, args: list[st
     )
     assert result.exit_code == 2
     lines = result.output.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error:") and "--auth" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("error:") and "--auth-file" in lines[0]
     assert "tcp/0.0.0.0:17447" in lines[0]
 
 
@@ -217,7 +217,7 @@ def test_a_dictionary_without_the_nodes_user_is_refused(tmp_path: Path) -> None:
     path.write_text("central:pw\n")
     with pytest.raises(ModelError, match="no password for user 'cell'"):
         load_credentials(path, "cell")
-    result = CliRunner().invoke(app, ["node", "sim-cell", str(DRAPING), "--auth", str(path)])
+    result = CliRunner().invoke(app, ["node", "sim-cell", str(DRAPING), "--auth-file", str(path)])
     assert result.exit_code == 2 and "no password for user 'cell'" in result.output
 
 
@@ -454,7 +454,7 @@ def test_hatp_serve_logs_in_as_operator(tmp_path: Path) -> None:
     pytest.importorskip("fastapi", reason="the web extra is not installed")
     path = tmp_path / "users.txt"
     path.write_text("central:pw\n")
-    result = CliRunner().invoke(app, ["serve", str(DRAPING), "--auth", str(path)])
+    result = CliRunner().invoke(app, ["serve", str(DRAPING), "--auth-file", str(path)])
     assert result.exit_code == 2 and "no password for user 'operator'" in result.output
 
 

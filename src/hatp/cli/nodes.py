@@ -40,15 +40,17 @@ ConnectOpt = Annotated[list[str] | None, typer.Option(help="Zenoh endpoints to c
 AuthOpt = Annotated[
     Path | None,
     typer.Option(
+        "--auth-file",
         help="The cell's user:password file (one user per role): log in as this node's role "
-        "and let in only its users, each on its own keys (needed to listen beyond loopback)."
+        "and let in only its users, each on its own keys (needed to listen beyond loopback).",
     ),
 ]
 TlsOpt = Annotated[
     Path | None,
     typer.Option(
+        "--tls-dir",
         help="Folder with the cell's ca.pem and this role's ROLE.pem/ROLE.key (common name: the "
-        "role): every link TLS, certificates checked both ways, each role on its own keys."
+        "role): every link TLS, certificates checked both ways, each role on its own keys.",
     ),
 ]
 SpeedOpt = Annotated[float, typer.Option(help="Real-time factor (central and cell agree).")]
@@ -604,9 +606,9 @@ def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoRetur
     for endpoint in listen:
         cmd += ["--listen", endpoint]
     if options.endpoints.auth is not None:
-        cmd += ["--auth", str(options.endpoints.auth)]
+        cmd += ["--auth-file", str(options.endpoints.auth)]
     if options.endpoints.tls is not None:
-        cmd += ["--tls", str(options.endpoints.tls)]
+        cmd += ["--tls-dir", str(options.endpoints.tls)]
     console.print("pose: " + " ".join(cmd), highlight=False)
     sys.stdout.flush()
     os.execv(cmd[0], cmd)
@@ -743,9 +745,9 @@ def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -
     """The command line that starts ``role`` connected to ``endpoint`` (its own options only)."""
     cmd = [sys.executable, "-m", "hatp.cli", "node", role, str(cell_dir), "--connect", endpoint]
     if options.auth is not None:
-        cmd += ["--auth", str(options.auth)]
+        cmd += ["--auth-file", str(options.auth)]
     if options.tls is not None:
-        cmd += ["--tls", str(options.tls)]
+        cmd += ["--tls-dir", str(options.tls)]
     if role == "sim-cell":
         cmd += ["--speed", repr(options.speed), "--seed", str(options.seed)]
         if options.faults:

@@ -24,10 +24,12 @@ def serve(
     host: Annotated[str, typer.Option(help="Address to bind (loopback by default).")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="Port.")] = DASHBOARD_PORT,
     auth: Annotated[
-        Path | None, typer.Option(help="The cell's user:password file: log in as operator.")
+        Path | None,
+        typer.Option("--auth-file", help="The cell's user:password file: log in as operator."),
     ] = None,
     tls: Annotated[
-        Path | None, typer.Option(help="The cell's TLS folder (ca.pem, operator.pem/.key).")
+        Path | None,
+        typer.Option("--tls-dir", help="The cell's TLS folder (ca.pem, operator.pem/.key)."),
     ] = None,
 ) -> None:
     """The web dashboard: replay a journal, or follow a live distributed run (web extra)."""

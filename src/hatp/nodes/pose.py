@@ -356,14 +356,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on"
     )
     p.add_argument(
-        "--auth",
+        "--auth-file",
         type=Path,
         default=None,
         metavar="FILE",
         help="the cell's user:password file: log in as pose (needed to listen beyond loopback)",
     )
     p.add_argument(
-        "--tls",
+        "--tls-dir",
         type=Path,
         default=None,
         metavar="DIR",
@@ -443,8 +443,8 @@ def _publish(source: str | int, args: argparse.Namespace, options: dict[str, Any
     key = keys.skeleton(args.camera)
     listen, connect = tuple(args.listen), tuple(args.connect or [DEFAULT_ENDPOINT])
     try:
-        credentials = None if args.auth is None else load_credentials(args.auth, "pose")
-        tls = None if args.tls is None else load_tls(args.tls, "pose")
+        credentials = None if args.auth_file is None else load_credentials(args.auth_file, "pose")
+        tls = None if args.tls_dir is None else load_tls(args.tls_dir, "pose")
         if tls is not None:
             listen = tuple(tls_endpoint(e) for e in listen)
             connect = tuple(tls_endpoint(e) for e in connect)

@@ -20,7 +20,7 @@ key                            message             who publishes
 ``hatp/<cell>/exec/result``     ExecResult          cell node (how an execution ended)
 =============================  ==================  =====================================
 
-On a cell closed to strangers (``--auth``, ``--tls``: :mod:`hatp.transport.security`) the
+On a cell closed to strangers (``--auth-file``, ``--tls-dir``: :mod:`hatp.transport.security`) the
 "who publishes" column is enforced: each node takes a key only from its owners.
 
 ``*`` matches one chunk (the text between two ``/``) and ``**`` any number of chunks, zero

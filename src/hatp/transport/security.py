@@ -82,7 +82,7 @@ def load_tls(folder: Path, user: str) -> TlsFiles:
     files = TlsFiles(folder / "ca.pem", folder / f"{user}.pem", folder / f"{user}.key")
     for path in (files.ca, files.certificate, files.key):
         if not path.is_file():
-            raise ModelError(Issue("no such file", file=path, field="--tls"))
+            raise ModelError(Issue("no such file", file=path, field="--tls-dir"))
     return TlsFiles(files.ca.resolve(), files.certificate.resolve(), files.key.resolve())
 
 
@@ -102,7 +102,7 @@ def load_credentials(path: Path, user: str) -> Credentials:
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(Issue(f"cannot read: {exc}", file=path, field="--auth")) from None
+        raise ModelError(Issue(f"cannot read: {exc}", file=path, field="--auth-file")) from None
     passwords: dict[str, str] = {}
     for number, line in enumerate(text.splitlines(), start=1):
         name, sep, password = line.partition(":")
@@ -116,12 +116,12 @@ def load_credentials(path: Path, user: str) -> Credentials:
                     "expected user:password (a user once, letters, digits, _ . -)",
                     file=path,
                     line=number,
-                    field="--auth",
+                    field="--auth-file",
                 )
             )
         passwords[name] = password
     if user not in passwords:
-        raise ModelError(Issue(f"no password for user {user!r}", file=path, field="--auth"))
+        raise ModelError(Issue(f"no password for user {user!r}", file=path, field="--auth-file"))
     return Credentials(user, passwords[user], path.resolve(), frozenset(passwords))
 
 
@@ -220,8 +220,8 @@ def check_listen(
         if not authenticated and not is_loopback(endpoint):
             raise ModelError(
                 Issue(
-                    f"{endpoint} is reachable from other computers: give --auth FILE "
-                    "(user:password lines, one user per role) or --tls DIR to listen there",
+                    f"{endpoint} is reachable from other computers: give --auth-file FILE "
+                    "(user:password lines, one user per role) or --tls-dir DIR to listen there",
                     field="--listen",
                 )
             )
