@@ -9,6 +9,7 @@ import logging
 import secrets
 import shutil
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -482,3 +483,15 @@ def test_gestures_out_of_range_and_messages_of_another_kind_are_dropped_and_coun
         f"a heartbeat message on {KEYS.gesture}": 1,
         f"a gesture message on {KEYS.command}": 1,
     }
+
+
+def test_the_mediapipe_pose_node_refuses_a_public_listen_without_auth() -> None:
+    cmd = [sys.executable, "-m", "hatp.nodes.pose", "--source", "0"]
+    done = subprocess.run(
+        [*cmd, "--listen", "tcp/0.0.0.0:17447"], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "error: --listen: tcp/0.0.0.0:17447 is reachable from other computers: give --auth-file "
+        "FILE (user:password lines, one user per role) or --tls-dir DIR to listen there"
+    ]
