@@ -27,6 +27,14 @@ def serve(
         list[str] | None,
         typer.Option(help="A name the dashboard answers to besides 127.0.0.1, localhost, [::1]."),
     ] = None,
+    auth: Annotated[
+        Path | None,
+        typer.Option("--auth-file", help="The cell's user:password file: log in as operator."),
+    ] = None,
+    tls: Annotated[
+        Path | None,
+        typer.Option("--tls-dir", help="The cell's TLS folder (ca.pem, operator.pem/.key)."),
+    ] = None,
 ) -> None:
     """The web dashboard: replay a journal, or follow a live distributed run (web extra)."""
     from hatp.errors import ModelError
@@ -34,4 +42,6 @@ def serve(
 
     if cell is None and journal is None:
         raise ModelError("give a CELL directory to follow, or --journal FILE to replay")
-    serve_dashboard(console, cell, journal, connect or [], host, port, allow_host or [])
+    serve_dashboard(
+        console, cell, journal, connect or [], host, port, allow_host or [], auth=auth, tls=tls
+    )

@@ -355,6 +355,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--listen", action="append", default=[], metavar="ENDPOINT", help="endpoint to listen on"
     )
+    p.add_argument(
+        "--auth-file",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the cell's user:password file: log in as pose (needed to listen beyond loopback)",
+    )
+    p.add_argument(
+        "--tls-dir",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="the cell's TLS folder (ca.pem, pose.pem, pose.key): every link TLS",
+    )
     p.add_argument("--max-frames", type=int, default=None, help="stop after N frames read")
     p.add_argument(
         "--min-visibility",
@@ -418,19 +432,26 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _publish(source: str | int, args: argparse.Namespace, options: dict[str, Any]) -> int:
+    from hatp.errors import ModelError
     from hatp.transport.bus import TransportError
     from hatp.transport.heartbeat import HeartbeatThread
     from hatp.transport.keys import CellKeys
+    from hatp.transport.security import check_listen, load_credentials, load_tls, tls_endpoint
     from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
 
     keys = CellKeys(args.cell)
     key = keys.skeleton(args.camera)
-    config = ZenohConfig(
-        listen=tuple(args.listen), connect=tuple(args.connect or [DEFAULT_ENDPOINT])
-    )
+    listen, connect = tuple(args.listen), tuple(args.connect or [DEFAULT_ENDPOINT])
     try:
+        credentials = None if args.auth_file is None else load_credentials(args.auth_file, "pose")
+        tls = None if args.tls_dir is None else load_tls(args.tls_dir, "pose")
+        if tls is not None:
+            listen = tuple(tls_endpoint(e) for e in listen)
+            connect = tuple(tls_endpoint(e) for e in connect)
+        check_listen(listen, credentials, tls)
+        config = ZenohConfig(listen, connect, credentials=credentials, tls=tls, keys=keys)
         bus = ZenohBus(config)
-    except TransportError as exc:
+    except (TransportError, ModelError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     try:

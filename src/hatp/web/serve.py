@@ -19,7 +19,7 @@ from hatp.model.cell import load_cell
 from hatp.model.gestures import GestureCommand
 from hatp.transport.bus import Bus
 from hatp.transport.keys import CellKeys, check_chunk
-from hatp.transport.messages import Command, JournalEvent, Message
+from hatp.transport.messages import Command, JournalEvent, Message, MessageError
 from hatp.web.app import create_app, new_token
 from hatp.web.hub import DashboardHub
 
@@ -105,9 +105,16 @@ def follow_bus(hub: DashboardHub, bus: Bus, keys: CellKeys) -> None:
     """Feed ``hub`` with the events on ``bus`` (every event; a replay of none missed is the
     journal's job)."""
 
-    def on_event(_key: str, message: Message) -> None:
-        if isinstance(message, JournalEvent):
-            hub.push(message.to_event())
+    def on_event(key: str, message: Message) -> None:
+        if not isinstance(message, JournalEvent):
+            bus.drops.other_kind(key, message)
+            return
+        try:
+            event = message.to_event()
+        except MessageError as exc:
+            bus.drops.drop(f"an event of an unknown kind on {key}", str(exc))
+            return
+        hub.push(event)
 
     bus.subscribe(keys.event, on_event)
 
@@ -178,8 +185,17 @@ def serve(
     host: str,
     port: int,
     allowed_hosts: Sequence[str] = (),
+    *,
+    auth: Path | None = None,
+    tls: Path | None = None,
 ) -> None:
-    """``hatp serve``: replay ``journal``, or follow the run of the cell over Zenoh."""
+    """``hatp serve``: replay ``journal``, or follow the run of the cell over Zenoh (on a cell
+    closed to strangers, logged in as ``operator`` with ``auth`` (the cell's user/password file)
+    and/or ``tls`` (its TLS folder), see :mod:`hatp.transport.security`).
+
+    Raises:
+        ModelError: the cell, the journal or the credentials do not load.
+    """
     cell = load_cell(cell_dir) if cell_dir is not None else None
     name = cell.path.name if cell is not None else (journal.stem if journal else "cell")
     keys = CellKeys(check_chunk(name))
@@ -190,9 +206,15 @@ def serve(
         _announce(console, server, live=False)
         wait_for_ctrl_c(console, server)
         return
+    from hatp.transport.security import load_credentials, load_tls, tls_endpoint
     from hatp.transport.zenoh_bus import DEFAULT_ENDPOINT, ZenohBus, ZenohConfig
 
-    bus = ZenohBus(ZenohConfig(connect=tuple(connect or [DEFAULT_ENDPOINT])))
+    creds = None if auth is None else load_credentials(auth, "operator")
+    tls_files = None if tls is None else load_tls(tls, "operator")
+    listen, endpoints = ("tcp/127.0.0.1:0",), tuple(connect or [DEFAULT_ENDPOINT])
+    if tls_files is not None:
+        listen, endpoints = (tls_endpoint(listen[0]),), tuple(tls_endpoint(e) for e in endpoints)
+    bus = ZenohBus(ZenohConfig(listen, endpoints, credentials=creds, tls=tls_files, keys=keys))
     try:
         hub = DashboardHub(keys.cell, gestures, command_sender(bus, keys))
         follow_bus(hub, bus, keys)
