@@ -472,12 +472,16 @@ def test_gestures_out_of_range_and_messages_of_another_kind_are_dropped_and_coun
         bus.publish(KEYS.command, GestureEvent(1.0, "Stop", 0.9, "recogniser"))
         bus.publish(KEYS.gesture, GestureEvent(2.0, "Inspection", 0.9, "recogniser"))
         bus.publish(KEYS.command, Command("DrapeNext"))
+        bus.publish(KEYS.command, Command("DrapeNext", source="dashboard"))
+        bus.publish(KEYS.gesture, GestureEvent(3.0, "Inspection", 0.9))
         await asyncio.sleep(0.05)
         return got
 
     bus = InProcBus()
     got = asyncio.run(main(bus))
-    assert [c.gesture for c in got] == ["Inspection", "DrapeNext"]
+    assert [c.gesture for c in got] == ["Inspection", "DrapeNext", "DrapeNext", "Inspection"]
+    # Each sender counts against its own rate limit.
+    assert [c.source for c in got] == ["recogniser", "operator", "dashboard", "recogniser"]
     assert bus.drops.counts == {
         f"a gesture out of range on {KEYS.gesture}": 2,
         f"a heartbeat message on {KEYS.gesture}": 1,

@@ -116,17 +116,18 @@ def attach_commands(
     command: Callable[[OperatorCommand], None],
 ) -> list[Subscription]:
     """Feed gestures and operator commands from the bus to ``command`` (``CentralNode.command``)
-    on ``loop``'s thread; other messages on those keys, and gestures whose confidence is not in
-    [0, 1], are dropped."""
+    on ``loop``'s thread, each with its sender as the source whose rate limit it counts against;
+    other messages on those keys, and gestures whose confidence is not in [0, 1], are dropped."""
 
     def on_message(key: str, message: Message) -> None:
         if isinstance(message, GestureEvent) and key == keys.gesture:
             if not 0.0 <= message.confidence <= 1.0:
                 bus.drops.drop(f"a gesture out of range on {key}", f"{message.confidence!r}")
                 return
-            command(OperatorCommand(message.label, message.confidence))
+            source = message.source or "recogniser"
+            command(OperatorCommand(message.label, message.confidence, source))
         elif isinstance(message, Command) and key == keys.command:
-            command(OperatorCommand(message.gesture))
+            command(OperatorCommand(message.gesture, source=message.source or "operator"))
         else:
             bus.drops.other_kind(key, message)
 
