@@ -144,3 +144,15 @@ def test_hatp_run_shows_what_it_held_back(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     row = next(line for line in result.output.splitlines() if "rate-limited" in line)
     assert row.split("│")[-2].split() == ["4", "/", "45", "/", "0"]
+
+
+def test_the_storm_limits_are_options_that_reach_the_central_node() -> None:
+    from hatp.execution.config import RunOptions
+
+    cell = load_cell(EXAMPLES / "draping")
+    config = RunOptions(command_rate=math.inf, coalesce_requests=False).config(cell)
+    assert config.command_rate == math.inf and not config.coalesce_requests
+    for role in (["run"], ["node", "central"]):
+        bad = CliRunner().invoke(app, [*role, str(EXAMPLES / "kitting"), "--command-rate", "0"])
+        assert bad.exit_code == 2, bad.output
+        assert bad.output.strip().splitlines()[-1].endswith("'--command-rate': 0.0 is not above 0")

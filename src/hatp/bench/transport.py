@@ -217,7 +217,8 @@ def inprocess(
 @contextlib.contextmanager
 def _central_process(cell_dir: Path, endpoint: str, solver: str) -> Iterator[subprocess.Popen[str]]:
     cmd = [sys.executable, "-m", "hatp.cli", "node", "central", str(cell_dir)]
-    cmd += ["--listen", endpoint, "--solver", solver]
+    # Every press is timed to its replan: no rate limit, no merging of repeated requests.
+    cmd += ["--listen", endpoint, "--solver", solver, "--command-rate", "inf", "--no-coalesce"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         yield proc

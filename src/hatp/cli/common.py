@@ -27,6 +27,26 @@ CellDir = Annotated[
 # The options of a run, the same for hatp run and hatp up.
 GanttOpt = Annotated[Path | None, typer.Option(help="Gantt picture of planned against executed.")]
 LiveOpt = Annotated[bool, typer.Option(help="Live terminal view.")]
+
+
+def _command_rate(value: float) -> float:
+    # NaN compares false: refused with the rest.
+    if not value > 0:
+        raise typer.BadParameter(f"{value} is not above 0")
+    return value
+
+
+CommandRateOpt = Annotated[
+    float,
+    typer.Option(
+        callback=_command_rate,
+        help="Operator commands per second accepted from each source, after a burst of 5 "
+        "(inf: no limit).",
+    ),
+]
+CoalesceOpt = Annotated[
+    bool, typer.Option(help="Merge a request repeated while it is pending into the first.")
+]
 LogOpt = Annotated[
     bool, typer.Option(help="Print every event as one line (always off a terminal).")
 ]

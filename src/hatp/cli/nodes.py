@@ -17,9 +17,19 @@ from typing import TYPE_CHECKING, Annotated, NoReturn, TypeVar
 import typer
 from rich.console import Console
 
-from hatp.cli.common import DASHBOARD_PORT, CellDir, GanttOpt, LiveOpt, LogOpt, console
+from hatp.cli.common import (
+    DASHBOARD_PORT,
+    CellDir,
+    CoalesceOpt,
+    CommandRateOpt,
+    GanttOpt,
+    LiveOpt,
+    LogOpt,
+    console,
+)
 from hatp.cli.run import real_time_factor
 from hatp.errors import Issue, ModelError
+from hatp.execution.commands import DEFAULT_COMMAND_RATE
 from hatp.planning.objective import ObjectiveKind
 
 T = TypeVar("T")
@@ -151,6 +161,8 @@ class CentralOptions:
         wait_for: Nodes to hear from before the run starts.
         planner_node: Plan through the planner node (``hatp node planner``), falling back to
             the local planner when it is silent or slow.
+        command_rate: Operator commands per second accepted from each source.
+        coalesce_requests: Merge a request repeated while pending into the first.
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
@@ -165,6 +177,8 @@ class CentralOptions:
     remote_cell: bool = False
     wait_for: tuple[str, ...] = ()
     planner_node: bool = False
+    command_rate: float = DEFAULT_COMMAND_RATE
+    coalesce_requests: bool = True
 
 
 @dataclass(frozen=True)
@@ -319,6 +333,8 @@ def central(
         bool,
         typer.Option(help="Plan through the planner node (local planner when it is silent)."),
     ] = False,
+    command_rate: CommandRateOpt = DEFAULT_COMMAND_RATE,
+    coalesce: CoalesceOpt = True,
 ) -> None:
     """The central node: plans, dispatches and recovers; every event printed as a line."""
     options = CentralOptions(
@@ -334,6 +350,8 @@ def central(
         remote_cell=remote_cell,
         wait_for=tuple(wait_for or ()),
         planner_node=planner_node,
+        command_rate=command_rate,
+        coalesce_requests=coalesce,
     )
     _exit(run_central(console, cell, options))
 
@@ -357,6 +375,8 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
         objective=options.objective,
         time_limit=options.time_limit,
         deadlines=parse_watch(options.watch),
+        command_rate=options.command_rate,
+        coalesce_requests=options.coalesce_requests,
     ).config(cell)
     # Stopped before its run ends, the node still closes its bus on the way out.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)

@@ -9,7 +9,16 @@ from typing import Annotated
 
 import typer
 
-from hatp.cli.common import CellDir, GanttOpt, LiveOpt, LogOpt, console
+from hatp.cli.common import (
+    CellDir,
+    CoalesceOpt,
+    CommandRateOpt,
+    GanttOpt,
+    LiveOpt,
+    LogOpt,
+    console,
+)
+from hatp.execution.commands import DEFAULT_COMMAND_RATE
 from hatp.planning.objective import ObjectiveKind
 
 
@@ -55,6 +64,8 @@ def run(
         int, typer.Option(help="Retries of a failed task, every agent counted; then a safe stop.")
     ] = 4,
     max_replans: Annotated[int, typer.Option(help="Replans per run; then a safe stop.")] = 100,
+    command_rate: CommandRateOpt = DEFAULT_COMMAND_RATE,
+    coalesce: CoalesceOpt = True,
     gantt: GanttOpt = Path("out/run-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -106,6 +117,8 @@ def run(
         plan=plan,
         max_retries=max_retries,
         max_replans=max_replans,
+        command_rate=command_rate,
+        coalesce_requests=coalesce,
     )
     if dashboard:
         from hatp.web.serve import run_with_dashboard

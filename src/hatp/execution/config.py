@@ -11,7 +11,12 @@ from pathlib import Path
 
 from hatp.errors import Issue, ModelError
 from hatp.execution.central import DEFAULT_MAX_REPLANS
-from hatp.execution.commands import Scenario, load_scenario, random_scenario
+from hatp.execution.commands import (
+    DEFAULT_COMMAND_RATE,
+    Scenario,
+    load_scenario,
+    random_scenario,
+)
 from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.execution.runner import RunConfig
 from hatp.execution.sim import Faults
@@ -58,6 +63,8 @@ class RunOptions:
         deadlines: Node role -> seconds of silence before the robot lane stops.
         max_retries: Retry budget of each task (every agent counted).
         max_replans: Replan budget of the run.
+        command_rate: Commands per second accepted from each source (``inf``: no limit).
+        coalesce_requests: Merge a request repeated while pending into the first.
     """
 
     seed: int = 0
@@ -75,6 +82,8 @@ class RunOptions:
     deadlines: Mapping[str, float] = field(default_factory=dict)
     max_retries: int = DEFAULT_MAX_RETRIES
     max_replans: int = DEFAULT_MAX_REPLANS
+    command_rate: float = DEFAULT_COMMAND_RATE
+    coalesce_requests: bool = True
 
     def config(self, cell: Cell, gestures: tuple[tuple[float, str], ...] = ()) -> RunConfig:
         """The run configuration for ``cell``: the scenario file (checked against the cell's
@@ -89,6 +98,13 @@ class RunOptions:
         ):
             if value < 0:
                 raise ModelError(Issue(f"must be >= 0, not {value}", field=name))
+        if not self.command_rate > 0:
+            raise ModelError(
+                Issue(
+                    f"must be above 0 (inf: no limit), not {self.command_rate}",
+                    field="--command-rate",
+                )
+            )
         if self.resume and self.journal is None:
             raise ModelError(Issue("--resume needs --journal FILE", field="--resume"))
         scenario = Scenario()
@@ -122,4 +138,6 @@ class RunOptions:
             plan=Plan.from_json(self.plan) if self.plan is not None else None,
             max_retries=self.max_retries,
             max_replans=self.max_replans,
+            command_rate=self.command_rate,
+            coalesce_requests=self.coalesce_requests,
         )
