@@ -171,6 +171,7 @@ def inprocess(
             speed=1.0,
             command_rate=math.inf,
             coalesce_requests=False,
+            max_replans=samples + 100,
         )
         if planner_node:
             bus.serve(keys.planner, PlannerService(Planner(cell, get_solver(solver))))
@@ -215,10 +216,14 @@ def inprocess(
 
 
 @contextlib.contextmanager
-def _central_process(cell_dir: Path, endpoint: str, solver: str) -> Iterator[subprocess.Popen[str]]:
+def _central_process(
+    cell_dir: Path, endpoint: str, solver: str, replans: int
+) -> Iterator[subprocess.Popen[str]]:
     cmd = [sys.executable, "-m", "hatp.cli", "node", "central", str(cell_dir)]
-    # Every press is timed to its replan: no rate limit, no merging of repeated requests.
+    # Every press is timed to its replan: no rate limit, no merging of repeated requests, and
+    # replans enough for the warm-up and every sample.
     cmd += ["--listen", endpoint, "--solver", solver, "--command-rate", "inf", "--no-coalesce"]
+    cmd += ["--max-replans", str(replans)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         yield proc
@@ -235,7 +240,8 @@ def over_zenoh(cell: Cell, solver: str, samples: int, messages: int) -> dict[str
         port = int(s.getsockname()[1])
     endpoint = f"tcp/127.0.0.1:{port}"
     keys = CellKeys(cell.path.name)
-    with _central_process(cell.path, endpoint, solver) as proc:
+    # The warm-up presses until a plan answers (at most 40 in its 20 s), then every sample.
+    with _central_process(cell.path, endpoint, solver, samples + 100) as proc:
         # The node listens only once it has loaded the cell: connect when the port answers.
         deadline = time.monotonic() + 60
         while not _port_open(port):

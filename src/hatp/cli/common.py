@@ -44,6 +44,10 @@ CommandRateOpt = Annotated[
         "(inf: no limit).",
     ),
 ]
+MaxRetriesOpt = Annotated[
+    int, typer.Option(help="Retries of a failed task, every agent counted; then a safe stop.")
+]
+MaxReplansOpt = Annotated[int, typer.Option(help="Replans per run; then a safe stop.")]
 CoalesceOpt = Annotated[
     bool, typer.Option(help="Merge a request repeated while it is pending into the first.")
 ]

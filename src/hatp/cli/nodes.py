@@ -25,11 +25,15 @@ from hatp.cli.common import (
     GanttOpt,
     LiveOpt,
     LogOpt,
+    MaxReplansOpt,
+    MaxRetriesOpt,
     console,
 )
 from hatp.cli.run import real_time_factor
 from hatp.errors import Issue, ModelError
+from hatp.execution.central import DEFAULT_MAX_REPLANS
 from hatp.execution.commands import DEFAULT_COMMAND_RATE
+from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.planning.objective import ObjectiveKind
 
 T = TypeVar("T")
@@ -163,6 +167,8 @@ class CentralOptions:
             the local planner when it is silent or slow.
         command_rate: Operator commands per second accepted from each source.
         coalesce_requests: Merge a request repeated while pending into the first.
+        max_retries: Retry budget of each task (every agent counted).
+        max_replans: Replan budget of the run.
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
@@ -179,6 +185,8 @@ class CentralOptions:
     planner_node: bool = False
     command_rate: float = DEFAULT_COMMAND_RATE
     coalesce_requests: bool = True
+    max_retries: int = DEFAULT_MAX_RETRIES
+    max_replans: int = DEFAULT_MAX_REPLANS
 
 
 @dataclass(frozen=True)
@@ -335,6 +343,8 @@ def central(
     ] = False,
     command_rate: CommandRateOpt = DEFAULT_COMMAND_RATE,
     coalesce: CoalesceOpt = True,
+    max_retries: MaxRetriesOpt = DEFAULT_MAX_RETRIES,
+    max_replans: MaxReplansOpt = DEFAULT_MAX_REPLANS,
 ) -> None:
     """The central node: plans, dispatches and recovers; every event printed as a line."""
     options = CentralOptions(
@@ -352,6 +362,8 @@ def central(
         planner_node=planner_node,
         command_rate=command_rate,
         coalesce_requests=coalesce,
+        max_retries=max_retries,
+        max_replans=max_replans,
     )
     _exit(run_central(console, cell, options))
 
@@ -377,6 +389,8 @@ def run_central(console: Console, cell_dir: Path, options: CentralOptions) -> in
         deadlines=parse_watch(options.watch),
         command_rate=options.command_rate,
         coalesce_requests=options.coalesce_requests,
+        max_retries=options.max_retries,
+        max_replans=options.max_replans,
     ).config(cell)
     # Stopped before its run ends, the node still closes its bus on the way out.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)

@@ -16,9 +16,13 @@ from hatp.cli.common import (
     GanttOpt,
     LiveOpt,
     LogOpt,
+    MaxReplansOpt,
+    MaxRetriesOpt,
     console,
 )
+from hatp.execution.central import DEFAULT_MAX_REPLANS
 from hatp.execution.commands import DEFAULT_COMMAND_RATE
+from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.planning.objective import ObjectiveKind
 
 
@@ -60,10 +64,8 @@ def run(
         ObjectiveKind, typer.Option(help="What plans minimise.")
     ] = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
-    max_retries: Annotated[
-        int, typer.Option(help="Retries of a failed task, every agent counted; then a safe stop.")
-    ] = 4,
-    max_replans: Annotated[int, typer.Option(help="Replans per run; then a safe stop.")] = 100,
+    max_retries: MaxRetriesOpt = DEFAULT_MAX_RETRIES,
+    max_replans: MaxReplansOpt = DEFAULT_MAX_REPLANS,
     command_rate: CommandRateOpt = DEFAULT_COMMAND_RATE,
     coalesce: CoalesceOpt = True,
     gantt: GanttOpt = Path("out/run-gantt.png"),
