@@ -154,7 +154,7 @@ PLAN_CASES = {
     "solve-time-word": "solve_time: must be a finite number of seconds, got 'fast'",
     "huge-time": "invalid number: more than 4300 digits",
     "huge-float-time": "start and end must be finite numbers",
-    "binary": "not UTF-8 text",
+    "binary": "binary data (a NUL byte): not a text plan file",
     "mode-contradicts-agents": "mode 'robot' contradicts agents ['human']",
     "mode-list": "unknown mode ['robot']",
 }

@@ -25,8 +25,8 @@ MAX_NODES = 1_000_000
 """Most values (scalars, mappings, sequences) in one file once its aliases are expanded."""
 
 
-def read_text(path: Path, what: str = "file") -> str:
-    """The UTF-8 text of ``path``, refused over :data:`MAX_FILE_BYTES` or when not UTF-8 text.
+def read_text(path: Path, what: str = "file", limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of ``path``, refused over ``limit`` bytes or when not UTF-8 text.
 
     Raises:
         ModelError: unreadable, too large, binary, UTF-16/32 or invalid UTF-8 (line named).
@@ -34,13 +34,11 @@ def read_text(path: Path, what: str = "file") -> str:
     try:
         with path.open("rb") as f:
             # Read one byte past the limit: a special file (/dev/zero) has no size to check first.
-            data = f.read(MAX_FILE_BYTES + 1)
+            data = f.read(limit + 1)
     except OSError as exc:
         raise ModelError(Issue(f"cannot read: {exc.strerror}", path)) from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ModelError(
-            Issue(f"{what} larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB: refused", path)
-        )
+    if len(data) > limit:
+        raise ModelError(Issue(f"{what} larger than {limit // (1024 * 1024)} MiB: refused", path))
     for bom, name in (
         (b"\xff\xfe\x00\x00", "UTF-32"),
         (b"\x00\x00\xfe\xff", "UTF-32"),

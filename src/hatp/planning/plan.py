@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hatp.errors import Issue, ModelError
+from hatp.model.yamlio import read_text
 from hatp.planning.objective import CostTerms, Objective, ObjectiveKind
 from hatp.planning.problem import Agent, Mode, SchedulingProblem
 
@@ -279,22 +280,7 @@ class Plan:
     def from_json(cls, path: Path | str) -> Plan:
         """Read a plan file; a syntax error names the file and line."""
         p = Path(path)
-        try:
-            with p.open("rb") as f:
-                raw = f.read(MAX_PLAN_BYTES + 1)
-        except OSError as exc:
-            raise ModelError(Issue(f"cannot read plan: {exc.strerror}", p)) from None
-        if len(raw) > MAX_PLAN_BYTES:
-            raise ModelError(
-                Issue(f"plan file larger than {MAX_PLAN_BYTES // 2**20} MiB: refused", p)
-            )
-        try:
-            text = raw.decode("utf-8-sig")
-        except UnicodeDecodeError as exc:
-            line = raw.count(b"\n", 0, exc.start) + 1
-            raise ModelError(
-                Issue(f"not UTF-8 text (byte 0x{raw[exc.start]:02x}): not a plan file", p, line)
-            ) from None
+        text = read_text(p, "plan file", MAX_PLAN_BYTES)
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
