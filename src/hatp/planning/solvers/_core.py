@@ -172,31 +172,6 @@ def with_options(c: Compiled, options: Sequence[tuple[Option, ...]]) -> Compiled
     return replace(c, options=tuple(options), min_dur=min_dur, tail=tail)
 
 
-def place(
-    c: Compiled,
-    k: int,
-    option: Option,
-    base: float,
-    fh: float,
-    fr: float,
-    lh: int,
-    lr: int,
-) -> tuple[float, float]:
-    """Start and effort of task ``k`` in ``option`` (mode code, duration, effort, uses the
-    human, uses the robot): no earlier than ``base`` (its release and predecessors) nor than
-    the lanes it uses are free (``fh``, ``fr``), its effort with the transitions from those
-    lanes' last tasks (``lh``, ``lr``)."""
-    _, _, eff, uh, ur = option
-    start = base
-    if uh:
-        start = max(start, fh)
-        eff += c.trans_h[lh + 1].get(k, 0.0)
-    if ur:
-        start = max(start, fr)
-        eff += c.trans_r[lr + 1].get(k, 0.0)
-    return start, eff
-
-
 def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[float, float]:
     """Signed effort and makespan of decoding ``order`` with mode codes ``modes``.
 
@@ -210,11 +185,16 @@ def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[f
     makespan = c.problem.start
     for k, m in zip(order, modes, strict=True):
         opt = next(o for o in c.options[k] if o[0] == m)
-        base = c.release[k]
+        _, dur, eff, uh, ur = opt
+        start = c.release[k]
+        if uh:
+            start = max(start, fh)
+            eff += c.trans_h[lh + 1].get(k, 0.0)
+        if ur:
+            start = max(start, fr)
+            eff += c.trans_r[lr + 1].get(k, 0.0)
         for p in c.preds[k]:
-            base = max(base, end[p])
-        start, eff = place(c, k, opt, base, fh, fr, lh, lr)
-        _, dur, _, uh, ur = opt
+            start = max(start, end[p])
         fin = start + dur
         end[k] = fin
         if uh:

@@ -17,7 +17,7 @@ from typing import ClassVar
 from hatp.errors import PlanningError
 from hatp.planning.plan import Plan, ProofStatus
 from hatp.planning.problem import INITIAL, SchedulingProblem
-from hatp.planning.solvers._core import better, compile_problem, make_plan, objective_key, place
+from hatp.planning.solvers._core import better, compile_problem, make_plan, objective_key
 from hatp.planning.solvers.base import SolveOptions, Solver
 
 _CHECK_EVERY = 4096
@@ -81,9 +81,14 @@ class EnumerateSolver(Solver):
                 base = c.release[k]
                 for p in c.preds[k]:
                     base = max(base, end[p])
-                for option in c.options[k]:
-                    m, dur, _, uh, ur = option
-                    start, e = place(c, k, option, base, fh, fr, lh, lr)
+                for m, dur, e, uh, ur in c.options[k]:
+                    start = base
+                    if uh:
+                        start = max(start, fh)
+                        e += c.trans_h[lh + 1].get(k, 0.0)
+                    if ur:
+                        start = max(start, fr)
+                        e += c.trans_r[lr + 1].get(k, 0.0)
                     fin = start + dur
                     end[k] = fin
                     order.append(k)
