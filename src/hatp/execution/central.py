@@ -605,14 +605,7 @@ class CentralNode:
         if self.coalesce_requests and any(r.task == name for r in self.requests):
             # The same request is still pending: one request, one plan.
             self.coalesced_commands += 1
-            self.emit(
-                EventKind.COMMAND_LIMITED,
-                name,
-                gesture=cmd.gesture,
-                source=cmd.source,
-                limit="coalesced",
-                count=self.coalesced_commands,
-            )
+            self._held_back(cmd, "coalesced", self.coalesced_commands, name)
             return
         self.emit(
             EventKind.COMMAND, name, gesture=cmd.gesture, command="request", action=spec.action
@@ -621,13 +614,11 @@ class CentralNode:
             last = self._last_interrupt
             if last is not None and self.now() - last < self.interrupt_interval:
                 self.skipped_interruptions += 1
-                self.emit(
-                    EventKind.COMMAND_LIMITED,
+                self._held_back(
+                    cmd,
+                    "interrupt",
+                    self.skipped_interruptions,
                     name,
-                    gesture=cmd.gesture,
-                    source=cmd.source,
-                    limit="interrupt",
-                    count=self.skipped_interruptions,
                     reason=f"robot interrupted {self.now() - last:.1f} s ago "
                     f"(interval {self.interrupt_interval:g} s)",
                 )
@@ -651,16 +642,28 @@ class CentralNode:
         self.rate_limited_commands += 1
         if cmd.source not in self._limited:
             self._limited.add(cmd.source)
-            self.emit(
-                EventKind.COMMAND_LIMITED,
-                None,
-                gesture=cmd.gesture,
-                source=cmd.source,
-                limit="rate",
-                count=self.rate_limited_commands,
+            self._held_back(
+                cmd,
+                "rate",
+                self.rate_limited_commands,
                 reason=f"over {self._rate.rate:g}/s (burst {self._rate.burst})",
             )
         return False
+
+    def _held_back(
+        self, cmd: OperatorCommand, limit: str, count: int, task: str | None = None, **data: Any
+    ) -> None:
+        """Journal that a storm limit (``rate``, ``coalesced``, ``interrupt``) held ``cmd``
+        back; ``count`` is how many that limit has held back so far."""
+        self.emit(
+            EventKind.COMMAND_LIMITED,
+            task,
+            gesture=cmd.gesture,
+            source=cmd.source,
+            limit=limit,
+            count=count,
+            **data,
+        )
 
     def _binding_context(self) -> BindingContext:
         done = set(self.done)
