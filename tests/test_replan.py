@@ -234,3 +234,16 @@ def test_check_refuses_a_plan_that_does_not_fit_the_snapshot(cell: Cell, planner
         planner.check(plan, ExecutionSnapshot(state, tuple(done), now=now))
     rest = planner.replan(ExecutionSnapshot(state, tuple(done), now=now))
     planner.check(rest, ExecutionSnapshot(state, tuple(done), now=now))
+
+
+def test_a_replans_precedence_is_built_once_for_its_snapshot(cell: Cell) -> None:
+    planner = Planner(cell, ExactSolver())
+    plan = planner.plan()
+    state, done, now = _execute(cell, plan, 2)
+    snapshot = ExecutionSnapshot(state, tuple(done), now=now)
+    planner.replan(snapshot)
+    # The central node asks for the precedence of the snapshot it just planned from.
+    assert planner.problem(snapshot) is planner.problem(snapshot)
+    other = ExecutionSnapshot(state, tuple(done), now=now)
+    assert planner.problem(other) is not planner.problem(snapshot)
+    assert planner.problem(other) == planner.problem(snapshot)

@@ -82,6 +82,9 @@ class Planner:
         self.dag = PlanDAG(cell)
         self.solver = solver
         self.options = options or SolveOptions()
+        # The setup of the last snapshot asked about: the central node plans (or checks a plan)
+        # and then asks for the same snapshot's precedence, which would build it again.
+        self._last: tuple[ExecutionSnapshot | None, _Setup] | None = None
 
     def plan(self, options: SolveOptions | None = None) -> Plan:
         """The first plan, from the initial state (``options``: this call's, else the
@@ -121,6 +124,14 @@ class Planner:
         self._validate(plan, self._setup(snapshot))
 
     def _setup(self, snapshot: ExecutionSnapshot | None) -> _Setup:
+        # By identity: a snapshot is immutable, and the same object comes back within one replan.
+        if self._last is not None and self._last[0] is snapshot:
+            return self._last[1]
+        setup = self._build(snapshot)
+        self._last = (snapshot, setup)
+        return setup
+
+    def _build(self, snapshot: ExecutionSnapshot | None) -> _Setup:
         if snapshot is None:
             return _Setup(self.dag.problem(), self.cell.init, {})
         running = dict(snapshot.running)
