@@ -229,11 +229,13 @@ def test_killing_the_recogniser_node_stops_the_robot_lane() -> None:
 
 
 def test_the_planner_node_answers_over_zenoh() -> None:
+    from hatp.errors import PlanningError
     from hatp.model.state import WorldState
-    from hatp.nodes.planner import request_plan
+    from hatp.nodes.planner import BusPlanService
+    from hatp.planning.replan import Planner
+    from hatp.planning.service import PlanServiceUnavailable
     from hatp.planning.snapshot import ExecutionSnapshot
-    from hatp.transport.bus import TransportError
-    from hatp.transport.messages import PlanRequest
+    from hatp.planning.solvers.exact import ExactSolver
 
     endpoint = free_endpoint()
     keys = CellKeys("draping")
@@ -244,10 +246,14 @@ def test_the_planner_node_answers_over_zenoh() -> None:
         from hatp.transport.heartbeat import wait_for_nodes
 
         asyncio.run(wait_for_nodes(bus, keys, {"planner"}, 60))
-        plan = request_plan(bus, keys, PlanRequest(), timeout=30)
-        with pytest.raises(TransportError, match="unknown task"):
-            unknown = ExecutionSnapshot(WorldState(), partial={"transport(ply9)": 1})
-            request_plan(bus, keys, PlanRequest(unknown), timeout=30)
+        # The central node's client of the node (it checks every plan here too).
+        service = BusPlanService(bus, keys, Planner(load_cell(DRAPING), ExactSolver()), 30.0)
+        plan = service.replan(None)
+        # A snapshot the node cannot plan from is a planning error, not a node to fall back from.
+        unknown = ExecutionSnapshot(WorldState(), partial={"transport(ply9)": 1})
+        with pytest.raises(PlanningError, match="unknown task") as refused:
+            service.replan(unknown)
+        assert not isinstance(refused.value, PlanServiceUnavailable)
     assert validate_plan(load_cell(DRAPING), plan) == []
     assert plan.status.value == "optimal"
     assert planner.returncode == 0, "the planner node did not stop cleanly on one SIGTERM"

@@ -193,17 +193,3 @@ class BusPlanService:
             raise PlanServiceUnavailable(f"the planner node refused the request: {reply.error}")
         self.checker.check(reply.plan, snapshot)
         return reply.plan
-
-
-def request_plan(bus: Bus, keys: CellKeys, request: PlanRequest, timeout: float = 5.0) -> Plan:
-    """Ask the planner node for a plan (unchecked: for tools and tests).
-
-    Raises:
-        TransportError: no planner answered, or it answered that there is no plan.
-    """
-    reply = bus.request(keys.planner, request, timeout)
-    if not isinstance(reply, PlanReply):
-        raise TransportError(f"the planner answered with a {reply.TYPE}")
-    if reply.plan is None:
-        raise TransportError(f"the planner has no plan: {reply.error}")
-    return reply.plan
