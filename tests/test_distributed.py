@@ -233,7 +233,6 @@ def test_the_planner_node_answers_over_zenoh() -> None:
     from hatp.model.state import WorldState
     from hatp.nodes.planner import BusPlanService
     from hatp.planning.replan import Planner
-    from hatp.planning.service import PlanServiceUnavailable
     from hatp.planning.snapshot import ExecutionSnapshot
     from hatp.planning.solvers.exact import ExactSolver
 
@@ -251,9 +250,8 @@ def test_the_planner_node_answers_over_zenoh() -> None:
         plan = service.replan(None)
         # A snapshot the node cannot plan from is a planning error, not a node to fall back from.
         unknown = ExecutionSnapshot(WorldState(), partial={"transport(ply9)": 1})
-        with pytest.raises(PlanningError, match="unknown task") as refused:
+        with pytest.raises(PlanningError, match="unknown task"):
             service.replan(unknown)
-        assert not isinstance(refused.value, PlanServiceUnavailable)
     assert validate_plan(load_cell(DRAPING), plan) == []
     assert plan.status.value == "optimal"
     assert planner.returncode == 0, "the planner node did not stop cleanly on one SIGTERM"

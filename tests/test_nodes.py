@@ -10,6 +10,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from hatp.errors import PlanningError
 from hatp.execution.clock import run_simulated
 from hatp.execution.commands import load_scenario
 from hatp.execution.events import EventKind
@@ -20,17 +21,18 @@ from hatp.model.actions import ExecutorBinding
 from hatp.model.cell import load_cell
 from hatp.model.refs import ActionRef, parse_ref
 from hatp.nodes.central import run_central
-from hatp.nodes.planner import PlannerService, request_plan
+from hatp.nodes.planner import BusPlanService, PlannerService
 from hatp.nodes.sim_cell import run_sim_cell
+from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.problem import Mode
 from hatp.planning.replan import ExecutionSnapshot, Planner, Request
+from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.registry import get_solver
 from hatp.planning.validate import validate_plan
-from hatp.transport.bus import TransportError
 from hatp.transport.executor import BusExecutor, ExecutorService
 from hatp.transport.inproc import InProcBus
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import ExecResult, PlanRequest
+from hatp.transport.messages import ExecResult
 from tests.conftest import EXAMPLES
 
 DRAPING = EXAMPLES / "draping"
@@ -143,7 +145,8 @@ def test_planner_service_plans_and_replans_and_says_why_not() -> None:
     with InProcBus() as bus:
         keys = CellKeys("draping")
         bus.serve(keys.planner, service)
-        first = request_plan(bus, keys, PlanRequest())
+        client = BusPlanService(bus, keys, Planner(cell, get_solver("exact")), 5.0)
+        first = client.replan(None)
         assert validate_plan(cell, first) == []
         done = tuple(e.task for e in first.tasks[:3])
         # The state after the first three tasks, from the plan's own effects.
@@ -153,7 +156,7 @@ def test_planner_service_plans_and_replans_and_says_why_not() -> None:
             state = state.apply(action.add, action.delete)
         picture = Request(parse_ref("inspection(ply1)"))  # type: ignore[arg-type]
         snapshot = ExecutionSnapshot(state, done, requested=(picture,), now=100.0)
-        again = request_plan(bus, keys, PlanRequest(snapshot))
+        again = client.replan(snapshot)
         assert {e.task for e in again.tasks}.isdisjoint(done)
         # It comes first of everything that does not feed it.
         feeds = nx.ancestors(service.planner.dag.graph, "inspection(ply1)")
@@ -161,10 +164,10 @@ def test_planner_service_plans_and_replans_and_says_why_not() -> None:
         assert all(e.start >= start for e in again.tasks if e.task not in feeds)
         assert all(e.start >= 100.0 for e in again.tasks)
         unknown = ExecutionSnapshot(state, done, requested=(Request(ActionRef("fly", ("ply1",))),))
-        with pytest.raises(TransportError, match="fly"):
-            request_plan(bus, keys, PlanRequest(unknown))
+        with pytest.raises(PlanningError, match="fly"):
+            client.replan(unknown)
         # The objective of one request is the request's.
-        effort = request_plan(bus, keys, PlanRequest(None, "effort"))
+        effort = client.replan(None, SolveOptions(Objective(ObjectiveKind.EFFORT)))
         assert effort.objective.kind.value == "effort" and first.objective.kind.value != "effort"
     assert service.served == 3
 
