@@ -91,19 +91,13 @@ answers), where only the retry and replan budgets end the run."""
 
 
 def _trial_faults(rng: random.Random, high: bool) -> Faults:
-    if high:
-        return Faults(
-            grasp=rng.uniform(0, 1.0),
-            detect=rng.uniform(0, 1.0),
-            human_slow=rng.uniform(1.0, 4.0),
-            timeout=rng.uniform(0, 1.0),
-            spread=None,
-        )
+    # Upper bounds of the grasp, detection, slow-human and timeout draws of each regime.
+    grasp, detect, slow, timeout = (1.0, 1.0, 4.0, 1.0) if high else (0.3, 0.3, 1.5, 0.02)
     return Faults(
-        grasp=rng.uniform(0, 0.3),
-        detect=rng.uniform(0, 0.3),
-        human_slow=rng.uniform(1.0, 1.5),
-        timeout=rng.uniform(0, 0.02),
+        grasp=rng.uniform(0, grasp),
+        detect=rng.uniform(0, detect),
+        human_slow=rng.uniform(1.0, slow),
+        timeout=rng.uniform(0, timeout),
         spread=None,
     )
 
