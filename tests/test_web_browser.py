@@ -95,7 +95,11 @@ def test_the_gantt_renders_its_marks_and_legend_and_a_button_causes_a_replan(
                 ".some(r => r.innerText.includes('Detection'))",
                 timeout=10_000,
             )
-            assert page.locator("#command-note").inner_text() == "sent Detection"
+            # The replan can reach the page (the event stream) before the POST's reply does.
+            page.wait_for_function(
+                "document.getElementById('command-note').innerText === 'sent Detection'",
+                timeout=10_000,
+            )
             page.wait_for_selector("svg#gantt g.mark.command", timeout=10_000)
             page.wait_for_selector("svg#gantt g.mark.replan", timeout=10_000)
             page.wait_for_selector("svg#gantt g.mark.failure", timeout=10_000)

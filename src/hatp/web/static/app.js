@@ -323,6 +323,7 @@ function schedule() {
 
 async function send(gesture) {
   const note = document.getElementById("command-note");
+  note.textContent = `sending ${gesture}…`;
   const res = await fetch("/api/command", {
     method: "POST",
     headers: { "Content-Type": "application/json" },
