@@ -11,7 +11,7 @@ $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "python3.11 not found; set PYTHON=..."; exit 2; }
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev,recognition,distributed,web]'
+	$(BIN)/python -m pip install -q -e '.[dev,recognition,distributed,web,ros2]'
 	@touch $(STAMP)
 
 run: $(STAMP)
@@ -27,8 +27,10 @@ browser:
 		(apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
 		|| echo "chromium not installed: the browser test will skip"; }
 
+# Inside a network namespace with only loopback: DDS discovery (the ROS 2 tests) and every other
+# test can reach nothing but this machine.
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST scripts/loopback-only $(BIN)/python -m pytest -q
 
 # The shipped synthetic draping-gesture model and the recorded example stream, from scratch.
 model: $(STAMP)

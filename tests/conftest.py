@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import socket
 from pathlib import Path
 
 import pytest
@@ -31,3 +32,35 @@ def edit(path: Path, old: str, new: str) -> None:
     text = path.read_text()
     assert old in text, f"{old!r} not in {path}"
     path.write_text(text.replace(old, new, 1))
+
+
+def loopback_only() -> str | None:
+    """Why the ROS 2 tests may not run here (None: they may).
+
+    They talk DDS, which multicasts discovery: only inside ``scripts/loopback-only``'s network
+    namespace (``make test`` runs pytest there), where nothing can leave the machine.
+    """
+    from hatp.transport.ros2 import LOOPBACK_ENV, ros_available
+
+    if not ros_available():
+        return "rclpy not installed (the [ros2] extra)"
+    if os.environ.get(LOOPBACK_ENV) != "1":
+        return "not inside scripts/loopback-only (DDS must not reach the network): run make test"
+    # The namespace's own interfaces (sysfs may still show the host's).
+    interfaces = sorted(name for _, name in socket.if_nameindex())
+    if interfaces != ["lo"]:
+        return f"network interfaces besides lo: {interfaces}"
+    return None
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Skip the ``ros2`` tests, with the reason, where DDS could reach the network."""
+    ros2 = [item for item in items if item.get_closest_marker("ros2")]
+    if not ros2:
+        return
+    why = loopback_only()
+    if why is not None:
+        for item in ros2:
+            item.add_marker(pytest.mark.skip(reason=why))
+    else:
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
