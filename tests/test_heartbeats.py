@@ -4,6 +4,7 @@ the lane goes on when the node is heard again. Also over the in-process bus."""
 from __future__ import annotations
 
 import asyncio
+import itertools
 
 import pytest
 
@@ -48,8 +49,10 @@ def _run(via_bus: bool) -> RunResult:
             bus, keys = InProcBus(), CellKeys("draping")
             attach_heartbeats(bus, keys, asyncio.get_running_loop(), node.heartbeat)
 
+            seq = itertools.count()
+
             def beat(name: str) -> None:
-                bus.publish(keys.heartbeat(name), Heartbeat(name, 0.0))
+                bus.publish(keys.heartbeat(name), Heartbeat(name, 0.0, next(seq), "run-1"))
 
         beats = asyncio.ensure_future(_beating(beat, SILENT_FROM, BACK_AT, 2000.0))
         try:

@@ -28,7 +28,7 @@ from hatp.model.refs import parse_ref
 from hatp.planning.problem import Mode
 from hatp.transport import CellKeys, InProcBus
 from hatp.transport.bridge import attach_heartbeats
-from hatp.transport.bus import Bus
+from hatp.transport.bus import Bus, Drops
 from hatp.transport.executor import BusExecutor, ExecutorService
 from hatp.transport.messages import (
     MAX_DEPTH,
@@ -290,6 +290,52 @@ def test_a_heartbeat_on_another_nodes_key_is_dropped() -> None:
     bus = InProcBus()
     assert asyncio.run(main(bus)) == ["cell"]
     assert sum(bus.drops.counts.values()) == 2
+
+
+def test_a_second_run_of_a_live_node_and_replayed_heartbeats_keep_nothing_alive(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    from hatp.transport.heartbeat import TAKEOVER, HeartbeatCheck
+
+    drops = Drops()
+    check = HeartbeatCheck(drops)
+    key = KEYS.heartbeat("cell")
+    assert check.node_of(key, Heartbeat("cell", 0.0, 0, "real"), now=0.0) == "cell"
+    assert check.node_of(key, Heartbeat("cell", 0.0, 1, "real"), now=0.25) == "cell"
+    # A forger (or a second cell node) with its own run, while the real one beats.
+    assert check.node_of(key, Heartbeat("cell", 0.0, 9, "forger"), now=0.3) is None
+    # A recording of the real node's heartbeats played back.
+    assert check.node_of(key, Heartbeat("cell", 0.0, 1, "real"), now=0.4) is None
+    assert check.node_of(key, Heartbeat("cell", 0.0, 0, "real"), now=0.45) is None
+    assert drops.counts == {
+        "a heartbeat of cell from a second run": 1,
+        "a replayed heartbeat of cell": 2,
+    }
+    assert check.node_of(key, Heartbeat("cell", 0.0, 2, "real"), now=0.5) == "cell"
+    # The node died and came back: a new run, taken once the old one was silent long enough.
+    with caplog.at_level(logging.INFO, logger="hatp.transport"):
+        restarted = Heartbeat("cell", 0.0, 0, "restarted")
+        assert check.node_of(key, restarted, now=0.5 + TAKEOVER + 0.01) == "cell"
+    assert "cell restarted: run restarted after run real" in caplog.text
+
+
+def test_every_node_beats_with_a_run_id_of_its_own() -> None:
+    from hatp.transport.heartbeat import beating
+
+    async def main(bus: Bus) -> list[Heartbeat]:
+        got: list[Heartbeat] = []
+        bus.subscribe(
+            KEYS.heartbeat("*"), lambda _k, m: got.append(m) if isinstance(m, Heartbeat) else None
+        )
+        async with beating(bus, KEYS, "cell", 0.01), beating(bus, KEYS, "planner", 0.01):
+            await asyncio.sleep(0.1)
+        return got
+
+    beats = asyncio.run(main(InProcBus()))
+    runs = {b.node: {x.run for x in beats if x.node == b.node} for b in beats}
+    assert set(runs) == {"cell", "planner"}
+    assert all(len(r) == 1 and len(next(iter(r))) == 16 for r in runs.values())
+    assert runs["cell"] != runs["planner"]
 
 
 # --- the decoder: numbers that are not finite, deep nesting -----------------------------------

@@ -24,7 +24,7 @@ from hatp.planning.service import LocalPlanService, PlanServiceUnavailable
 from hatp.planning.snapshot import ExecutionSnapshot
 from hatp.planning.solvers.base import SolveOptions
 from hatp.transport.bus import Bus, Subscription, TransportError
-from hatp.transport.heartbeat import beating, heartbeat_of
+from hatp.transport.heartbeat import HeartbeatCheck, beating
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Message, PlanErrorKind, PlanReply, PlanRequest
 
@@ -136,11 +136,12 @@ class BusPlanService:
         # Written by the bus's thread, read by the central node's: one float, no lock needed.
         self._last_beat: float | None = None
         self._beats: Subscription | None = None
+        self._check = HeartbeatCheck(bus.drops)
         if silence is not None:
             self._beats = bus.subscribe(keys.heartbeat(ROLE), self._on_beat)
 
     def _on_beat(self, key: str, message: Message) -> None:
-        if heartbeat_of(self.bus.drops, key, message) == ROLE:
+        if self._check.node_of(key, message) == ROLE:
             self._last_beat = time.monotonic()
 
     def close(self) -> None:

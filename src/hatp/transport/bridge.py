@@ -9,7 +9,7 @@ from collections.abc import Callable
 from hatp.execution.commands import OperatorCommand
 from hatp.execution.events import Event, EventKind
 from hatp.transport.bus import Bus, Subscription, on_loop
-from hatp.transport.heartbeat import heartbeat_of
+from hatp.transport.heartbeat import HeartbeatCheck
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import (
     ActionStatus,
@@ -142,10 +142,12 @@ def attach_heartbeats(
     heartbeat: Callable[[str], None],
 ) -> Subscription:
     """Feed every node's heartbeats to ``heartbeat`` (``CentralNode.heartbeat``) on ``loop``;
-    a heartbeat on another node's key is dropped."""
+    a heartbeat on another node's key, of a second run of a live node, or played back, is
+    dropped (:class:`~hatp.transport.heartbeat.HeartbeatCheck`)."""
+    check = HeartbeatCheck(bus.drops)
 
     def on_message(key: str, message: Message) -> None:
-        node = heartbeat_of(bus.drops, key, message)
+        node = check.node_of(key, message)
         if node is not None:
             heartbeat(node)
 

@@ -211,12 +211,16 @@ class Heartbeat:
         node: The node's role (``cell``, ``recogniser``, ``planner``).
         time: The sender's monotonic clock (seconds).
         seq: Counts up from 0 per node run.
+        run: The sender's run: a random id each node process draws at start, so that a second
+            process claiming the same role, or a recorded heartbeat played back, is told apart
+            from the node itself (:class:`~hatp.transport.heartbeat.HeartbeatCheck`).
     """
 
     TYPE: ClassVar[str] = "heartbeat"
     node: str
     time: float
     seq: int = 0
+    run: str = ""
 
 
 @dataclass(frozen=True)
