@@ -131,6 +131,33 @@ def test_generated_deep_yaml_is_refused(tmp_path: Path) -> None:
     one_line_exit_2(["validate", str(cell)], "actions.yaml:1:", "nested deeper than 64")
 
 
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("a0: &a0 [x, x, x, x, x, x, x, x, x]\n"
+         + "".join(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]\n" for i in range(1, 10)),
+         "aliases expand to more than"),
+        ("joints: " + "[" * 20000 + "]" * 20000 + "\n", "nested deeper than 64"),
+        (b"\x80\x81joints", "UTF-8"),
+        ("", "layout.yaml"),
+    ],
+    ids=["alias-bomb", "deep", "binary", "empty"],
+)
+def test_a_layout_file_within_the_model_files_limits(
+    tmp_path: Path, text: str | bytes, expected: str
+) -> None:
+    from hatp.recognition.layouts import load_layout_yaml
+
+    path = tmp_path / "layout.yaml"
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    with pytest.raises(ModelError) as info:
+        load_layout_yaml(path)
+    assert expected in str(info.value) and "layout.yaml" in str(info.value)
+
+
 def test_generated_deep_pddl_is_refused(tmp_path: Path) -> None:
     text = "(define (domain d) " + "(" * 20000 + ")" * 20000 + ")"
     cell = cell_with(tmp_path, domain_pddl=text)

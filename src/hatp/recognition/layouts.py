@@ -24,9 +24,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-import yaml
-
 from hatp.errors import Issue, ModelError
+from hatp.model.yamlio import load_yaml
 
 
 @dataclass(frozen=True)
@@ -183,23 +182,15 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
 
 
 def load_layout_yaml(path: Path | str) -> Layout:
-    """Read a user layout from a YAML file.
+    """Read a user layout from a YAML file, within the model files' limits (size, nesting,
+    aliases: :func:`hatp.model.yamlio.load_yaml`).
 
     Raises:
-        ModelError: Unreadable file, not YAML, or an invalid field (file and field named).
+        ModelError: Unreadable file, not YAML, over a limit, or an invalid field (file, line and
+            field named).
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(Issue(f"cannot read layout: {exc.strerror}", file=path)) from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = mark.line + 1 if mark is not None else None
-        raise ModelError(Issue("not valid YAML", file=path, line=line)) from None
-    return layout_from_dict(data, source=path)
+    return layout_from_dict(load_yaml(path), source=path)
 
 
 def _builtin(
