@@ -156,3 +156,53 @@ def test_the_storm_limits_are_options_that_reach_the_central_node() -> None:
         bad = CliRunner().invoke(app, [*role, str(EXAMPLES / "kitting"), "--command-rate", "0"])
         assert bad.exit_code == 2, bad.output
         assert bad.output.strip().splitlines()[-1].endswith("'--command-rate': 0.0 is not above 0")
+
+
+def test_1000_posts_to_the_dashboard_api_replan_a_few_times(cell: Cell) -> None:
+    # Before: 1 000 API POSTs -> 895 replans. The real server, over HTTP on loopback, in front of
+    # a run on the wall clock (40x), the posts from one script (one source: the dashboard).
+    import threading
+
+    httpx = pytest.importorskip("httpx", reason="httpx is not installed (the [web] extra)")
+    pytest.importorskip("uvicorn", reason="uvicorn is not installed (the [web] extra)")
+    from hatp.nodes.central import run_on_bus
+    from hatp.transport import CellKeys, InProcBus
+    from hatp.web.hub import DashboardHub
+    from hatp.web.serve import command_sender, follow_bus, start_server
+
+    keys, bus = CellKeys("draping"), InProcBus()
+    hub = DashboardHub("draping", cell.gestures, command_sender(bus, keys))
+    follow_bus(hub, bus, keys)
+    server = start_server(hub, "127.0.0.1", 0)
+    started = threading.Event()
+    out: list[RunResult] = []
+    config = RunConfig(
+        GreedySolver(), realtime=True, speed=40.0, faults=Faults(spread=0.0), scenario=Scenario()
+    )
+    run = threading.Thread(
+        target=lambda: out.append(
+            run_on_bus(
+                cell, config, bus, keys, lambda e: e.kind is EventKind.DISPATCH and started.set()
+            )
+        )
+    )
+    try:
+        run.start()
+        assert started.wait(10)
+        statuses: list[int] = []
+        with httpx.Client(base_url=server.url, headers={"X-HATP-Token": server.token}) as client:
+            for _ in range(1000):
+                posted = client.post("/api/command", json={"gesture": "Detection"})
+                statuses.append(posted.status_code)
+        run.join(60)
+    finally:
+        server.stop()
+    assert statuses == [202] * 1000  # accepted by the API; the central node limits them
+    [result] = out
+    assert result.reached_goal
+    passed = result.count(EventKind.COMMAND) + result.coalesced_commands
+    assert passed + result.rate_limited_commands == 1000
+    # The limits run on cell time (40x here): the posts span minutes of it, so more pass the
+    # rate limit than in the simulated storm above; their repeats merge all the same.
+    assert result.rate_limited_commands > 500 and result.coalesced_commands > 0
+    assert result.replans <= 10, result.replans
