@@ -340,6 +340,10 @@ def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(
         roles = ("central", "cell", "planner", "recogniser", "pose", "operator")
         users.write_text("".join(f"{r}:{secrets.token_hex(8)}\n" for r in roles))
         cmd += ["--auth-file", str(users)]
+        # A second endpoint for nodes on other computers (loopback here; any address with
+        # authentication).
+        extra = free_endpoint()
+        cmd += ["--listen", extra]
     up = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
     assert up.stdout is not None
@@ -353,3 +357,5 @@ def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(
     assert up.returncode != 0, out  # it did not reach the goal
     assert node_exit_codes(out) == {"sim-cell": 0, "planner": 0}, out
     assert "planner=planner node" in out, out
+    if auth:
+        assert f"listening for other computers on {extra}" in out, out

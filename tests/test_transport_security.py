@@ -545,3 +545,18 @@ def test_the_mediapipe_pose_node_refuses_a_public_listen_without_auth() -> None:
         "error: --listen: tcp/0.0.0.0:17447 is reachable from other computers: give --auth-file "
         "FILE (user:password lines, one user per role) or --tls-dir DIR to listen there"
     ]
+
+
+def test_hatp_up_refuses_a_public_listen_without_auth_before_starting_a_node() -> None:
+    logs = Path("out/up")
+    before = {p: p.stat().st_mtime for p in logs.glob("*.log")} if logs.exists() else {}
+    result = CliRunner().invoke(
+        app, ["up", str(DRAPING), "--no-recogniser", "--listen", "tcp/0.0.0.0:17447"]
+    )
+    assert result.exit_code == 2
+    assert result.stderr.strip().splitlines() == [
+        "error: --listen: tcp/0.0.0.0:17447 is reachable from other computers: give --auth-file "
+        "FILE (user:password lines, one user per role) or --tls-dir DIR to listen there"
+    ]
+    after = {p: p.stat().st_mtime for p in logs.glob("*.log")} if logs.exists() else {}
+    assert after == before  # no node was started

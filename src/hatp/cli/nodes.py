@@ -679,6 +679,9 @@ class UpOptions:
             only from its owners.
         tls: The cell's TLS folder: the same with certificates, every link TLS. Neither:
             loopback without authentication.
+        listen: More endpoints the central node listens on, for nodes on other computers
+            (``hatp node pose --connect ...`` on a camera PC); beyond loopback only with
+            ``auth`` or ``tls``.
     """
 
     speed: float = 10.0
@@ -695,6 +698,7 @@ class UpOptions:
     dashboard: int | None = None
     auth: Path | None = None
     tls: Path | None = None
+    listen: tuple[str, ...] = ()
 
 
 def up(
@@ -733,6 +737,13 @@ def up(
     ),
     auth: AuthOpt = None,
     tls: TlsOpt = None,
+    listen: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Also listen here for nodes on other computers (repeatable; beyond loopback "
+            "only with --auth-file or --tls-dir).",
+        ),
+    ] = None,
     gantt: GanttOpt = Path("out/up-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -756,6 +767,7 @@ def up(
         dashboard=port if dashboard else None,
         auth=auth,
         tls=tls,
+        listen=tuple(listen or ()),
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
     if not result.reached_goal:
@@ -871,7 +883,10 @@ def run_up(
     cell = load_cell(cell_dir)
     keys = _keys(cell)
     endpoint = free_endpoint()
-    bus_config = Endpoints((endpoint,), auth=options.auth, tls=options.tls).config("central", keys)
+    # The nodes started here connect to the first endpoint; nodes elsewhere to the others.
+    bus_config = Endpoints(
+        (endpoint, *options.listen), auth=options.auth, tls=options.tls
+    ).config("central", keys)
     roles = ["sim-cell", "planner"]
     if options.recogniser:
         if importlib.util.find_spec("torch") is None:
@@ -902,6 +917,11 @@ def run_up(
                 + ", ".join(f"{c.role} (pid {c.proc.pid})" for c in children),
                 highlight=False,
             )
+            if bus_config.listen[1:]:
+                console.print(
+                    "listening for other computers on " + ", ".join(bus_config.listen[1:]),
+                    highlight=False,
+                )
             listeners: list[Callable[[Event], None]] = []
             if options.dashboard is not None:
                 from hatp.web.hub import DashboardHub
