@@ -13,6 +13,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.journal``: ``journal show``
 - ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose``, ``up``
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
+- ``hatp.cli.bags``: ``import-bag``
 - ``hatp.cli.bench``: ``bench planning|cell|transport|recognition``
 """
 
@@ -24,7 +25,7 @@ from typing import Any
 
 import typer
 
-from hatp.cli import bench, journal, model, nodes, plan, recognition, run, serve
+from hatp.cli import bags, bench, journal, model, nodes, plan, recognition, run, serve
 from hatp.cli.common import OneLineUsageErrors, user_errors
 
 app = typer.Typer(
@@ -65,6 +66,7 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (app, "evaluate", recognition.evaluate),
     (app, "synth-stream", recognition.synth_stream),
     (app, "recognise", recognition.recognise),
+    (app, "import-bag", bags.import_bag),
     (bench_app, "transport", bench.transport),
     (bench_app, "planning", bench.planning),
     (bench_app, "cell", bench.cell),

@@ -277,8 +277,29 @@ MEDIAPIPE33 = _builtin(
     "MediaPipe Pose, 33 landmarks (world landmarks; flip y so that it points up)",
 )
 
+K4ABT32 = _builtin(
+    "k4abt32",
+    # K4ABT_JOINT_PELVIS .. K4ABT_JOINT_EAR_RIGHT, in the SDK's order (k4abt_joint_id_t): the
+    # Azure Kinect ROS driver's marker id is body id x 100 + this index.
+    """pelvis spine_navel spine_chest neck l_clavicle l_shoulder l_elbow l_wrist l_hand
+    l_hand_tip l_thumb r_clavicle r_shoulder r_elbow r_wrist r_hand r_hand_tip r_thumb
+    l_hip l_knee l_ankle l_foot r_hip r_knee r_ankle r_foot head nose l_eye l_ear r_eye r_ear""",
+    # The SDK's joint hierarchy, each bone as parent-child.
+    """pelvis-spine_navel spine_navel-spine_chest spine_chest-neck spine_chest-l_clavicle
+    l_clavicle-l_shoulder l_shoulder-l_elbow l_elbow-l_wrist l_wrist-l_hand l_hand-l_hand_tip
+    l_wrist-l_thumb spine_chest-r_clavicle r_clavicle-r_shoulder r_shoulder-r_elbow
+    r_elbow-r_wrist r_wrist-r_hand r_hand-r_hand_tip r_wrist-r_thumb pelvis-l_hip l_hip-l_knee
+    l_knee-l_ankle l_ankle-l_foot pelvis-r_hip r_hip-r_knee r_knee-r_ankle r_ankle-r_foot
+    neck-head head-nose head-l_eye head-l_ear head-r_eye head-r_ear""",
+    "pelvis",
+    "r_shoulder l_shoulder",
+    "Azure Kinect Body Tracking SDK, 32 joints (K4ABT); the SDK and the ROS driver give them in "
+    "the depth camera's optical frame (y down), hatp turns them y up as they come in "
+    "(hatp.recognition.retarget.from_optical)",
+)
+
 BUILTIN_LAYOUTS: Mapping[str, Layout] = MappingProxyType(
-    {lay.name: lay for lay in (COCO19, KINECT_V1, NATOPS8, MEDIAPIPE33)}
+    {lay.name: lay for lay in (COCO19, KINECT_V1, NATOPS8, MEDIAPIPE33, K4ABT32)}
 )
 
 
