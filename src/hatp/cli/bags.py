@@ -44,7 +44,10 @@ def import_bag(
 
     def progress(done: int, total: int) -> None:
         # On stderr, so that stdout stays the summary.
-        err_console.print(f"importing: {done}/{total} messages ({100 * done // max(total, 1)} %)")
+        err_console.print(
+            f"importing: {done}/{total} messages ({100 * done // max(total, 1)} %)",
+            highlight=False,
+        )
 
     stream = read_bag(bag, topic, progress, every=PROGRESS_EVERY)
     recording = bag_recording(stream, layout)
@@ -61,10 +64,12 @@ def import_bag(
         console.print(
             f"{stream.out_of_order} frames dropped: stamp not after the previous one's",
             highlight=False,
+            soft_wrap=True,
         )
     retargeted = "" if recording.layout == "k4abt32" else " (retargeted from k4abt32)"
     console.print(
         f"{len(recording.times)} frames, {recording.times[-1]:.1f} s from stamp "
         f"{stream.origin:.3f} s, layout {recording.layout}{retargeted} -> {out}",
         highlight=False,
+        soft_wrap=True,
     )
