@@ -79,7 +79,7 @@ def marker_rows(joints: NDArray[np.float32], body: int) -> Rows:
 def stamp_of(seconds: float) -> tuple[int, int]:
     """(sec, nanosec) of a stamp."""
     sec = int(np.floor(seconds))
-    return sec, int(round((seconds - sec) * 1e9)) % 1_000_000_000
+    return sec, round((seconds - sec) * 1e9) % 1_000_000_000
 
 
 def rosbags_array(typestore: Any, rows: Rows, seconds: float, action: int = 0) -> Any:

@@ -237,9 +237,9 @@ def test_bad_bags_and_topics_are_one_line_and_exit_2(tmp_path: Path) -> None:
         (tmp_path / "missing.db3", TOPIC, "no such bag"),
         (garbage, TOPIC, "not a bag rosbags can read"),
         (tmp_path / "x.txt.zstd", TOPIC, "must be a compressed .db3 or .mcap"),
-        (folder, "/nope", "no topic '/nope' in the bag (its MarkerArray topics: /body_tracking_data)"),
-        (typed, "/text", "topic '/text' is std_msgs/msg/String, not visualization_msgs/msg/MarkerArray"),
-    ]  # fmt: skip
+        (folder, "/nope", f"no topic '/nope' in the bag (its MarkerArray topics: {TOPIC})"),
+        (typed, "/text", f"topic '/text' is std_msgs/msg/String, not {ARRAY}"),
+    ]
     (tmp_path / "x.txt.zstd").write_bytes(b"")
     for bag, topic, message in cases:
         result = runner.invoke(
