@@ -236,11 +236,14 @@ class RecogniserOptions:
             cell computer with the central node and the planner, and on such a machine a
             second thread made inference slower, not faster (the pool spins against the other
             nodes).
+        ros2_topic: A ROS 2 topic of ``visualization_msgs/MarkerArray`` body-tracking markers
+            to recognise too (the ``[ros2]`` extra).
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
     model: Path | None = None
     threads: int = 1
+    ros2_topic: str | None = None
 
 
 @dataclass(frozen=True)
@@ -513,10 +516,20 @@ def recogniser(
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
     threads: Annotated[int, typer.Option(min=1, help="torch CPU threads for inference.")] = 1,
+    ros2_topic: Annotated[
+        str | None,
+        typer.Option(
+            help="Also recognise the body-tracking markers (visualization_msgs/MarkerArray, "
+            "Azure Kinect ROS driver) on this ROS 2 topic (ros2 extra)."
+        ),
+    ] = None,
 ) -> None:
     """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
     options = RecogniserOptions(
-        endpoints=_endpoints(listen, connect, auth, tls), model=model, threads=threads
+        endpoints=_endpoints(listen, connect, auth, tls),
+        model=model,
+        threads=threads,
+        ros2_topic=ros2_topic,
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -540,20 +553,46 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     from hatp.transport.bus import Bus
 
     torch.set_num_threads(options.threads)
+    if options.ros2_topic is not None:
+        _check_ros2_topic(options.ros2_topic)
     keys = _keys(load_cell(cell_dir))
     bus_config = options.endpoints.config("recogniser", keys)
     gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
 
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
-        return await run_recogniser(RecogniserNode(gesture_model, bus, keys), stop)
+        node = RecogniserNode(gesture_model, bus, keys)
+        return await run_recogniser(node, stop, ros2_topic=options.ros2_topic)
 
     def report(node: RecogniserNode) -> str:
+        markers = "".join(f"; {t}: {r.stats.describe()}" for t, r in node.markers.items())
         return (
             f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, "
-            f"{node.dropped} dropped ({torch.get_num_threads()} torch thread)"
+            f"{node.dropped} dropped ({torch.get_num_threads()} torch thread){markers}"
         )
 
     return _serve(console, "recogniser", bus_config, main, report)
+
+
+def _check_ros2_topic(topic: str) -> None:
+    """Refuse a ROS 2 topic before the node starts: no rclpy, or a name ROS refuses.
+
+    Raises:
+        ModelError: naming the option.
+    """
+    from hatp.transport.ros2 import EXTRA_HINT, ros_available
+
+    if not ros_available():
+        raise ModelError(Issue(EXTRA_HINT, field="--ros2-topic"))
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        validate_topic_name(topic)
+    except InvalidTopicNameException as exc:
+        why = str(exc).splitlines()[0]
+        raise ModelError(
+            Issue(f"{topic!r} is no ROS 2 topic name: {why}", field="--ros2-topic")
+        ) from None
 
 
 def pose(

@@ -5,17 +5,34 @@ Frames arrive on ``hatp/<cell>/skeleton/<camera>``; each camera has its own stre
 (:mod:`hatp.recognition.retarget`: MediaPipe's 33 landmarks into the model's 19 keypoints); a
 frame that cannot be is dropped and logged once per layout. Gestures go out on
 ``hatp/<cell>/gesture`` and the node sends heartbeats as ``recogniser``.
+
+With a ROS 2 topic (``hatp node recogniser CELL --ros2-topic /body_tracking_data``, the
+``[ros2]`` extra) the node also takes ``visualization_msgs/MarkerArray`` body-tracking markers
+(the Azure Kinect ROS driver's): each array becomes a ``k4abt32`` frame
+(:mod:`hatp.recognition.markers`: hatp's axes, the body nearest the camera, malformed markers
+dropped), retargeted like any other, on a stream of its own named after the topic. The
+subscription is reliable, keep last :data:`MARKER_QUEUE`, volatile: the driver's publisher is
+reliable, and on a loaded 2-core machine both a best-effort subscription and a reliable one 10
+deep lost between a tenth and half of a 90 Hz stream of arrays (32 markers, ~8 kB each: rclpy
+takes ~5 ms to deserialise one, and the spin thread stalls behind other processes), where 100
+deep lost none. A best-effort publisher does not connect to a reliable subscription (ROS logs
+the incompatible QoS): republish it reliable. The frames' times are their header stamps (the
+node's ROS clock where a publisher leaves them zero).
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import re
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hatp.errors import ModelError
-from hatp.recognition.layouts import get_layout
+from hatp.recognition.layouts import K4ABT32, get_layout
+from hatp.recognition.markers import MARKER_ARRAY, MarkerReader
 from hatp.recognition.model import GestureModel
 from hatp.recognition.retarget import retarget, retarget_map
 from hatp.recognition.stream import StreamConfig, StreamingRecogniser
@@ -26,6 +43,8 @@ from hatp.transport.messages import GestureEvent, Message, SkeletonFrame
 
 log = logging.getLogger("hatp.nodes")
 
+MARKER_QUEUE = 100
+"""MarkerArrays the subscription holds while the spin thread is behind (3 s at 30 fps)."""
 ROLE = "recogniser"
 """The heartbeat name of the recogniser node (what ``--watch recogniser=SECONDS`` watches)."""
 
@@ -50,8 +69,11 @@ class RecogniserNode:
         self.frames = 0
         self.dropped = 0
         self.gestures: list[GestureEvent] = []
+        self.markers: dict[str, MarkerReader] = {}
+        """ROS 2 topic -> the reader of its MarkerArrays (its stats: what it took, dropped)."""
         self._streams: dict[str, StreamingRecogniser] = {}
         self._maps: dict[str, tuple[tuple[int, ...], ...] | None] = {}
+        self._several_logged: set[str] = set()
 
     def _mapping(self, layout: str) -> tuple[tuple[int, ...], ...] | None:
         if layout not in self._maps:
@@ -69,20 +91,44 @@ class RecogniserNode:
             return
         # A coordinate not seen travels as None: numpy makes it the NaN the recogniser expects.
         joints = np.asarray(message.joints, dtype=np.float32)
-        if message.layout != self.model.layout.name:
-            mapping = self._mapping(message.layout)
-            if mapping is None or joints.shape != (len(get_layout(message.layout).joints), 3):
+        self.take(message.camera, message.time, message.layout, joints, key)
+
+    def on_markers(self, topic: str, message: Any, fallback: float) -> None:
+        """Take one MarkerArray of a ROS 2 topic (on the node's loop); ``fallback``: the time
+        of a frame whose stamp is zero."""
+        reader = self.markers.setdefault(topic, MarkerReader())
+        frame = reader.read(message, fallback)
+        if frame is None:
+            return
+        if len(frame.bodies) > 1 and topic not in self._several_logged:
+            self._several_logged.add(topic)
+            log.info(
+                "%s: several bodies (%s): the one nearest the camera is taken (body %d)",
+                topic,
+                ", ".join(map(str, frame.bodies)),
+                frame.body,
+            )
+        self.take(topic, frame.time, K4ABT32.name, frame.joints, topic)
+
+    def take(
+        self, camera: str, time: float, layout: str, joints: NDArray[np.float32], where: str
+    ) -> None:
+        """Recognise one frame of ``camera``'s stream (retargeted from ``layout`` to the
+        model's); ``where`` it came from is named when it is dropped."""
+        if layout != self.model.layout.name:
+            mapping = self._mapping(layout)
+            if mapping is None or joints.shape != (len(get_layout(layout).joints), 3):
                 self.dropped += 1
                 return
             joints = retarget(joints, mapping)
-        stream = self._streams.get(message.camera)
+        stream = self._streams.get(camera)
         if stream is None:
-            stream = self._streams[message.camera] = StreamingRecogniser(self.model, self.config)
+            stream = self._streams[camera] = StreamingRecogniser(self.model, self.config)
         try:
-            events = stream.push(message.time, joints)
+            events = stream.push(time, joints)
         except ModelError as exc:
             self.dropped += 1
-            self.bus.drops.drop(f"a frame the recogniser cannot use on {key}", str(exc))
+            self.bus.drops.drop(f"a frame the recogniser cannot use on {where}", str(exc))
             return
         self.frames += 1
         for e in events:
@@ -91,15 +137,58 @@ class RecogniserNode:
             self.bus.publish(self.keys.gesture, gesture)
 
 
+def ros_node_name(cell: str) -> str:
+    """The recogniser's name on the ROS graph: ``hatp_<cell>_recogniser`` (what a ROS name
+    may not hold as ``_``)."""
+    return re.sub(r"[^A-Za-z0-9_]", "_", f"hatp_{cell}_recogniser")
+
+
 async def run_recogniser(
-    node: RecogniserNode, stop: asyncio.Event, period: float = PERIOD
+    node: RecogniserNode,
+    stop: asyncio.Event,
+    period: float = PERIOD,
+    ros2_topic: str | None = None,
 ) -> RecogniserNode:
-    """Recognise until ``stop`` is set."""
+    """Recognise until ``stop`` is set; with ``ros2_topic``, also the MarkerArrays on it.
+
+    Raises:
+        RosUnavailable: ``ros2_topic`` without rclpy or visualization_msgs.
+    """
     loop = asyncio.get_running_loop()
     sub = node.bus.subscribe(node.keys.skeleton(), on_loop(loop, node.on_frame))
+    ros = None
     try:
+        if ros2_topic is not None:
+            ros = _subscribe_markers(node, ros2_topic, loop)
         async with beating(node.bus, node.keys, ROLE, period):
             await stop.wait()
     finally:
+        if ros is not None:
+            ros.close()
         sub.close()
     return node
+
+
+def _subscribe_markers(node: RecogniserNode, topic: str, loop: asyncio.AbstractEventLoop) -> Any:
+    """A ROS 2 node of its own whose subscription hands every MarkerArray to the loop."""
+    from hatp.transport.ros2 import RosNode, import_interface
+
+    marker_array = import_interface(MARKER_ARRAY)
+    ros = RosNode(ros_node_name(node.keys.cell))
+    try:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        clock = ros.node.get_clock()
+        node.markers[topic] = MarkerReader()
+
+        def on_message(message: Any) -> None:
+            # On the ROS spin thread: the frame is read and recognised on the node's loop.
+            now = clock.now().nanoseconds * 1e-9
+            loop.call_soon_threadsafe(node.on_markers, topic, message, now)
+
+        qos = QoSProfile(depth=MARKER_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
+        ros.node.create_subscription(marker_array, topic, on_message, qos)
+    except BaseException:
+        ros.close()
+        raise
+    return ros
