@@ -25,7 +25,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,9 @@ from hatp.transport.bus import Bus, on_loop
 from hatp.transport.heartbeat import PERIOD, beating
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import GestureEvent, Message, SkeletonFrame
+
+if TYPE_CHECKING:
+    from hatp.transport.ros2 import RosNode
 
 log = logging.getLogger("hatp.nodes")
 
@@ -169,15 +172,15 @@ async def run_recogniser(
     return node
 
 
-def _subscribe_markers(node: RecogniserNode, topic: str, loop: asyncio.AbstractEventLoop) -> Any:
+def _subscribe_markers(
+    node: RecogniserNode, topic: str, loop: asyncio.AbstractEventLoop
+) -> RosNode:
     """A ROS 2 node of its own whose subscription hands every MarkerArray to the loop."""
     from hatp.transport.ros2 import RosNode, import_interface
 
     marker_array = import_interface(MARKER_ARRAY)
     ros = RosNode(ros_node_name(node.keys.cell))
     try:
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-
         clock = ros.node.get_clock()
         node.markers[topic] = MarkerReader()
 
@@ -186,8 +189,8 @@ def _subscribe_markers(node: RecogniserNode, topic: str, loop: asyncio.AbstractE
             now = clock.now().nanoseconds * 1e-9
             loop.call_soon_threadsafe(node.on_markers, topic, message, now)
 
-        qos = QoSProfile(depth=MARKER_QUEUE, reliability=ReliabilityPolicy.RELIABLE)
-        ros.node.create_subscription(marker_array, topic, on_message, qos)
+        # A depth alone is ROS's default profile at that depth: reliable, keep last, volatile.
+        ros.node.create_subscription(marker_array, topic, on_message, MARKER_QUEUE)
     except BaseException:
         ros.close()
         raise
