@@ -40,7 +40,13 @@ def test_builtin_layout_is_a_connected_graph_around_its_centre(name: str) -> Non
 
 def test_builtin_layouts_have_the_documented_sizes() -> None:
     sizes = {name: lay.num_joints for name, lay in BUILTIN_LAYOUTS.items()}
-    assert sizes == {"coco19": 19, "kinect_v1": 20, "natops8": 8, "mediapipe33": 33}
+    assert sizes == {
+        "coco19": 19,
+        "kinect_v1": 20,
+        "natops8": 8,
+        "mediapipe33": 33,
+        "k4abt32": 32,
+    }
     coco = BUILTIN_LAYOUTS["coco19"]
     # CMU Panoptic order starts neck, nose, pelvis; the pelvis is the centre
     assert coco.joints[:3] == ("neck", "nose", "pelvis")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -189,8 +190,17 @@ def test_a_marker_stream_drives_a_replan_through_the_recogniser_node() -> None:
     summary = " ".join("".join(report).split())
     assert recogniser.returncode == 0, summary
     assert "1 gestures" in summary, summary
-    assert f"{malformed} malformed markers dropped" in summary, summary
-    assert "frames with several bodies: the nearest the camera taken (body 1)" in summary, summary
+    # Stopped once it has replanned, the node may not have read every array published, but all
+    # up to the gesture's (frame 101), among them the noisy 0, 10, ..., 100; every one it read
+    # with a second body also had two malformed markers.
+    counts = re.search(
+        r"(\d+) frames with several bodies: the nearest the camera taken \(body 1\); "
+        r"(\d+) malformed markers dropped",
+        summary,
+    )
+    assert counts is not None, summary
+    several, dropped = map(int, counts.groups())
+    assert several >= 11 and dropped == 2 * several <= malformed, summary
 
 
 def test_a_topic_name_ros_refuses_is_one_line_and_exit_2() -> None:
