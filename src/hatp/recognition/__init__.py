@@ -10,6 +10,11 @@
 - :mod:`~hatp.recognition.train` and :mod:`~hatp.recognition.evaluate`: training and figures.
 - :mod:`~hatp.recognition.stream`: live frames in,
   :class:`~hatp.recognition.stream.RecognisedGesture` out.
+- :mod:`~hatp.recognition.retarget`: one layout's joints into another's, a camera's optical
+  frame into hatp's axes.
+- :mod:`~hatp.recognition.markers`: body-tracking MarkerArrays (Azure Kinect ROS driver) into
+  ``k4abt32`` frames; :mod:`~hatp.recognition.bags`: recorded ROS 2 bags of them into streams
+  (rosbags, the ``ros2`` extra).
 
 torch is needed by everything but :mod:`~hatp.recognition.layouts` and
 :mod:`~hatp.recognition.graph`; install the ``recognition`` extra.
