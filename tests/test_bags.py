@@ -233,8 +233,14 @@ def test_bad_bags_and_topics_are_one_line_and_exit_2(tmp_path: Path) -> None:
     garbage.write_bytes(b"not sqlite at all" * 10)
     image = get_typestore(Stores.ROS2_JAZZY).types["std_msgs/msg/String"](data="x")
     typed = write_bag(tmp_path / "typed", k4abt_recording(3), extra={"/text": [(EPOCH, image)]})
+    mcap = next(write_bag(tmp_path / "m", k4abt_recording(90), StoragePlugin.MCAP).glob("*.mcap"))
+    damaged = tmp_path / "damaged.mcap"
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 3 : len(data) // 2] = b"\xff" * (len(data) // 2 - len(data) // 3)
+    damaged.write_bytes(bytes(data))
     cases = [
         (tmp_path / "missing.db3", TOPIC, "no such bag"),
+        (damaged, TOPIC, "the bag is damaged after message "),
         (garbage, TOPIC, "not a bag rosbags can read"),
         (tmp_path / "x.txt.zstd", TOPIC, "must be a compressed .db3 or .mcap"),
         (folder, "/nope", f"no topic '/nope' in the bag (its MarkerArray topics: {TOPIC})"),

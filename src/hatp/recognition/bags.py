@@ -112,7 +112,7 @@ def read_bag(
         ModelError: no such bag, not a bag rosbags reads, no such topic (the bag's MarkerArray
             topics named), a topic of another type, no frame at all (file and field named).
     """
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(path)
@@ -122,7 +122,9 @@ def read_bag(
         try:
             reader = AnyReader([readable], default_typestore=get_typestore(Stores.ROS2_JAZZY))
             reader.open()
-        except (AnyReaderError, OSError, ValueError, KeyError) as exc:
+        # Whatever rosbags' parsers hit in a damaged file (OverflowError, struct.error, ...):
+        # only rosbags runs in here.
+        except Exception as exc:
             why = str(exc) or type(exc).__name__
             raise ModelError(Issue(f"not a bag rosbags can read: {why}", file=path)) from None
         try:
@@ -138,8 +140,6 @@ def _read(
     progress: Callable[[int, int], None] | None,
     every: int,
 ) -> BagStream:
-    from rosbags.highlevel import AnyReaderError
-
     connections = [c for c in reader.connections if c.topic == topic]
     if not connections:
         arrays = sorted({c.topic for c in reader.connections if c.msgtype == MARKER_ARRAY})
@@ -171,26 +171,24 @@ def _read(
     frames: list[np.ndarray[Any, np.dtype[np.float32]]] = []
     undecodable = out_of_order = 0
     first_error = ""
-    try:
-        for k, (connection, logtime, raw) in enumerate(reader.messages(connections), 1):
-            if progress is not None and k % every == 0:
-                progress(k, total)
-            try:
-                message = reader.deserialize(raw, connection.msgtype)
-            except (AnyReaderError, ValueError, IndexError, KeyError, TypeError) as exc:
-                undecodable += 1
-                first_error = first_error or f"message {k}: {exc}"
-                continue
-            frame = markers.read(message, fallback=logtime * 1e-9)
-            if frame is None:
-                continue
-            if times and frame.time <= times[-1]:
-                out_of_order += 1
-                continue
-            times.append(frame.time)
-            frames.append(frame.joints)
-    except AnyReaderError as exc:
-        raise ModelError(Issue(f"the bag is damaged: {exc}", file=path)) from None
+    for k, (connection, logtime, raw) in enumerate(_messages(reader, connections, path), 1):
+        if progress is not None and k % every == 0:
+            progress(k, total)
+        try:
+            message = reader.deserialize(raw, connection.msgtype)
+        # Whatever rosbags' deserialiser hits in a malformed message (struct.error, ...).
+        except Exception as exc:
+            undecodable += 1
+            first_error = first_error or f"message {k}: {exc}"
+            continue
+        frame = markers.read(message, fallback=logtime * 1e-9)
+        if frame is None:
+            continue
+        if times and frame.time <= times[-1]:
+            out_of_order += 1
+            continue
+        times.append(frame.time)
+        frames.append(frame.joints)
     if not frames:
         why = f"; {undecodable} messages could not be read ({first_error})" if undecodable else ""
         raise ModelError(
@@ -210,6 +208,27 @@ def _read(
         out_of_order=out_of_order,
         first_error=first_error,
     )
+
+
+def _messages(reader: Any, connections: list[Any], path: Path) -> Iterator[tuple[Any, int, bytes]]:
+    """``reader``'s messages on ``connections``; a damaged file is a :class:`ModelError`."""
+    messages = iter(reader.messages(connections))
+    done = 0
+    while True:
+        try:
+            item = next(messages)
+        except StopIteration:
+            return
+        # Whatever rosbags' parsers hit in a damaged file: only rosbags runs in here.
+        except Exception as exc:
+            raise ModelError(
+                Issue(
+                    f"the bag is damaged after message {done}: {type(exc).__name__}: {exc}",
+                    file=path,
+                )
+            ) from None
+        done += 1
+        yield item
 
 
 def bag_recording(stream: BagStream, layout: str = K4ABT32.name) -> Recording:
