@@ -254,3 +254,14 @@ def test_bad_bags_and_topics_are_one_line_and_exit_2(tmp_path: Path) -> None:
         assert result.exit_code == 2, result.output
         lines = result.output.strip().splitlines()
         assert len(lines) == 1 and message in lines[0], result.output
+
+
+def test_recognise_and_run_take_a_stream_in_another_layout_retargeted(tmp_path: Path) -> None:
+    pytest.importorskip("torch", reason="torch is not installed (the [recognition] extra)")
+    k4abt = tmp_path / "k4abt.npz"
+    k4abt_recording(len(load_recording(STREAM).times)).save(k4abt)
+    assert load_recording(k4abt).layout == "k4abt32"
+    as_is, retargeted = (runner.invoke(app, ["recognise", str(p)]) for p in (STREAM, k4abt))
+    assert as_is.exit_code == 0 and retargeted.exit_code == 0, retargeted.output
+    events = [ln for ln in retargeted.output.splitlines() if " s  " in ln]
+    assert events and events == [ln for ln in as_is.output.splitlines() if " s  " in ln]

@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -213,3 +214,25 @@ def test_a_topic_name_ros_refuses_is_one_line_and_exit_2() -> None:
     assert done.returncode == 2, done.stdout + done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "--ros2-topic" in lines[0] and "no ROS 2 topic name" in lines[0]
+
+
+def test_hatp_up_hands_its_ros2_topic_to_the_recogniser_and_checks_it_first(
+    tmp_path: Path,
+) -> None:
+    from hatp.cli.nodes import UpOptions, node_command
+
+    options = UpOptions(ros2_topic=TOPIC)
+    cmd = node_command("recogniser", DRAPING, "tcp/127.0.0.1:7447", options)
+    assert cmd[cmd.index("--ros2-topic") + 1] == TOPIC
+    assert "--ros2-topic" not in node_command("planner", DRAPING, "tcp/127.0.0.1:7447", options)
+    done = subprocess.run(
+        [*HATP, "up", str(DRAPING), "--ros2-topic", "body tracking", "--gantt",
+         str(tmp_path / "g.png")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no ROS 2 topic name" in lines[0], done.stderr
+    assert "nodes on" not in done.stdout  # refused before any node started

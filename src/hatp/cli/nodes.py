@@ -303,7 +303,8 @@ def _serve(
     returned; the exit code."""
     from hatp.nodes.process import run_process
 
-    console.print(report(run_process(main, bus)), highlight=False)
+    # One line, however long: scripts and tests read the report by its fields.
+    console.print(report(run_process(main, bus)), highlight=False, soft_wrap=True)
     return 0
 
 
@@ -718,6 +719,8 @@ class UpOptions:
             only from its owners.
         tls: The cell's TLS folder: the same with certificates, every link TLS. Neither:
             loopback without authentication.
+        ros2_topic: A ROS 2 topic of body-tracking markers for the recogniser node to
+            recognise (a body tracker on the ROS graph instead of, or beside, a pose node).
         listen: More endpoints the central node listens on, for nodes on other computers
             (``hatp node pose --connect ...`` on a camera PC); beyond loopback only with
             ``auth`` or ``tls``.
@@ -737,6 +740,7 @@ class UpOptions:
     dashboard: int | None = None
     auth: Path | None = None
     tls: Path | None = None
+    ros2_topic: str | None = None
     listen: tuple[str, ...] = ()
 
 
@@ -783,6 +787,13 @@ def up(
             "only with --auth-file or --tls-dir).",
         ),
     ] = None,
+    ros2_topic: Annotated[
+        str | None,
+        typer.Option(
+            help="The recogniser also reads body-tracking markers (visualization_msgs/"
+            "MarkerArray) from this ROS 2 topic (ros2 extra).",
+        ),
+    ] = None,
     gantt: GanttOpt = Path("out/up-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -807,6 +818,7 @@ def up(
         auth=auth,
         tls=tls,
         listen=tuple(listen or ()),
+        ros2_topic=ros2_topic,
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
     if not result.reached_goal:
@@ -849,6 +861,8 @@ def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -
             cmd += ["--commands", str(options.commands)]
     if role == "planner":
         cmd += ["--solver", options.solver, "--objective", options.objective.value]
+    if role == "recogniser" and options.ros2_topic is not None:
+        cmd += ["--ros2-topic", options.ros2_topic]
     if role == "pose" and options.skeletons is not None:
         cmd += ["--replay", str(options.skeletons), "--speed", repr(options.speed)]
         cmd += ["--after-plan"]
@@ -935,6 +949,10 @@ def run_up(
         raise ModelError(Issue("give --skeletons or --video, not both", field="hatp up"))
     if options.video is not None and not (POSE_ENV / "bin" / "python").exists():
         raise ModelError(Issue(f"--video needs {POSE_ENV}: run `make pose-env`", field="hatp up"))
+    if options.ros2_topic is not None:
+        if not options.recogniser:
+            raise ModelError(Issue("--ros2-topic needs the recogniser", field="hatp up"))
+        _check_ros2_topic(options.ros2_topic)
     if options.skeletons is not None or options.video is not None:
         roles.append("pose")
     config = _up_config(cell, options, roles)

@@ -144,10 +144,12 @@ def recognise(
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.retarget import retarget_recording
     from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
 
-    rec = load_recording(stream)
     gm = GestureModel.load(model or DRAPING_MODEL)
+    # A stream in another layout (a K4ABT bag imported with --layout k4abt32) is retargeted.
+    rec = retarget_recording(load_recording(stream), gm.layout)
     recogniser = StreamingRecogniser(gm, StreamConfig(threshold=threshold))
     total = len(rec.times)
 

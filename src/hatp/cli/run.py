@@ -158,9 +158,11 @@ def gestures_from_skeletons(
     """Recognise the gestures of a recorded skeleton stream: ``(time, label)`` for every event
     whose label the cell's ``gestures.yaml`` knows (the stream's clock is the cell's)."""
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.retarget import retarget_recording
     from hatp.recognition.stream import StreamingRecogniser, load_recording
 
     gesture_model = GestureModel.load(model_path or DRAPING_MODEL)
-    recording = load_recording(path)
+    # A stream in another layout than the model's is retargeted to it.
+    recording = retarget_recording(load_recording(path), gesture_model.layout)
     events = StreamingRecogniser(gesture_model).run(recording.frames())
     return tuple((e.time, e.label) for e in events if e.label in known)
