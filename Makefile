@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.hatp-installed
 
-.PHONY: run test lint model clean browser pose-env
+.PHONY: run test lint model clean browser pose-env ros2-demo
 
 $(STAMP): pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "python3.11 not found; set PYTHON=..."; exit 2; }
@@ -64,3 +64,19 @@ pose-env: $(POSE_STAMP)
 
 clean:
 	rm -rf $(VENV) build *.egg-info
+
+# The scripted draping scenario over ROS 2: the fake robot in its own process serves the robot's
+# primitives (actions and a service), hatp runs the cell against it 50 times faster than real time
+# (the robot's durations scaled to match), inside the loopback-only namespace; ends with the
+# summary. The fake robot's log: out/ros2-fake-robot.log.
+ROS2_SPEED := 50
+ros2-demo: $(STAMP)
+	@mkdir -p out
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST scripts/loopback-only bash -c ' \
+		$(BIN)/hatp node fake-robot examples/draping --commands examples/draping/scenario.yaml \
+			--durations-scale $$($(BIN)/python -c "print(1 / $(ROS2_SPEED))") \
+			> out/ros2-fake-robot.log 2>&1 & \
+		robot=$$!; trap "kill $$robot; wait $$robot" EXIT; \
+		$(BIN)/hatp run examples/draping --ros2 examples/draping/ros2.yaml \
+			--commands examples/draping/scenario.yaml --speed $(ROS2_SPEED) --no-live --log \
+			--gantt out/ros2-gantt.png'

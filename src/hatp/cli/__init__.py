@@ -12,6 +12,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.serve``: ``serve``
 - ``hatp.cli.journal``: ``journal show``
 - ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose``, ``up``
+- ``hatp.cli.ros2``: ``node fake-robot``
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
 - ``hatp.cli.bench``: ``bench planning|cell|transport|recognition``
 """
@@ -24,7 +25,7 @@ from typing import Any
 
 import typer
 
-from hatp.cli import bench, journal, model, nodes, plan, recognition, run, serve
+from hatp.cli import bench, journal, model, nodes, plan, recognition, ros2, run, serve
 from hatp.cli.common import OneLineUsageErrors, user_errors
 
 app = typer.Typer(
@@ -59,6 +60,7 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (node_app, "sim-cell", nodes.sim_cell),
     (node_app, "recogniser", nodes.recogniser),
     (node_app, "pose", nodes.pose),
+    (node_app, "fake-robot", ros2.fake_robot),
     (app, "up", nodes.up),
     (journal_app, "show", journal.show),
     (app, "train", recognition.train),

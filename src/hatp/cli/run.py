@@ -86,8 +86,17 @@ def run(
         list[str] | None,
         typer.Option(help="A name the dashboard answers to besides 127.0.0.1, localhost, [::1]."),
     ] = None,
+    ros2: Annotated[
+        Path | None,
+        typer.Option(
+            "--ros2",
+            help="ROS 2 bindings file: robot primitives run as its actions and services (ros2 "
+            "extra; on the wall clock, as --realtime).",
+        ),
+    ] = None,
 ) -> None:
-    """Execute a cell on the simulated cell: live view, summary, Gantt of planned vs executed."""
+    """Execute a cell on the simulated cell (or a robot over ROS 2): live view, summary, Gantt
+    of planned vs executed."""
     from hatp.cli.view import showing, summary
     from hatp.errors import Issue, ModelError
     from hatp.execution.config import RunOptions
@@ -109,7 +118,8 @@ def run(
         faults=faults,
         commands=commands,
         random_commands=random_commands,
-        realtime=realtime,
+        # ROS 2 servers answer on the wall clock: simulated time would jump past them.
+        realtime=realtime or ros2 is not None,
         speed=speed,
         journal=journal,
         resume=resume,
@@ -129,6 +139,8 @@ def run(
             raise ModelError(
                 Issue("--dashboard does not take --skeletons: use the dashboard's buttons")
             )
+        if ros2 is not None:
+            raise ModelError(Issue("--dashboard does not take --ros2 yet", field="--ros2"))
         result = run_with_dashboard(
             console,
             cell,
@@ -146,7 +158,32 @@ def run(
                 + ", ".join(f"{label}@{t:.1f}s" for t, label in gestures)
             )
         config = options.config(loaded, gestures)
-        result = showing(console, live, log, lambda listener: run_cell(loaded, config, listener))
+        if ros2 is not None:
+            from hatp.execution.ros2 import run_over_ros2
+            from hatp.transport.ros2 import RosUnavailable
+
+            bindings = ros2
+            try:
+                result = showing(
+                    console,
+                    live,
+                    log,
+                    lambda listener: run_over_ros2(
+                        loaded,
+                        config,
+                        bindings,
+                        listener,
+                        on_absent=lambda names: console.print(
+                            f"not available: {', '.join(names)}", highlight=False
+                        ),
+                    ),
+                )
+            except RosUnavailable as exc:
+                raise ModelError(Issue(str(exc), field="--ros2")) from None
+        else:
+            result = showing(
+                console, live, log, lambda listener: run_cell(loaded, config, listener)
+            )
         summary(console, result, gantt)
     if not result.reached_goal:
         raise typer.Exit(1)

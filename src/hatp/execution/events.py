@@ -41,6 +41,9 @@ class EventKind(StrEnum):
     of that source; ``coalesced``: the same request was still pending, merged into it;
     ``interrupt``: planned without stopping the robot, interrupted too recently), count (of
     that limit so far in the run), reason."""
+    PROGRESS = "progress"
+    """A robot primitive's executor reported progress (a ROS 2 action's feedback, at most one
+    event per goal per 5 s of cell time); data: step, value, server."""
     SENSOR = "sensor"
     """A sensor event changed the world state; data: name, add, delete."""
     STOP = "stop"
@@ -80,7 +83,8 @@ class Event:
         bits = [f"{self.time:8.1f}s", self.kind.value]
         if self.task:
             bits.append(self.task)
-        for key in ("mode", "step", "reason", "name", "gesture", "planning_ms", "outcome", "unmet"):
+        keys = ("mode", "step", "reason", "name", "gesture", "planning_ms", "outcome", "unmet")
+        for key in (*keys, "value"):
             if key in self.data:
                 val = self.data[key]
                 bits.append(f"{key}={val:.2f}" if isinstance(val, float) else f"{key}={val}")
