@@ -5,16 +5,18 @@ For a bound primitive :class:`Ros2Executor` builds the goal (or request) from th
 template, sends it and reads the outcome: a goal the server rejects, aborts or cancels on its own
 fails with that reason; a succeeded goal succeeds when the binding's ``success`` rule holds on its
 result, else fails with the reason its ``message`` rule reads. Feedback becomes ``progress``
-events (at most one per goal per :data:`PROGRESS_INTERVAL` of cell time). Nothing waits
-without a bound: a server absent when the goal is due fails it at once, a binding's ``timeout`` fails a goal whose
-result is late (and cancels it), and the central node's own timeout covers the rest. A robot that
-dies mid-goal is noticed through its liveness topic: its heartbeats stop, the central node's
-watchdog stops the robot lane (cancelling the goal) within the deadline, and lets it go on when
-the heartbeats come back. DDS alone notices a killed process only after its 20 s lease.
+events (at most one per goal per :data:`PROGRESS_INTERVAL` of cell time). Nothing waits without
+a bound: a server absent when the goal is due fails it at once, a binding's ``timeout`` fails a
+goal whose result is late (and cancels it), and the central node's own timeout covers the rest.
+A robot that dies mid-goal is noticed through its liveness topic: its heartbeats stop, the
+central node's watchdog stops the robot lane (cancelling the goal) within the deadline, and lets
+it go on when the heartbeats come back. DDS alone notices a killed process only after its 20 s
+lease.
 
-Cancelling an action goal sends the cancel request and waits up to :data:`CANCEL_WAIT` for the
-server's answer (a stopped robot before the next plan); a service call cannot be cancelled, so
-its answer is dropped. Messages on the sensor topics become sensor events of the central node.
+Cancelling an action goal sends the cancel request and, while the robot's heartbeats are recent,
+waits up to :data:`CANCEL_WAIT` for the server's answer (a stopped robot before the next plan); a
+service call cannot be cancelled, so its answer is dropped. Messages on the sensor topics become
+sensor events of the central node.
 
 Callbacks run on the :class:`~hatp.transport.ros2.RosNode`'s spin thread; each hands its data to
 the asyncio loop with ``call_soon_threadsafe`` and nothing else.
@@ -25,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import importlib
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -76,7 +79,7 @@ def field_value(message: Any, path: str) -> Any:
     value = message
     for part in path.split("."):
         if not hasattr(value, "get_fields_and_field_types") or part not in _fields(value):
-            raise KeyError(f"no field {part!r} in {path!r}")
+            raise KeyError(f"no field {part!r}" + (f" in {path!r}" if path != part else ""))
         value = getattr(value, part)
     return value
 
@@ -287,6 +290,7 @@ class Ros2Executor(Executor):
         self._loop: asyncio.AbstractEventLoop | None = None
         self._central: CentralNode | None = None
         self._dropped: set[str] = set()
+        self._last_beat = -math.inf
         for sensor in bindings.sensors:
             ros.node.create_subscription(
                 topics[sensor.topic],
@@ -337,6 +341,7 @@ class Ros2Executor(Executor):
             loop.call_soon_threadsafe(fn, *args)
 
     def _on_heartbeat(self) -> None:
+        self._last_beat = time.monotonic()
         if self._central is not None and self.bindings.liveness is not None:
             self._central.heartbeat(self.bindings.liveness.role)
 
@@ -572,7 +577,8 @@ class Ros2Executor(Executor):
         return await asyncio.shield(run.outcome)
 
     async def cancel(self, handle: int) -> None:
-        """Cancel: the action server is asked to stop (and its answer awaited a moment)."""
+        """Cancel: the action server is asked to stop, and while the robot is alive its answer
+        is awaited a moment (the robot has stopped when the next plan starts)."""
         run = self._runs[handle]
         if isinstance(run, _Delegated):
             await self.fallback.cancel(run.handle)
@@ -580,22 +586,31 @@ class Ros2Executor(Executor):
         if run.outcome.done():
             return
         pending = self._stop(run)
+        # The outcome is set only after the wait: until then the task still holds the robot
+        # lane, so nothing else is dispatched to the robot meanwhile.
+        if pending is not None and self._loop is not None and self._alive():
+            answered: asyncio.Future[None] = self._loop.create_future()
+
+            def settle() -> None:
+                if not answered.done():
+                    answered.set_result(None)
+
+            pending.add_done_callback(lambda _f: self._handoff(settle))
+            try:
+                await asyncio.wait_for(answered, CANCEL_WAIT)
+            except TimeoutError:
+                log.warning(
+                    "%s did not answer the cancel of %s within %g s",
+                    run.binding.name,
+                    run.request.primitive.name,
+                    CANCEL_WAIT,
+                )
         self._end(run, ExecutionStatus.CANCELLED, "cancelled")
-        if pending is None or self._loop is None:
-            return
-        answered: asyncio.Future[None] = self._loop.create_future()
 
-        def settle() -> None:
-            if not answered.done():
-                answered.set_result(None)
-
-        pending.add_done_callback(lambda _f: self._handoff(settle))
-        try:
-            await asyncio.wait_for(answered, CANCEL_WAIT)
-        except TimeoutError:
-            log.warning(
-                "%s did not answer the cancel of %s", run.binding.name, run.request.primitive.name
-            )
+    def _alive(self) -> bool:
+        """Whether the robot's heartbeats are recent (no liveness topic: assumed)."""
+        live = self.bindings.liveness
+        return live is None or time.monotonic() - self._last_beat <= live.deadline
 
     def status(self, handle: int) -> ExecutionStatus:
         """Poll."""
