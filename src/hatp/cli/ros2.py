@@ -5,13 +5,17 @@ from __future__ import annotations
 import math
 import signal
 import threading
+from dataclasses import replace
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from hatp.cli.common import CellDir, console
 from hatp.errors import Issue, ModelError
+
+if TYPE_CHECKING:
+    from hatp.model.cell import Cell
 
 
 def _scale(value: float) -> float:
@@ -20,7 +24,7 @@ def _scale(value: float) -> float:
     return value
 
 
-def _instance(text: str, option: str) -> str:
+def _instance(cell: Cell, text: str, option: str) -> str:
     from hatp.model.refs import parse_ref
 
     ref = parse_ref(text)
@@ -30,7 +34,10 @@ def _instance(text: str, option: str) -> str:
                 f"{text!r} is not a primitive instance like move(ply1, home, table)", field=option
             )
         )
-    return str(ref)
+    try:
+        return cell.ground_primitive(ref).name
+    except ModelError as exc:
+        raise ModelError([replace(i, field=option) for i in exc.issues]) from None
 
 
 def fake_robot(
@@ -78,8 +85,8 @@ def fake_robot(
         faults=Faults.parse(faults),
         seed=seed,
         scripted=scripted,
-        reject=tuple(_instance(r, "--reject") for r in reject or []),
-        hang=tuple(_instance(h, "--hang") for h in hang or []),
+        reject=tuple(_instance(loaded, r, "--reject") for r in reject or []),
+        hang=tuple(_instance(loaded, h, "--hang") for h in hang or []),
         services=frozenset(service if service is not None else ["gripper"]),
     )
     stop = threading.Event()
