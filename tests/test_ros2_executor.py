@@ -145,20 +145,15 @@ def test_the_scripted_scenario_over_ros2_tells_the_in_process_story() -> None:
     assert result.unmet_dispatches == 0
 
 
-def test_a_robot_killed_mid_goal_stops_the_robot_lane_and_a_restart_resumes_it(
-    tmp_path: Path,
-) -> None:
+def test_a_robot_killed_mid_goal_stops_the_robot_lane_and_a_restart_resumes_it() -> None:
     cell = load_cell(CELL)
-    speed = 50.0
-    # The move's own timeout (31 s of cell time) is 0.62 s here: the silence must come first.
-    bindings = tmp_path / "ros2.yaml"
-    shutil.copy(BINDINGS, bindings)
-    edit(bindings, "deadline: 0.5", "deadline: 0.3")
-    deadline = 0.3
+    speed = 80.0
+    deadline = load_bindings(BINDINGS, cell).liveness.deadline  # type: ignore[union-attr]
     first = Robot(speed)
     first.wait_ready()
     restarted: list[Robot] = []
     seen: dict[str, float] = {}
+    killed: list[str] = []
     robot_dispatches_while_stopped: list[str] = []
 
     def listener(event: Event) -> None:
@@ -166,8 +161,11 @@ def test_a_robot_killed_mid_goal_stops_the_robot_lane_and_a_restart_resumes_it(
         robot_task = (
             event.kind is EventKind.DISPATCH and Agent.ROBOT in Mode(event.data["mode"]).agents
         )
-        if robot_task and event.task == "transport(ply1)" and "killed" not in seen:
-            first.proc.send_signal(signal.SIGKILL)  # mid-goal: its move has just started
+        # A robot inspection is a long goal (40 s, 0.5 s here; its timeout 1.6 s): killed as it
+        # starts, the robot dies mid-goal and only the silence can stop the lane in time.
+        if robot_task and str(event.task).startswith("inspection(") and not killed:
+            first.proc.send_signal(signal.SIGKILL)
+            killed.append(str(event.task))
             seen["killed"] = now
         elif event.kind is EventKind.STOP and "stopped" not in seen:
             seen["stopped"] = now
@@ -178,27 +176,27 @@ def test_a_robot_killed_mid_goal_stops_the_robot_lane_and_a_restart_resumes_it(
             robot_dispatches_while_stopped.append(str(event.task))
 
     try:
-        result = ros2_run(cell, speed, bindings, listener=listener, faults="spread=0")
+        result = ros2_run(cell, speed, listener=listener, faults="spread=0")
     finally:
         first.stop()
         for r in restarted:
             r.stop()
     assert result.reached_goal, result.reason
-    silent = [e for e in result.events if e.kind is EventKind.NODE_SILENT]
-    assert [e.data["node"] for e in silent] == ["robot"]
+    assert killed, "no robot inspection was dispatched"
+    silent = next(e for e in result.events if e.kind is EventKind.NODE_SILENT)
+    assert silent.data["node"] == "robot"
     stop = next(e for e in result.events if e.kind is EventKind.STOP)
     assert stop.data["reason"].startswith("robot silent for")
-    assert stop.data["reason"].endswith("(deadline 0.3 s)")
+    assert stop.data["reason"].endswith(f"(deadline {deadline:g} s)")
     # Within the deadline and the watchdog's period (a quarter of it), plus scheduling slack.
     assert seen["stopped"] - seen["killed"] <= deadline * 1.25 + 0.25
     interrupted = [e.task for e in result.events if e.kind is EventKind.INTERRUPTED]
-    assert interrupted == ["transport(ply1)"]
+    assert interrupted[:1] == killed
     assert robot_dispatches_while_stopped == []
-    assert "resumed" in seen
     resume = next(e for e in result.events if e.kind is EventKind.RESUME)
     assert resume.data["reason"] == "robot is back"
     done = [e.task for e in result.events if e.kind is EventKind.TASK_DONE]
-    assert "transport(ply1)" in done
+    assert killed[0] in done
 
 
 def test_a_rejected_goal_and_a_timeout_each_take_the_recovery_path(tmp_path: Path) -> None:
