@@ -126,10 +126,14 @@ def ros2_run(cell: Cell, speed: float, bindings: Path = BINDINGS, listener=None,
 def test_the_scripted_scenario_over_ros2_tells_the_in_process_story() -> None:
     cell = load_cell(CELL)
     options = {"commands": SCENARIO, "faults": "spread=0"}
-    local = run_cell(cell, RunOptions(**options).config(cell))  # type: ignore[arg-type]
-    speed = 50.0
-    with robot(speed, "--commands", str(SCENARIO)) as fake:
+    speed = 60.0
+    fake = Robot(speed, "--commands", str(SCENARIO))  # it starts while the cell runs in-process
+    try:
+        local = run_cell(cell, RunOptions(**options).config(cell))  # type: ignore[arg-type]
+        fake.wait_ready()
         result = ros2_run(cell, speed, **options)
+    finally:
+        fake.stop()
     assert result.reached_goal, result.reason
     assert story(result.events) == story(local.events)
     # Inspection stopped transport(ply3) mid-move: the action server saw the cancel.
