@@ -25,6 +25,7 @@ the asyncio loop with ``call_soon_threadsafe`` and nothing else.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import importlib
 import logging
 import math
@@ -337,7 +338,10 @@ class Ros2Executor(Executor):
     def _handoff(self, fn: Callable[..., None], *args: Any) -> None:
         # On the spin thread: only hand over; before the run (no loop yet) the data is dropped.
         loop = self._loop
-        if loop is not None and not loop.is_closed():
+        if loop is None:
+            return
+        # After the run the loop closes; a message still arriving then is dropped.
+        with contextlib.suppress(RuntimeError):
             loop.call_soon_threadsafe(fn, *args)
 
     def _on_heartbeat(self) -> None:
