@@ -11,7 +11,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.view``: the live view, one line per event, the summary (``run`` and ``up``)
 - ``hatp.cli.serve``: ``serve``
 - ``hatp.cli.journal``: ``journal show``
-- ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose``, ``up``
+- ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose|ros2``, ``up``
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
 - ``hatp.cli.bench``: ``bench planning|cell|transport|recognition``
 """
@@ -59,6 +59,7 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (node_app, "sim-cell", nodes.sim_cell),
     (node_app, "recogniser", nodes.recogniser),
     (node_app, "pose", nodes.pose),
+    (node_app, "ros2", nodes.ros2),
     (app, "up", nodes.up),
     (journal_app, "show", journal.show),
     (app, "train", recognition.train),

@@ -40,9 +40,11 @@ T = TypeVar("T")
 
 if TYPE_CHECKING:
     from hatp.execution.central import RunResult
+    from hatp.execution.config import RunOptions
     from hatp.execution.runner import RunConfig
     from hatp.model.cell import Cell
     from hatp.nodes.process import NodeMain
+    from hatp.nodes.ros2 import ExecutorFactory
     from hatp.transport.keys import CellKeys
     from hatp.transport.zenoh_bus import ZenohConfig
 
@@ -554,6 +556,158 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
         )
 
     return _serve(console, "recogniser", bus_config, main, report)
+
+
+@dataclass(frozen=True)
+class Ros2Options:
+    """``hatp node ros2``: the central node on the ROS 2 graph.
+
+    Attributes:
+        run: How its runs go (solver, objective, speed, seed, faults, scenario, deadlines,
+            command rate, budgets).
+        autostart: Start a run at once (else on ``~/start``).
+        once: Exit when the first run ends (0 at the goal, else 1); else stay on the graph.
+        bindings: A ROS 2 bindings file: the robot's primitives go to its actions and services
+            (the ROS 2 executor) instead of the simulated cell.
+        domain_id: The DDS domain (None: ``ROS_DOMAIN_ID`` or 0).
+    """
+
+    run: RunOptions
+    autostart: bool = True
+    once: bool = False
+    bindings: Path | None = None
+    domain_id: int | None = None
+
+
+def ros2(
+    cell: CellDir,
+    speed: SpeedOpt = 1.0,
+    seed: SeedOpt = 0,
+    faults: FaultsOpt = "",
+    commands: Annotated[
+        Path | None, typer.Option(help="Scenario file whose commands and faults it plays.")
+    ] = None,
+    solver: SolverOpt = "auto",
+    objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
+    time_limit: TimeLimitOpt = 2.0,
+    watch: Annotated[
+        list[str] | None,
+        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE is silent."),
+    ] = None,
+    autostart: Annotated[
+        bool, typer.Option(help="Start a run at once (else on the ~/start service).")
+    ] = True,
+    once: Annotated[
+        bool, typer.Option(help="Exit when the first run ends (else stay on the graph).")
+    ] = False,
+    bindings: Annotated[
+        Path | None,
+        typer.Option(help="ROS 2 bindings file: robot primitives to actions and services."),
+    ] = None,
+    domain_id: Annotated[
+        int | None, typer.Option(min=0, max=232, help="DDS domain (default: ROS_DOMAIN_ID).")
+    ] = None,
+    command_rate: CommandRateOpt = DEFAULT_COMMAND_RATE,
+    coalesce: CoalesceOpt = True,
+    max_retries: MaxRetriesOpt = DEFAULT_MAX_RETRIES,
+    max_replans: MaxReplansOpt = DEFAULT_MAX_REPLANS,
+) -> None:
+    """The central node on the ROS 2 graph (ros2 extra): plans, events and heartbeats on
+    /hatp/CELL/ topics, gestures and commands from topics and Trigger services, ~/start and
+    ~/stop, parameters cell_dir and objective."""
+    from hatp.execution.config import RunOptions
+
+    options = Ros2Options(
+        run=RunOptions(
+            seed=seed,
+            faults=faults,
+            commands=commands,
+            realtime=True,
+            speed=speed,
+            solver=solver,
+            objective=objective,
+            time_limit=time_limit,
+            deadlines=parse_watch(tuple(watch or ())),
+            command_rate=command_rate,
+            coalesce_requests=coalesce,
+            max_retries=max_retries,
+            max_replans=max_replans,
+        ),
+        autostart=autostart,
+        once=once,
+        bindings=bindings,
+        domain_id=domain_id,
+    )
+    _exit(run_ros2_node(console, cell, options))
+
+
+def ros2_executor(bindings: Path) -> ExecutorFactory:
+    """The executor factory of a ROS 2 bindings file (the ROS 2 executor).
+
+    Raises:
+        ModelError: the ROS 2 executor is not part of this hatp.
+    """
+    raise ModelError(
+        Issue(
+            f"{bindings}: the ROS 2 executor (hatp.execution.ros2) is not wired to this node yet",
+            field="--bindings",
+        )
+    )
+
+
+def run_ros2_node(console: Console, cell_dir: Path, options: Ros2Options) -> int:
+    """Serve the cell on the ROS graph until SIGTERM or Ctrl-C (or, with ``once``, the end of
+    the first run); the exit code: 0, or with ``once`` 0 at the goal and 1 otherwise.
+
+    Raises:
+        ModelError: the cell does not load, the [ros2] extra is missing, a bad option.
+    """
+    import threading
+
+    from hatp.execution.eventlog import format_event
+    from hatp.nodes.process import STOP_SIGNALS
+    from hatp.nodes.ros2 import RosCentral
+    from hatp.transport.ros2 import RosUnavailable
+
+    factory = None if options.bindings is None else ros2_executor(options.bindings)
+    try:
+        central = RosCentral(
+            cell_dir,
+            options.run,
+            executor=factory,
+            listener=lambda e: console.print(
+                format_event(e), markup=False, highlight=False, soft_wrap=True
+            ),
+            domain_id=options.domain_id,
+        )
+    except RosUnavailable as exc:
+        raise ModelError(Issue(str(exc), field="hatp node ros2")) from None
+    done = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: done.set()) for sig in STOP_SIGNALS}
+    try:
+        name = central.ros.node.get_fully_qualified_name()
+        console.print(f"ros2: {name} on /hatp/{central.keys.cell}/", highlight=False)
+        if options.autostart:
+            started, why = central.start()
+            if not started:
+                raise ModelError(Issue(why, field="hatp node ros2"))
+        while not done.wait(0.1):
+            if options.once and central.finished:
+                break
+    finally:
+        central.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    runs = central.runs
+    ended = [r.result for r in runs if r.result is not None]
+    console.print(
+        f"ros2: {len(runs)} run(s), "
+        + (f"last: {ended[-1].reason}" if ended else "none ended by itself"),
+        highlight=False,
+    )
+    if options.once:
+        return 0 if ended and ended[-1].reached_goal and not runs[-1].stopped else 1
+    return 0
 
 
 def pose(

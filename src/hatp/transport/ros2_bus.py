@@ -85,7 +85,7 @@ def _rclpy(module: str) -> Any:
     return importlib.import_module(module)
 
 
-def _own_group() -> Any:
+def own_group() -> Any:
     """A callback group of its own: the callbacks of one subscription run one at a time, in
     order, and beside the others'."""
     return _rclpy("rclpy.callback_groups").MutuallyExclusiveCallbackGroup()
@@ -94,7 +94,10 @@ def _own_group() -> Any:
 _NOT_ROS = re.compile(r"[^A-Za-z0-9_]")
 
 
-def _ros_chunk(chunk: str) -> str:
+def ros_name(chunk: str) -> str:
+    """A key chunk (or a gesture label) as a ROS name token: characters other than letters,
+    digits and ``_`` become ``_``, a leading digit gets a ``_`` before it; ``*`` and ``**``
+    stay."""
     if chunk in ("*", "**"):
         return chunk
     name = _NOT_ROS.sub("_", chunk)
@@ -111,7 +114,7 @@ def topic_of(key: str) -> str:
     chunks = key.split("/")
     if not all(chunks):
         raise ValueError(f"{key!r} is no key: empty chunk")
-    return "/" + "/".join(_ros_chunk(c) for c in chunks)
+    return "/" + "/".join(ros_name(c) for c in chunks)
 
 
 @dataclass(frozen=True)
@@ -209,7 +212,7 @@ def _key_of_topic(expr: str, topic: str) -> str | None:
             return None
         if c == len(chunks):
             return None
-        if head == "*" or _ros_chunk(head) == chunks[c]:
+        if head == "*" or ros_name(head) == chunks[c]:
             rest = match(p + 1, c + 1)
             return None if rest is None else [chunks[c] if head == "*" else head, *rest]
         return None
@@ -335,7 +338,7 @@ class Ros2Bus(Bus):
                 topic,
                 on_message,
                 qos_of(key).profile(),
-                callback_group=_own_group(),
+                callback_group=own_group(),
             )
 
     def _look_at_graph(self) -> None:
@@ -394,7 +397,7 @@ class Ros2Bus(Bus):
             f"{topic}/request",
             on_request,
             profile,
-            callback_group=_own_group(),
+            callback_group=own_group(),
         )
         served = _Served(self, key, request_sub, reply_pub)
         with self._lock:
@@ -435,7 +438,7 @@ class Ros2Bus(Bus):
                 f"{topic}/reply",
                 on_reply,
                 profile,
-                callback_group=_own_group(),
+                callback_group=own_group(),
             )
             self._clients[key] = client
         return client

@@ -1,0 +1,363 @@
+"""``hatp node ros2``: the central node on the ROS 2 graph (the ``[ros2]`` extra).
+
+It is the ROS node ``/hatp/<cell>/central`` and talks hatp's bus on ROS 2 topics
+(:class:`~hatp.transport.ros2_bus.Ros2Bus`: ``std_msgs/msg/String`` carrying hatp's JSON):
+
+=====================================  =========================  ==============================
+name                                   kind                       what
+=====================================  =========================  ==============================
+``/hatp/<cell>/plan``                  topic out (latched)        every plan (first and replans)
+``/hatp/<cell>/dispatch``              topic out                  tasks sent to their lanes
+``/hatp/<cell>/status``                topic out                  steps, task done/failed, ...
+``/hatp/<cell>/world``                 topic out (latched)        the world state after a change
+``/hatp/<cell>/event``                 topic out                  every journaled event
+``/hatp/<cell>/heartbeat/central``     topic out                  this node is alive (4 a second)
+``/hatp/<cell>/gesture``               topic in                   gestures (a recogniser)
+``/hatp/<cell>/command``               topic in                   operator commands
+``/hatp/<cell>/heartbeat/<node>``      topic in                   watched nodes (``--watch``)
+``/hatp/<cell>/gesture/<Gesture>``     ``std_srvs/srv/Trigger``   send that gesture's command
+``/hatp/<cell>/stop``, ``.../resume``  ``std_srvs/srv/Trigger``   pause / resume the robot lane
+``/hatp/<cell>/central/start``         ``std_srvs/srv/Trigger``   start a run (none going on)
+``/hatp/<cell>/central/stop``          ``std_srvs/srv/Trigger``   end the run: robot goals
+                                                                  cancelled, a safe stop
+=====================================  =========================  ==============================
+
+The lanes: a plan's entries name each task's mode (``robot``, ``human``, ``both``), a dispatch
+says which lane starts which task, and the status topic says how it ends; ``stop``/``resume``
+events on the event topic say when the robot lane is paused.
+
+Lifecycle: with ``autostart`` (the default) a run starts at once; ``~/start`` starts one when
+none is going on (the first, or after the last ended or was stopped), ``~/stop`` ends it. The
+node stays on the graph between runs (``once``: it exits when its first run ends).
+
+Parameters ``cell_dir`` and ``objective`` are declared on the node with the command line's
+values; ``ros2 param set`` changes them for the next run (a directory that is no cell, or a cell
+of another name, which would move the topics, is refused; so is an unknown objective).
+
+A cell without a stop or resume gesture gets one for the ROS node (labels ``stop`` and
+``resume``), so ``/hatp/<cell>/stop`` works on every cell.
+
+The primitives run on the simulated cell in this process unless an executor factory is given
+(the ROS 2 executor of a bindings file).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hatp.errors import Issue, ModelError
+from hatp.execution.central import CentralNode, RunResult
+from hatp.execution.commands import OperatorCommand
+from hatp.execution.config import RunOptions
+from hatp.execution.events import Event, EventKind
+from hatp.execution.executor import Executor
+from hatp.execution.runner import RunConfig, run_node
+from hatp.model.cell import Cell, load_cell
+from hatp.model.gestures import CommandKind, GestureCommand
+from hatp.planning.objective import ObjectiveKind
+from hatp.transport.bridge import EventPublisher, attach_commands, attach_heartbeats
+from hatp.transport.bus import Subscription
+from hatp.transport.heartbeat import HeartbeatThread
+from hatp.transport.keys import CellKeys, check_chunk
+from hatp.transport.ros2 import RosNode, import_interface
+from hatp.transport.ros2_bus import Ros2Bus, own_group, ros_name
+
+log = logging.getLogger("hatp.ros2")
+
+ROLE = "central"
+"""The node's name on the ROS graph and its heartbeat name."""
+
+SOURCE = "ros2-service"
+"""The source (rate limit) of commands sent through the Trigger services."""
+
+ExecutorFactory = Callable[[Cell, RunConfig, RosNode], Executor]
+"""Makes a run's executor from the cell, the run's configuration and this node's ROS node."""
+
+TRIGGER = "std_srvs/srv/Trigger"
+
+
+def with_lane_gestures(cell: Cell) -> Cell:
+    """``cell`` with a ``stop`` and a ``resume`` gesture where it has no gesture of that kind.
+
+    Raises:
+        ModelError: the label is taken by a gesture of another kind.
+    """
+    gestures = dict(cell.gestures)
+    for label, kind in (("stop", CommandKind.STOP), ("resume", CommandKind.RESUME)):
+        if any(g.kind is kind for g in gestures.values()):
+            continue
+        if label in gestures:
+            raise ModelError(
+                Issue(
+                    f"gesture {label!r} is no {kind.value} command, and the cell has none",
+                    cell.path / "gestures.yaml",
+                    field=f"gestures.{label}",
+                )
+            )
+        gestures[label] = GestureCommand(label, kind)
+    return dataclasses.replace(cell, gestures=gestures)
+
+
+def lane_gesture(cell: Cell, kind: CommandKind) -> str:
+    """The label of the cell's first gesture of ``kind``."""
+    return next(label for label, g in cell.gestures.items() if g.kind is kind)
+
+
+@dataclasses.dataclass(eq=False)
+class _Run:
+    """One run of the central node, on an asyncio loop in a thread of its own."""
+
+    ready: threading.Event = dataclasses.field(default_factory=threading.Event)
+    loop: asyncio.AbstractEventLoop | None = None
+    node: CentralNode | None = None
+    halt: asyncio.Event | None = None
+    thread: threading.Thread | None = None
+    result: RunResult | None = None
+    stopped: bool = False
+
+    @property
+    def going(self) -> bool:
+        return self.thread is not None and self.thread.is_alive()
+
+
+class RosCentral:
+    """The central node on the ROS graph: runs on demand, topics and services as listed in the
+    module's docstring.
+
+    Args:
+        cell_dir: The cell.
+        options: How its runs go (solver, objective, speed, seed, faults, scenario, watched
+            nodes, command rate, budgets); on the wall clock whatever ``options.realtime``.
+        executor: Makes each run's executor (None: the simulated cell of ``options``).
+        listener: Called with every event (on the run's thread).
+        domain_id: The DDS domain (None: ``ROS_DOMAIN_ID`` or 0).
+
+    Raises:
+        ModelError: the cell does not load, or its gestures cannot take ``stop``/``resume``.
+        RosUnavailable: rclpy or std_srvs is not installed.
+    """
+
+    def __init__(
+        self,
+        cell_dir: Path,
+        options: RunOptions,
+        *,
+        executor: ExecutorFactory | None = None,
+        listener: Callable[[Event], None] | None = None,
+        domain_id: int | None = None,
+    ) -> None:
+        self.cell = with_lane_gestures(load_cell(cell_dir))
+        self.keys = CellKeys(check_chunk(self.cell.path.name))
+        self.options = dataclasses.replace(options, realtime=True)
+        self.executor = executor
+        self.listener = listener
+        self.runs: list[_Run] = []
+        self._lock = threading.Lock()
+        self._trigger = import_interface(TRIGGER)
+        root = f"/hatp/{ros_name(self.keys.cell)}"
+        # Services block while a run starts or stops: threads enough for them and the topics.
+        self.ros = RosNode(ROLE, namespace=root, domain_id=domain_id, threads=6)
+        try:
+            self.bus = Ros2Bus(self.ros)
+            self._declare_parameters(cell_dir, options.objective)
+            self._services: list[Any] = []
+            self._service("~/start", lambda: self.start())
+            self._service("~/stop", lambda: self.stop())
+            self._service(
+                f"{root}/stop", lambda: self.send(lane_gesture(self.cell, CommandKind.STOP))
+            )
+            self._service(
+                f"{root}/resume", lambda: self.send(lane_gesture(self.cell, CommandKind.RESUME))
+            )
+            for label in self.cell.gestures:
+                self._service(f"{root}/gesture/{ros_name(label)}", self._sender(label))
+            self._beats = HeartbeatThread(self.bus, self.keys, ROLE)
+            self._beats.__enter__()
+        except BaseException:
+            self.ros.close()
+            raise
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    def _declare_parameters(self, cell_dir: Path, objective: ObjectiveKind) -> None:
+        node = self.ros.node
+        node.declare_parameter("cell_dir", str(cell_dir))
+        node.declare_parameter("objective", objective.value)
+        node.add_on_set_parameters_callback(self._check_parameters)
+
+    def _check_parameters(self, params: list[Any]) -> Any:
+        result = import_interface("rcl_interfaces/msg/SetParametersResult")
+        for param in params:
+            why = self._refusal(param.name, param.value)
+            if why:
+                return result(successful=False, reason=why)
+        return result(successful=True)
+
+    def _refusal(self, name: str, value: object) -> str:
+        """Why a parameter cannot take ``value`` ("": it can)."""
+        if name == "objective":
+            kinds = [k.value for k in ObjectiveKind]
+            return "" if value in kinds else f"objective {value!r}: one of {', '.join(kinds)}"
+        if name == "cell_dir":
+            try:
+                cell = load_cell(Path(str(value)))
+            except ModelError as exc:
+                return f"cell_dir {value!r}: {exc.issues[0]}"
+            if cell.path.name != self.keys.cell:
+                return f"cell_dir {value!r}: cell {cell.path.name!r}, not {self.keys.cell!r}"
+        return ""
+
+    def parameter(self, name: str) -> str:
+        """A parameter's value."""
+        return str(self.ros.node.get_parameter(name).value)
+
+    # --- services -----------------------------------------------------------------------------
+
+    def _service(self, name: str, act: Callable[[], tuple[bool, str]]) -> None:
+        def on_call(_request: Any, response: Any) -> Any:
+            try:
+                response.success, response.message = act()
+            except Exception as exc:
+                log.exception("service %s failed", name)
+                response.success, response.message = False, f"{type(exc).__name__}: {exc}"
+            return response
+
+        self._services.append(
+            self.ros.node.create_service(self._trigger, name, on_call, callback_group=own_group())
+        )
+
+    def _sender(self, label: str) -> Callable[[], tuple[bool, str]]:
+        return lambda: self.send(label)
+
+    def send(self, label: str, source: str = SOURCE) -> tuple[bool, str]:
+        """Give the running central node the command of gesture ``label``; (sent, why)."""
+        run = self.current()
+        if run is None or run.loop is None or run.node is None:
+            return False, "no run is going on (call ~/start)"
+        run.loop.call_soon_threadsafe(run.node.command, OperatorCommand(label, source=source))
+        return True, f"{label} sent"
+
+    # --- lifecycle ----------------------------------------------------------------------------
+
+    def current(self) -> _Run | None:
+        """The run going on, if any."""
+        with self._lock:
+            run = self.runs[-1] if self.runs else None
+        return run if run is not None and run.going else None
+
+    def start(self, timeout: float = 30.0) -> tuple[bool, str]:
+        """Start a run if none is going on, with the parameters' cell and objective; (started,
+        why). Returns once the central node listens for commands."""
+        with self._lock:
+            if self.runs and self.runs[-1].going:
+                return False, "a run is going on (call ~/stop first)"
+            try:
+                cell, config = self._configure()
+            except ModelError as exc:
+                return False, str(exc.issues[0])
+            run = _Run()
+            run.thread = threading.Thread(
+                target=self._thread, args=(run, cell, config), name="hatp-run", daemon=True
+            )
+            self.runs.append(run)
+            run.thread.start()
+        if not run.ready.wait(timeout):
+            return False, f"the run did not start within {timeout:g} s"
+        if run.node is None:
+            return False, "the run failed to start (see the node's log)"
+        return True, f"run {len(self.runs)} started"
+
+    def _configure(self) -> tuple[Cell, RunConfig]:
+        cell = self.cell
+        cell_dir = Path(self.parameter("cell_dir"))
+        if cell_dir.resolve() != cell.path.resolve():
+            cell = self.cell = with_lane_gestures(load_cell(cell_dir))
+        options = dataclasses.replace(
+            self.options, objective=ObjectiveKind(self.parameter("objective"))
+        )
+        return cell, options.config(cell)
+
+    def stop(self, timeout: float = 30.0) -> tuple[bool, str]:
+        """End the run going on: its running primitives cancelled (a robot's goals with them),
+        then a safe stop; (stopped, why)."""
+        run = self.current()
+        if run is None or run.loop is None or run.halt is None:
+            return False, "no run is going on"
+        run.stopped = True
+        with contextlib.suppress(RuntimeError):  # its loop ended meanwhile
+            run.loop.call_soon_threadsafe(run.halt.set)
+        assert run.thread is not None
+        run.thread.join(timeout)
+        if run.thread.is_alive():
+            return False, f"the run did not stop within {timeout:g} s"
+        return True, "stopped"
+
+    def _thread(self, run: _Run, cell: Cell, config: RunConfig) -> None:
+        try:
+            run.result = asyncio.run(self._run(run, cell, config))
+        except Exception:
+            log.exception("the run failed")
+        finally:
+            run.ready.set()
+
+    async def _run(self, run: _Run, cell: Cell, config: RunConfig) -> RunResult | None:
+        loop = asyncio.get_running_loop()
+        run.loop = loop
+        run.halt = asyncio.Event()
+        subs: list[Subscription] = []
+
+        def connect(node: CentralNode) -> None:
+            run.node = node
+            subs.extend(attach_commands(self.bus, self.keys, loop, node.command))
+            subs.append(attach_heartbeats(self.bus, self.keys, loop, node.heartbeat))
+            run.ready.set()
+
+        executor = None if self.executor is None else self.executor(cell, config, self.ros)
+        publisher = EventPublisher(self.bus, self.keys, self.listener)
+        main = asyncio.ensure_future(run_node(cell, config, publisher, connect, executor=executor))
+        halt = asyncio.ensure_future(run.halt.wait())
+        try:
+            await asyncio.wait({main, halt}, return_when=asyncio.FIRST_COMPLETED)
+            if main.done():
+                return main.result()
+            await _halt(main, run.node)
+            return None
+        finally:
+            halt.cancel()
+            for sub in subs:
+                sub.close()
+            close = getattr(executor, "close", None)
+            if callable(close):
+                close()
+
+    @property
+    def finished(self) -> bool:
+        """Whether a run was started and none is going on."""
+        with self._lock:
+            return bool(self.runs) and not self.runs[-1].going and self.runs[-1].ready.is_set()
+
+    def close(self) -> None:
+        """Stop the run going on, then leave the graph."""
+        self.stop()
+        self._beats.__exit__()
+        self.bus.close()
+        self.ros.close()
+
+
+async def _halt(main: asyncio.Future[Any], node: CentralNode | None) -> None:
+    """End a run from outside: the run and its running primitives cancelled (each cancels its
+    execution: a robot's goal), then the safe stop journaled."""
+    runners = [] if node is None else [a.runner for a in node.running.values() if a.runner]
+    main.cancel()
+    for runner in runners:
+        runner.cancel()
+    await asyncio.gather(main, *runners, return_exceptions=True)
+    if node is not None:
+        node.emit(EventKind.SAFE_STOP, reason="stopped (~/stop)")

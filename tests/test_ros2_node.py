@@ -1,0 +1,169 @@
+"""``hatp node ros2`` as its own process: a test rclpy node starts and stops its runs, sends it
+commands over a topic and Trigger services, reads its parameters, and sees its plans, events and
+heartbeats on /hatp/draping/ topics; a malformed command is logged and dropped."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hatp.nodes.process import stop_process
+from hatp.transport.keys import CellKeys
+from hatp.transport.messages import Command, Heartbeat, JournalEvent, Message, PlanMessage
+from hatp.transport.ros2 import import_interface
+from hatp.transport.ros2_bus import Ros2Bus
+from tests.conftest import EXAMPLES
+
+pytestmark = pytest.mark.ros2
+
+KEYS = CellKeys("draping")
+CENTRAL = "/hatp/draping/central"
+
+
+def until(test: Callable[[], bool], timeout: float = 10.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not test():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+class Client:
+    """The test's node: what the central node publishes, and its services."""
+
+    def __init__(self) -> None:
+        self.bus = Ros2Bus(name="hatp_test_client")
+        self.events: list[JournalEvent] = []
+        self.plans: list[PlanMessage] = []
+        self.beats: list[Heartbeat] = []
+        self.lock = threading.Lock()
+        self.bus.subscribe(KEYS.event, self._on)
+        self.bus.subscribe(KEYS.plan, self._on)
+        self.bus.subscribe(KEYS.heartbeat("*"), self._on)
+        self.trigger = import_interface("std_srvs/srv/Trigger")
+
+    def _on(self, _key: str, message: Message) -> None:
+        with self.lock:
+            if isinstance(message, JournalEvent):
+                self.events.append(message)
+            elif isinstance(message, PlanMessage):
+                self.plans.append(message)
+            elif isinstance(message, Heartbeat):
+                self.beats.append(message)
+
+    def kinds(self) -> list[str]:
+        with self.lock:
+            return [e.kind for e in self.events]
+
+    def call(self, srv: Any, name: str, request: Any, timeout: float = 15.0) -> Any:
+        client = self.bus.ros.node.create_client(srv, name)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout), f"no service {name}"
+            done = threading.Event()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _f: done.set())
+            assert done.wait(timeout), f"{name} did not answer"
+            return future.result()
+        finally:
+            self.bus.ros.node.destroy_client(client)
+
+    def trig(self, name: str) -> tuple[bool, str]:
+        reply = self.call(self.trigger, name, self.trigger.Request())
+        return reply.success, reply.message
+
+    def close(self) -> None:
+        self.bus.close()
+
+
+@pytest.fixture
+def client() -> Iterator[Client]:
+    c = Client()
+    yield c
+    c.close()
+
+
+def start_node(tmp_path: Path, *args: str) -> tuple[subprocess.Popen[bytes], Path]:
+    cmd = [sys.executable, "-m", "hatp.cli", "node", "ros2", str(EXAMPLES / "draping"), *args]
+    log = tmp_path / "node.log"
+    with log.open("wb") as out:
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT)
+    return proc, log
+
+
+def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path) -> None:
+    proc, log = start_node(tmp_path, "--no-autostart", "--speed", "20", "--objective", "makespan")
+    try:
+        assert client.trig("/hatp/draping/gesture/Detection") == (
+            False,
+            "no run is going on (call ~/start)",
+        )
+        params = import_interface("rcl_interfaces/srv/GetParameters")
+        got = client.call(
+            params, f"{CENTRAL}/get_parameters", params.Request(names=["cell_dir", "objective"])
+        )
+        assert [v.string_value for v in got.values] == [str(EXAMPLES / "draping"), "makespan"]
+        setp = import_interface("rcl_interfaces/srv/SetParameters")
+        value = import_interface("rcl_interfaces/msg/Parameter")(name="objective")
+        value.value.type = 4  # a string
+        value.value.string_value = "fastest"
+        refused = client.call(setp, f"{CENTRAL}/set_parameters", setp.Request(parameters=[value]))
+        assert not refused.results[0].successful
+        assert "one of" in refused.results[0].reason
+
+        assert client.trig(f"{CENTRAL}/start") == (True, "run 1 started")
+        assert until(lambda: any(not p.replan for p in client.plans))
+        assert until(lambda: any(b.node == "central" for b in client.beats))
+        assert client.trig(f"{CENTRAL}/start")[0] is False
+
+        # A malformed command is dropped, the next one is taken.
+        assert until(lambda: client.bus.subscribers(KEYS.command) >= 1)
+        client.bus.publish_raw(KEYS.command, b'{"type": "command", "body": {"gesture": 7}}')
+        client.bus.publish(KEYS.command, Command("Detection", "test"))
+        assert until(lambda: any(p.replan for p in client.plans))
+        assert client.trig("/hatp/draping/stop") == (True, "stop sent")
+        assert until(lambda: "stop" in client.kinds())
+        assert client.trig("/hatp/draping/resume") == (True, "resume sent")
+        assert until(lambda: "resume" in client.kinds())
+        assert client.trig("/hatp/draping/gesture/Inspection") == (True, "Inspection sent")
+        assert until(
+            lambda: any(e.data.get("gesture") == "Inspection" for e in list(client.events))
+        )
+
+        assert client.trig(f"{CENTRAL}/stop") == (True, "stopped")
+        assert until(lambda: "safe-stop" in client.kinds())
+        last = client.events[-1]
+        assert (last.kind, last.data["reason"]) == ("safe-stop", "stopped (~/stop)")
+        assert client.trig(f"{CENTRAL}/stop") == (False, "no run is going on")
+        firsts = sum(not p.replan for p in client.plans)
+        assert client.trig(f"{CENTRAL}/start") == (True, "run 2 started")
+        assert until(lambda: sum(not p.replan for p in client.plans) == firsts + 1)
+    finally:
+        stop_process(proc)
+    out = log.read_text()
+    assert proc.returncode == 0, out
+    assert out.count("dropped a malformed message on hatp/draping/command") == 1, out
+    assert "ros2: 2 run(s)" in out
+
+
+def test_a_scripted_run_reaches_the_goal_and_the_node_exits(
+    client: Client, tmp_path: Path
+) -> None:
+    scenario = EXAMPLES / "draping" / "scenario.yaml"
+    proc, log = start_node(tmp_path, "--once", "--speed", "100", "--commands", str(scenario))
+    try:
+        proc.wait(60)
+    finally:
+        stop_process(proc)
+    out = log.read_text()
+    assert proc.returncode == 0, out
+    assert until(lambda: "goal" in client.kinds(), 5.0), out
+    gestures = [e.data["gesture"] for e in client.events if e.kind == "command"]
+    assert gestures == ["DrapeNext", "Inspection", "TakePicture"]
