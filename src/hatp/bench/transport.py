@@ -1,4 +1,4 @@
-"""``hatp bench transport``: gesture event -> new plan dispatched, in-process and over Zenoh
+"""``hatp bench transport``: gesture event -> new plan dispatched, in-process, over Zenoh and ROS 2
 (the central node in a second process on loopback), the messages per second the central node
 takes, and the two plan paths of the central node: its local planner and the planner node.
 
@@ -17,7 +17,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import functools
+import importlib
 import math
+import os
 import socket
 import statistics
 import subprocess
@@ -97,17 +99,25 @@ class _Probe:
             time.sleep(0.01)
         return out, planning, missed
 
-    def throughput(self, count: int) -> float:
-        """Messages per second the node took (``count`` gestures sent back to back)."""
+    def throughput(self, count: int) -> tuple[float, int]:
+        """Messages per second the node took (``count`` gestures sent back to back), and how
+        many it did not take (a keep-last history on the way can overflow: ROS 2's does)."""
         with self._commands:
             start = self.commands
         t0 = time.perf_counter()
         for _ in range(count):
             self.bus.publish(self.keys.gesture, GestureEvent(0.0, IGNORED, 1.0, "bench"))
+        last = time.perf_counter()
         with self._commands:
-            self._commands.wait_for(lambda: self.commands - start >= count, 30.0)
+            # Until every message is in, or none came for a second (the rest is lost).
+            seen = self.commands
+            while self.commands - start < count:
+                self._commands.wait_for(lambda: self.commands - start >= count, 1.0)
+                if self.commands == seen:
+                    break
+                seen, last = self.commands, time.perf_counter()
             got = self.commands - start
-        return got / (time.perf_counter() - t0)
+        return got / (last - t0), count - got
 
 
 def _stats(samples: list[float]) -> dict[str, float] | None:
@@ -120,11 +130,13 @@ def _stats(samples: list[float]) -> dict[str, float] | None:
 
 def _measure(probe: _Probe, samples: int, messages: int) -> dict[str, Any]:
     lat, planning, missed = probe.latencies(samples)
+    rate, lost = probe.throughput(messages)
     return {
         "latency_ms": _stats(lat),
         "planning_ms": _stats(planning),
         "missed": missed,
-        "messages_per_s": probe.throughput(messages),
+        "messages_per_s": rate,
+        "messages_lost": lost,
     }
 
 
@@ -200,6 +212,7 @@ def inprocess(
                 bus.publish(keys.gesture, GestureEvent(0.0, IGNORED, 1.0, "bench"))
             await until(lambda: commands[0] - start >= messages, 30.0)
             rate = (commands[0] - start) / (time.perf_counter() - t0)
+            lost = messages - (commands[0] - start)
         finally:
             node.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -210,6 +223,7 @@ def inprocess(
             "planning_ms": _stats(planning),
             "missed": missed,
             "messages_per_s": rate,
+            "messages_lost": lost,
         }
 
     return asyncio.run(main())
@@ -217,12 +231,14 @@ def inprocess(
 
 @contextlib.contextmanager
 def _central_process(
-    cell_dir: Path, endpoint: str, solver: str, replans: int
+    cell_dir: Path, endpoint: str | None, solver: str, replans: int
 ) -> Iterator[subprocess.Popen[str]]:
-    cmd = [sys.executable, "-m", "hatp.cli", "node", "central", str(cell_dir)]
+    """``hatp node central`` listening on ``endpoint`` (Zenoh), or ``hatp node ros2`` (None)."""
+    role = ["central", str(cell_dir), "--listen", endpoint] if endpoint else ["ros2", str(cell_dir)]
+    cmd = [sys.executable, "-m", "hatp.cli", "node", *role]
     # Every press is timed to its replan: no rate limit, no merging of repeated requests, and
     # replans enough for the warm-up and every sample.
-    cmd += ["--listen", endpoint, "--solver", solver, "--command-rate", "inf", "--no-coalesce"]
+    cmd += ["--solver", solver, "--command-rate", "inf", "--no-coalesce"]
     cmd += ["--max-replans", str(replans)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
@@ -269,6 +285,100 @@ def _warm_up(probe: _Probe, bus: Bus, keys: CellKeys) -> None:
         if probe.wait_plans(n + 1, 0.5):
             return
     raise RuntimeError("the central node answers no gesture over Zenoh")
+
+
+def over_ros2(cell: Cell, solver: str, samples: int, messages: int) -> dict[str, Any]:
+    """The central node as ``hatp node ros2`` in a second process; the sender is a ROS 2 node
+    of this one, on the cell's topics (:mod:`hatp.transport.ros2_bus`)."""
+    from hatp.transport.ros2_bus import Ros2Bus
+
+    keys = CellKeys(cell.path.name)
+    with _central_process(cell.path, None, solver, samples + 100) as proc:
+        bus = Ros2Bus(name="hatp_bench")
+        try:
+            probe = _Probe(bus, keys)
+            # A gesture before the node's subscription matched would be lost: wait for it.
+            deadline = time.monotonic() + 60
+            while bus.subscribers(keys.gesture) == 0:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"the ROS 2 central node did not start: {proc.stderr}")
+                time.sleep(0.05)
+            _warm_up(probe, bus, keys)
+            return _measure(probe, samples, messages)
+        finally:
+            bus.close()
+
+
+FIBONACCI = "test_msgs/action/Fibonacci"
+"""The trivial action of the goal round trip: the bench times the transport, not a robot."""
+ACTION = "/hatp_bench/fibonacci"
+
+
+def fibonacci_server() -> None:
+    """A trivial action server (:data:`FIBONACCI` on :data:`ACTION`) until SIGTERM: every goal
+    succeeds at once. Run by :func:`goal_round_trip` in a process of its own."""
+    import signal
+
+    from hatp.transport.ros2 import RosNode, import_interface
+
+    action = import_interface(FIBONACCI)
+    rclpy_action: Any = importlib.import_module("rclpy.action")
+
+    def execute(goal: Any) -> Any:
+        goal.succeed()
+        return action.Result(sequence=[0, 1][: goal.request.order + 1])
+
+    with RosNode("hatp_bench_server") as ros:
+        server = rclpy_action.ActionServer(ros.node, action, ACTION, execute)
+        print("ready", flush=True)
+        signal.sigwait({signal.SIGTERM, signal.SIGINT})
+        server.destroy()
+
+
+def goal_round_trip(samples: int) -> dict[str, float] | None:
+    """A robot goal's round trip (ms) to an action server in a second process: sending the
+    goal, its acceptance, and its result, as the ROS 2 executor does for every primitive."""
+    from hatp.transport.ros2 import RosNode, import_interface
+
+    action = import_interface(FIBONACCI)
+    rclpy_action: Any = importlib.import_module("rclpy.action")
+    code = "from hatp.bench.transport import fibonacci_server; fibonacci_server()"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        with RosNode("hatp_bench_client") as ros:
+            client = rclpy_action.ActionClient(ros.node, action, ACTION)
+            if not client.wait_for_server(timeout_sec=60.0):
+                raise RuntimeError("the bench's action server did not start")
+
+            def once() -> float:
+                done = threading.Event()
+                t0 = time.perf_counter()
+
+                def accepted(future: Any) -> None:
+                    future.result().get_result_async().add_done_callback(lambda _f: done.set())
+
+                client.send_goal_async(action.Goal(order=1)).add_done_callback(accepted)
+                if not done.wait(5.0):
+                    raise RuntimeError("a goal of the bench got no result within 5 s")
+                return (time.perf_counter() - t0) * 1e3
+
+            for _ in range(10):  # the first goals open the routes
+                once()
+            return _stats([once() for _ in range(samples)])
+    finally:
+        stop_process(proc)
+
+
+def ros2_here() -> str | None:
+    """Why the ROS 2 rows do not run here by default (None: they do): DDS multicasts
+    discovery, so only inside ``scripts/loopback-only`` unless asked for."""
+    from hatp.transport.ros2 import LOOPBACK_ENV, ros_available
+
+    if not ros_available():
+        return "rclpy is not installed (the [ros2] extra)"
+    if os.environ.get(LOOPBACK_ENV) != "1":
+        return "not inside scripts/loopback-only (give --ros2 to run them anyway)"
+    return None
 
 
 def replan_snapshot(cell: Cell, planner: Planner) -> ExecutionSnapshot:
@@ -345,9 +455,25 @@ def bench_transport(
     samples: int,
     solvers: list[str],
     zenoh: bool,
+    ros2: bool | None = None,
 ) -> None:
-    """Run the benchmark for each solver and write ``transport.json`` and ``transport.md``."""
+    """Run the benchmark for each solver and write ``transport.json`` and ``transport.md``.
+
+    Args:
+        console: Where progress and the tables go.
+        cell_dir: The cell.
+        out: The results folder.
+        samples: Gestures timed per transport (and goals for the goal round trip).
+        solvers: Solvers of the replans.
+        zenoh: Also over Zenoh, two processes.
+        ros2: Also over ROS 2, two processes (None: where :func:`ros2_here` allows it).
+    """
     cell = load_cell(cell_dir)
+    if ros2 is None:
+        why = ros2_here()
+        ros2 = why is None
+        if why is not None:
+            console.print(f"ROS 2 rows skipped: {why}", highlight=False)
     messages = max(200, samples * 10)
     runs: dict[str, Callable[[Cell, str, int, int], dict[str, Any]]] = {
         "in-process": inprocess,
@@ -355,6 +481,8 @@ def bench_transport(
     }
     if zenoh:
         runs["zenoh (2 processes, loopback)"] = over_zenoh
+    if ros2:
+        runs["ros2 (2 processes, loopback)"] = over_ros2
     results: dict[str, dict[str, Any]] = {}
     for solver in solvers:
         for name, fn in runs.items():
@@ -374,6 +502,7 @@ def bench_transport(
                 plan.get("median", float("nan")),
                 r["missed"],
                 r["messages_per_s"],
+                r["messages_lost"],
             ]
         )
     headers = [
@@ -384,8 +513,13 @@ def bench_transport(
         "of which planning, median (ms)",
         "missed",
         "messages/s",
+        "lost",
     ]
     table = markdown_table(headers, rows)
+    goals = None
+    if ros2:
+        console.print(f"ROS 2 goal round trip: {samples} goals ...")
+        goals = goal_round_trip(samples)
     paths: dict[str, dict[str, Any]] = {}
     for solver in solvers:
         console.print(f"plan paths, solver {solver}: {samples} replans each ...")
@@ -412,7 +546,29 @@ def bench_transport(
         " node (request, planning, reply, and the central node's own check of the plan) on the"
         " in-process bus and as a second process over Zenoh on loopback.\n"
     )
-    path = write_results(out, "transport", {"results": results, "plan_paths": paths}, md)
+    if goals is not None:
+        goal_table = markdown_table(
+            ["action", "goal round trip median (ms)", "p99 (ms)", "min (ms)", "goals"],
+            [[FIBONACCI, goals["median"], goals["p99"], goals["min"], goals["n"]]],
+        )
+        md += (
+            f"\n## ROS 2: a robot goal's round trip\n\n{goal_table}\n"
+            "\nFrom sending a goal to a trivial action server in a second process (it succeeds"
+            " at once) to receiving its result: the goal request, its acceptance, the result"
+            " request and the result, as the ROS 2 executor does for each primitive; rclpy on"
+            " both sides, Fast DDS on loopback.\n"
+        )
+    ros2_note = (
+        "ROS 2: the central node as `hatp node ros2`, the sender a ROS 2 node of the bench"
+        " process, hatp's JSON in std_msgs/String on /hatp/<cell>/ topics (Fast DDS, loopback);"
+        " lost: gestures of the back-to-back burst the node never took (the gesture topic keeps"
+        " the last 100 unacknowledged messages).\n"
+    )
+    md = md.replace("\n## Plan paths", f"\n{ros2_note}\n## Plan paths", 1) if ros2 else md
+    data = {"results": results, "plan_paths": paths, "goal_round_trip_ms": goals}
+    path = write_results(out, "transport", data, md)
     console.print(table)
     console.print(path_table)
+    if goals is not None:
+        console.print(goal_table)
     console.print(f"results: {path}")

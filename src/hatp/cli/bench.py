@@ -37,11 +37,20 @@ def transport(
         list[str] | None, typer.Option(help="Solver of the replans (repeat; default auto, greedy).")
     ] = None,
     zenoh: Annotated[bool, typer.Option(help="Also over Zenoh, two processes.")] = True,
+    ros2: Annotated[
+        bool | None,
+        typer.Option(
+            help="Also over ROS 2, two processes, and a goal's round trip (default: inside "
+            "scripts/loopback-only only: DDS multicasts discovery).",
+            show_default=False,
+        ),
+    ] = None,
 ) -> None:
-    """Gesture -> new plan latency in-process and over Zenoh; messages/s the central node takes."""
+    """Gesture -> new plan latency in-process, over Zenoh and over ROS 2; messages/s the
+    central node takes; a ROS 2 goal's round trip."""
     from hatp.bench.transport import bench_transport
 
-    bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh)
+    bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh, ros2)
 
 
 def planning(

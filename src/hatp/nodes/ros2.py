@@ -77,8 +77,10 @@ ROLE = "central"
 SOURCE = "ros2-service"
 """The source (rate limit) of commands sent through the Trigger services."""
 
-ExecutorFactory = Callable[[Cell, RunConfig, RosNode], Executor]
-"""Makes a run's executor from the cell, the run's configuration and this node's ROS node."""
+ExecutorFactory = Callable[[Cell, RunConfig], Executor]
+"""Makes a run's executor from the cell and the run's configuration. A ROS 2 executor brings its
+own :class:`~hatp.transport.ros2.RosNode`: this node's one thread blocks while a run starts or
+stops (``~/start``, ``~/stop``), and an action client's answers must not wait for it."""
 
 TRIGGER = "std_srvs/srv/Trigger"
 
@@ -162,8 +164,9 @@ class RosCentral:
         self._lock = threading.Lock()
         self._trigger = import_interface(TRIGGER)
         root = f"/hatp/{ros_name(self.keys.cell)}"
-        # Services block while a run starts or stops: threads enough for them and the topics.
-        self.ros = RosNode(ROLE, namespace=root, domain_id=domain_id, threads=6)
+        # One callback thread: the fastest (see RosNode); the callbacks only hand over to the
+        # run's loop, but for ~/start and ~/stop, which wait for the run.
+        self.ros = RosNode(ROLE, namespace=root, domain_id=domain_id, threads=1)
         try:
             self.bus = Ros2Bus(self.ros)
             self._declare_parameters(cell_dir, options.objective)
@@ -319,7 +322,7 @@ class RosCentral:
             subs.append(attach_heartbeats(self.bus, self.keys, loop, node.heartbeat))
             run.ready.set()
 
-        executor = None if self.executor is None else self.executor(cell, config, self.ros)
+        executor = None if self.executor is None else self.executor(cell, config)
         publisher = EventPublisher(self.bus, self.keys, self.listener)
         main = asyncio.ensure_future(run_node(cell, config, publisher, connect, executor=executor))
         halt = asyncio.ensure_future(run.halt.wait())

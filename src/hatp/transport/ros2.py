@@ -90,12 +90,13 @@ class RosNode:
             name: The node's name on the ROS graph.
             namespace: Its namespace (``/hatp``).
             domain_id: The DDS domain (None: ``ROS_DOMAIN_ID`` or 0).
-            threads: Callback threads (a multi-threaded executor: an action client's result can
-                arrive while another callback waits).
+            threads: Callback threads (more than one: a multi-threaded executor, where an action
+                client's result can arrive while another callback waits; one: a single-threaded
+                executor, the fastest).
         """
         rclpy = _rclpy()
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
 
         if domain_id is None and os.environ.get("ROS_DOMAIN_ID", "").isdigit():
             domain_id = int(os.environ["ROS_DOMAIN_ID"])
@@ -103,7 +104,14 @@ class RosNode:
         rclpy.init(context=self.context, domain_id=domain_id)
         try:
             self.node = rclpy.create_node(name, namespace=namespace, context=self.context)
-            self._executor = MultiThreadedExecutor(num_threads=threads, context=self.context)
+            # One thread: the single-threaded executor (the multi-threaded one warns); more
+            # threads cost latency under the GIL: a ping-pong between two nodes took 0.6 ms
+            # with one, 4 ms with two and 28 ms with six.
+            self._executor: Any = (
+                SingleThreadedExecutor(context=self.context)
+                if threads == 1
+                else MultiThreadedExecutor(num_threads=threads, context=self.context)
+            )
             self._executor.add_node(self.node)
         except Exception:
             self.context.try_shutdown()

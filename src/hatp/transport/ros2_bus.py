@@ -18,10 +18,15 @@ topic                               reliability  durability       depth  why
 ``event``, ``status``, ``dispatch``  reliable     volatile         1000   every event, none
                                                                          replayed (the journal
                                                                          keeps the history)
-``gesture``, ``command``, ``exec/*``  reliable     volatile         100    never lost, never
-                                                                         replayed to a late
-                                                                         joiner (an old command
-                                                                         must not act again)
+``gesture``, ``command``             reliable     volatile         1000   never replayed to a
+                                                                         late joiner (an old
+                                                                         command must not act
+                                                                         again); a storm's burst
+                                                                         fits (the central
+                                                                         node's rate limit
+                                                                         drops, and says so)
+``exec/*``                          reliable     volatile         100    never lost, never
+                                                                         replayed
 ``heartbeat/<node>``                best effort  volatile         5      a late beat is no beat
 ``skeleton/<camera>``               best effort  volatile         10     sensor data
 anything else                       reliable     volatile         100
@@ -38,10 +43,10 @@ installed service type has a string request and a string reply (``std_srvs`` has
 ``test_msgs`` is a test package), so a pair of topics it is; a client takes from the reply topic
 only the ids it sent.
 
-Callbacks run on the :class:`~hatp.transport.ros2.RosNode`'s threads, each subscription in a
-callback group of its own: one topic's messages arrive in order, and a slow service (a plan)
-does not hold up the heartbeats. Malformed payloads are logged once per kind and dropped
-(:class:`~hatp.transport.bus.Drops`).
+Callbacks run on the :class:`~hatp.transport.ros2.RosNode`'s threads (one by default: the
+fastest), each subscription in a callback group of its own: on a multi-threaded node one topic's
+messages still arrive in order, and a slow service (a plan) does not hold up the heartbeats.
+Malformed payloads are logged once per kind and dropped (:class:`~hatp.transport.bus.Drops`).
 """
 
 from __future__ import annotations
@@ -147,6 +152,7 @@ class QosSpec:
 LATCHED = QosSpec(reliable=True, latched=True, depth=1)
 EVENTS = QosSpec(reliable=True, latched=False, depth=1000)
 ORDERS = QosSpec(reliable=True, latched=False, depth=100)
+INPUT = QosSpec(reliable=True, latched=False, depth=1000)
 BEATS = QosSpec(reliable=False, latched=False, depth=5)
 SENSOR = QosSpec(reliable=False, latched=False, depth=10)
 
@@ -156,6 +162,8 @@ _QOS_OF_KIND = {
     "event": EVENTS,
     "status": EVENTS,
     "dispatch": EVENTS,
+    "gesture": INPUT,
+    "command": INPUT,
     "heartbeat": BEATS,
     "skeleton": SENSOR,
 }
@@ -262,13 +270,14 @@ class Ros2Bus(Bus):
         node: The ROS node to publish and subscribe on (None: a node of its own, named
             ``name``, closed with the bus).
         name: The name of the bus's own node.
-        threads: Callback threads of the bus's own node.
+        threads: Callback threads of the bus's own node (one is the fastest: see
+            :class:`~hatp.transport.ros2.RosNode`).
 
     Raises:
         RosUnavailable: rclpy or std_msgs is not installed.
     """
 
-    def __init__(self, node: RosNode | None = None, name: str = "hatp_bus", threads: int = 4):
+    def __init__(self, node: RosNode | None = None, name: str = "hatp_bus", threads: int = 1):
         super().__init__()
         self._string = import_interface(STRING)
         self._owns = node is None
