@@ -4,6 +4,7 @@ heartbeats on /hatp/draping/ topics; a malformed command is logged and dropped."
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import threading
@@ -13,15 +14,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from typer.testing import CliRunner
 
+from hatp.cli import app
 from hatp.nodes.process import stop_process
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Command, Heartbeat, JournalEvent, Message, PlanMessage
 from hatp.transport.ros2 import import_interface
-from hatp.transport.ros2_bus import Ros2Bus
+from hatp.transport.ros2_bus import LATCHED, Ros2Bus
 from tests.conftest import EXAMPLES
-
-pytestmark = pytest.mark.ros2
 
 KEYS = CellKeys("draping")
 CENTRAL = "/hatp/draping/central"
@@ -49,6 +50,14 @@ class Client:
         self.bus.subscribe(KEYS.plan, self._on)
         self.bus.subscribe(KEYS.heartbeat("*"), self._on)
         self.trigger = import_interface("std_srvs/srv/Trigger")
+        # The lanes topic is JSON of its own, for ROS tools: a plain rclpy subscription.
+        self.lanes: list[dict[str, Any]] = []
+        self.bus.ros.node.create_subscription(
+            import_interface("std_msgs/msg/String"),
+            "/hatp/draping/lanes",
+            lambda m: self.lanes.append(json.loads(m.data)),
+            LATCHED.profile(),
+        )
 
     def _on(self, _key: str, message: Message) -> None:
         with self.lock:
@@ -98,6 +107,7 @@ def start_node(tmp_path: Path, *args: str) -> tuple[subprocess.Popen[bytes], Pat
     return proc, log
 
 
+@pytest.mark.ros2
 def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path) -> None:
     proc, log = start_node(tmp_path, "--no-autostart", "--speed", "20", "--objective", "makespan")
     try:
@@ -121,6 +131,8 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert client.trig(f"{CENTRAL}/start") == (True, "run 1 started")
         assert until(lambda: any(not p.replan for p in client.plans))
         assert until(lambda: any(b.node == "central" for b in client.beats))
+        assert until(lambda: bool(client.lanes) and client.lanes[-1]["lanes"]["robot"] is not None)
+        assert client.lanes[-1]["running"] and not client.lanes[-1]["robot_paused"]
         assert client.trig(f"{CENTRAL}/start")[0] is False
 
         # A malformed command is dropped, the next one is taken.
@@ -130,6 +142,7 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert until(lambda: any(p.replan for p in client.plans))
         assert client.trig("/hatp/draping/stop") == (True, "stop sent")
         assert until(lambda: "stop" in client.kinds())
+        assert until(lambda: client.lanes[-1]["robot_paused"])
         assert client.trig("/hatp/draping/resume") == (True, "resume sent")
         assert until(lambda: "resume" in client.kinds())
         assert client.trig("/hatp/draping/gesture/Inspection") == (True, "Inspection sent")
@@ -141,6 +154,8 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert until(lambda: "safe-stop" in client.kinds())
         last = client.events[-1]
         assert (last.kind, last.data["reason"]) == ("safe-stop", "stopped (~/stop)")
+        assert until(lambda: not client.lanes[-1]["running"])
+        assert set(client.lanes[-1]["lanes"].values()) == {None}
         assert client.trig(f"{CENTRAL}/stop") == (False, "no run is going on")
         firsts = sum(not p.replan for p in client.plans)
         assert client.trig(f"{CENTRAL}/start") == (True, "run 2 started")
@@ -153,6 +168,7 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
     assert "ros2: 2 run(s)" in out
 
 
+@pytest.mark.ros2
 def test_a_scripted_run_reaches_the_goal_and_the_node_exits(
     client: Client, tmp_path: Path
 ) -> None:
@@ -167,3 +183,15 @@ def test_a_scripted_run_reaches_the_goal_and_the_node_exits(
     assert until(lambda: "goal" in client.kinds(), 5.0), out
     gestures = [e.data["gesture"] for e in client.events if e.kind == "command"]
     assert gestures == ["DrapeNext", "Inspection", "TakePicture"]
+
+
+def test_option_errors_are_one_line_before_any_ros() -> None:
+    draping = str(EXAMPLES / "draping")
+    for args, words in [
+        (["node", "ros2", draping, "--watch", "cell"], "expected NODE=SECONDS"),
+        (["node", "ros2", draping, "--bindings", "ros2.yaml"], "not wired"),
+    ]:
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 2, (args, result.output)
+        assert words in result.output, result.output
+        assert len(result.output.strip().splitlines()) == 1, result.output

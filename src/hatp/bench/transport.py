@@ -561,8 +561,8 @@ def bench_transport(
     ros2_note = (
         "ROS 2: the central node as `hatp node ros2`, the sender a ROS 2 node of the bench"
         " process, hatp's JSON in std_msgs/String on /hatp/<cell>/ topics (Fast DDS, loopback);"
-        " lost: gestures of the back-to-back burst the node never took (the gesture topic keeps"
-        " the last 100 unacknowledged messages).\n"
+        " lost: gestures of the back-to-back burst the node never took (a ROS 2 topic's history"
+        " holds the last 1000 gestures not yet taken; older ones are overwritten).\n"
     )
     md = md.replace("\n## Plan paths", f"\n{ros2_note}\n## Plan paths", 1) if ros2 else md
     data = {"results": results, "plan_paths": paths, "goal_round_trip_ms": goals}

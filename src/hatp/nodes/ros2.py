@@ -12,6 +12,8 @@ name                                   kind                       what
 ``/hatp/<cell>/world``                 topic out (latched)        the world state after a change
 ``/hatp/<cell>/event``                 topic out                  every journaled event
 ``/hatp/<cell>/heartbeat/central``     topic out                  this node is alive (4 a second)
+``/hatp/<cell>/lanes``                 topic out (latched)        each lane's task, the robot
+                                                                  lane paused or not (JSON)
 ``/hatp/<cell>/gesture``               topic in                   gestures (a recogniser)
 ``/hatp/<cell>/command``               topic in                   operator commands
 ``/hatp/<cell>/heartbeat/<node>``      topic in                   watched nodes (``--watch``)
@@ -22,9 +24,10 @@ name                                   kind                       what
                                                                   cancelled, a safe stop
 =====================================  =========================  ==============================
 
-The lanes: a plan's entries name each task's mode (``robot``, ``human``, ``both``), a dispatch
-says which lane starts which task, and the status topic says how it ends; ``stop``/``resume``
-events on the event topic say when the robot lane is paused.
+The lanes topic's ``data`` is JSON of its own (no hatp message: it is for ROS tools, ``ros2
+topic echo``): ``{"time": 12.5, "running": true, "robot_paused": false, "lanes": {"human":
+"draping(ply1)", "robot": null}}``, published whenever it changes (:class:`Lanes`). The same
+can be read from the plan (each task's mode), the dispatches and the status topic.
 
 Lifecycle: with ``autostart`` (the default) a run starts at once; ``~/start`` starts one when
 none is going on (the first, or after the last ended or was stopped), ``~/stop`` ends it. The
@@ -46,12 +49,14 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import dataclasses
+import json
 import logging
 import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
 from hatp.execution.central import CentralNode, RunResult
 from hatp.execution.commands import OperatorCommand
@@ -67,7 +72,7 @@ from hatp.transport.bus import Subscription
 from hatp.transport.heartbeat import HeartbeatThread
 from hatp.transport.keys import CellKeys, check_chunk
 from hatp.transport.ros2 import RosNode, import_interface
-from hatp.transport.ros2_bus import Ros2Bus, own_group, ros_name
+from hatp.transport.ros2_bus import LATCHED, STRING, Ros2Bus, own_group, ros_name
 
 log = logging.getLogger("hatp.ros2")
 
@@ -110,6 +115,62 @@ def with_lane_gestures(cell: Cell) -> Cell:
 def lane_gesture(cell: Cell, kind: CommandKind) -> str:
     """The label of the cell's first gesture of ``kind``."""
     return next(label for label, g in cell.gestures.items() if g.kind is kind)
+
+
+@dataclasses.dataclass
+class Lanes:
+    """What each agent's lane is doing, followed from the central node's events.
+
+    Attributes:
+        tasks: Agent (``human``, ``robot``) -> the task it is doing (None: idle).
+        robot_paused: The robot lane is stopped (an operator's stop, a silent node).
+        running: A run is going on.
+        time: Cell time of the last change.
+    """
+
+    tasks: dict[str, str | None] = dataclasses.field(
+        default_factory=lambda: {a.value: None for a in Agent}
+    )
+    robot_paused: bool = False
+    running: bool = False
+    time: float = 0.0
+
+    def update(self, event: Event) -> bool:
+        """Follow ``event``; whether the lanes changed."""
+        before = self.to_json()
+        kind = event.kind
+        if kind is EventKind.PLAN and not self.running:
+            self.running = True
+        elif kind is EventKind.DISPATCH and event.task:
+            for agent in Mode(str(event.data.get("mode", "robot"))).agents:
+                self.tasks[agent.value] = event.task
+        elif kind in _LANE_ENDS and event.task:
+            for lane, task in self.tasks.items():
+                if task == event.task:
+                    self.tasks[lane] = None
+        elif kind is EventKind.STOP or kind is EventKind.RESUME:
+            self.robot_paused = kind is EventKind.STOP
+        elif kind is EventKind.GOAL or kind is EventKind.SAFE_STOP:
+            self.tasks = {a: None for a in self.tasks}
+            self.running = self.robot_paused = False
+        changed = self.to_json() != before
+        if changed:
+            self.time = event.time
+        return changed
+
+    def to_json(self) -> str:
+        """The lanes topic's ``data``."""
+        return json.dumps(
+            {
+                "time": round(self.time, 3),
+                "running": self.running,
+                "robot_paused": self.robot_paused,
+                "lanes": self.tasks,
+            }
+        )
+
+
+_LANE_ENDS = frozenset({EventKind.TASK_DONE, EventKind.TASK_FAILED, EventKind.INTERRUPTED})
 
 
 @dataclasses.dataclass(eq=False)
@@ -163,6 +224,7 @@ class RosCentral:
         self.runs: list[_Run] = []
         self._lock = threading.Lock()
         self._trigger = import_interface(TRIGGER)
+        self._string = import_interface(STRING)
         root = f"/hatp/{ros_name(self.keys.cell)}"
         # One callback thread: the fastest (see RosNode); the callbacks only hand over to the
         # run's loop, but for ~/start and ~/stop, which wait for the run.
@@ -181,6 +243,11 @@ class RosCentral:
             )
             for label in self.cell.gestures:
                 self._service(f"{root}/gesture/{ros_name(label)}", self._sender(label))
+            self.lanes = Lanes()
+            self._lanes = self.ros.node.create_publisher(
+                self._string, f"{root}/lanes", LATCHED.profile()
+            )
+            self._lanes.publish(self._string(data=self.lanes.to_json()))
             self._beats = HeartbeatThread(self.bus, self.keys, ROLE)
             self._beats.__enter__()
         except BaseException:
@@ -323,7 +390,7 @@ class RosCentral:
             run.ready.set()
 
         executor = None if self.executor is None else self.executor(cell, config)
-        publisher = EventPublisher(self.bus, self.keys, self.listener)
+        publisher = EventPublisher(self.bus, self.keys, self._on_event)
         main = asyncio.ensure_future(run_node(cell, config, publisher, connect, executor=executor))
         halt = asyncio.ensure_future(run.halt.wait())
         try:
@@ -339,6 +406,12 @@ class RosCentral:
             close = getattr(executor, "close", None)
             if callable(close):
                 close()
+
+    def _on_event(self, event: Event) -> None:
+        if self.lanes.update(event):
+            self._lanes.publish(self._string(data=self.lanes.to_json()))
+        if self.listener is not None:
+            self.listener(event)
 
     @property
     def finished(self) -> bool:
