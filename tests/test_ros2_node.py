@@ -18,8 +18,16 @@ from typer.testing import CliRunner
 
 from hatp.cli import app
 from hatp.nodes.process import stop_process
+from hatp.transport.heartbeat import HeartbeatThread
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import Command, Heartbeat, JournalEvent, Message, PlanMessage
+from hatp.transport.messages import (
+    Command,
+    GestureEvent,
+    Heartbeat,
+    JournalEvent,
+    Message,
+    PlanMessage,
+)
 from hatp.transport.ros2 import import_interface
 from hatp.transport.ros2_bus import LATCHED, Ros2Bus
 from tests.conftest import EXAMPLES
@@ -109,7 +117,13 @@ def start_node(tmp_path: Path, *args: str) -> tuple[subprocess.Popen[bytes], Pat
 
 @pytest.mark.ros2
 def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path) -> None:
-    proc, log = start_node(tmp_path, "--no-autostart", "--speed", "20", "--objective", "makespan")
+    proc, log = start_node(
+        tmp_path,
+        *("--no-autostart", "--speed", "20", "--objective", "makespan"),
+        *("--watch", "recogniser=1"),
+    )
+    beats = HeartbeatThread(client.bus, KEYS, "recogniser", 0.1)
+    beats.__enter__()
     try:
         assert client.trig("/hatp/draping/gesture/Detection") == (
             False,
@@ -140,6 +154,9 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         client.bus.publish_raw(KEYS.command, b'{"type": "command", "body": {"gesture": 7}}')
         client.bus.publish(KEYS.command, Command("Detection", "test"))
         assert until(lambda: any(p.replan for p in client.plans))
+        # A gesture on the gesture topic, as a recogniser sends it.
+        client.bus.publish(KEYS.gesture, GestureEvent(time.time(), "unknown", 0.9, "test"))
+        assert until(lambda: any(e.data.get("gesture") == "unknown" for e in list(client.events)))
         assert client.trig("/hatp/draping/stop") == (True, "stop sent")
         assert until(lambda: "stop" in client.kinds())
         assert until(lambda: client.lanes[-1]["robot_paused"])
@@ -149,6 +166,12 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert until(
             lambda: any(e.data.get("gesture") == "Inspection" for e in list(client.events))
         )
+
+        # The watched recogniser goes silent: the robot lane stops.
+        beats.__exit__()
+        assert until(lambda: "node-silent" in client.kinds(), 5.0)
+        silent = next(e for e in client.events if e.kind == "node-silent")
+        assert silent.data["node"] == "recogniser"
 
         assert client.trig(f"{CENTRAL}/stop") == (True, "stopped")
         assert until(lambda: "safe-stop" in client.kinds())
@@ -161,6 +184,7 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert client.trig(f"{CENTRAL}/start") == (True, "run 2 started")
         assert until(lambda: sum(not p.replan for p in client.plans) == firsts + 1)
     finally:
+        beats.__exit__()
         stop_process(proc)
     out = log.read_text()
     assert proc.returncode == 0, out

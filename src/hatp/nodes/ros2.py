@@ -248,8 +248,8 @@ class RosCentral:
                 self._string, f"{root}/lanes", LATCHED.profile()
             )
             self._lanes.publish(self._string(data=self.lanes.to_json()))
-            self._beats = HeartbeatThread(self.bus, self.keys, ROLE)
-            self._beats.__enter__()
+            self._beats = contextlib.ExitStack()
+            self._beats.enter_context(HeartbeatThread(self.bus, self.keys, ROLE))
         except BaseException:
             self.ros.close()
             raise
@@ -422,7 +422,7 @@ class RosCentral:
     def close(self) -> None:
         """Stop the run going on, then leave the graph."""
         self.stop()
-        self._beats.__exit__()
+        self._beats.close()
         self.bus.close()
         self.ros.close()
 
