@@ -142,6 +142,11 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert not refused.results[0].successful
         assert "one of" in refused.results[0].reason
 
+        # Between runs a command is dropped (counted), not kept for the next run.
+        assert until(lambda: client.bus.subscribers(KEYS.command) >= 1)
+        client.bus.publish(KEYS.command, Command("Detection", "test"))
+        assert until(lambda: "a command with no run going on" in log.read_text())
+
         assert client.trig(f"{CENTRAL}/start") == (True, "run 1 started")
         assert until(lambda: any(not p.replan for p in client.plans))
         assert until(lambda: any(b.node == "central" for b in client.beats))
@@ -150,7 +155,6 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         assert client.trig(f"{CENTRAL}/start")[0] is False
 
         # A malformed command is dropped, the next one is taken.
-        assert until(lambda: client.bus.subscribers(KEYS.command) >= 1)
         client.bus.publish_raw(KEYS.command, b'{"type": "command", "body": {"gesture": 7}}')
         client.bus.publish(KEYS.command, Command("Detection", "test"))
         assert until(lambda: any(p.replan for p in client.plans))
@@ -190,6 +194,7 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
     assert proc.returncode == 0, out
     assert out.count("dropped a malformed message on hatp/draping/command") == 1, out
     assert "ros2: 2 run(s)" in out
+    assert "a malformed message on hatp/draping/command: 1" in out
 
 
 @pytest.mark.ros2
@@ -197,7 +202,7 @@ def test_a_scripted_run_reaches_the_goal_and_the_node_exits(
     client: Client, tmp_path: Path
 ) -> None:
     scenario = EXAMPLES / "draping" / "scenario.yaml"
-    proc, log = start_node(tmp_path, "--once", "--speed", "100", "--commands", str(scenario))
+    proc, log = start_node(tmp_path, "--once", "--speed", "60", "--commands", str(scenario))
     try:
         proc.wait(60)
     finally:

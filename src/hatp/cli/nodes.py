@@ -705,6 +705,10 @@ def run_ros2_node(console: Console, cell_dir: Path, options: Ros2Options) -> int
         + (f"last: {ended[-1].reason}" if ended else "none ended by itself"),
         highlight=False,
     )
+    drops = central.bus.drops.counts
+    if drops:
+        counts = ", ".join(f"{kind}: {n}" for kind, n in sorted(drops.items()))
+        console.print(f"ros2: dropped {counts}", highlight=False, soft_wrap=True)
     if options.once:
         return 0 if ended and ended[-1].reached_goal and not runs[-1].stopped else 1
     return 0

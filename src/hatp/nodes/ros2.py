@@ -68,7 +68,6 @@ from hatp.model.cell import Cell, load_cell
 from hatp.model.gestures import CommandKind, GestureCommand
 from hatp.planning.objective import ObjectiveKind
 from hatp.transport.bridge import EventPublisher, attach_commands, attach_heartbeats
-from hatp.transport.bus import Subscription
 from hatp.transport.heartbeat import HeartbeatThread
 from hatp.transport.keys import CellKeys, check_chunk
 from hatp.transport.ros2 import RosNode, import_interface
@@ -175,19 +174,17 @@ _LANE_ENDS = frozenset({EventKind.TASK_DONE, EventKind.TASK_FAILED, EventKind.IN
 
 @dataclasses.dataclass(eq=False)
 class _Run:
-    """One run of the central node, on an asyncio loop in a thread of its own."""
+    """One run of the central node: a task on the node's loop."""
 
-    ready: threading.Event = dataclasses.field(default_factory=threading.Event)
-    loop: asyncio.AbstractEventLoop | None = None
+    task: asyncio.Task[None] | None = None
     node: CentralNode | None = None
-    halt: asyncio.Event | None = None
-    thread: threading.Thread | None = None
+    executor: Executor | None = None
     result: RunResult | None = None
     stopped: bool = False
 
     @property
     def going(self) -> bool:
-        return self.thread is not None and self.thread.is_alive()
+        return self.task is not None and not self.task.done()
 
 
 class RosCentral:
@@ -248,9 +245,22 @@ class RosCentral:
                 self._string, f"{root}/lanes", LATCHED.profile()
             )
             self._lanes.publish(self._string(data=self.lanes.to_json()))
+            # Every run on one loop, for the node's life: the gesture, command and heartbeat
+            # subscriptions stay matched between runs (a command sent right after ~/start is
+            # not lost to a subscription still being matched).
+            self._loop = asyncio.new_event_loop()
+            self._thread = threading.Thread(
+                target=self._loop.run_forever, name="hatp-central", daemon=True
+            )
+            self._thread.start()
+            self._subs = [
+                *attach_commands(self.bus, self.keys, self._loop, self._command),
+                attach_heartbeats(self.bus, self.keys, self._loop, self._heartbeat),
+            ]
             self._beats = contextlib.ExitStack()
             self._beats.enter_context(HeartbeatThread(self.bus, self.keys, ROLE))
         except BaseException:
+            self._end_loop()
             self.ros.close()
             raise
 
@@ -308,11 +318,23 @@ class RosCentral:
 
     def send(self, label: str, source: str = SOURCE) -> tuple[bool, str]:
         """Give the running central node the command of gesture ``label``; (sent, why)."""
-        run = self.current()
-        if run is None or run.loop is None or run.node is None:
+        if self.current() is None:
             return False, "no run is going on (call ~/start)"
-        run.loop.call_soon_threadsafe(run.node.command, OperatorCommand(label, source=source))
+        self._loop.call_soon_threadsafe(self._command, OperatorCommand(label, source=source))
         return True, f"{label} sent"
+
+    def _command(self, cmd: OperatorCommand) -> None:
+        """To the running central node (on the loop); dropped, counted, between runs."""
+        run = self.current()
+        if run is None or run.node is None:
+            self.bus.drops.drop("a command with no run going on", cmd.gesture)
+        else:
+            run.node.command(cmd)
+
+    def _heartbeat(self, node: str) -> None:
+        run = self.current()
+        if run is not None and run.node is not None:
+            run.node.heartbeat(node)
 
     # --- lifecycle ----------------------------------------------------------------------------
 
@@ -324,7 +346,7 @@ class RosCentral:
 
     def start(self, timeout: float = 30.0) -> tuple[bool, str]:
         """Start a run if none is going on, with the parameters' cell and objective; (started,
-        why). Returns once the central node listens for commands."""
+        why). Returns once the central node takes commands."""
         with self._lock:
             if self.runs and self.runs[-1].going:
                 return False, "a run is going on (call ~/stop first)"
@@ -333,12 +355,11 @@ class RosCentral:
             except ModelError as exc:
                 return False, str(exc.issues[0])
             run = _Run()
-            run.thread = threading.Thread(
-                target=self._thread, args=(run, cell, config), name="hatp-run", daemon=True
-            )
             self.runs.append(run)
-            run.thread.start()
-        if not run.ready.wait(timeout):
+            begun = asyncio.run_coroutine_threadsafe(self._begin(run, cell, config), self._loop)
+        try:
+            begun.result(timeout)
+        except TimeoutError:
             return False, f"the run did not start within {timeout:g} s"
         if run.node is None:
             return False, "the run failed to start (see the node's log)"
@@ -358,54 +379,41 @@ class RosCentral:
         """End the run going on: its running primitives cancelled (a robot's goals with them),
         then a safe stop; (stopped, why)."""
         run = self.current()
-        if run is None or run.loop is None or run.halt is None:
+        if run is None:
             return False, "no run is going on"
         run.stopped = True
-        with contextlib.suppress(RuntimeError):  # its loop ended meanwhile
-            run.loop.call_soon_threadsafe(run.halt.set)
-        assert run.thread is not None
-        run.thread.join(timeout)
-        if run.thread.is_alive():
+        halted = asyncio.run_coroutine_threadsafe(_halt(run), self._loop)
+        try:
+            halted.result(timeout)
+        except TimeoutError:
             return False, f"the run did not stop within {timeout:g} s"
         return True, "stopped"
 
-    def _thread(self, run: _Run, cell: Cell, config: RunConfig) -> None:
-        try:
-            run.result = asyncio.run(self._run(run, cell, config))
-        except Exception:
-            log.exception("the run failed")
-        finally:
-            run.ready.set()
-
-    async def _run(self, run: _Run, cell: Cell, config: RunConfig) -> RunResult | None:
-        loop = asyncio.get_running_loop()
-        run.loop = loop
-        run.halt = asyncio.Event()
-        subs: list[Subscription] = []
+    async def _begin(self, run: _Run, cell: Cell, config: RunConfig) -> None:
+        """Start ``run`` on the loop; return once its central node exists or it failed."""
+        ready = asyncio.get_running_loop().create_future()
 
         def connect(node: CentralNode) -> None:
             run.node = node
-            subs.extend(attach_commands(self.bus, self.keys, loop, node.command))
-            subs.append(attach_heartbeats(self.bus, self.keys, loop, node.heartbeat))
-            run.ready.set()
+            ready.set_result(None)
 
-        executor = None if self.executor is None else self.executor(cell, config)
+        run.task = asyncio.ensure_future(self._run(run, cell, config, connect))
+        await asyncio.wait({ready, run.task}, return_when=asyncio.FIRST_COMPLETED)
+
+    async def _run(
+        self, run: _Run, cell: Cell, config: RunConfig, connect: Callable[[CentralNode], None]
+    ) -> None:
+        run.executor = None if self.executor is None else self.executor(cell, config)
         publisher = EventPublisher(self.bus, self.keys, self._on_event)
-        main = asyncio.ensure_future(run_node(cell, config, publisher, connect, executor=executor))
-        halt = asyncio.ensure_future(run.halt.wait())
         try:
-            await asyncio.wait({main, halt}, return_when=asyncio.FIRST_COMPLETED)
-            if main.done():
-                return main.result()
-            await _halt(main, run.node)
-            return None
+            run.result = await run_node(cell, config, publisher, connect, executor=run.executor)
+        except Exception:
+            log.exception("the run failed")
         finally:
-            halt.cancel()
-            for sub in subs:
-                sub.close()
-            close = getattr(executor, "close", None)
-            if callable(close):
-                close()
+            # A halted run's primitives are still cancelling their executions: _halt closes
+            # the executor once they are done.
+            if not run.stopped:
+                _close(run.executor)
 
     def _on_event(self, event: Event) -> None:
         if self.lanes.update(event):
@@ -417,23 +425,42 @@ class RosCentral:
     def finished(self) -> bool:
         """Whether a run was started and none is going on."""
         with self._lock:
-            return bool(self.runs) and not self.runs[-1].going and self.runs[-1].ready.is_set()
+            return bool(self.runs) and not self.runs[-1].going
+
+    def _end_loop(self) -> None:
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join()
+        self._loop.close()
 
     def close(self) -> None:
         """Stop the run going on, then leave the graph."""
         self.stop()
+        for sub in self._subs:
+            sub.close()
+        self._end_loop()
         self._beats.close()
         self.bus.close()
         self.ros.close()
 
 
-async def _halt(main: asyncio.Future[Any], node: CentralNode | None) -> None:
+async def _halt(run: _Run) -> None:
     """End a run from outside: the run and its running primitives cancelled (each cancels its
     execution: a robot's goal), then the safe stop journaled."""
+    node, task = run.node, run.task
+    if task is None:
+        return
     runners = [] if node is None else [a.runner for a in node.running.values() if a.runner]
-    main.cancel()
+    task.cancel()
     for runner in runners:
         runner.cancel()
-    await asyncio.gather(main, *runners, return_exceptions=True)
+    await asyncio.gather(task, *runners, return_exceptions=True)
+    _close(run.executor)
     if node is not None:
         node.emit(EventKind.SAFE_STOP, reason="stopped (~/stop)")
+
+
+def _close(executor: Executor | None) -> None:
+    """Close an executor that has a ``close`` (a ROS 2 executor's clients)."""
+    close = getattr(executor, "close", None)
+    if callable(close):
+        close()
