@@ -44,8 +44,7 @@ def _group(name: str, help: str) -> typer.Typer:
 
 
 node_app = _group(
-    "node",
-    "A node of a distributed cell as a process on Zenoh (distributed extra) or ROS 2 (ros2).",
+    "node", "A node of a distributed cell as a process on Zenoh (distributed extra) or ROS 2."
 )
 journal_app = _group("journal", "Journals of runs (hatp run --journal).")
 bench_app = _group("bench", "Benchmarks: JSON results with machine info plus a markdown table.")

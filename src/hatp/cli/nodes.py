@@ -612,9 +612,7 @@ def ros2(
     max_retries: MaxRetriesOpt = DEFAULT_MAX_RETRIES,
     max_replans: MaxReplansOpt = DEFAULT_MAX_REPLANS,
 ) -> None:
-    """The central node on the ROS 2 graph (ros2 extra): plans, events and heartbeats on
-    /hatp/CELL/ topics, gestures and commands from topics and Trigger services, ~/start and
-    ~/stop, parameters cell_dir and objective."""
+    """The central node on the ROS 2 graph (ros2 extra): /hatp/CELL/ topics, Trigger services."""
     from hatp.execution.config import RunOptions
 
     options = Ros2Options(
