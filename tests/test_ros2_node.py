@@ -135,12 +135,20 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
         )
         assert [v.string_value for v in got.values] == [str(EXAMPLES / "draping"), "makespan"]
         setp = import_interface("rcl_interfaces/srv/SetParameters")
-        value = import_interface("rcl_interfaces/msg/Parameter")(name="objective")
-        value.value.type = 4  # a string
-        value.value.string_value = "fastest"
-        refused = client.call(setp, f"{CENTRAL}/set_parameters", setp.Request(parameters=[value]))
-        assert not refused.results[0].successful
-        assert "one of" in refused.results[0].reason
+        param = import_interface("rcl_interfaces/msg/Parameter")
+
+        def set_string(name: str, text: str) -> tuple[bool, str]:
+            value = param(name=name)
+            value.value.type = 4  # a string
+            value.value.string_value = text
+            done = client.call(setp, f"{CENTRAL}/set_parameters", setp.Request(parameters=[value]))
+            return done.results[0].successful, done.results[0].reason
+
+        ok, why = set_string("objective", "fastest")
+        assert not ok and "one of" in why
+        ok, why = set_string("cell_dir", str(tmp_path / "nowhere"))
+        assert not ok and why.startswith("cell_dir")
+        assert set_string("objective", "lexicographic") == (True, "")
 
         # Between runs a command is dropped (counted), not kept for the next run.
         assert until(lambda: client.bus.subscribers(KEYS.command) >= 1)
