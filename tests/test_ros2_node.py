@@ -232,3 +232,33 @@ def test_option_errors_are_one_line_before_any_ros() -> None:
         assert result.exit_code == 2, (args, result.output)
         assert words in result.output, result.output
         assert len(result.output.strip().splitlines()) == 1, result.output
+
+
+@pytest.mark.ros2
+def test_an_executor_factory_runs_the_primitives_and_its_sensor_events_land(
+    client: Client,
+) -> None:
+    from hatp.execution.config import RunOptions
+    from hatp.execution.executor import SensorEvent
+    from hatp.execution.runner import RunConfig, simulated_cell
+    from hatp.model.cell import Cell
+    from hatp.nodes.ros2 import RosCentral, Sense
+
+    senses: list[Sense] = []
+
+    def factory(_cell: Cell, config: RunConfig, sense: Sense) -> Any:
+        senses.append(sense)
+        return simulated_cell(config)
+
+    central = RosCentral(EXAMPLES / "draping", RunOptions(speed=20), executor=factory)
+    try:
+        assert central.start() == (True, "run 1 started")
+        senses[0](SensorEvent("grasp lost: ply9", delete=frozenset({("grasped", "ply9")})))
+        assert until(lambda: "sensor" in client.kinds())
+        sensor = next(e for e in client.events if e.kind == "sensor")
+        assert sensor.data["name"] == "grasp lost: ply9"
+        assert until(lambda: "step" in client.kinds())  # the factory's executor runs the steps
+    finally:
+        central.close()
+    # Closed while its run goes on: the run is stopped safely, and says so.
+    assert until(lambda: "safe-stop" in client.kinds(), 5.0)

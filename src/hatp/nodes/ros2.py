@@ -62,7 +62,7 @@ from hatp.execution.central import CentralNode, RunResult
 from hatp.execution.commands import OperatorCommand
 from hatp.execution.config import RunOptions
 from hatp.execution.events import Event, EventKind
-from hatp.execution.executor import Executor
+from hatp.execution.executor import Executor, SensorEvent
 from hatp.execution.runner import RunConfig, run_node
 from hatp.model.cell import Cell, load_cell
 from hatp.model.gestures import CommandKind, GestureCommand
@@ -81,10 +81,15 @@ ROLE = "central"
 SOURCE = "ros2-service"
 """The source (rate limit) of commands sent through the Trigger services."""
 
-ExecutorFactory = Callable[[Cell, RunConfig], Executor]
-"""Makes a run's executor from the cell and the run's configuration. A ROS 2 executor brings its
-own :class:`~hatp.transport.ros2.RosNode`: this node's one thread blocks while a run starts or
-stops (``~/start``, ``~/stop``), and an action client's answers must not wait for it."""
+Sense = Callable[[SensorEvent], None]
+"""Hands a sensor event to the running central node (from any thread; between runs it is
+dropped and counted)."""
+
+ExecutorFactory = Callable[[Cell, RunConfig, Sense], Executor]
+"""Makes a run's executor from the cell, the run's configuration and where its sensor topics'
+events go. A ROS 2 executor brings its own :class:`~hatp.transport.ros2.RosNode`: this node's
+one thread blocks while a run starts or stops (``~/start``, ``~/stop``), and an action client's
+answers must not wait for it."""
 
 TRIGGER = "std_srvs/srv/Trigger"
 
@@ -331,6 +336,17 @@ class RosCentral:
         else:
             run.node.command(cmd)
 
+    def sense(self, event: SensorEvent) -> None:
+        """Apply a sensor event in the running central node (thread-safe; :data:`Sense`)."""
+        self._loop.call_soon_threadsafe(self._sensor, event)
+
+    def _sensor(self, event: SensorEvent) -> None:
+        run = self.current()
+        if run is None or run.node is None:
+            self.bus.drops.drop("a sensor event with no run going on", event.name)
+        else:
+            run.node.sensor(event)
+
     def _heartbeat(self, node: str) -> None:
         run = self.current()
         if run is not None and run.node is not None:
@@ -403,7 +419,7 @@ class RosCentral:
     async def _run(
         self, run: _Run, cell: Cell, config: RunConfig, connect: Callable[[CentralNode], None]
     ) -> None:
-        run.executor = None if self.executor is None else self.executor(cell, config)
+        run.executor = None if self.executor is None else self.executor(cell, config, self.sense)
         publisher = EventPublisher(self.bus, self.keys, self._on_event)
         try:
             run.result = await run_node(cell, config, publisher, connect, executor=run.executor)
