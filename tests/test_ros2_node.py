@@ -262,3 +262,17 @@ def test_an_executor_factory_runs_the_primitives_and_its_sensor_events_land(
         central.close()
     # Closed while its run goes on: the run is stopped safely, and says so.
     assert until(lambda: "safe-stop" in client.kinds(), 5.0)
+
+
+@pytest.mark.ros2
+def test_the_transport_bench_times_gestures_over_ros2_and_a_goal_round_trip() -> None:
+    from hatp.bench.transport import goal_round_trip, over_ros2
+    from hatp.model.cell import load_cell
+
+    r = over_ros2(load_cell(EXAMPLES / "draping"), "greedy", 5, 50)
+    # Every press caused a replan over ROS 2, and the burst was taken whole.
+    assert r["missed"] == 0 and r["latency_ms"]["n"] == 5
+    assert r["latency_ms"]["min"] >= r["planning_ms"]["min"] > 0
+    assert r["messages_lost"] == 0 and r["messages_per_s"] > 0
+    goals = goal_round_trip(5)
+    assert goals is not None and goals["n"] == 5 and goals["min"] > 0
