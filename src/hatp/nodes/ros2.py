@@ -228,13 +228,25 @@ class RosCentral:
         self._trigger = import_interface(TRIGGER)
         self._string = import_interface(STRING)
         root = f"/hatp/{ros_name(self.keys.cell)}"
-        # One callback thread: the fastest (see RosNode); the callbacks only hand over to the
-        # run's loop, but for ~/start and ~/stop, which wait for the run.
-        self.ros = RosNode(ROLE, namespace=root, domain_id=domain_id, threads=1)
+        # Everything to close, in the reverse order of its making (here on a failure too).
+        stack = contextlib.ExitStack()
         try:
+            # Every run on one loop, for the node's life: the gesture, command and heartbeat
+            # subscriptions stay matched between runs (a command sent right after ~/start is
+            # not lost to a subscription still being matched).
+            self._loop = asyncio.new_event_loop()
+            self._thread = threading.Thread(
+                target=self._loop.run_forever, name="hatp-central", daemon=True
+            )
+            self._thread.start()
+            stack.callback(self._end_loop)
+            # One callback thread: the fastest (see RosNode); the callbacks only hand over to
+            # the loop, but for ~/start and ~/stop, which wait for the run.
+            self.ros = RosNode(ROLE, namespace=root, domain_id=domain_id, threads=1)
+            stack.callback(self.ros.close)
             self.bus = Ros2Bus(self.ros)
+            stack.callback(self.bus.close)
             self._declare_parameters(cell_dir, options.objective)
-            self._services: list[Any] = []
             self._service("~/start", lambda: self.start())
             self._service("~/stop", lambda: self.stop())
             self._service(
@@ -250,24 +262,16 @@ class RosCentral:
                 self._string, f"{root}/lanes", LATCHED.profile()
             )
             self._lanes.publish(self._string(data=self.lanes.to_json()))
-            # Every run on one loop, for the node's life: the gesture, command and heartbeat
-            # subscriptions stay matched between runs (a command sent right after ~/start is
-            # not lost to a subscription still being matched).
-            self._loop = asyncio.new_event_loop()
-            self._thread = threading.Thread(
-                target=self._loop.run_forever, name="hatp-central", daemon=True
-            )
-            self._thread.start()
-            self._subs = [
+            for sub in (
                 *attach_commands(self.bus, self.keys, self._loop, self._command),
                 attach_heartbeats(self.bus, self.keys, self._loop, self._heartbeat),
-            ]
-            self._beats = contextlib.ExitStack()
-            self._beats.enter_context(HeartbeatThread(self.bus, self.keys, ROLE))
+            ):
+                stack.callback(sub.close)
+            stack.enter_context(HeartbeatThread(self.bus, self.keys, ROLE))
         except BaseException:
-            self._end_loop()
-            self.ros.close()
+            stack.close()
             raise
+        self._closing = stack
 
     # --- parameters ---------------------------------------------------------------------------
 
@@ -306,6 +310,7 @@ class RosCentral:
     # --- services -----------------------------------------------------------------------------
 
     def _service(self, name: str, act: Callable[[], tuple[bool, str]]) -> None:
+        # The node keeps its services until it is destroyed.
         def on_call(_request: Any, response: Any) -> Any:
             try:
                 response.success, response.message = act()
@@ -314,9 +319,7 @@ class RosCentral:
                 response.success, response.message = False, f"{type(exc).__name__}: {exc}"
             return response
 
-        self._services.append(
-            self.ros.node.create_service(self._trigger, name, on_call, callback_group=own_group())
-        )
+        self.ros.node.create_service(self._trigger, name, on_call, callback_group=own_group())
 
     def _sender(self, label: str) -> Callable[[], tuple[bool, str]]:
         return lambda: self.send(label)
@@ -451,12 +454,7 @@ class RosCentral:
     def close(self) -> None:
         """Stop the run going on, then leave the graph."""
         self.stop()
-        for sub in self._subs:
-            sub.close()
-        self._end_loop()
-        self._beats.close()
-        self.bus.close()
-        self.ros.close()
+        self._closing.close()
 
 
 async def _halt(run: _Run) -> None:
