@@ -558,6 +558,105 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     return _serve(console, "recogniser", bus_config, main, report)
 
 
+def pose(
+    cell: CellDir,
+    listen: ListenOpt = None,
+    connect: ConnectOpt = None,
+    auth: AuthOpt = None,
+    tls: TlsOpt = None,
+    replay: Annotated[
+        Path | None, typer.Option(help="Play a recorded skeleton stream (.npz).")
+    ] = None,
+    source: Annotated[
+        str | None, typer.Option(help="Video file or camera index (MediaPipe env).")
+    ] = None,
+    camera: Annotated[str, typer.Option(help="The camera name of its frames.")] = "cam0",
+    speed: Annotated[
+        float, typer.Option(help="Real-time factor of a replay.", callback=real_time_factor)
+    ] = 1.0,
+    after_plan: Annotated[
+        bool, typer.Option(help="Play once the central node made its first plan.")
+    ] = False,
+) -> None:
+    """The pose node: skeleton frames from a recording (--replay) or MediaPipe (--source)."""
+    options = PoseOptions(
+        endpoints=_endpoints(listen, connect, auth, tls),
+        replay=replay,
+        source=source,
+        camera=camera,
+        speed=speed,
+        after_plan=after_plan,
+    )
+    _exit(run_pose(console, cell, options))
+
+
+def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
+    """Play a recording until stopped, or hand over to the MediaPipe pose node; the exit code.
+
+    Raises:
+        ModelError: neither --replay nor --source, or no pose environment for --source.
+    """
+    import asyncio
+
+    from hatp.model.cell import load_cell
+    from hatp.nodes.replay import replay
+    from hatp.recognition.stream import load_recording
+    from hatp.transport.bus import Bus
+
+    if options.replay is None:
+        _pose_env(console, cell_dir, options)
+    assert options.replay is not None
+    keys = _keys(load_cell(cell_dir))
+    bus_config = options.endpoints.config("pose", keys)
+    recording = load_recording(options.replay)
+
+    async def main(bus: Bus, stop: asyncio.Event) -> int:
+        return await replay(
+            recording,
+            bus,
+            keys,
+            stop,
+            camera=options.camera,
+            speed=options.speed,
+            after_plan=options.after_plan,
+        )
+
+    return _serve(console, "pose", bus_config, main, "pose (replay): {} frames sent".format)
+
+
+def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoReturn:
+    """The MediaPipe pose node runs in its own environment: this process becomes its Python,
+    so that the signal that stops the node reaches it (one process, one signal).
+
+    Raises:
+        ModelError: no --source, or no pose environment.
+    """
+    from hatp.transport.keys import check_chunk
+
+    if options.source is None:
+        raise ModelError(Issue("the pose node needs --source VIDEO|CAMERA or --replay FILE"))
+    python = POSE_ENV / "bin" / "python"
+    if not python.exists():
+        raise ModelError(
+            Issue(f"no pose environment at {POSE_ENV}: run `make pose-env` first", field="pose")
+        )
+    listen, connect = options.endpoints.of("pose")
+    cmd = [str(python), "-m", "hatp.nodes.pose", "--source", options.source]
+    cmd += ["--cell", check_chunk(cell_dir.resolve().name), "--camera", options.camera]
+    for endpoint in connect:
+        cmd += ["--connect", endpoint]
+    for endpoint in listen:
+        cmd += ["--listen", endpoint]
+    if options.endpoints.auth is not None:
+        cmd += ["--auth-file", str(options.endpoints.auth)]
+    if options.endpoints.tls is not None:
+        cmd += ["--tls-dir", str(options.endpoints.tls)]
+    console.print("pose: " + " ".join(cmd), highlight=False)
+    sys.stdout.flush()
+    os.execv(cmd[0], cmd)
+    raise AssertionError("unreachable")  # os.execv does not return; mypy's stub says None
+
+
 @dataclass(frozen=True)
 class Ros2Options:
     """``hatp node ros2``: the central node on the ROS 2 graph.
@@ -710,105 +809,6 @@ def run_ros2_node(console: Console, cell_dir: Path, options: Ros2Options) -> int
     if options.once:
         return 0 if ended and ended[-1].reached_goal and not runs[-1].stopped else 1
     return 0
-
-
-def pose(
-    cell: CellDir,
-    listen: ListenOpt = None,
-    connect: ConnectOpt = None,
-    auth: AuthOpt = None,
-    tls: TlsOpt = None,
-    replay: Annotated[
-        Path | None, typer.Option(help="Play a recorded skeleton stream (.npz).")
-    ] = None,
-    source: Annotated[
-        str | None, typer.Option(help="Video file or camera index (MediaPipe env).")
-    ] = None,
-    camera: Annotated[str, typer.Option(help="The camera name of its frames.")] = "cam0",
-    speed: Annotated[
-        float, typer.Option(help="Real-time factor of a replay.", callback=real_time_factor)
-    ] = 1.0,
-    after_plan: Annotated[
-        bool, typer.Option(help="Play once the central node made its first plan.")
-    ] = False,
-) -> None:
-    """The pose node: skeleton frames from a recording (--replay) or MediaPipe (--source)."""
-    options = PoseOptions(
-        endpoints=_endpoints(listen, connect, auth, tls),
-        replay=replay,
-        source=source,
-        camera=camera,
-        speed=speed,
-        after_plan=after_plan,
-    )
-    _exit(run_pose(console, cell, options))
-
-
-def run_pose(console: Console, cell_dir: Path, options: PoseOptions) -> int:
-    """Play a recording until stopped, or hand over to the MediaPipe pose node; the exit code.
-
-    Raises:
-        ModelError: neither --replay nor --source, or no pose environment for --source.
-    """
-    import asyncio
-
-    from hatp.model.cell import load_cell
-    from hatp.nodes.replay import replay
-    from hatp.recognition.stream import load_recording
-    from hatp.transport.bus import Bus
-
-    if options.replay is None:
-        _pose_env(console, cell_dir, options)
-    assert options.replay is not None
-    keys = _keys(load_cell(cell_dir))
-    bus_config = options.endpoints.config("pose", keys)
-    recording = load_recording(options.replay)
-
-    async def main(bus: Bus, stop: asyncio.Event) -> int:
-        return await replay(
-            recording,
-            bus,
-            keys,
-            stop,
-            camera=options.camera,
-            speed=options.speed,
-            after_plan=options.after_plan,
-        )
-
-    return _serve(console, "pose", bus_config, main, "pose (replay): {} frames sent".format)
-
-
-def _pose_env(console: Console, cell_dir: Path, options: PoseOptions) -> NoReturn:
-    """The MediaPipe pose node runs in its own environment: this process becomes its Python,
-    so that the signal that stops the node reaches it (one process, one signal).
-
-    Raises:
-        ModelError: no --source, or no pose environment.
-    """
-    from hatp.transport.keys import check_chunk
-
-    if options.source is None:
-        raise ModelError(Issue("the pose node needs --source VIDEO|CAMERA or --replay FILE"))
-    python = POSE_ENV / "bin" / "python"
-    if not python.exists():
-        raise ModelError(
-            Issue(f"no pose environment at {POSE_ENV}: run `make pose-env` first", field="pose")
-        )
-    listen, connect = options.endpoints.of("pose")
-    cmd = [str(python), "-m", "hatp.nodes.pose", "--source", options.source]
-    cmd += ["--cell", check_chunk(cell_dir.resolve().name), "--camera", options.camera]
-    for endpoint in connect:
-        cmd += ["--connect", endpoint]
-    for endpoint in listen:
-        cmd += ["--listen", endpoint]
-    if options.endpoints.auth is not None:
-        cmd += ["--auth-file", str(options.endpoints.auth)]
-    if options.endpoints.tls is not None:
-        cmd += ["--tls-dir", str(options.endpoints.tls)]
-    console.print("pose: " + " ".join(cmd), highlight=False)
-    sys.stdout.flush()
-    os.execv(cmd[0], cmd)
-    raise AssertionError("unreachable")  # os.execv does not return; mypy's stub says None
 
 
 # --- hatp up ----------------------------------------------------------------------------------
