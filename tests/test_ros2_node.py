@@ -205,10 +205,31 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
     assert "a malformed message on hatp/draping/command: 1" in out
 
 
+def _threads(events: list[JournalEvent]) -> dict[str, list[tuple[str, str | None]]]:
+    """Events as threads real time cannot reorder (as tests/test_distributed.py compares):
+    each task's own events in order, and the plans, commands and each ply's sensor readings."""
+    out: dict[str, list[tuple[str, str | None]]] = {}
+    for e in events:
+        if e.kind in ("node-alive", "node-silent"):
+            continue
+        if e.task is not None:
+            thread = e.task
+        elif e.kind == "sensor":
+            thread = "sensor " + str(e.data.get("name", "")).rpartition(": ")[2]
+        else:
+            thread = e.kind
+        out.setdefault(thread, []).append((e.kind, e.task))
+    return out
+
+
 @pytest.mark.ros2
-def test_a_scripted_run_reaches_the_goal_and_the_node_exits(
+def test_a_scripted_run_over_ros2_gives_the_in_process_events_and_the_node_exits(
     client: Client, tmp_path: Path
 ) -> None:
+    from hatp.execution.config import RunOptions
+    from hatp.execution.runner import run_cell
+    from hatp.model.cell import load_cell
+
     scenario = EXAMPLES / "draping" / "scenario.yaml"
     proc, log = start_node(tmp_path, "--once", "--speed", "60", "--commands", str(scenario))
     try:
@@ -220,6 +241,14 @@ def test_a_scripted_run_reaches_the_goal_and_the_node_exits(
     assert until(lambda: "goal" in client.kinds(), 5.0), out
     gestures = [e.data["gesture"] for e in client.events if e.kind == "command"]
     assert gestures == ["DrapeNext", "Inspection", "TakePicture"]
+    # The same run in simulated time, in this process: the same tasks, recoveries and
+    # commands, in the same order per thread.
+    cell = load_cell(EXAMPLES / "draping")
+    reference = run_cell(cell, RunOptions(commands=scenario).config(cell))
+    assert reference.reached_goal
+    expected = [JournalEvent.from_event(e) for e in reference.events]
+    assert _threads(client.events) == _threads(expected)
+    assert "recovery" in client.kinds()
 
 
 def test_option_errors_are_one_line_before_any_ros() -> None:
