@@ -454,7 +454,9 @@ class Ros2Bus(Bus):
 
     def request(self, key: str, message: Message, timeout: float = 5.0) -> Message:
         """Publish a request on ``<topic>/request`` once a service listens and answers, and wait
-        for the reply with its id.
+        for the reply with its id. It blocks: never call it from a callback of the bus's own
+        node (the reply comes through that node's callbacks); an asyncio node uses
+        :meth:`arequest`.
 
         Raises:
             TransportError: no service matched within ``timeout``, no reply came, or the reply
