@@ -149,3 +149,22 @@ def test_a_bus_on_a_given_node_leaves_the_node_open() -> None:
         node.node.create_publisher(string, "/hatp/test/after", 10)
         with pytest.raises(TransportError, match="closed"):
             bus.publish(KEYS.command, Command("x"))
+
+
+def test_the_planner_service_answers_over_ros2_with_a_checked_plan(
+    buses: tuple[Ros2Bus, Ros2Bus],
+) -> None:
+    from hatp.bench.transport import replan_snapshot
+    from hatp.model.cell import load_cell
+    from hatp.nodes.planner import BusPlanService, PlannerService
+    from hatp.planning.replan import Planner
+    from hatp.planning.solvers.registry import get_solver
+    from tests.conftest import EXAMPLES
+
+    a, b = buses
+    cell = load_cell(EXAMPLES / "draping")
+    b.serve(KEYS.planner, PlannerService(Planner(cell, get_solver("greedy"))))
+    checker = Planner(cell, get_solver("greedy"))
+    snapshot = replan_snapshot(cell, checker)
+    plan = BusPlanService(a, KEYS, checker, 10.0).replan(snapshot)
+    assert {e.task for e in plan.tasks}.isdisjoint(snapshot.done)
