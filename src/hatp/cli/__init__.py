@@ -11,7 +11,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.view``: the live view, one line per event, the summary (``run`` and ``up``)
 - ``hatp.cli.serve``: ``serve``
 - ``hatp.cli.journal``: ``journal show``
-- ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose``, ``up``
+- ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose|ros2``, ``up``
 - ``hatp.cli.ros2``: ``node fake-robot``
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
 - ``hatp.cli.bags``: ``import-bag``
@@ -45,7 +45,9 @@ def _group(name: str, help: str) -> typer.Typer:
     return group
 
 
-node_app = _group("node", "A node of a distributed cell as a process on Zenoh (distributed extra).")
+node_app = _group(
+    "node", "A node of a distributed cell as a process on Zenoh (distributed extra) or ROS 2."
+)
 journal_app = _group("journal", "Journals of runs (hatp run --journal).")
 bench_app = _group("bench", "Benchmarks: JSON results with machine info plus a markdown table.")
 
@@ -61,6 +63,7 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (node_app, "sim-cell", nodes.sim_cell),
     (node_app, "recogniser", nodes.recogniser),
     (node_app, "pose", nodes.pose),
+    (node_app, "ros2", nodes.ros2),
     (node_app, "fake-robot", ros2.fake_robot),
     (app, "up", nodes.up),
     (journal_app, "show", journal.show),
