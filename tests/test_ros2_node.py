@@ -251,11 +251,40 @@ def test_a_scripted_run_over_ros2_gives_the_in_process_events_and_the_node_exits
     assert "recovery" in client.kinds()
 
 
+@pytest.mark.ros2
+def test_with_bindings_the_node_drives_the_fake_robot_to_the_goal(
+    client: Client, tmp_path: Path
+) -> None:
+    # hatp on the ROS graph and the robot behind ROS 2 actions: the node's runs go through the
+    # ROS 2 executor (the fake robot, its own process, plays the scenario's robot faults).
+    from tests.test_ros2_executor import BINDINGS, robot
+
+    scenario = str(EXAMPLES / "draping" / "scenario.yaml")
+    with robot(60.0, "--commands", scenario) as fake:
+        proc, log = start_node(
+            tmp_path, "--once", "--speed", "60", "--commands", scenario, "--bindings", str(BINDINGS)
+        )
+        try:
+            proc.wait(90)
+        finally:
+            stop_process(proc)
+    out = log.read_text()
+    assert proc.returncode == 0, out
+    assert until(lambda: "goal" in client.kinds(), 5.0), out
+    goals = [ln for ln in fake.lines if "fake-robot: done" in ln or "fake-robot: failed" in ln]
+    assert len(goals) >= 10, fake.lines  # the robot's primitives ran on the fake robot
+    assert [e.data["gesture"] for e in client.events if e.kind == "command"] == [
+        "DrapeNext",
+        "Inspection",
+        "TakePicture",
+    ]
+
+
 def test_option_errors_are_one_line_before_any_ros() -> None:
     draping = str(EXAMPLES / "draping")
     for args, words in [
         (["node", "ros2", draping, "--watch", "cell"], "expected NODE=SECONDS"),
-        (["node", "ros2", draping, "--bindings", "ros2.yaml"], "not wired"),
+        (["node", "ros2", draping, "--bindings", "nope.yaml"], "nope.yaml: cannot read"),
     ]:
         result = CliRunner().invoke(app, args)
         assert result.exit_code == 2, (args, result.output)
@@ -267,30 +296,55 @@ def test_option_errors_are_one_line_before_any_ros() -> None:
 def test_an_executor_factory_runs_the_primitives_and_its_sensor_events_land(
     client: Client,
 ) -> None:
+    import asyncio
+    from dataclasses import dataclass, field
+
+    from hatp.execution.central import CentralNode
     from hatp.execution.config import RunOptions
-    from hatp.execution.executor import SensorEvent
+    from hatp.execution.executor import Executor, SensorEvent
     from hatp.execution.runner import RunConfig, simulated_cell
     from hatp.model.cell import Cell
-    from hatp.nodes.ros2 import RosCentral, Sense
+    from hatp.nodes.ros2 import RosCentral
 
-    senses: list[Sense] = []
+    @dataclass
+    class Setup:
+        executor: Executor
+        config: RunConfig
+        nodes: list[tuple[CentralNode, asyncio.AbstractEventLoop]] = field(default_factory=list)
+        closed: int = 0
 
-    def factory(_cell: Cell, config: RunConfig, sense: Sense) -> Any:
-        senses.append(sense)
-        return simulated_cell(config)
+        def on_node(self, central: CentralNode) -> None:
+            self.nodes.append((central, asyncio.get_running_loop()))
+
+        def close(self) -> None:
+            self.closed += 1
+
+    setups: list[Setup] = []
+
+    def factory(_cell: Cell, config: RunConfig) -> Setup:
+        setups.append(Setup(simulated_cell(config), config))
+        return setups[-1]
 
     central = RosCentral(EXAMPLES / "draping", RunOptions(speed=20), executor=factory)
     try:
         assert central.start() == (True, "run 1 started")
-        senses[0](SensorEvent("grasp lost: ply9", delete=frozenset({("grasped", "ply9")})))
-        assert until(lambda: "sensor" in client.kinds())
-        sensor = next(e for e in client.events if e.kind == "sensor")
-        assert sensor.data["name"] == "grasp lost: ply9"
-        assert until(lambda: "step" in client.kinds())  # the factory's executor runs the steps
+        [(node, loop)] = setups[0].nodes
+        # The factory's executor runs the steps (and the client hears the node by then).
+        assert until(lambda: "step" in client.kinds())
+        event = SensorEvent("grasp lost: ply9", delete=frozenset({("grasped", "ply9")}))
+        loop.call_soon_threadsafe(node.sensor, event)
+        # Among the simulated cell's own sensor events (a ply detected).
+        assert until(
+            lambda: any(
+                e.kind == "sensor" and e.data["name"] == "grasp lost: ply9"
+                for e in list(client.events)
+            )
+        )
     finally:
         central.close()
-    # Closed while its run goes on: the run is stopped safely, and says so.
+    # Closed while its run goes on: the run is stopped safely, and says so; the setup closed.
     assert until(lambda: "safe-stop" in client.kinds(), 5.0)
+    assert setups[0].closed == 1
 
 
 @pytest.mark.ros2

@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from hatp.execution.runner import RunConfig
     from hatp.model.cell import Cell
     from hatp.nodes.process import NodeMain
-    from hatp.nodes.ros2 import ExecutorFactory
+    from hatp.nodes.ros2 import ExecutorFactory, RunSetup
     from hatp.transport.keys import CellKeys
     from hatp.transport.zenoh_bus import ZenohConfig
 
@@ -778,18 +778,24 @@ def ros2(
     _exit(run_ros2_node(console, cell, options))
 
 
-def ros2_executor(bindings: Path) -> ExecutorFactory:
-    """The executor factory of a ROS 2 bindings file (the ROS 2 executor).
+def ros2_executor(bindings: Path, cell_dir: Path) -> ExecutorFactory:
+    """The executor factory of a ROS 2 bindings file: each run drives the bound primitives
+    over ROS 2 (:func:`~hatp.execution.ros2.open_ros2_run`), the file read again for the run's
+    cell (the ``cell_dir`` parameter may have changed it).
 
     Raises:
-        ModelError: the ROS 2 executor is not part of this hatp.
+        ModelError: the bindings file does not fit the cell (checked before the node starts).
     """
-    raise ModelError(
-        Issue(
-            f"{bindings}: the ROS 2 executor (hatp.execution.ros2) is not wired to this node yet",
-            field="--bindings",
-        )
-    )
+    from hatp.execution.ros2 import open_ros2_run
+    from hatp.model.bindings import load_bindings
+    from hatp.model.cell import load_cell
+
+    load_bindings(bindings, load_cell(cell_dir))
+
+    def factory(cell: Cell, config: RunConfig) -> RunSetup:
+        return open_ros2_run(cell, config, load_bindings(bindings, cell), "hatp_central_executor")
+
+    return factory
 
 
 def run_ros2_node(console: Console, cell_dir: Path, options: Ros2Options) -> int:
@@ -806,7 +812,7 @@ def run_ros2_node(console: Console, cell_dir: Path, options: Ros2Options) -> int
     from hatp.nodes.ros2 import RosCentral
     from hatp.transport.ros2 import RosUnavailable
 
-    factory = None if options.bindings is None else ros2_executor(options.bindings)
+    factory = None if options.bindings is None else ros2_executor(options.bindings, cell_dir)
     try:
         central = RosCentral(
             cell_dir,

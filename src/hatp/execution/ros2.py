@@ -632,29 +632,48 @@ class Ros2Executor(Executor):
 # --- a run --------------------------------------------------------------------------------------
 
 
-def run_over_ros2(
-    cell: Cell,
-    config: RunConfig,
-    bindings_path: Path,
-    listener: Callable[[Event], None] | None = None,
-    *,
-    node_name: str = "hatp_executor",
-    on_absent: Callable[[list[str]], None] | None = None,
-) -> RunResult:
-    """Run ``cell`` on the wall clock with its robot primitives over ROS 2.
+@dataclass
+class Ros2Run:
+    """One run's ROS 2 side: the executor on a node of its own, and the run's configuration as
+    the bindings change it.
 
-    The fallback (the simulated cell) takes the run's faults, but of the scenario's scripted
-    faults only those on primitives no binding runs: the others are the robot's (give the
-    scenario to the fake robot, ``hatp node fake-robot --scenario``). The liveness topic's
-    deadline joins the run's deadlines.
+    Attributes:
+        executor: The executor (:meth:`Ros2Executor.attach` it to the central node).
+        config: The run's configuration: of the scenario's scripted faults only those on
+            primitives no binding runs (the others are the robot's), and the liveness topic's
+            deadline among the watched nodes'.
+        ros: The executor's ROS 2 node (its own: an action client's answers never wait for
+            another node's callbacks).
+        absent: The bound servers not available when the run was set up.
+    """
+
+    executor: Ros2Executor
+    config: RunConfig
+    ros: RosNode
+    absent: list[str]
+
+    def on_node(self, central: CentralNode) -> None:
+        """Connect the executor to the run's central node (on its loop, before it runs)."""
+        self.executor.attach(central)
+
+    def close(self) -> None:
+        """Leave the ROS graph."""
+        self.ros.close()
+
+
+def open_ros2_run(
+    cell: Cell, config: RunConfig, bindings: Bindings, node_name: str = "hatp_executor"
+) -> Ros2Run:
+    """Set a run up to drive the bound primitives over ROS 2 (the fallback, the simulated cell,
+    runs the others); waits up to the bindings' ``connect_timeout`` for the servers.
 
     Raises:
-        ModelError: the bindings file or an interface it names is wrong.
+        ModelError: the run is not on the wall clock, or an interface the bindings name is
+            wrong.
         RosUnavailable: rclpy is not installed.
     """
-    from hatp.execution.runner import run_node, simulated_cell
+    from hatp.execution.runner import simulated_cell
 
-    bindings = load_bindings(bindings_path, cell)
     if not config.realtime:
         raise ModelError(Issue("a ROS 2 run is on the wall clock: use --realtime", field="--ros2"))
     own = tuple(f for f in config.scenario.faults if not _bound_fault(cell, bindings, f.primitive))
@@ -666,13 +685,40 @@ def run_over_ros2(
     try:
         executor = Ros2Executor(bindings, cell, simulated_cell(config), ros)
         absent = executor.wait_for_servers(bindings.connect_timeout)
-        if absent:
-            log.warning("not available after %g s: %s", bindings.connect_timeout, ", ".join(absent))
-            if on_absent is not None:
-                on_absent(absent)
-        return asyncio.run(run_node(cell, config, listener, executor.attach, executor))
-    finally:
+    except BaseException:
         ros.close()
+        raise
+    if absent:
+        log.warning("not available after %g s: %s", bindings.connect_timeout, ", ".join(absent))
+    return Ros2Run(executor, config, ros, absent)
+
+
+def run_over_ros2(
+    cell: Cell,
+    config: RunConfig,
+    bindings_path: Path,
+    listener: Callable[[Event], None] | None = None,
+    *,
+    node_name: str = "hatp_executor",
+    on_absent: Callable[[list[str]], None] | None = None,
+) -> RunResult:
+    """Run ``cell`` on the wall clock with its robot primitives over ROS 2
+    (:func:`open_ros2_run`: give the scenario's scripted faults of bound primitives to the
+    robot, ``hatp node fake-robot --commands``).
+
+    Raises:
+        ModelError: the bindings file or an interface it names is wrong.
+        RosUnavailable: rclpy is not installed.
+    """
+    from hatp.execution.runner import run_node
+
+    run = open_ros2_run(cell, config, load_bindings(bindings_path, cell), node_name)
+    try:
+        if run.absent and on_absent is not None:
+            on_absent(run.absent)
+        return asyncio.run(run_node(cell, run.config, listener, run.on_node, run.executor))
+    finally:
+        run.close()
 
 
 def _bound_fault(cell: Cell, bindings: Bindings, primitive: str) -> bool:

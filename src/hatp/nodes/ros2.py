@@ -54,7 +54,7 @@ import logging
 import threading
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
@@ -62,7 +62,7 @@ from hatp.execution.central import CentralNode, RunResult
 from hatp.execution.commands import OperatorCommand
 from hatp.execution.config import RunOptions
 from hatp.execution.events import Event, EventKind
-from hatp.execution.executor import Executor, SensorEvent
+from hatp.execution.executor import Executor
 from hatp.execution.runner import RunConfig, run_node
 from hatp.model.cell import Cell, load_cell
 from hatp.model.gestures import CommandKind, GestureCommand
@@ -81,15 +81,30 @@ ROLE = "central"
 SOURCE = "ros2-service"
 """The source (rate limit) of commands sent through the Trigger services."""
 
-Sense = Callable[[SensorEvent], None]
-"""Hands a sensor event to the running central node (from any thread; between runs it is
-dropped and counted)."""
+class RunSetup(Protocol):
+    """A run's executor as a factory sets it up (:class:`~hatp.execution.ros2.Ros2Run`)."""
 
-ExecutorFactory = Callable[[Cell, RunConfig, Sense], Executor]
-"""Makes a run's executor from the cell, the run's configuration and where its sensor topics'
-events go. A ROS 2 executor brings its own :class:`~hatp.transport.ros2.RosNode`: this node's
-one thread blocks while a run starts or stops (``~/start``, ``~/stop``), and an action client's
-answers must not wait for it."""
+    @property
+    def executor(self) -> Executor:
+        """Runs the primitives."""
+
+    @property
+    def config(self) -> RunConfig:
+        """The run's configuration as the executor changes it (its watched nodes, the faults
+        it leaves to the simulated cell)."""
+
+    def on_node(self, central: CentralNode) -> None:
+        """Connect to the run's central node (on its loop, before it runs: sensor events,
+        heartbeats, progress)."""
+
+    def close(self) -> None:
+        """Release what the run used (once its primitives have ended)."""
+
+
+ExecutorFactory = Callable[[Cell, RunConfig], RunSetup]
+"""Sets a run's executor up from the cell and the run's configuration. A ROS 2 executor brings
+its own :class:`~hatp.transport.ros2.RosNode`: this node's one thread blocks while a run starts
+or stops (``~/start``, ``~/stop``), and an action client's answers must not wait for it."""
 
 TRIGGER = "std_srvs/srv/Trigger"
 
@@ -183,7 +198,7 @@ class _Run:
 
     task: asyncio.Task[None] | None = None
     node: CentralNode | None = None
-    executor: Executor | None = None
+    setup: RunSetup | None = None
     result: RunResult | None = None
     stopped: bool = False
 
@@ -339,17 +354,6 @@ class RosCentral:
         else:
             run.node.command(cmd)
 
-    def sense(self, event: SensorEvent) -> None:
-        """Apply a sensor event in the running central node (thread-safe; :data:`Sense`)."""
-        self._loop.call_soon_threadsafe(self._sensor, event)
-
-    def _sensor(self, event: SensorEvent) -> None:
-        run = self.current()
-        if run is None or run.node is None:
-            self.bus.drops.drop("a sensor event with no run going on", event.name)
-        else:
-            run.node.sensor(event)
-
     def _heartbeat(self, node: str) -> None:
         run = self.current()
         if run is not None and run.node is not None:
@@ -422,17 +426,27 @@ class RosCentral:
     async def _run(
         self, run: _Run, cell: Cell, config: RunConfig, connect: Callable[[CentralNode], None]
     ) -> None:
-        run.executor = None if self.executor is None else self.executor(cell, config, self.sense)
+        executor = None
+        if self.executor is not None:
+            # Off the loop: setting up waits for the robot's servers.
+            run.setup = await asyncio.to_thread(self.executor, cell, config)
+            config, executor = run.setup.config, run.setup.executor
+
+        def on_node(node: CentralNode) -> None:
+            if run.setup is not None:
+                run.setup.on_node(node)
+            connect(node)
+
         publisher = EventPublisher(self.bus, self.keys, self._on_event)
         try:
-            run.result = await run_node(cell, config, publisher, connect, executor=run.executor)
+            run.result = await run_node(cell, config, publisher, on_node, executor=executor)
         except Exception:
             log.exception("the run failed")
         finally:
             # A halted run's primitives are still cancelling their executions: _halt closes
             # the executor once they are done.
-            if not run.stopped:
-                _close(run.executor)
+            if not run.stopped and run.setup is not None:
+                run.setup.close()
 
     def _on_event(self, event: Event) -> None:
         if self.lanes.update(event):
@@ -468,13 +482,8 @@ async def _halt(run: _Run) -> None:
     for runner in runners:
         runner.cancel()
     await asyncio.gather(task, *runners, return_exceptions=True)
-    _close(run.executor)
+    if run.setup is not None:
+        run.setup.close()
     if node is not None:
         node.emit(EventKind.SAFE_STOP, reason="stopped (~/stop)")
 
-
-def _close(executor: Executor | None) -> None:
-    """Close an executor that has a ``close`` (a ROS 2 executor's clients)."""
-    close = getattr(executor, "close", None)
-    if callable(close):
-        close()
