@@ -4,17 +4,23 @@ from __future__ import annotations
 
 import itertools
 import math
+from pathlib import Path
 
 from hypothesis import given, settings
+from typer.testing import CliRunner
 
 from hatp.bench.instances import draping_instance
+from hatp.cli import app
 from hatp.planning.objective import Objective, ObjectiveKind, cost_terms
 from hatp.planning.pareto import pareto_front
 from hatp.planning.plan import ProofStatus, decode
 from hatp.planning.problem import SchedulingProblem
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.enumerate import EnumerateSolver
+from tests.conftest import edit
 from tests.test_solvers import check_plan, problems
+
+runner = CliRunner()
 
 
 def _brute_force_front(problem: SchedulingProblem) -> list[tuple[float, float]]:
@@ -79,3 +85,21 @@ def test_front_out_of_time_is_partial_but_valid() -> None:
     assert front and all(p.info["pareto"] == "partial" for p in front)
     for plan in front:
         check_plan(problem, plan)
+    points = [(p.terms.effort, p.terms.makespan) for p in front if p.terms]
+    for a, b in itertools.permutations(points, 2):
+        assert not (a[0] <= b[0] and a[1] <= b[1]), "a listed point dominates another"
+
+
+def test_cli_says_whether_the_front_is_proven_or_partial(draping_copy: Path) -> None:
+    proven = runner.invoke(app, ["plan", str(draping_copy), "--pareto", "--time-limit", "60"])
+    assert proven.exit_code == 0, proven.output
+    assert "proven front" in proven.output and "partial" not in proven.output
+    edit(
+        draping_copy / "process.yaml",
+        "ply: [ply1, ply2, ply3, ply4, ply5]",
+        "ply: [ply1, ply2, ply3, ply4, ply5, ply6, ply7, ply8]",
+    )
+    partial = runner.invoke(app, ["plan", str(draping_copy), "--pareto", "--time-limit", "0.05"])
+    assert partial.exit_code == 0, partial.output
+    assert "partial front (budget 0.05 s)" in partial.output
+    assert "proven front" not in partial.output

@@ -8,7 +8,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import pytest
 from hypothesis import example, given, settings
@@ -18,7 +18,7 @@ from hatp.bench.instances import draping_instance, layered_instance
 from hatp.errors import PlanningError
 from hatp.model.cell import load_cell
 from hatp.planning.objective import Objective, ObjectiveKind, cost_terms
-from hatp.planning.plan import Plan, ProofStatus, decode
+from hatp.planning.plan import Plan, PlannedTask, ProofStatus, decode
 from hatp.planning.problem import (
     INITIAL,
     Agent,
@@ -163,25 +163,31 @@ def check_plan(problem: SchedulingProblem, plan: Plan, eps: float = 1e-9) -> Non
             assert entry.start >= problem.agent_ready.get(agent, 0.0) - eps
         for p in problem.predecessors[k]:
             assert by_name[problem.tasks[p].name].end <= entry.start + eps, "precedence"
-    effort = 0.0
     for agent in Agent:
         lane = [t for t in plan.tasks if agent in t.mode.agents]  # plan order = lane order
         for a, b in itertools.pairwise(lane):
             assert a.end <= b.start + eps, f"{agent} overlaps {a.task} and {b.task}"
-        sign = 1.0 if agent is Agent.HUMAN else -1.0
-        prev = INITIAL
-        for t in lane:
-            k = problem.index[t.task]
-            effort += sign * problem.transitions.get((agent, prev, k), 0.0)
-            prev = k
-    for t in plan.tasks:
-        node = problem.tasks[problem.index[t.task]]
-        e = node.option(t.mode).effort
-        effort += -e if t.mode is Mode.ROBOT else e
     assert plan.terms is not None
-    assert math.isclose(plan.terms.effort, effort, abs_tol=1e-6)
+    assert math.isclose(plan.terms.effort, reference_effort(problem, plan.tasks), abs_tol=1e-6)
     makespan = max([problem.start, *(t.end for t in plan.tasks)])
     assert math.isclose(plan.terms.makespan, makespan, abs_tol=1e-9)
+
+
+def reference_effort(problem: SchedulingProblem, entries: Sequence[PlannedTask]) -> float:
+    """Eq. (1) of a schedule whose entries are in lane order: human and joint task efforts minus
+    robot task efforts, plus every transition of either agent (a transition is always a cost)."""
+    effort = 0.0
+    for agent in Agent:
+        prev = INITIAL
+        for t in entries:
+            if agent in t.mode.agents:
+                k = problem.index[t.task]
+                effort += problem.transitions.get((agent, prev, k), 0.0)
+                prev = k
+    for t in entries:
+        e = problem.tasks[problem.index[t.task]].option(t.mode).effort
+        effort += -e if t.mode is Mode.ROBOT else e
+    return effort
 
 
 def keys_equal(a: Iterable[float], b: Iterable[float], tol: float = 1e-6) -> bool:
@@ -480,3 +486,58 @@ def test_auto_answers_large_instances_once_within_the_gap_target() -> None:
         assert plan.gap is not None and plan.gap <= GAP_TARGET, kind
         assert plan.bound is not None and plan.cost is not None
         assert plan.bound <= plan.cost + 1e-6
+
+
+@st.composite
+def costly_robot_transition_problems(draw: st.DrawFn) -> SchedulingProblem:
+    """Random small problems whose robot transitions (20-60 effort points, on about half the
+    lane successions) outweigh every task effort, so they decide the plan: a solver that
+    subtracted them would seek them."""
+    base = draw(problems(max_tasks=5, max_leaves=2_000))
+    n = len(base)
+    transitions = {key: w for key, w in base.transitions.items() if key[0] is Agent.HUMAN}
+    for i in range(INITIAL, n):
+        for j in range(n):
+            if i != j and draw(st.booleans()):
+                transitions[(Agent.ROBOT, i, j)] = draw(st.integers(40, 120)) / 2
+    return SchedulingProblem(base.tasks, base.precedence, transitions, base.agent_ready, base.start)
+
+
+def _brute_force_effort(problem: SchedulingProblem) -> float:
+    """The least Eq. (1) effort over every topological order and mode assignment, costed by
+    :func:`reference_effort` (not by the solvers' code)."""
+    best = math.inf
+    n = len(problem)
+    for order in itertools.permutations(range(n)):
+        pos = {k: i for i, k in enumerate(order)}
+        if any(pos[i] > pos[j] for i, j in problem.precedence):
+            continue
+        for modes in itertools.product(*(problem.tasks[k].modes for k in order)):
+            best = min(best, reference_effort(problem, decode(problem, order, modes)))
+    return best
+
+
+@settings(max_examples=60, deadline=None)
+@given(costly_robot_transition_problems())
+def test_robot_transitions_are_a_cost_in_every_solver(problem: SchedulingProblem) -> None:
+    effort = Objective(ObjectiveKind.EFFORT)
+    options = SolveOptions(objective=effort, time_limit=20.0)
+    best = _brute_force_effort(problem)
+    for name in ("exact", "enumerate", "cpsat", "auto"):
+        plan = get_solver(name).solve(problem, options)
+        check_plan(problem, plan)
+        assert plan.status is ProofStatus.OPTIMAL, name
+        assert plan.terms is not None
+        assert math.isclose(plan.terms.effort, best, abs_tol=1e-6), name
+    greedy = GreedySolver().solve(problem, options)
+    check_plan(problem, greedy)
+    assert greedy.terms is not None and greedy.terms.effort >= best - 1e-6
+    # a transition that costs nothing more can only make the optimum cheaper, never dearer
+    free = {key: w for key, w in problem.transitions.items() if key[0] is Agent.HUMAN}
+    relieved = ExactSolver().solve(
+        SchedulingProblem(
+            problem.tasks, problem.precedence, free, problem.agent_ready, problem.start
+        ),
+        options,
+    )
+    assert relieved.terms is not None and relieved.terms.effort <= best + 1e-6

@@ -78,8 +78,8 @@ def plan(
     console.print(
         f"objective {objective.value}: cost {result.cost:.3f} | effort (Eq. 1) {terms.effort:.2f} "
         f"= human {terms.human_effort:.2f} + joint {terms.joint_effort:.2f} - robot "
-        f"{terms.robot_effort:.2f} | makespan {terms.makespan:.1f}s | human busy "
-        f"{terms.human_time:.1f}s"
+        f"{terms.robot_effort:.2f} + robot transitions {terms.robot_transitions:.2f} | makespan "
+        f"{terms.makespan:.1f}s | human busy {terms.human_time:.1f}s"
     )
     console.print(
         f"solver {result.solver}: [bold]{result.status.value}[/bold]{gap} in "
@@ -103,7 +103,9 @@ def _pareto(problem: SchedulingProblem, options: SolveOptions) -> None:
     from hatp.planning.pareto import pareto_front
 
     front = pareto_front(problem, options)
-    t = Table(title=f"Pareto front of effort against makespan ({len(front)} plans)")
+    proven = all(p.info.get("pareto") == "proven" for p in front)
+    kind = "proven front" if proven else f"partial front (budget {options.time_limit:g} s)"
+    t = Table(title=f"Pareto front of effort against makespan: {kind}, {len(front)} plans")
     for col in ("#", "effort (Eq. 1)", "makespan (s)", "human effort", "human time (s)"):
         t.add_column(col, justify="right")
     for k, p in enumerate(front, 1):
@@ -116,3 +118,11 @@ def _pareto(problem: SchedulingProblem, options: SolveOptions) -> None:
             f"{p.terms.human_time:.1f}",
         )
     console.print(t)
+    if proven:
+        console.print("proven front: every Pareto-optimal trade-off, none listed is dominated")
+    else:
+        console.print(
+            f"[yellow]partial front (budget {options.time_limit:g} s)[/yellow]: the budget ran "
+            "out before the front was proven; each point is a valid plan, none dominates another "
+            "listed, but a plan not found may dominate some (raise --time-limit)"
+        )

@@ -1,9 +1,12 @@
 """Objectives and cost terms.
 
-Effort follows Eq. (1) of the reference paper: ``C = sum of human weights + sum of joint weights -
-sum of robot weights``, where a task's weight in a lane is its effort in the chosen mode plus the
-agent's transition effort into it. Makespan is the end of the last task, human and robot working
-in parallel.
+Effort follows Eq. (1) of the reference paper: ``C = sum of human efforts + sum of joint efforts -
+sum of robot efforts + sum of transition efforts``. A task's effort counts with its lane's sign (the
+robot doing a task relieves the operator, so its load is subtracted); a transition effort (what an
+agent spends between two tasks: the operator's walk back to the table, the robot's tool change) is
+a cost for every agent and always adds. Subtracting the robot's transitions, as reading Eq. (1)
+with transitions inside the robot's weights would, rewards the planner for making the robot move
+needlessly. Makespan is the end of the last task, human and robot working in parallel.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ class ObjectiveKind(StrEnum):
     """What a plan minimises."""
 
     EFFORT = "effort"
-    """Eq. (1): human + joint - robot effort (transitions included)."""
+    """Eq. (1): human + joint - robot effort, plus every agent's transition efforts."""
     MAKESPAN = "makespan"
     """End time of the last task."""
     WEIGHTED = "weighted"
@@ -37,11 +40,14 @@ class CostTerms:
     """The cost terms of a schedule.
 
     Attributes:
-        human_effort: Efforts of human-mode tasks plus the human's transitions.
-        robot_effort: Efforts of robot-mode tasks plus the robot's transitions.
+        human_effort: Efforts of human-mode tasks plus the human's transitions (the operator's
+            exertion, all of it a cost).
+        robot_effort: Efforts of robot-mode tasks (the robot's transitions are not in it: they
+            are a cost, not a relief; see ``robot_transitions``).
         joint_effort: Efforts of joint (both) tasks.
         makespan: End of the last task, seconds (relative to time 0, not to the plan start).
         human_time: Seconds the human is busy (human and joint tasks).
+        robot_transitions: The robot's transition efforts, added to the effort.
     """
 
     human_effort: float
@@ -49,11 +55,13 @@ class CostTerms:
     joint_effort: float
     makespan: float
     human_time: float
+    robot_transitions: float = 0.0
 
     @property
     def effort(self) -> float:
-        """Eq. (1) of the paper."""
-        return self.human_effort + self.joint_effort - self.robot_effort
+        """Eq. (1) of the paper, every transition a cost: human + joint - robot task efforts +
+        the robot's transitions (the human's are in ``human_effort``)."""
+        return self.human_effort + self.joint_effort - self.robot_effort + self.robot_transitions
 
     def as_dict(self) -> dict[str, float]:
         """The terms and the Eq. (1) effort, for JSON."""
@@ -62,6 +70,7 @@ class CostTerms:
             "human_effort": self.human_effort,
             "robot_effort": self.robot_effort,
             "joint_effort": self.joint_effort,
+            "robot_transitions": self.robot_transitions,
             "makespan": self.makespan,
             "human_time": self.human_time,
         }
@@ -134,8 +143,9 @@ def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> Co
             makespan = e.end
     return CostTerms(
         human_effort=human + trans_h,
-        robot_effort=robot + trans_r,
+        robot_effort=robot,
         joint_effort=joint,
         makespan=makespan,
         human_time=human_time,
+        robot_transitions=trans_r,
     )

@@ -261,6 +261,7 @@ class Plan:
                     float(t["joint_effort"]),
                     float(t["makespan"]),
                     float(t.get("human_time", 0.0)),
+                    float(t.get("robot_transitions", 0.0)),
                 )
             except (KeyError, TypeError, ValueError, OverflowError):
                 terms = None

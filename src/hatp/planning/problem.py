@@ -90,9 +90,9 @@ class SchedulingProblem:
     Attributes:
         tasks: The nodes; a task is referred to by its index in this tuple.
         precedence: Arcs ``(i, j)``: task ``i`` must end before task ``j`` starts.
-        transitions: Effort added to an agent's term when it does task ``j`` right after task ``i``
-            in its own lane, keyed ``(agent, i, j)``; ``i == INITIAL`` for its first task. Missing
-            keys cost 0.
+        transitions: Effort an agent spends when it does task ``j`` right after task ``i`` in its
+            own lane, keyed ``(agent, i, j)``; ``i == INITIAL`` for its first task. Missing keys
+            cost 0. It is a cost for every agent: added to Eq. (1), the robot's too.
         agent_ready: Time (seconds) at which each agent becomes free; missing agents: ``start``.
         start: Time the plan starts (the current time when replanning).
         name: A label for reports.

@@ -7,7 +7,8 @@ and :func:`hatp.planning.objective.cost_terms`, so the reported times and costs 
 this module's arithmetic.
 
 Effort is kept *signed* here: a human or joint task adds its effort, a robot task subtracts it,
-and so do the robot's transitions, which turns Eq. (1) into a plain sum over the chosen options.
+and every transition (either agent's) adds its effort, which turns Eq. (1) into a plain sum over
+the chosen options and lane successions.
 """
 
 from __future__ import annotations
@@ -50,9 +51,9 @@ class Compiled:
         release: Earliest start of each task, the plan start included.
         ready_h: When the human is free.
         ready_r: When the robot is free.
-        trans_h: ``trans_h[i + 1][j]``: signed human transition effort from ``i`` (``INITIAL`` at
+        trans_h: ``trans_h[i + 1][j]``: human transition effort from ``i`` (``INITIAL`` at
             index 0) to ``j``; missing keys are 0.
-        trans_r: The same for the robot (negated, as Eq. (1) subtracts the robot's terms).
+        trans_r: The same for the robot, also a cost (not negated like its task efforts).
         has_trans_h: Whether any human transition is non-zero.
         has_trans_r: Whether any robot transition is non-zero.
         min_dur: Shortest duration of each task over its options.
@@ -99,14 +100,10 @@ def compile_problem(problem: SchedulingProblem, objective: Objective | None = No
         options.append(tuple(opts))
     trans_h: list[dict[int, float]] = [{} for _ in range(n + 1)]
     trans_r: list[dict[int, float]] = [{} for _ in range(n + 1)]
-    lane_h = Agent.HUMAN
     timed_only = objective is not None and not uses_effort(objective)
     for (agent, i, j), w in () if timed_only else problem.transitions.items():
         if w:
-            if agent is lane_h:
-                trans_h[i + 1][j] = w
-            else:
-                trans_r[i + 1][j] = -w
+            (trans_h if agent is Agent.HUMAN else trans_r)[i + 1][j] = w
     pred_mask = [0] * n
     succ_mask = [0] * n
     for i, j in problem.precedence:
