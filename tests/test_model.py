@@ -189,3 +189,88 @@ def test_unknown_type_and_bad_spread(draping_copy: Path) -> None:
         edit(draping_copy / "actions.yaml", "spread: -0.25", "spread: 0.25")
         load_cell(draping_copy)
     assert any("unknown type 'sheet'" in str(i) for i in exc.value.issues)
+
+
+def _line_of(path: Path, text: str) -> int:
+    """1-based line of the first line of ``path`` that contains ``text``."""
+    return next(k for k, ln in enumerate(path.read_text().splitlines(), 1) if text in ln)
+
+
+def test_errors_in_every_file_come_in_one_round(draping_copy: Path) -> None:
+    # An agent typo in actions.yaml used to stop the load there, hiding the rest.
+    edit(
+        draping_copy / "actions.yaml",
+        "agents: [human]\n    duration: {human: 15.0}",
+        "agents: [humna]\n    duration: {human: 15.0}",
+    )
+    edit(
+        draping_copy / "process.yaml",
+        "precedence:\n",
+        "precedence:\n  - [inspection(ply1), transprt(ply5)]\n",
+    )
+    edit(draping_copy / "gestures.yaml", "action: take-picture", "action: take-selfie")
+    msgs = _messages(draping_copy)
+    assert len(msgs) == 3, msgs  # one per mistake: no echo of the typo in its composite
+    assert "actions.yaml" in msgs[0] and "unknown agent 'humna'" in msgs[0]
+    assert "gestures.yaml" in msgs[1] and "unknown action 'take-selfie'" in msgs[1]
+    assert "process.yaml" in msgs[2] and "unknown task 'transprt(ply5)'" in msgs[2]
+
+
+def test_a_domain_that_does_not_parse_does_not_hide_the_process(draping_copy: Path) -> None:
+    edit(draping_copy / "domain.pddl", "(:action draping", "(:action")
+    edit(
+        draping_copy / "process.yaml",
+        "  - [inspection(ply2), transport(ply4)]\n",
+        "  - [inspection(ply2)]\n",
+    )
+    msgs = _messages(draping_copy)
+    assert len(msgs) == 2, msgs
+    assert "domain.pddl:" in msgs[0] and "PDDL syntax" in msgs[0]
+    line = _line_of(draping_copy / "process.yaml", "[inspection(ply2)]")
+    assert f"process.yaml:{line}: precedence[" in msgs[1]
+
+
+def test_an_override_error_is_reported_at_the_override(draping_copy: Path) -> None:
+    process = draping_copy / "process.yaml"
+    edit(
+        process,
+        "overrides:\n",
+        "overrides:\n  - {task: inspection(ply2), agents: [both]}\n"
+        "  - task: draping(ply3)\n    duration: {robot: 30.0}\n",
+    )
+    msgs = _messages(draping_copy)
+    agents = _line_of(process, "{task: inspection(ply2), agents: [both]}")
+    duration = _line_of(process, "duration: {robot: 30.0}")
+    assert len(msgs) == 2, msgs
+    assert msgs[0].startswith(f"{process}:{agents}: tasks.inspection(ply2).agents: ")
+    assert "agent 'both' cannot do inspection" in msgs[0]
+    assert msgs[1].startswith(f"{process}:{duration}: tasks.draping(ply3).duration: ")
+
+
+def test_the_same_unknown_task_is_reported_once_per_place(draping_copy: Path) -> None:
+    process = draping_copy / "process.yaml"
+    edit(
+        process,
+        "precedence:\n",
+        "precedence:\n  - {before: [inspection(ply1), inspection(ply2), inspection(ply3),"
+        " inspection(ply4)], after: [transprt(ply5)]}\n  - [transprt(ply5), annotation(ply5)]\n",
+    )
+    edit(
+        process,
+        "  human:\n",
+        '  robot:\n    - {from: start, to: "transprt(ply5)", effort: 1.0}\n  human:\n',
+    )
+    edit(process, "overrides:\n", "overrides:\n  - {task: transprt(ply5), agents: [human]}\n")
+    msgs = _messages(draping_copy)
+    assert len(msgs) == len(set(msgs)) == 4, msgs
+    assert all("'transprt(ply5)'" in m for m in msgs)
+    lines = sorted(int(m.split(":")[1]) for m in msgs)
+    assert lines == sorted(
+        _line_of(process, text)
+        for text in (
+            "{task: transprt(ply5)",
+            "after: [transprt(ply5)]",
+            "[transprt(ply5), annotation(ply5)]",
+            'to: "transprt(ply5)"',
+        )
+    )

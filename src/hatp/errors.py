@@ -39,10 +39,13 @@ class Issue:
 
 
 class ModelError(Exception):
-    """A user error in a cell's files, a process or a plan; carries every issue found.
+    """A user error in a cell's files, a process or a plan; carries every issue found, each once.
 
     Args:
-        issues: One or more :class:`Issue`; a plain string becomes one issue.
+        issues: One or more :class:`Issue`; a plain string becomes one issue. An issue equal to
+            an earlier one (same message, file, line and field: one entry expanded by a
+            ``foreach``, one pair of a ``{before, after}`` precedence) is kept once, in the
+            order first found.
     """
 
     def __init__(self, issues: Issue | str | list[Issue]) -> None:
@@ -52,7 +55,7 @@ class ModelError(Exception):
             issues = [issues]
         if not issues:
             raise ValueError("ModelError needs at least one issue")
-        self.issues: list[Issue] = list(issues)
+        self.issues: list[Issue] = list(dict.fromkeys(issues))
         super().__init__("\n".join(str(i) for i in self.issues))
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -117,12 +117,23 @@ class CompositeSpec:
 
 @dataclass(frozen=True)
 class ActionLibrary:
-    """Primitives and composites of a cell."""
+    """Primitives and composites of a cell.
+
+    Attributes:
+        domain: The PDDL domain.
+        path: ``actions.yaml``.
+        primitives: By name.
+        composites: By name.
+        broken: Actions whose entry has an error (a composite also when one of its steps'
+            primitives has): a cell does not ground tasks of them, so one mistake in
+            ``actions.yaml`` is one error, not one more per task that uses the action.
+    """
 
     domain: Domain
     path: Path
     primitives: Mapping[str, PrimitiveSpec]
     composites: Mapping[str, CompositeSpec]
+    broken: frozenset[str] = frozenset()
 
     def parameters(self, action: str) -> tuple[Parameter, ...]:
         """Parameters of a primitive or composite; KeyError when unknown."""
@@ -211,9 +222,12 @@ class _Reader(IssueCollector):
         return value
 
     def values(
-        self, node: YDict, modes: list[Mode], fieldname: str, *, required: bool
+        self, node: YDict, modes: list[Mode], fieldname: str, *, required: bool, agents_ok: bool
     ) -> tuple[dict[Mode, float], dict[Mode, float]]:
-        """Read ``duration`` and ``effort``, each a number or a per-agent mapping."""
+        """Read ``duration`` and ``effort``, each a number or a per-agent mapping.
+
+        With ``agents_ok`` false (the agents list had an error, already reported), agents
+        outside ``modes`` are not reported again for each value."""
         out: list[dict[Mode, float]] = []
         for what in ("duration", "effort"):
             raw = node.get(what)
@@ -228,9 +242,10 @@ class _Reader(IssueCollector):
                     if mode is None:
                         self.error(f"unknown agent {agent!r} (human, robot, both)", raw, agent, f)
                     elif mode not in modes:
-                        self.error(
-                            f"agent {agent!r} is not among the allowed agents", raw, agent, f
-                        )
+                        if agents_ok:
+                            self.error(
+                                f"agent {agent!r} is not among the allowed agents", raw, agent, f
+                            )
                     else:
                         vals[mode] = self.number(v, raw, agent, f, kind=what)
                 for m in modes if required else ():
@@ -329,15 +344,36 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
     Raises:
         ModelError: every issue found (unknown actions, agents, bad costs, bad steps, ...).
     """
-    data = load_yaml(path)
+    lib, issues = read_actions(path, domain)
+    if issues or lib is None:
+        raise ModelError(issues)
+    return lib
+
+
+def read_actions(path: Path, domain: Domain) -> tuple[ActionLibrary | None, list[Issue]]:
+    """Read ``actions.yaml`` against a domain and collect its issues instead of raising, so a
+    cell can check its other files in the same round.
+
+    Returns:
+        The library as far as it could be read (with the actions in error marked
+        :attr:`~ActionLibrary.broken`) and every issue; no library when the file is not a YAML
+        mapping.
+    """
+    try:
+        data = load_yaml(path)
+    except ModelError as exc:
+        return None, exc.issues
     r = _Reader(path)
     if not isinstance(data, YDict):
-        raise ModelError(Issue("expected a mapping with primitives and composites", path, 1))
+        return None, [Issue("expected a mapping with primitives and composites", path, 1)]
     for key in sorted(set(data) - {"primitives", "composites", "units"}):
         r.error(f"unknown section {key!r} (primitives, composites, units)", data, key, key)
 
     prims_raw = data.get("primitives") or YDict()
     primitives: dict[str, PrimitiveSpec] = {}
+    # primitives whose agents list has an error: what their composites allow is then unknown,
+    # and saying so again for each composite would repeat the one mistake
+    bad_agents: set[str] = set()
     if not isinstance(prims_raw, dict):
         r.error(
             "expected a mapping of primitive name -> settings", data, "primitives", "primitives"
@@ -361,8 +397,13 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
             set(node) - {"agents", "duration", "effort", "recovery", "executor", "source", "spread"}
         ):
             r.error(f"unknown key {u!r}", node, u, f"{f}.{u}")
+        before = len(r.issues)
         modes = r.modes(node.get("agents"), node, "agents", f"{f}.agents") or []
-        durations, efforts = r.values(node, modes, f, required=True)
+        if len(r.issues) != before:
+            bad_agents.add(name)
+        durations, efforts = r.values(
+            node, modes, f, required=True, agents_ok=name not in bad_agents
+        )
         costs = {
             m: Cost(durations[m], efforts[m]) for m in modes if m in durations and m in efforts
         }
@@ -438,9 +479,13 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
         for st in steps:
             if st.ref.action in primitives:
                 modes = [m for m in modes if m in primitives[st.ref.action].costs]
+        steps_ok = not any(st.ref.action in bad_agents for st in steps)
+        agents_ok = True
         if "agents" in node:
+            before = len(r.issues)
             allowed = r.modes(node["agents"], node, "agents", f"{f}.agents") or []
-            for m in allowed:
+            agents_ok = len(r.issues) == before
+            for m in allowed if steps_ok else ():
                 if m not in modes:
                     r.error(
                         f"agent {m.value!r} is not allowed by every step",
@@ -449,7 +494,7 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
                         f"{f}.agents",
                     )
             modes = [m for m in modes if m in allowed]
-        if not modes and steps:
+        if not modes and steps and steps_ok:
             r.error("no agent can do every step", node, "steps", f"{f}.steps")
         costs = {
             m: Cost(
@@ -466,7 +511,7 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
             )
             for m in modes
         }
-        durations, efforts = r.values(node, modes, f, required=False)
+        durations, efforts = r.values(node, modes, f, required=False, agents_ok=agents_ok)
         costs = {
             m: Cost(durations.get(m, c.duration), efforts.get(m, c.effort))
             for m, c in costs.items()
@@ -482,9 +527,24 @@ def load_actions(path: Path, domain: Domain) -> ActionLibrary:
         )
     lib = ActionLibrary(domain, path, primitives, composites)
     _check_refs(lib, r)
-    if r.issues:
-        raise ModelError(r.issues)
-    return lib
+    return replace(lib, broken=_broken(lib, r.issues)), r.issues
+
+
+def _broken(lib: ActionLibrary, issues: list[Issue]) -> frozenset[str]:
+    """The actions whose entries the issues are about (by their field ``primitives.NAME...``
+    or ``composites.NAME...``), those whose domain schema has an error or no entry here, and
+    the composites with a step on a broken or unknown primitive."""
+    broken = {
+        parts[1]
+        for i in issues
+        if i.field and len(parts := i.field.split(".", 2)) > 1
+        if parts[0] in ("primitives", "composites")
+    }
+    broken |= lib.domain.broken | (set(lib.domain.actions) - set(lib.primitives))
+    for c in lib.composites.values():
+        if any(s.ref.action in broken or s.ref.action not in lib.primitives for s in c.steps):
+            broken.add(c.name)
+    return frozenset(broken)
 
 
 def _check_refs(lib: ActionLibrary, r: _Reader) -> None:

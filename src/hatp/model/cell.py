@@ -14,7 +14,7 @@ from pathlib import Path
 
 from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
-from hatp.model.actions import ActionLibrary, Cost, load_actions
+from hatp.model.actions import ActionLibrary, Cost, read_actions
 from hatp.model.conditions import (
     TRUE,
     Atom,
@@ -26,9 +26,9 @@ from hatp.model.conditions import (
     regress,
     required_atoms,
 )
-from hatp.model.domain import Domain, Parameter, ground_atom, ground_cond, load_domain
+from hatp.model.domain import Domain, Parameter, ground_atom, ground_cond, read_domain
 from hatp.model.gestures import GestureCommand, load_gestures
-from hatp.model.process import AtomSpec, Process, load_process
+from hatp.model.process import AtomSpec, Process, read_process
 from hatp.model.refs import ActionRef, task_name
 from hatp.model.state import WorldState
 
@@ -367,33 +367,76 @@ def _atom_of(
 def load_cell(path: Path | str) -> Cell:
     """Load and check a cell directory.
 
+    Every file is checked in the same round: an error in one does not hide those in another
+    (``process.yaml`` is read even when ``domain.pddl`` does not parse). Only what an error
+    makes meaningless is skipped: a file that cannot be read stops its own checks and those
+    that need it (no domain: ``actions.yaml`` cannot be checked; no action library: tasks
+    cannot be grounded), and a task of an action with an error is not grounded (one mistake,
+    one error). Each issue is reported once, at the line of the entry at fault.
+
     Raises:
         ModelError: every issue found across the cell's files.
     """
     root = Path(path)
     if not root.is_dir():
         raise ModelError(Issue("not a cell directory", root))
+    issues: list[Issue] = []
     for needed in ("domain.pddl", "actions.yaml", "process.yaml"):
         if not (root / needed).is_file():
-            raise ModelError(Issue(f"missing {needed}", root / needed))
-    domain = load_domain(root / "domain.pddl")
-    library = load_actions(root / "actions.yaml", domain)
-    process = load_process(root / "process.yaml")
+            issues.append(Issue(f"missing {needed}", root / needed))
+    domain: Domain | None = None
+    if (root / "domain.pddl").is_file():
+        domain, found = read_domain(root / "domain.pddl")
+        issues += found
+    library: ActionLibrary | None = None
+    if domain is not None and (root / "actions.yaml").is_file():
+        library, found = read_actions(root / "actions.yaml", domain)
+        issues += found
+    process: Process | None = None
+    if (root / "process.yaml").is_file():
+        process, found = read_process(root / "process.yaml")
+        issues += found
+    gestures: Mapping[str, GestureCommand] = {}
+    if (root / "gestures.yaml").is_file():
+        known = None if library is None else set(library.primitives) | set(library.composites)
+        try:
+            gestures = load_gestures(root / "gestures.yaml", known)
+        except ModelError as exc:
+            issues += exc.issues
+    if domain is None or library is None or process is None:
+        raise ModelError(issues)
+    cell, found = _check_cell(root, domain, library, process)
+    issues += found
+    cell.gestures = gestures
+    if not issues:
+        issues += check_reachability(cell)
+    if issues:
+        raise ModelError(issues)
+    return cell
+
+
+def _check_cell(
+    root: Path, domain: Domain, library: ActionLibrary, process: Process
+) -> tuple[Cell, list[Issue]]:
+    """Ground the process against the domain and library; the cell and the issues found."""
     ppath = process.path
     issues: list[Issue] = []
 
     objects: dict[str, str] = dict(domain.constants)
     for obj, typ in process.objects.items():
+        oline = process.object_lines.get(obj)
         if obj in domain.constants:
             issues.append(
-                Issue(f"object {obj!r} is already a domain constant", ppath, None, f"objects.{typ}")
+                Issue(
+                    f"object {obj!r} is already a domain constant", ppath, oline, f"objects.{typ}"
+                )
             )
         if typ != "object" and typ not in domain.types:
             issues.append(
                 Issue(
                     f"unknown type {typ!r} (types: {', '.join(sorted(domain.types))})",
                     ppath,
-                    None,
+                    oline,
                     f"objects.{typ}",
                 )
             )
@@ -408,14 +451,14 @@ def load_cell(path: Path | str) -> Cell:
 
     tasks: dict[str, Task] = {}
     for t in process.tasks:
+        if t.ref.action in library.broken:
+            continue  # its entry in actions.yaml (or the domain) has an error, reported there
         where = f"tasks.{t.name}"
         g = _ground(library, objects, t.ref, issues, where, t.line)
         if g is None:
             continue
-        for i in issues:
-            if i.file is None and i.line == t.line:
-                object.__setattr__(i, "file", ppath)
         costs = dict(g.costs)
+        reported = len(issues)
         if t.modes is not None:
             for m in t.modes:
                 if m not in costs:
@@ -424,7 +467,7 @@ def load_cell(path: Path | str) -> Cell:
                             f"agent {m.value!r} cannot do {g.action} "
                             f"(allowed: {', '.join(x.value for x in g.modes)})",
                             ppath,
-                            t.line,
+                            t.line_of("agents"),
                             f"{where}.agents",
                         )
                     )
@@ -436,7 +479,7 @@ def load_cell(path: Path | str) -> Cell:
                         Issue(
                             f"agent {m.value!r} is not allowed for this task",
                             ppath,
-                            t.line,
+                            t.line_of(f"{what}.{m.value}"),
                             f"{where}.{what}",
                         )
                     )
@@ -445,16 +488,20 @@ def load_cell(path: Path | str) -> Cell:
                 costs[m] = Cost(v, c.effort) if what == "duration" else Cost(c.duration, v)
         if costs:
             tasks[t.name] = Task(t.name, g, costs, t.line)
-        elif t.modes is not None:
-            issues.append(Issue("no agent left for this task", ppath, t.line, where))
+        elif t.modes is not None and len(issues) == reported:
+            # (when an agent above was refused, that is the reason: not one more error)
+            issues.append(Issue("no agent left for this task", ppath, t.line_of("agents"), where))
     # File-less issues come from grounding process entries; they belong to the process file.
     issues = [Issue(i.message, i.file or ppath, i.line, i.field) for i in issues]
 
     known_names = {t.name for t in process.tasks}
+    # a task entry that could not be read may be the one named: do not call it unknown
+    report_unknown = process.tasks_complete
     precedence: list[tuple[str, str]] = []
+    pairs: set[tuple[str, str]] = set()
     for before, after, pline in process.precedence:
         for n in (before, after):
-            if n not in known_names:
+            if n not in known_names and report_unknown:
                 issues.append(
                     Issue(f"unknown task {n!r} in precedence", ppath, pline, "precedence")
                 )
@@ -463,7 +510,8 @@ def load_cell(path: Path | str) -> Cell:
                 issues.append(
                     Issue(f"task {before} cannot precede itself", ppath, pline, "precedence")
                 )
-            elif (before, after) not in precedence:
+            elif (before, after) not in pairs:
+                pairs.add((before, after))
                 precedence.append((before, after))
     import networkx as nx  # deferred: keeps `import hatp` light
 
@@ -478,21 +526,18 @@ def load_cell(path: Path | str) -> Cell:
     except nx.NetworkXNoCycle:
         pass
 
-    for agent, src, dst in process.transitions:
+    for key in process.transitions:
+        agent, src, dst = key
         for tn in (src, dst):
-            if tn is not None and tn not in known_names:
+            if tn is not None and tn not in known_names and report_unknown:
                 issues.append(
-                    Issue(f"unknown task {tn!r}", ppath, None, f"transitions.{agent.value}")
+                    Issue(
+                        f"unknown task {tn!r}",
+                        ppath,
+                        process.transition_lines.get(key),
+                        f"transitions.{agent.value}",
+                    )
                 )
-
-    gestures: Mapping[str, GestureCommand] = {}
-    if (root / "gestures.yaml").is_file():
-        try:
-            gestures = load_gestures(
-                root / "gestures.yaml", set(library.primitives) | set(library.composites)
-            )
-        except ModelError as exc:
-            issues.extend(exc.issues)
 
     cell = Cell(
         root,
@@ -506,12 +551,7 @@ def load_cell(path: Path | str) -> Cell:
         tuple(precedence),
         dict(process.transitions),
     )
-    cell.gestures = gestures
-    if not issues:
-        issues.extend(check_reachability(cell))
-    if issues:
-        raise ModelError(issues)
-    return cell
+    return cell, issues
 
 
 def check_reachability(cell: Cell) -> list[Issue]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, TypeAlias
 
@@ -125,6 +125,8 @@ class Domain:
         constants: Constant -> type.
         predicates: Predicate -> parameter types.
         actions: Action name -> schema.
+        broken: Actions whose schema has an error (reported by :func:`read_domain`): a cell
+            grounds no task of them.
     """
 
     name: str
@@ -133,6 +135,7 @@ class Domain:
     constants: Mapping[str, str]
     predicates: Mapping[str, tuple[str, ...]]
     actions: Mapping[str, ActionSchema]
+    broken: frozenset[str] = frozenset()
 
     def is_subtype(self, sub: str, sup: str) -> bool:
         """Whether ``sub`` is ``sup`` or a descendant of it."""
@@ -265,9 +268,37 @@ def load_domain(path: Path) -> Domain:
                 issues.append(
                     Issue(f"unknown type {p.type!r} of parameter {p.name}", path, line, name)
                 )
+    domain = Domain(str(raw.name), path, types, constants, predicates, actions)
     if issues:
-        raise ModelError(issues)
-    return Domain(str(raw.name), path, types, constants, predicates, actions)
+        prefix = "action "
+        broken = {f[len(prefix) :] for i in issues if (f := i.field or "").startswith(prefix)}
+        raise _Partial(replace(domain, broken=frozenset(broken)), issues)
+    return domain
+
+
+class _Partial(ModelError):
+    """Issues in a domain that still parsed: the other files can be checked against it."""
+
+    def __init__(self, domain: Domain, issues: list[Issue]) -> None:
+        super().__init__(issues)
+        self.domain = domain
+
+
+def read_domain(path: Path) -> tuple[Domain | None, list[Issue]]:
+    """:func:`load_domain` collecting its issues instead of raising, so a cell can check its
+    other files in the same round.
+
+    Returns:
+        The domain (also when it has issues but parsed: refused constructs, unknown names) or
+        None (unreadable, a syntax error, a requirement refused before parsing), and the
+        issues.
+    """
+    try:
+        return load_domain(path), []
+    except _Partial as exc:
+        return exc.domain, exc.issues
+    except ModelError as exc:
+        return None, exc.issues
 
 
 def _line_of_requirement(text: str, name: str) -> int | None:

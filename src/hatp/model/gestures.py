@@ -59,8 +59,11 @@ class GestureCommand:
     stop_robot: bool = False
 
 
-def load_gestures(path: Path, known_actions: set[str]) -> Mapping[str, GestureCommand]:
+def load_gestures(path: Path, known_actions: set[str] | None) -> Mapping[str, GestureCommand]:
     """Read ``gestures.yaml``: ``gestures: {Label: {command: request, action: ..., bind: ...}}``.
+
+    ``known_actions`` None (the action library could not be read) skips the check that each
+    requested action exists.
 
     Raises:
         ModelError: unknown commands, actions, bindings or modes; every issue found.
@@ -93,11 +96,13 @@ def load_gestures(path: Path, known_actions: set[str]) -> Mapping[str, GestureCo
             issues.append(Issue(f"unknown key {u!r}", path, line_of(spec, u), f"{f}.{u}"))
         action = spec.get("action")
         if kind is CommandKind.REQUEST and (
-            not isinstance(action, str) or action not in known_actions
+            not isinstance(action, str)
+            or (known_actions is not None and action not in known_actions)
         ):
+            known = ", ".join(sorted(known_actions or ()))
             issues.append(
                 Issue(
-                    f"unknown action {action!r} (known: {', '.join(sorted(known_actions))})",
+                    f"unknown action {action!r} (known: {known})",
                     path,
                     line_of(spec, "action"),
                     f"{f}.action",

@@ -39,6 +39,8 @@ class TaskSpec:
         durations: Per-mode duration overrides (seconds).
         efforts: Per-mode effort overrides.
         line: Where it is defined.
+        field_lines: Where each override is written (``agents``, ``duration.human``, ...): in an
+            ``overrides`` entry, that entry's line, so an error in it is reported there.
     """
 
     name: str
@@ -47,6 +49,11 @@ class TaskSpec:
     durations: Mapping[Mode, float] = field(default_factory=dict)
     efforts: Mapping[Mode, float] = field(default_factory=dict)
     line: int | None = None
+    field_lines: Mapping[str, int | None] = field(default_factory=dict)
+
+    def line_of(self, what: str) -> int | None:
+        """Line of the override ``what`` (``agents``, ``duration.robot``), else the task's."""
+        return self.field_lines.get(what, self.line)
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,10 @@ class Process:
         tasks: The work.
         precedence: ``(before, after, line)`` by task name.
         transitions: ``(agent, from task or None for the start, to task) -> effort``.
+        object_lines: Where each object is declared.
+        transition_lines: Where each transition is written.
+        tasks_complete: False when a task entry could not be read at all (no name): a task
+            named elsewhere may then be that one, so "unknown task" is not reported.
     """
 
     name: str
@@ -80,6 +91,11 @@ class Process:
     tasks: tuple[TaskSpec, ...]
     precedence: tuple[tuple[str, str, int | None], ...]
     transitions: Mapping[tuple[Agent, str | None, str], float]
+    object_lines: Mapping[str, int | None] = field(default_factory=dict)
+    transition_lines: Mapping[tuple[Agent, str | None, str], int | None] = field(
+        default_factory=dict
+    )
+    tasks_complete: bool = True
 
 
 def _expand(
@@ -186,6 +202,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
     for u in sorted(set(item) - {"task", "agents", "duration", "effort"}):
         r.error(f"unknown key {u!r}", item, u, f"{f}.{u}")
     modes: tuple[Mode, ...] | None = None
+    lines: dict[str, int | None] = {}
     if "agents" in item:
         raw = item["agents"]
         if (
@@ -196,6 +213,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
             r.error("agents must be a list of human, robot, both", item, "agents", f"{f}.agents")
         else:
             modes = tuple(_MODES[a] for a in raw)
+            lines["agents"] = line_of(item, "agents")
     per: list[dict[Mode, float]] = []
     for what in ("duration", "effort"):
         vals: dict[Mode, float] = {}
@@ -208,10 +226,11 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
                 x = _number(v, r, raw, agent, f"{f}.{what}.{agent}", what)
                 if x is not None:
                     vals[_MODES[agent]] = x
+                    lines[f"{what}.{agent}"] = line_of(raw, agent)
         elif raw is not None:
             r.error("expected a mapping agent -> number", item, what, f"{f}.{what}")
         per.append(vals)
-    return TaskSpec(task_name(ref.action, ref.args), ref, modes, per[0], per[1], line)
+    return TaskSpec(task_name(ref.action, ref.args), ref, modes, per[0], per[1], line, lines)
 
 
 def _name_of(raw: Any) -> str | None:
@@ -225,10 +244,28 @@ def load_process(path: Path) -> Process:
     Raises:
         ModelError: every issue found in the file's structure. Names are checked by the cell.
     """
-    data = load_yaml(path)
+    process, issues = read_process(path)
+    if issues or process is None:
+        raise ModelError(issues)
+    return process
+
+
+def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
+    """Read ``process.yaml`` and collect its issues instead of raising, so a cell can check its
+    other files in the same round.
+
+    Returns:
+        The process as far as it could be read (entries with an error left out) and every issue
+        in the file's structure; no process when the file is not a YAML mapping or its objects
+        are wrong (every later section names objects).
+    """
+    try:
+        data = load_yaml(path)
+    except ModelError as exc:
+        return None, exc.issues
     r = IssueCollector(path)
     if not isinstance(data, YDict):
-        raise ModelError(Issue("expected a mapping", path, 1))
+        return None, [Issue("expected a mapping", path, 1)]
     allowed = {
         "name",
         "objects",
@@ -244,6 +281,7 @@ def load_process(path: Path) -> Process:
         r.error(f"unknown section {key!r} ({', '.join(sorted(allowed))})", data, key, key)
 
     objects: dict[str, str] = {}
+    object_lines: dict[str, int | None] = {}
     raw_objects = data.get("objects") or {}
     if not isinstance(raw_objects, dict):
         r.error("expected a mapping type -> list of objects", data, "objects", "objects")
@@ -267,11 +305,12 @@ def load_process(path: Path) -> Process:
             if obj in objects:
                 r.error(f"duplicate object {obj!r}", names, k, f"objects.{typ}[{k}]")
             objects[obj] = str(typ)
+            object_lines[obj] = line_of(names, k)
 
     if r.issues:
         # Every later section names objects: with the declarations wrong, each use would be
         # one more error about the same mistake.
-        raise ModelError(r.issues)
+        return None, r.issues
 
     init: list[AtomSpec] = []
     for item, line, f in _expand(data.get("init"), "atoms", objects, r, "init", data):
@@ -298,11 +337,13 @@ def load_process(path: Path) -> Process:
             goal.append((AtomSpec(ref, line), positive))
 
     tasks: list[TaskSpec] = []
+    complete = True
     seen: dict[str, int | None] = {}
     repeated: set[tuple[str, int | None]] = set()
     for item, line, f in _expand(data.get("tasks"), "tasks", objects, r, "tasks", data):
         t = _task(item, line, f, r)
         if t is None:
+            complete = False
             continue
         if t.name in seen:
             message = f"duplicate task {t.name!r} (first at line {seen[t.name]})"
@@ -318,14 +359,16 @@ def load_process(path: Path) -> Process:
             continue
         seen[t.name] = line
         tasks.append(t)
+    position = {t.name: k for k, t in enumerate(tasks)}
 
     for item, line, f in _expand(data.get("overrides"), "overrides", objects, r, "overrides", data):
         o = _task(item, line, f, r)
         if o is None:
             continue
-        pos = next((k for k, t in enumerate(tasks) if t.name == o.name), None)
+        pos = position.get(o.name)
         if pos is None:
-            r.issues.append(Issue(f"override of unknown task {o.name!r}", path, line, f))
+            if complete:
+                r.issues.append(Issue(f"override of unknown task {o.name!r}", path, line, f))
             continue
         base = tasks[pos]
         tasks[pos] = TaskSpec(
@@ -335,6 +378,8 @@ def load_process(path: Path) -> Process:
             {**base.durations, **o.durations},
             {**base.efforts, **o.efforts},
             base.line,
+            # an error in what the override sets is the override's, at its own line
+            {**base.field_lines, **o.field_lines},
         )
 
     precedence: list[tuple[str, str, int | None]] = []
@@ -371,6 +416,7 @@ def load_process(path: Path) -> Process:
             precedence.append((na, nb, line))
 
     transitions: dict[tuple[Agent, str | None, str], float] = {}
+    transition_lines: dict[tuple[Agent, str | None, str], int | None] = {}
     raw_tr = data.get("transitions") or {}
     if not isinstance(raw_tr, dict):
         r.error(
@@ -400,12 +446,11 @@ def load_process(path: Path) -> Process:
                     )
                 continue
             transitions[(agent, src, dst)] = eff
+            transition_lines[(agent, src, dst)] = line
 
     if not tasks and not r.issues:
         r.error("the process has no tasks: nothing to plan", data, "tasks", "tasks")
-    if r.issues:
-        raise ModelError(r.issues)
-    return Process(
+    process = Process(
         str(data.get("name", path.parent.name)),
         path,
         objects,
@@ -414,4 +459,8 @@ def load_process(path: Path) -> Process:
         tuple(tasks),
         tuple(precedence),
         transitions,
+        object_lines,
+        transition_lines,
+        complete,
     )
+    return process, r.issues
