@@ -451,8 +451,8 @@ def _check_cell(
 
     tasks: dict[str, Task] = {}
     for t in process.tasks:
-        if t.ref.action in library.broken:
-            continue  # its entry in actions.yaml (or the domain) has an error, reported there
+        if t.ref.action in library.broken or t.name in process.flawed:
+            continue  # its action's entry, or its own, has an error, reported there
         where = f"tasks.{t.name}"
         g = _ground(library, objects, t.ref, issues, where, t.line)
         if g is None:

@@ -81,6 +81,8 @@ class Process:
         transition_lines: Where each transition is written.
         tasks_complete: False when a task entry could not be read at all (no name): a task
             named elsewhere may then be that one, so "unknown task" is not reported.
+        flawed: Tasks whose entry (or an override of it) has an error, already reported: the
+            cell does not ground them, which would only say the same again.
     """
 
     name: str
@@ -96,6 +98,7 @@ class Process:
         default_factory=dict
     )
     tasks_complete: bool = True
+    flawed: frozenset[str] = frozenset()
 
 
 def _expand(
@@ -112,6 +115,9 @@ def _expand(
     out: list[tuple[Any, int | None, str]] = []
     if raw is None:
         return out
+    # the objects of each type, found once: a foreach per entry would otherwise scan every
+    # object for every entry (quadratic in a large cell)
+    members_of: dict[str, list[str]] = {}
     if not isinstance(raw, list):
         r.error("expected a list", container, section, section)
         return out
@@ -129,7 +135,11 @@ def _expand(
             variables: list[str] = []
             for var, typ in spec.items():
                 v = var if var.startswith("?") else "?" + var
-                members = [o for o, t in objects.items() if t == typ]
+                members: list[str] = []
+                if isinstance(typ, str):
+                    if typ not in members_of:
+                        members_of[typ] = [o for o, t in objects.items() if t == typ]
+                    members = members_of[typ]
                 if not members:
                     r.error(f"no object of type {typ!r} for {v}", spec, var, f"{f}.foreach.{var}")
                 variables.append(v)
@@ -337,14 +347,21 @@ def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
             goal.append((AtomSpec(ref, line), positive))
 
     tasks: list[TaskSpec] = []
-    complete = True
+    flawed: set[str] = set()
     seen: dict[str, int | None] = {}
     repeated: set[tuple[str, int | None]] = set()
-    for item, line, f in _expand(data.get("tasks"), "tasks", objects, r, "tasks", data):
+    before = len(r.issues)
+    entries = _expand(data.get("tasks"), "tasks", objects, r, "tasks", data)
+    # a foreach refused (or without objects) leaves out tasks that other sections may name
+    complete = len(r.issues) == before
+    for item, line, f in entries:
+        before = len(r.issues)
         t = _task(item, line, f, r)
         if t is None:
             complete = False
             continue
+        if len(r.issues) != before:
+            flawed.add(t.name)
         if t.name in seen:
             message = f"duplicate task {t.name!r} (first at line {seen[t.name]})"
             if seen[t.name] == line:
@@ -356,15 +373,19 @@ def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
                     "for every object: give it the foreach's variables or list it once outside"
                 )
             r.issues.append(Issue(message, path, line, f))
+            flawed.add(t.name)
             continue
         seen[t.name] = line
         tasks.append(t)
     position = {t.name: k for k, t in enumerate(tasks)}
 
     for item, line, f in _expand(data.get("overrides"), "overrides", objects, r, "overrides", data):
+        before = len(r.issues)
         o = _task(item, line, f, r)
         if o is None:
             continue
+        if len(r.issues) != before:
+            flawed.add(o.name)
         pos = position.get(o.name)
         if pos is None:
             if complete:
@@ -462,5 +483,6 @@ def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
         object_lines,
         transition_lines,
         complete,
+        frozenset(flawed),
     )
     return process, r.issues

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass
 
@@ -33,6 +34,12 @@ def parse_ref(text: object) -> ActionRef | None:
     """Parse ``name(arg, ...)``; None when the text is not of that shape."""
     if not isinstance(text, str):
         return None
+    return _parse(text)
+
+
+@functools.lru_cache(maxsize=65_536)
+def _parse(text: str) -> ActionRef | None:
+    # cached: a transition table names each task hundreds of times (the result is immutable)
     m = _REF.match(text)
     if not m:
         return None

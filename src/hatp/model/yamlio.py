@@ -8,6 +8,7 @@ whose aliases would expand to more than :data:`MAX_NODES` values (the "billion l
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -61,71 +62,11 @@ def read_text(path: Path, what: str = "file", limit: int = MAX_FILE_BYTES) -> st
 
 
 class _Refused(Exception):
-    """A limit exceeded while composing; carries the message and where."""
+    """A limit exceeded while reading; carries the message and where."""
 
     def __init__(self, message: str, mark: Any) -> None:
         super().__init__(message)
         self.line: int | None = mark.line + 1 if mark is not None else None
-
-
-class _LimitedLoader(yaml.SafeLoader):
-    """The safe loader's composer, counting nesting and aliases as it goes (it recurses once per
-    level, so a 20 000-deep file would otherwise end in RecursionError)."""
-
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
-        self._aliases = 0
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        event = self.peek_event()  # type: ignore[no-untyped-call]
-        if isinstance(event, yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_ALIASES:
-                raise _Refused(f"more than {MAX_ALIASES} aliases", event.start_mark)
-        self._depth += 1
-        try:
-            if self._depth > MAX_DEPTH:
-                raise _Refused(f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-
-def _children(node: yaml.Node) -> list[yaml.Node]:
-    if isinstance(node, yaml.MappingNode):
-        return [n for pair in node.value for n in pair]
-    if isinstance(node, yaml.SequenceNode):
-        return list(node.value)
-    return []
-
-
-def _check_expansion(root: yaml.Node) -> None:
-    """Refuse a graph whose aliases expand past :data:`MAX_NODES` values or :data:`MAX_DEPTH`.
-
-    Sizes and depths are computed once per distinct node (an alias shares its anchor's node),
-    without recursion, so the check costs the size of the file, not of the expansion."""
-    size: dict[int, int] = {}
-    depth: dict[int, int] = {}
-    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
-    while stack:
-        node, expanded = stack.pop()
-        key = id(node)
-        if key in size:
-            continue
-        kids = _children(node)
-        if not expanded:
-            stack.append((node, True))
-            stack.extend((k, False) for k in kids if id(k) not in size)
-            continue
-        size[key] = 1 + sum(size[id(k)] for k in kids)
-        depth[key] = 1 + max((depth[id(k)] for k in kids), default=0)
-        if size[key] > MAX_NODES:
-            raise _Refused(f"aliases expand to more than {MAX_NODES} values", node.start_mark)
-        if depth[key] > MAX_DEPTH:
-            raise _Refused(
-                f"aliases expand to nesting deeper than {MAX_DEPTH} levels", node.start_mark
-            )
 
 
 class YDict(dict[str, Any]):
@@ -142,52 +83,181 @@ class YList(list[Any]):
     lines: list[int]
 
 
-def _convert(node: yaml.Node, path: Path) -> Any:
-    if isinstance(node, yaml.MappingNode):
-        out = YDict()
-        out.line = node.start_mark.line + 1
-        out.lines = {}
-        for key_node, value_node in node.value:
-            key = _convert(key_node, path)
-            if not isinstance(key, str | int | float | bool) or key is None:
-                raise ModelError(Issue("mapping keys must be plain names", path, out.line))
-            key = str(key)
-            if key in out:
-                raise ModelError(
-                    Issue(f"duplicate key {key!r}", path, key_node.start_mark.line + 1, key)
-                )
-            out[key] = _convert(value_node, path)
-            out.lines[key] = key_node.start_mark.line + 1
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        seq = YList()
-        seq.line = node.start_mark.line + 1
-        seq.lines = []
-        for item in node.value:
-            seq.append(_convert(item, path))
-            seq.lines.append(item.start_mark.line + 1)
-        return seq
-    assert isinstance(node, yaml.ScalarNode)
-    if not node.tag:
-        return node.value
+_STR_TAG = "tag:yaml.org,2002:str"
+_RESOLVER = yaml.resolver.Resolver()
+_CONSTRUCTORS = yaml.constructor.SafeConstructor.yaml_constructors
+_NO_KEY = object()
+"""A mapping frame waiting for its next key (None is a key's possible value)."""
+_NO_DOCUMENT = object()
+"""What a stream without a document (empty, or only comments) reads as."""
+
+
+class _Frame:
+    """A mapping or sequence being read: its value so far and what its aliases expand to."""
+
+    __slots__ = ("anchor", "height", "key", "key_line", "mark", "size", "value")
+
+    def __init__(self, value: YDict | YList, anchor: str | None, mark: Any) -> None:
+        self.value = value
+        self.anchor = anchor
+        self.mark = mark
+        self.size = 1
+        self.height = 0
+        self.key: Any = _NO_KEY
+        self.key_line = 0
+
+
+def _parser(text: str) -> Any:
+    """An event parser of ``text``: libyaml's when PyYAML was built with it (the file is read
+    in C, about 20 times faster), else PyYAML's own."""
+    loader = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
+    return loader(text)
+
+
+def _scalar(event: Any, ctor: yaml.constructor.SafeConstructor, path: Path) -> Any:
+    """The value of a scalar event, resolved and constructed as PyYAML's safe loader does."""
+    tag = event.tag
+    if tag is None and not event.implicit[0]:
+        return event.value  # quoted: a string, as the resolver would say
+    if tag is None or tag == "!":
+        tag = _RESOLVER.resolve(yaml.ScalarNode, event.value, event.implicit)  # type: ignore[no-untyped-call]
+    if tag == _STR_TAG:
+        return event.value
+    node = yaml.ScalarNode(tag, event.value, event.start_mark, event.end_mark, event.style)
+    construct = _CONSTRUCTORS.get(tag) or _CONSTRUCTORS[None]
     try:
-        return yaml.SafeLoader(node.value).construct_object(node)
+        value = construct(ctor, node)
+        if isinstance(value, Iterator):  # a collection tag on a scalar (``!!map x``)
+            raise yaml.constructor.ConstructorError(None, None, f"{tag} on a scalar")
+        return value
     except Exception as exc:
         # PyYAML's scalar constructors do not guard their input: a timestamp like 2024-13-45
         # (ValueError), an integer of thousands of digits (ValueError), "!!int ''" (IndexError),
         # "!!timestamp x" (AttributeError). Whatever they raise, the value is bad.
-        line = node.start_mark.line + 1
+        line = event.start_mark.line + 1
         why = "an integer of more than 4300 digits" if "4300" in str(exc) else str(exc)
-        raise ModelError(Issue(f"bad value {node.value[:40]!r}: {why}", path, line)) from None
+        raise ModelError(Issue(f"bad value {event.value[:40]!r}: {why}", path, line)) from None
+
+
+def _read(parser: Any, path: Path) -> Any:
+    """Build the document's values from the parser's events, in one pass and without
+    recursion, refusing what the module's limits refuse as soon as it is seen.
+
+    An alias gives the value of its anchor (shared, as PyYAML's loader shares it); its
+    expansion is counted without being built: each value knows how many values and how many
+    levels it stands for once its aliases are expanded.
+    """
+    get = parser.get_event
+    get()  # stream start
+    first = get()
+    if isinstance(first, yaml.StreamEndEvent):
+        return _NO_DOCUMENT
+    anchors: dict[str, tuple[Any, int, int]] = {}
+    anchor_marks: dict[str, Any] = {}
+    aliases = 0
+    stack: list[_Frame] = []
+    ctor = yaml.constructor.SafeConstructor()
+    result: Any = None
+    while True:
+        event = get()
+        kind = type(event)
+        if kind is yaml.DocumentEndEvent:
+            last = get()
+            if not isinstance(last, yaml.StreamEndEvent):
+                raise yaml.composer.ComposerError(
+                    "expected a single document in the stream",
+                    first.start_mark,
+                    "but found another document",
+                    last.start_mark,
+                )
+            return result
+        if kind is yaml.SequenceEndEvent or kind is yaml.MappingEndEvent:
+            frame = stack.pop()
+            if frame.size > MAX_NODES:
+                raise _Refused(f"aliases expand to more than {MAX_NODES} values", frame.mark)
+            value, size, height, line = frame.value, frame.size, frame.height + 1, frame.value.line
+            if height > MAX_DEPTH:
+                raise _Refused(
+                    f"aliases expand to nesting deeper than {MAX_DEPTH} levels", frame.mark
+                )
+            anchor = frame.anchor
+        else:
+            if len(stack) >= MAX_DEPTH:
+                raise _Refused(f"nested deeper than {MAX_DEPTH} levels", event.start_mark)
+            line = event.start_mark.line + 1
+            if kind is yaml.AliasEvent:
+                aliases += 1
+                if aliases > MAX_ALIASES:
+                    raise _Refused(f"more than {MAX_ALIASES} aliases", event.start_mark)
+                if event.anchor not in anchors:
+                    problem = (
+                        f"found alias {event.anchor!r} inside the value it names"
+                        if event.anchor in anchor_marks
+                        else f"found undefined alias {event.anchor!r}"
+                    )
+                    raise yaml.composer.ComposerError(None, None, problem, event.start_mark)
+                value, size, height = anchors[event.anchor]
+                anchor = None
+            else:
+                anchor = event.anchor
+                if anchor is not None:
+                    if anchor in anchor_marks:
+                        raise yaml.composer.ComposerError(
+                            f"found duplicate anchor {anchor!r}; first occurrence",
+                            anchor_marks[anchor],
+                            "second occurrence",
+                            event.start_mark,
+                        )
+                    anchor_marks[anchor] = event.start_mark
+                if kind is yaml.ScalarEvent:
+                    value, size, height = _scalar(event, ctor, path), 1, 1
+                else:
+                    container: YDict | YList
+                    if kind is yaml.MappingStartEvent:
+                        container = YDict()
+                        container.lines = {}
+                    else:
+                        container = YList()
+                        container.lines = []
+                    container.line = line
+                    stack.append(_Frame(container, anchor, event.start_mark))
+                    continue
+        if anchor is not None:
+            anchors[anchor] = (value, size, height)
+        if not stack:
+            result = value
+            continue
+        parent = stack[-1]
+        parent.size += size
+        if height > parent.height:
+            parent.height = height
+        into = parent.value
+        if isinstance(into, YList):
+            into.append(value)
+            into.lines.append(line)
+        elif parent.key is _NO_KEY:
+            if not isinstance(value, str | int | float | bool):
+                raise ModelError(Issue("mapping keys must be plain names", path, into.line))
+            key = str(value)
+            if key in into:
+                raise ModelError(Issue(f"duplicate key {key!r}", path, line, key))
+            parent.key, parent.key_line = key, line
+        else:
+            into[parent.key] = value
+            into.lines[parent.key] = parent.key_line
+            parent.key = _NO_KEY
 
 
 def load_yaml(path: Path) -> Any:
     """Read ``path`` within the limits above; syntax errors, unreadable files and refused
-    inputs become :class:`ModelError`."""
+    inputs become :class:`ModelError`.
+
+    The time is linear in the file's size (one pass over the parser's events; the values an
+    alias expands to are counted, never built)."""
     text = read_text(path, "YAML file")
     try:
-        # The reader checks the characters as the loader is built.
-        loader = _LimitedLoader(text)
+        # PyYAML's reader checks the characters (libyaml's would name a byte offset).
+        yaml.reader.Reader(text)
     except yaml.reader.ReaderError as exc:
         raise ModelError(
             Issue(
@@ -197,24 +267,28 @@ def load_yaml(path: Path) -> Any:
                 text.count("\n", 0, exc.position) + 1,
             )
         ) from None
+    parser = _parser(text)
     try:
-        node = loader.get_single_node()
-        if node is not None:
-            _check_expansion(node)
+        data = _read(parser, path)
     except _Refused as exc:
         raise ModelError(Issue(f"refused: {exc}", path, exc.line)) from None
     except yaml.MarkedYAMLError as exc:
         line = exc.problem_mark.line + 1 if exc.problem_mark else None
+        if "maximum nesting depth" in str(exc.problem):
+            # libyaml's own limit (1000 levels), met while it scans ahead: ours, in its words
+            raise ModelError(
+                Issue(f"refused: nested deeper than {MAX_DEPTH} levels", path, line)
+            ) from None
         raise ModelError(Issue(f"YAML syntax: {exc.problem}", path, line)) from None
     except yaml.YAMLError as exc:
         raise ModelError(Issue(f"YAML syntax: {exc}", path)) from None
     finally:
-        loader.dispose()
-    if node is None:
+        parser.dispose()
+    if data is _NO_DOCUMENT:
         empty = YDict()
         empty.line, empty.lines = 1, {}
         return empty
-    return _convert(node, path)
+    return data
 
 
 def line_of(container: Any, key: str | int) -> int | None:
