@@ -137,7 +137,10 @@ def test_unreachable_goal_names_the_fact(draping_copy: Path) -> None:
         'atoms: ["pictured(?p)", "draped(?p)",',
     )
     msgs = _messages(draping_copy)
-    assert any("goal cannot be reached" in m and "pictured(ply1)" in m for m in msgs)
+    line = _line_of(draping_copy / "process.yaml", '"pictured(?p)"')
+    (msg,) = msgs  # one for the goal entry, listing its atoms, at its line
+    assert "goal cannot be reached" in msg and f"process.yaml:{line}: goal:" in msg
+    assert all(f"pictured(ply{k})" in msg for k in range(1, 6))
 
 
 def test_duplicate_task_and_object(draping_copy: Path) -> None:

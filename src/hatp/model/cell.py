@@ -593,18 +593,21 @@ def check_reachability(cell: Cell) -> list[Issue]:
             return issues or [
                 Issue("the goal cannot be reached: the tasks block each other", path, None, "tasks")
             ]
-    missing_goal = state.unmet(cell.goal)
-    if missing_goal:
-        return [
-            Issue(
-                f"the goal cannot be reached: {'; '.join(str(m) for m in missing_goal)} "
-                "does not hold after all tasks",
-                path,
-                None,
-                "goal",
-            )
-        ]
-    return []
+    # one issue per goal entry that fails (a foreach entry lists its atoms), at its line
+    failing: dict[int | None, list[str]] = {}
+    for spec, positive in cell.process.goal:
+        lit = Lit((spec.ref.action, *spec.ref.args), positive)
+        if not state.holds(lit):
+            failing.setdefault(spec.line, []).append(str(lit))
+    return [
+        Issue(
+            f"the goal cannot be reached: {'; '.join(lits)} does not hold after all tasks",
+            path,
+            line,
+            "goal",
+        )
+        for line, lits in failing.items()
+    ]
 
 
 def residual(task: Task, done_steps: int, cell: Cell) -> GroundAction:
