@@ -9,6 +9,7 @@ import itertools
 import math
 import time
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 
 import pytest
 from hypothesis import example, given, settings
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 from hatp.bench.instances import draping_instance, layered_instance
 from hatp.errors import PlanningError
 from hatp.model.cell import load_cell
+from hatp.planning.dag import PlanDAG
 from hatp.planning.objective import Objective, ObjectiveKind, cost_terms
 from hatp.planning.plan import Plan, PlannedTask, ProofStatus, decode
 from hatp.planning.problem import (
@@ -541,3 +543,29 @@ def test_robot_transitions_are_a_cost_in_every_solver(problem: SchedulingProblem
         options,
     )
     assert relieved.terms is not None and relieved.terms.effort <= best + 1e-6
+
+
+def test_a_cell_with_costly_robot_transitions_does_not_seek_them(draping_copy: Path) -> None:
+    # Robot transitions of 6 effort points between transports and inspections: subtracted,
+    # they made the effort optimum -24.35 (the robot hopping between plies); as a cost, the
+    # plan avoids them.
+    with (draping_copy / "process.yaml").open("a") as f:
+        f.write(
+            "  robot:\n    - foreach: {?p: ply, ?q: ply}\n      transitions:\n"
+            + "".join(
+                f'        - {{from: "{a}(?p)", to: "{b}(?q)", effort: 6.0}}\n'
+                for a in ("transport", "inspection")
+                for b in ("transport", "inspection")
+            )
+        )
+    problem = PlanDAG(load_cell(draping_copy)).problem()
+    effort = SolveOptions(Objective(ObjectiveKind.EFFORT))
+    plans = {name: get_solver(name).solve(problem, effort) for name in ("exact", "cpsat", "greedy")}
+    for name, plan in plans.items():
+        check_plan(problem, plan)
+        assert plan.terms is not None and plan.terms.effort > 0, name
+    # a cost added to some successions can only make the optimum dearer
+    plain = ExactSolver().solve(PlanDAG(load_cell(EXAMPLES / "draping")).problem(), effort)
+    exact = plans["exact"].terms
+    assert plain.terms is not None and exact is not None
+    assert exact.effort >= plain.terms.effort - 1e-9
