@@ -9,8 +9,8 @@ Ranges (checked by :func:`quantity`, here and in ``process.yaml``): a duration i
 most :data:`MAX_DURATION_S` (a zero-length task would start and end at one instant with its
 successors, and the plan's symbolic check would fail); an effort is not negative and at most
 :data:`MAX_EFFORT`. Efforts are unsigned by design: each is an exertion (the operator's) or a load
-(the robot's); the objective's Eq. 1 subtracts the robot's effort itself, so a negative figure
-would count twice in the wrong direction.
+(the robot's); the objective's Eq. 1 subtracts a robot task's effort itself (and adds every
+transition effort, the robot's too), so a negative figure would count in the wrong direction.
 """
 
 from __future__ import annotations
