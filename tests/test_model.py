@@ -277,3 +277,18 @@ def test_the_same_unknown_task_is_reported_once_per_place(draping_copy: Path) ->
             'to: "transprt(ply5)"',
         )
     )
+
+
+def test_an_error_in_a_domain_action_does_not_hide_the_other_files(draping_copy: Path) -> None:
+    edit(draping_copy / "domain.pddl", ":effect (draped ?p))", ":effect (drapped ?p))")
+    edit(
+        draping_copy / "process.yaml",
+        "  - [inspection(ply2), transport(ply4)]\n",
+        "  - [inspection(ply2), transport(ply9)]\n",
+    )
+    msgs = _messages(draping_copy)
+    # the domain's error, then the process's; the draping tasks are not grounded on the
+    # broken schema (which would only repeat it)
+    assert len(msgs) == 2, msgs
+    assert "domain.pddl:" in msgs[0] and "unknown predicate 'drapped'" in msgs[0]
+    assert "process.yaml:" in msgs[1] and "unknown task 'transport(ply9)'" in msgs[1]
