@@ -236,3 +236,58 @@ def test_hatp_up_hands_its_ros2_topic_to_the_recogniser_and_checks_it_first(
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "no ROS 2 topic name" in lines[0], done.stderr
     assert "nodes on" not in done.stdout  # refused before any node started
+
+
+def test_all_on_the_ros_graph_markers_drive_a_replan_and_the_robot_moves_over_ros2() -> None:
+    # A ROS-native cell: a body tracker's markers -> the recogniser (its bus the ROS graph) ->
+    # hatp node ros2 -> the robot's actions on the fake robot. No Zenoh anywhere.
+    from hatp.transport.keys import CellKeys
+    from hatp.transport.messages import Heartbeat, JournalEvent, Message
+    from hatp.transport.ros2_bus import Ros2Bus
+    from tests.test_ros2_executor import BINDINGS, robot
+
+    keys = CellKeys("draping")
+    events: list[JournalEvent] = []
+    beats: set[str] = set()
+
+    def on(_key: str, message: Message) -> None:
+        if isinstance(message, JournalEvent):
+            events.append(message)
+        elif isinstance(message, Heartbeat):
+            beats.add(message.node)
+
+    with Ros2Bus(name="hatp_test_watcher") as watcher, robot(10.0) as fake:
+        watcher.subscribe(keys.event, on)
+        watcher.subscribe(keys.heartbeat("*"), on)
+        recogniser = hatp(
+            "node", "recogniser", str(DRAPING), "--transport", "ros2", "--ros2-topic", TOPIC
+        )
+        central = None
+        try:
+            assert wait_until(lambda: "recogniser" in beats, 60), "no recogniser heartbeat"
+            central = hatp(
+                "node", "ros2", str(DRAPING), "--speed", "10", "--bindings", str(BINDINGS),
+                "--watch", "recogniser=5",
+            )
+            assert wait_until(lambda: any(e.kind == "dispatch" for e in list(events)), 60)
+            with RosNode("hatp_test_tracker") as ros:
+                publish(ros, k4abt_recording(FIRST_GESTURE_FRAMES))
+
+            def replanned() -> bool:
+                seen = list(events)
+                command = next(
+                    (k for k, e in enumerate(seen)
+                     if e.kind == "command" and e.data.get("gesture") == "Detection"),
+                    None,
+                )
+                return command is not None and any(
+                    e.kind == "plan" and e.data.get("replan") for e in seen[command + 1 :]
+                )
+
+            assert wait_until(replanned, 30), [(e.kind, e.data) for e in events][-20:]
+        finally:
+            for proc in (central, recogniser):
+                if proc is not None:
+                    stop_process(proc)
+    assert recogniser.returncode == 0 and central is not None and central.returncode == 0
+    assert any("fake-robot: accept" in ln for ln in fake.lines), fake.lines

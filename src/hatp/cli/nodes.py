@@ -11,6 +11,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, NoReturn, TypeVar
 
@@ -46,6 +47,7 @@ if TYPE_CHECKING:
     from hatp.nodes.process import NodeMain
     from hatp.nodes.ros2 import ExecutorFactory, RunSetup
     from hatp.transport.keys import CellKeys
+    from hatp.transport.ros2_bus import Ros2BusConfig
     from hatp.transport.zenoh_bus import ZenohConfig
 
 POSE_ENV = Path(".venv-pose")
@@ -79,6 +81,15 @@ FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.
 SolverOpt = Annotated[str, typer.Option(help="Solver name.")]
 ObjectiveOpt = Annotated[ObjectiveKind, typer.Option(help="What plans minimise.")]
 TimeLimitOpt = Annotated[float, typer.Option(help="Planning budget per plan, seconds.")]
+
+
+class Transport(StrEnum):
+    """The bus a node process joins."""
+
+    zenoh = "zenoh"
+    """hatp's Zenoh bus (``hatp up``, ``hatp node central``)."""
+    ros2 = "ros2"
+    """The ROS 2 graph: hatp's keys as ``/hatp/<cell>/...`` topics (``hatp node ros2``)."""
 
 
 @dataclass(frozen=True)
@@ -240,12 +251,15 @@ class RecogniserOptions:
             nodes).
         ros2_topic: A ROS 2 topic of ``visualization_msgs/MarkerArray`` body-tracking markers
             to recognise too (the ``[ros2]`` extra).
+        ros2_bus: Its bus is the ROS graph (``/hatp/<cell>/...`` topics: the gestures reach
+            ``hatp node ros2``), not Zenoh (``endpoints`` then unused).
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
     model: Path | None = None
     threads: int = 1
     ros2_topic: str | None = None
+    ros2_bus: bool = False
 
 
 @dataclass(frozen=True)
@@ -297,7 +311,7 @@ def _keys(cell: Cell) -> CellKeys:
 def _serve(
     console: Console,
     role: str,
-    bus: ZenohConfig,
+    bus: ZenohConfig | Ros2BusConfig,
     main: NodeMain[T],
     report: Callable[[T], str],
 ) -> int:
@@ -526,13 +540,26 @@ def recogniser(
             "Azure Kinect ROS driver) on this ROS 2 topic (ros2 extra)."
         ),
     ] = None,
+    transport: Annotated[
+        Transport,
+        typer.Option(
+            help="zenoh: the cell bus of hatp up / hatp node central; ros2: the ROS graph "
+            "(gestures to hatp node ros2; ros2 extra)."
+        ),
+    ] = Transport.zenoh,
 ) -> None:
     """The gesture recogniser (recognition extra): skeleton frames in, gestures out."""
+    endpoints = _endpoints(listen, connect, auth, tls)
+    if transport is Transport.ros2 and endpoints != Endpoints():
+        raise ModelError(
+            Issue("--listen, --connect, --auth-file, --tls-dir are Zenoh's", field="--transport")
+        )
     options = RecogniserOptions(
-        endpoints=_endpoints(listen, connect, auth, tls),
+        endpoints=endpoints,
         model=model,
         threads=threads,
         ros2_topic=ros2_topic,
+        ros2_bus=transport is Transport.ros2,
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -559,7 +586,16 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     if options.ros2_topic is not None:
         _check_ros2_topic(options.ros2_topic)
     keys = _keys(load_cell(cell_dir))
-    bus_config = options.endpoints.config("recogniser", keys)
+    bus_config: ZenohConfig | Ros2BusConfig
+    if options.ros2_bus:
+        from hatp.transport.ros2 import EXTRA_HINT, ros_available
+        from hatp.transport.ros2_bus import Ros2BusConfig, ros_name
+
+        if not ros_available():
+            raise ModelError(Issue(EXTRA_HINT, field="--transport"))
+        bus_config = Ros2BusConfig(f"hatp_{ros_name(keys.cell)}_recogniser")
+    else:
+        bus_config = options.endpoints.config("recogniser", keys)
     gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
 
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:

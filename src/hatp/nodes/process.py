@@ -1,4 +1,5 @@
-"""A node as a process: its bus on Zenoh, its work on an asyncio loop, until SIGTERM or Ctrl-C.
+"""A node as a process: its bus on Zenoh (or the ROS graph), its work on an asyncio loop, until
+SIGTERM or Ctrl-C.
 
 One signal, one stop: whoever ends a node sends it one SIGTERM and waits; the node closes its
 bus and exits 0. A second signal while it closes is ignored, not fatal (see :func:`run_process`).
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 from hatp.transport.bus import Bus
 
 if TYPE_CHECKING:
+    from hatp.transport.ros2_bus import Ros2BusConfig
     from hatp.transport.zenoh_bus import ZenohConfig
 
 T = TypeVar("T")
@@ -66,13 +68,13 @@ class _Stop:
             self.event.set()
 
 
-def run_process(main: NodeMain[T], config: ZenohConfig) -> T:
-    """Open a Zenoh bus (``config``: endpoints, credentials) and run ``main`` on it until it
-    returns; SIGTERM and SIGINT set its
+def run_process(main: NodeMain[T], config: ZenohConfig | Ros2BusConfig) -> T:
+    """Open a Zenoh bus (``config``: endpoints, credentials), or a ROS 2 one, and run ``main``
+    on it until it returns; SIGTERM and SIGINT set its
     stop event, so the node closes its bus cleanly when ``hatp up`` (or a test) ends it. Call
     it once, from the main thread of a node process: the process ignores both signals after
     it (it is ending)."""
-    from hatp.transport.zenoh_bus import ZenohBus
+    from hatp.transport.zenoh_bus import ZenohBus, ZenohConfig
 
     stop = _Stop()
     for sig in STOP_SIGNALS:
@@ -96,7 +98,7 @@ def run_process(main: NodeMain[T], config: ZenohConfig) -> T:
                 signal.signal(sig, stop.on_signal)
 
     try:
-        with ZenohBus(config) as bus:
+        with ZenohBus(config) if isinstance(config, ZenohConfig) else config.open() as bus:
             return asyncio.run(body(bus))
     finally:
         # The node is on its way out: a late signal must not turn its exit code 0 into -15.

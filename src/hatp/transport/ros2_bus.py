@@ -263,6 +263,23 @@ class _Client:
     arrived: threading.Condition = field(default_factory=threading.Condition)
 
 
+@dataclass(frozen=True)
+class Ros2BusConfig:
+    """How a node process joins a cell on the ROS graph (``--transport ros2``; the DDS domain
+    from ``ROS_DOMAIN_ID``): what :func:`~hatp.nodes.process.run_process` opens instead of a
+    Zenoh session.
+
+    Attributes:
+        name: The name of the bus's node on the ROS graph.
+    """
+
+    name: str
+
+    def open(self) -> Ros2Bus:
+        """The bus (close it when done)."""
+        return Ros2Bus(name=self.name)
+
+
 class Ros2Bus(Bus):
     """hatp's bus on ROS 2 topics (``std_msgs/msg/String``, hatp's JSON).
 
