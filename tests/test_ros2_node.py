@@ -231,8 +231,14 @@ def test_a_scripted_run_over_ros2_gives_the_in_process_events_and_the_node_exits
     from hatp.model.cell import load_cell
 
     scenario = EXAMPLES / "draping" / "scenario.yaml"
-    proc, log = start_node(tmp_path, "--once", "--speed", "60", "--commands", str(scenario))
+    proc, log = start_node(
+        tmp_path, "--once", "--no-autostart", "--speed", "60", "--commands", str(scenario)
+    )
     try:
+        # Every event of the run, from its first plan: started once the client hears the node.
+        assert until(lambda: client.bus.ros.node.count_publishers("/hatp/draping/event") > 0, 30)
+        assert until(lambda: bool(client.beats), 30), log.read_text()
+        assert client.trig(f"{CENTRAL}/start") == (True, "run 1 started")
         proc.wait(60)
     finally:
         stop_process(proc)

@@ -261,6 +261,10 @@ class RosCentral:
             stack.callback(self.ros.close)
             self.bus = Ros2Bus(self.ros)
             stack.callback(self.bus.close)
+            # Before any run: a ROS tool that subscribes between runs misses none of a run's
+            # events.
+            k = self.keys
+            self.bus.advertise(k.event, k.plan, k.dispatch, k.status, k.world)
             self._declare_parameters(cell_dir, options.objective)
             self._service("~/start", lambda: self.start())
             self._service("~/stop", lambda: self.stop())

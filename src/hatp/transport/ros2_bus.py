@@ -328,6 +328,13 @@ class Ros2Bus(Bus):
         UTF-8 are replaced: a ``String`` carries text)."""
         self._publisher(key).publish(self._string(data=payload.decode("utf-8", "replace")))
 
+    def advertise(self, *keys: str) -> None:
+        """Create the publishers of ``keys`` now, not at their first message: subscribers that
+        match them in the meantime get every message (on a volatile topic, what is published
+        before a subscriber has matched is lost to it)."""
+        for key in keys:
+            self._publisher(key)
+
     def subscribers(self, key: str) -> int:
         """How many subscriptions this bus's publisher of ``key`` reaches (a sender waits for
         its receivers: a volatile topic's message before they match is lost)."""
