@@ -299,9 +299,11 @@ def test_help_and_the_command_modules_load_no_heavy_library() -> None:
         "import sys, hatp; base = set(sys.modules)\n"
         "from typer.testing import CliRunner\n"
         "from hatp.cli import app\n"
-        "for args in (['--help'], ['node', '--help'], ['bench', '--help']):\n"
+        "for args in (['--help'], ['node', '--help'], ['node', 'ros2', '--help'],\n"
+        "             ['node', 'fake-robot', '--help'], ['import-bag', '--help'],\n"
+        "             ['bench', '--help']):\n"
         "    assert CliRunner().invoke(app, args).exit_code == 0\n"
-        "heavy = ('ortools', 'torch', 'zenoh', 'fastapi', 'uvicorn')\n"
+        "heavy = ('ortools', 'torch', 'zenoh', 'fastapi', 'uvicorn', 'rclpy', 'rosbags')\n"
         "print([m for m in heavy if m in sys.modules and m not in base])\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -15,7 +15,7 @@ from hatp.errors import PlanningError
 from hatp.planning.solvers.registry import SOLVERS, get_solver
 
 SRC = Path(__file__).resolve().parents[1] / "src"
-HEAVY = ("ortools", "torch", "zenoh", "fastapi")
+HEAVY = ("ortools", "torch", "zenoh", "fastapi", "rclpy", "rosbags")
 
 
 def _python(code: str) -> str:
