@@ -81,6 +81,10 @@ FaultsOpt = Annotated[str, typer.Option(help="Fault rates of the simulated cell.
 SolverOpt = Annotated[str, typer.Option(help="Solver name.")]
 ObjectiveOpt = Annotated[ObjectiveKind, typer.Option(help="What plans minimise.")]
 TimeLimitOpt = Annotated[float, typer.Option(help="Planning budget per plan, seconds.")]
+WatchOpt = Annotated[
+    list[str] | None,
+    typer.Option(help="NODE=SECONDS: stop the robot lane when NODE is silent."),
+]
 
 
 class Transport(StrEnum):
@@ -347,10 +351,7 @@ def central(
     solver: SolverOpt = "auto",
     objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: TimeLimitOpt = 2.0,
-    watch: Annotated[
-        list[str] | None,
-        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE is silent."),
-    ] = None,
+    watch: WatchOpt = None,
     remote_cell: Annotated[
         bool, typer.Option(help="Execute on the sim-cell node over the bus.")
     ] = False,
@@ -765,10 +766,7 @@ def ros2(
     solver: SolverOpt = "auto",
     objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: TimeLimitOpt = 2.0,
-    watch: Annotated[
-        list[str] | None,
-        typer.Option(help="NODE=SECONDS: stop the robot lane when NODE is silent."),
-    ] = None,
+    watch: WatchOpt = None,
     autostart: Annotated[
         bool, typer.Option(help="Start a run at once (else on the ~/start service).")
     ] = True,
