@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import pytest
 
@@ -15,19 +14,11 @@ from hatp.transport.keys import CellKeys
 from hatp.transport.messages import Command, GestureEvent, Heartbeat, Message, PlanRequest
 from hatp.transport.ros2 import RosNode, import_interface
 from hatp.transport.ros2_bus import Ros2Bus, qos_of, topic_of
+from tests.conftest import until
 
 pytestmark = pytest.mark.ros2
 
 KEYS = CellKeys("draping")
-
-
-def until(test: Callable[[], bool], timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not test():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 class Inbox:

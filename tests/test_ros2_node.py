@@ -9,7 +9,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -30,19 +30,10 @@ from hatp.transport.messages import (
 )
 from hatp.transport.ros2 import import_interface
 from hatp.transport.ros2_bus import LATCHED, Ros2Bus
-from tests.conftest import EXAMPLES
+from tests.conftest import EXAMPLES, until
 
 KEYS = CellKeys("draping")
 CENTRAL = "/hatp/draping/central"
-
-
-def until(test: Callable[[], bool], timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not test():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 class Client:

@@ -24,7 +24,7 @@ from hatp.cli.nodes import free_endpoint
 from hatp.nodes.process import stop_process
 from hatp.recognition.stream import Recording
 from hatp.transport.ros2 import RosNode, import_interface
-from tests.conftest import EXAMPLES
+from tests.conftest import EXAMPLES, until
 from tests.skeleton_markers import EPOCH, Rows, k4abt_recording, marker_rows, stamp_of
 
 pytestmark = pytest.mark.ros2
@@ -140,15 +140,6 @@ def lines_of(proc: subprocess.Popen[str]) -> tuple[list[str], threading.Event]:
     return lines, closed
 
 
-def wait_until(test: Any, timeout: float) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if test():
-            return True
-        time.sleep(0.05)
-    return False
-
-
 def hatp(*args: str) -> subprocess.Popen[str]:
     cmd = [*HATP, *args]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -169,7 +160,7 @@ def test_a_marker_stream_drives_a_replan_through_the_recogniser_node() -> None:
         events, _ = lines_of(central)
         report, closed = lines_of(recogniser)
         # The central node plans once the recogniser beats.
-        assert wait_until(lambda: any(" plan " in f" {e} " for e in events), 60), "".join(events)
+        assert until(lambda: any(" plan " in f" {e} " for e in events), 60), "".join(events)
         with RosNode("hatp_test_tracker") as ros:
             malformed = publish(ros, k4abt_recording(FIRST_GESTURE_FRAMES), noisy=True)
 
@@ -182,7 +173,7 @@ def test_a_marker_stream_drives_a_replan_through_the_recogniser_node() -> None:
                 e.split()[1:2] == ["plan"] for e in events[command + 1 :]
             )
 
-        assert wait_until(replanned, 20), "".join(events) + "".join(report)
+        assert until(replanned, 20), "".join(events) + "".join(report)
     finally:
         stop_process(recogniser)
         stop_process(central)
@@ -264,12 +255,12 @@ def test_all_on_the_ros_graph_markers_drive_a_replan_and_the_robot_moves_over_ro
         )
         central = None
         try:
-            assert wait_until(lambda: "recogniser" in beats, 60), "no recogniser heartbeat"
+            assert until(lambda: "recogniser" in beats, 60), "no recogniser heartbeat"
             central = hatp(
                 "node", "ros2", str(DRAPING), "--speed", "10", "--bindings", str(BINDINGS),
                 "--watch", "recogniser=5",
             )
-            assert wait_until(lambda: any(e.kind == "dispatch" for e in list(events)), 60)
+            assert until(lambda: any(e.kind == "dispatch" for e in list(events)), 60)
             with RosNode("hatp_test_tracker") as ros:
                 publish(ros, k4abt_recording(FIRST_GESTURE_FRAMES))
 
@@ -284,7 +275,7 @@ def test_all_on_the_ros_graph_markers_drive_a_replan_and_the_robot_moves_over_ro
                     e.kind == "plan" and e.data.get("replan") for e in seen[command + 1 :]
                 )
 
-            assert wait_until(replanned, 30), [(e.kind, e.data) for e in events][-20:]
+            assert until(replanned, 30), [(e.kind, e.data) for e in events][-20:]
         finally:
             for proc in (central, recogniser):
                 if proc is not None:
