@@ -15,6 +15,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.ros2``: ``node fake-robot``
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
 - ``hatp.cli.bags``: ``import-bag``
+- ``hatp.cli.importers``: ``import hrc-alb|csv`` (scheduling-only cells from task tables)
 - ``hatp.cli.bench``: ``bench planning|cell|transport|recognition``
 """
 
@@ -26,7 +27,19 @@ from typing import Any
 
 import typer
 
-from hatp.cli import bags, bench, journal, model, nodes, plan, recognition, ros2, run, serve
+from hatp.cli import (
+    bags,
+    bench,
+    importers,
+    journal,
+    model,
+    nodes,
+    plan,
+    recognition,
+    ros2,
+    run,
+    serve,
+)
 from hatp.cli.common import OneLineUsageErrors, user_errors
 
 app = typer.Typer(
@@ -49,6 +62,7 @@ node_app = _group(
     "node", "A node of a distributed cell as a process on Zenoh (distributed extra) or ROS 2."
 )
 journal_app = _group("journal", "Journals of runs (hatp run --journal).")
+import_app = _group("import", "Scheduling-only cells (no PDDL) from task tables.")
 bench_app = _group("bench", "Benchmarks: JSON results with machine info plus a markdown table.")
 
 COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
@@ -72,6 +86,8 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (app, "synth-stream", recognition.synth_stream),
     (app, "recognise", recognition.recognise),
     (app, "import-bag", bags.import_bag),
+    (import_app, "hrc-alb", importers.hrc_alb),
+    (import_app, "csv", importers.csv),
     (bench_app, "transport", bench.transport),
     (bench_app, "planning", bench.planning),
     (bench_app, "cell", bench.cell),

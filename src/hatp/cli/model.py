@@ -33,29 +33,8 @@ def show(
     from hatp.planning.dag import PlanDAG
 
     loaded = load_cell(cell)
-    t = Table(title=f"Primitives ({loaded.domain.name})", title_justify="left")
-    for col in ("name", "parameters", "agents: duration/effort", "recovery", "executor"):
-        t.add_column(col)
-    for p in loaded.library.primitives.values():
-        t.add_row(
-            p.name,
-            " ".join(f"{x.name}-{x.type}" for x in p.parameters),
-            _modes_text(p.costs),
-            "; ".join(r.name for r in p.recovery) or "-",
-            p.executor.name,
-        )
-    console.print(t)
-    t = Table(title="Composites", title_justify="left")
-    for col in ("name", "steps", "agents: duration/effort", "recovery"):
-        t.add_column(col)
-    for c in loaded.library.composites.values():
-        t.add_row(
-            c.name,
-            " -> ".join(str(s.ref) for s in c.steps),
-            _modes_text(c.costs),
-            "; ".join(r.name for r in c.recovery) or "-",
-        )
-    console.print(t)
+    if loaded.domain.pddl:  # a scheduling-only cell's primitives are its tasks, listed below
+        _show_library(loaded)
     dag = PlanDAG(loaded)
     t = Table(title=f"Tasks of {loaded.name}", title_justify="left")
     for col in ("task", "kind", "agents: duration/effort", "after"):
@@ -87,6 +66,32 @@ def show(
         console.print(f"precedence DAG written to {dot}")
 
 
+def _show_library(loaded: Cell) -> None:
+    t = Table(title=f"Primitives ({loaded.domain.name})", title_justify="left")
+    for col in ("name", "parameters", "agents: duration/effort", "recovery", "executor"):
+        t.add_column(col)
+    for p in loaded.library.primitives.values():
+        t.add_row(
+            p.name,
+            " ".join(f"{x.name}-{x.type}" for x in p.parameters),
+            _modes_text(p.costs),
+            "; ".join(r.name for r in p.recovery) or "-",
+            p.executor.name,
+        )
+    console.print(t)
+    t = Table(title="Composites", title_justify="left")
+    for col in ("name", "steps", "agents: duration/effort", "recovery"):
+        t.add_column(col)
+    for c in loaded.library.composites.values():
+        t.add_row(
+            c.name,
+            " -> ".join(str(s.ref) for s in c.steps),
+            _modes_text(c.costs),
+            "; ".join(r.name for r in c.recovery) or "-",
+        )
+    console.print(t)
+
+
 def write_dot(cell: Cell, dag: PlanDAG, path: Path) -> None:
     """Write the plan DAG in Graphviz dot (process arcs solid, derived arcs dashed)."""
     lines = [f'digraph "{cell.name}" {{', "  rankdir=LR;", "  node [shape=box];"]
@@ -114,6 +119,12 @@ def validate(
     from hatp.planning.validate import validate_plan
 
     loaded = load_cell(cell)
+    if plan is None and not loaded.domain.pddl:
+        console.print(
+            f"[green]OK[/green] {cell}: scheduling only (no PDDL), {len(loaded.tasks)} tasks, "
+            f"{len(loaded.precedence)} precedence pairs, {len(loaded.transitions)} transitions"
+        )
+        return
     if plan is None:
         console.print(
             f"[green]OK[/green] {cell}: {len(loaded.library.primitives)} primitives, "
@@ -143,11 +154,14 @@ def export_pddl(
 
     loaded = load_cell(cell)
     out.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(loaded.path / "domain.pddl", out / "domain.pddl")
-    (out / "problem.pddl").write_text(problem_pddl(loaded))
+    levels = "tasks-*, tasks-temporal-*"
+    if loaded.domain.pddl:  # a scheduling-only cell has no primitive level
+        shutil.copyfile(loaded.path / "domain.pddl", out / "domain.pddl")
+        (out / "problem.pddl").write_text(problem_pddl(loaded))
+        levels = "domain, problem, " + levels
     problem = PlanDAG(loaded).problem()
     for temporal, stem in ((False, "tasks"), (True, "tasks-temporal")):
         d, p = task_level_pddl(problem, temporal=temporal)
         (out / f"{stem}-domain.pddl").write_text(d)
         (out / f"{stem}-problem.pddl").write_text(p)
-    console.print(f"PDDL written to {out}/ (domain, problem, tasks-*, tasks-temporal-*)")
+    console.print(f"PDDL written to {out}/ ({levels})")

@@ -2,8 +2,14 @@
 
 ``load_cell(dir)`` reads ``domain.pddl``, ``actions.yaml``, ``process.yaml`` and (optionally)
 ``gestures.yaml`` and returns a :class:`Cell` whose tasks are ground action instances with their
-derived preconditions and net effects. Every user error in any file is collected and raised as one
-:class:`~hatp.errors.ModelError`.
+derived preconditions and net effects.
+
+A cell without ``domain.pddl`` and ``actions.yaml`` is scheduling-only: each task of
+``process.yaml`` gives its agents, durations and efforts (``{task: weld-frame, duration: {human:
+40, robot: 25}, effort: {human: 6, robot: 1}}``), is a primitive of its own with no precondition
+or effects, and precedence alone orders the work (no objects, init or goal).
+
+Every user error in any file is collected and raised as one :class:`~hatp.errors.ModelError`.
 """
 
 from __future__ import annotations
@@ -14,7 +20,13 @@ from pathlib import Path
 
 from hatp.common import Agent, Mode
 from hatp.errors import Issue, ModelError
-from hatp.model.actions import ActionLibrary, Cost, read_actions
+from hatp.model.actions import (
+    ActionLibrary,
+    Cost,
+    ExecutorBinding,
+    PrimitiveSpec,
+    read_actions,
+)
 from hatp.model.conditions import (
     TRUE,
     Atom,
@@ -26,7 +38,14 @@ from hatp.model.conditions import (
     regress,
     required_atoms,
 )
-from hatp.model.domain import Domain, Parameter, ground_atom, ground_cond, read_domain
+from hatp.model.domain import (
+    Domain,
+    Parameter,
+    ground_atom,
+    ground_cond,
+    read_domain,
+    scheduling_domain,
+)
 from hatp.model.gestures import GestureCommand, load_gestures
 from hatp.model.process import AtomSpec, Process, read_process
 from hatp.model.refs import ActionRef, task_name
@@ -227,6 +246,16 @@ def _ground(
     where: str,
     line: int | None,
 ) -> GroundAction | None:
+    if not lib.domain.pddl:
+        # a cell without PDDL: the task is its own primitive, named as the task
+        own = lib.primitives.get(task_name(ref.action, ref.args))
+        if own is None:
+            issues.append(Issue(f"unknown task {str(ref)!r}", None, line, where))
+            return None
+        prim = GroundPrimitive(own.name, own.name, (), TRUE, frozenset(), frozenset())
+        return GroundAction(
+            own.name, own.name, (), (prim,), TRUE, frozenset(), frozenset(), own.costs, False
+        )
     if ref.action in lib.primitives:
         p = _ground_primitive(lib, objects, ref, issues, where, line)
         if p is None:
@@ -381,7 +410,10 @@ def load_cell(path: Path | str) -> Cell:
     if not root.is_dir():
         raise ModelError(Issue("not a cell directory", root))
     issues: list[Issue] = []
-    for needed in ("domain.pddl", "actions.yaml", "process.yaml"):
+    # neither domain.pddl nor actions.yaml: a scheduling-only cell, whose process gives each
+    # task's agents, durations and efforts itself
+    pddl = (root / "domain.pddl").is_file() or (root / "actions.yaml").is_file()
+    for needed in ("domain.pddl", "actions.yaml", "process.yaml") if pddl else ("process.yaml",):
         if not (root / needed).is_file():
             issues.append(Issue(f"missing {needed}", root / needed))
     domain: Domain | None = None
@@ -395,6 +427,10 @@ def load_cell(path: Path | str) -> Cell:
     process: Process | None = None
     if (root / "process.yaml").is_file():
         process, found = read_process(root / "process.yaml")
+        issues += found
+    if not pddl and process is not None:
+        library, found = _own_actions(process)
+        domain = library.domain
         issues += found
     gestures: Mapping[str, GestureCommand] = {}
     if (root / "gestures.yaml").is_file():
@@ -413,6 +449,54 @@ def load_cell(path: Path | str) -> Cell:
     if issues:
         raise ModelError(issues)
     return cell
+
+
+def _own_actions(process: Process) -> tuple[ActionLibrary, list[Issue]]:
+    """The action library of a cell without PDDL: each task of the process its own primitive,
+    with the agents, durations and efforts its entry gives (every allowed agent needs both), run
+    by the simulated executor. A task whose entry lacks them is marked broken: reported once."""
+    ppath = process.path
+    issues: list[Issue] = []
+    why = "a cell without domain.pddl has no objects or predicates: its tasks are ordered by"
+    sections: list[tuple[str, int | None, bool]] = [
+        ("objects", next(iter(process.object_lines.values()), None), bool(process.objects)),
+        ("init", process.init[0].line if process.init else None, bool(process.init)),
+        ("goal", process.goal[0][0].line if process.goal else None, bool(process.goal)),
+    ]
+    for section, line, present in sections:
+        if present:
+            issues.append(Issue(f"{why} precedence alone", ppath, line, section))
+    primitives: dict[str, PrimitiveSpec] = {}
+    broken: set[str] = set()
+    for t in process.tasks:
+        if t.name in process.flawed:
+            continue
+        modes = t.modes if t.modes is not None else tuple(dict.fromkeys([*t.durations, *t.efforts]))
+        missing = [
+            f"{what} for {m.value}"
+            for m in modes
+            for what, given in (("duration", t.durations), ("effort", t.efforts))
+            if m not in given
+        ]
+        if not modes or missing:
+            need = (
+                ", ".join(missing) if missing else "its agents with a duration and an effort each"
+            )
+            issues.append(
+                Issue(
+                    f"task {t.name} needs {need} "
+                    "(a cell without domain.pddl has no action library)",
+                    ppath,
+                    t.line,
+                    f"tasks.{t.name}",
+                )
+            )
+            broken.add(t.name)
+            continue
+        costs = {m: Cost(t.durations[m], t.efforts[m]) for m in modes}
+        primitives[t.name] = PrimitiveSpec(t.name, (), costs, (), ExecutorBinding("sim"), t.line)
+    domain = scheduling_domain(process.name, ppath, {n: p.line for n, p in primitives.items()})
+    return ActionLibrary(domain, ppath, primitives, {}, frozenset(broken)), issues
 
 
 def _check_cell(
@@ -451,7 +535,7 @@ def _check_cell(
 
     tasks: dict[str, Task] = {}
     for t in process.tasks:
-        if t.ref.action in library.broken or t.name in process.flawed:
+        if t.ref.action in library.broken or t.name in library.broken or t.name in process.flawed:
             continue  # its action's entry, or its own, has an error, reported there
         where = f"tasks.{t.name}"
         g = _ground(library, objects, t.ref, issues, where, t.line)

@@ -127,6 +127,8 @@ class Domain:
         actions: Action name -> schema.
         broken: Actions whose schema has an error (reported by :func:`read_domain`): a cell
             grounds no task of them.
+        pddl: False for a cell without ``domain.pddl`` (:func:`scheduling_domain`): no types,
+            constants or predicates, and one action per task, without precondition or effects.
     """
 
     name: str
@@ -136,6 +138,7 @@ class Domain:
     predicates: Mapping[str, tuple[str, ...]]
     actions: Mapping[str, ActionSchema]
     broken: frozenset[str] = frozenset()
+    pddl: bool = True
 
     def is_subtype(self, sub: str, sup: str) -> bool:
         """Whether ``sub`` is ``sup`` or a descendant of it."""
@@ -299,6 +302,14 @@ def read_domain(path: Path) -> tuple[Domain | None, list[Issue]]:
         return exc.domain, exc.issues
     except ModelError as exc:
         return None, exc.issues
+
+
+def scheduling_domain(name: str, path: Path, tasks: Mapping[str, int | None]) -> Domain:
+    """The domain of a cell without ``domain.pddl``: each task (name -> line) is an action of
+    its own, with no parameters, no precondition and no effects, so the process's precedence
+    alone orders the work."""
+    actions = {t: ActionSchema(t, (), LAnd(()), (), (), line) for t, line in tasks.items()}
+    return Domain(name, path, {}, {}, {}, actions, pddl=False)
 
 
 def _line_of_requirement(text: str, name: str) -> int | None:
