@@ -507,7 +507,8 @@ def _check_cell(
     issues: list[Issue] = []
 
     objects: dict[str, str] = dict(domain.constants)
-    for obj, typ in process.objects.items():
+    # (a cell without PDDL has no types: its objects are refused once, by _own_actions)
+    for obj, typ in process.objects.items() if domain.pddl else ():
         oline = process.object_lines.get(obj)
         if obj in domain.constants:
             issues.append(
@@ -526,9 +527,10 @@ def _check_cell(
             )
         objects[obj] = typ
 
-    init = {a for s in process.init if (a := _atom_of(s, domain, objects, ppath, "init", issues))}
+    atoms = process.init if domain.pddl else ()  # without PDDL: refused once, as objects
+    init = {a for s in atoms if (a := _atom_of(s, domain, objects, ppath, "init", issues))}
     goal_parts: list[Cond] = []
-    for spec, positive in process.goal:
+    for spec, positive in process.goal if domain.pddl else ():
         atom = _atom_of(spec, domain, objects, ppath, "goal", issues)
         if atom is not None:
             goal_parts.append(Lit(atom, positive))
