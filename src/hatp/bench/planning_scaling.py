@@ -137,6 +137,7 @@ def scaling_benchmark(
     time_limit: float | None = None,
     enumerate_limit: float | None = None,
     runs: int | None = None,
+    threads: int | None = None,
 ) -> tuple[dict[str, Any], str]:
     """Solver time, proof status and gap against instance size.
 
@@ -152,6 +153,7 @@ def scaling_benchmark(
         time_limit: Budget per solve (default 5 s, quick 1 s).
         enumerate_limit: Budget per enumerate run (default 60 s, quick 5 s).
         runs: Repetitions per measurement (default 5, quick 1).
+        threads: Solver worker threads (None: each solver's default).
     """
     budget = time_limit if time_limit is not None else (1.0 if quick else 5.0)
     enum_budget = enumerate_limit if enumerate_limit is not None else (5.0 if quick else 60.0)
@@ -165,7 +167,7 @@ def scaling_benchmark(
     rows: list[dict[str, Any]] = []
     for family, size, problem in instances:
         for objective in objectives:
-            options = SolveOptions(objective=objective, time_limit=budget)
+            options = SolveOptions(objective=objective, time_limit=budget, threads=threads)
             for solver in SOLVERS:
                 ticker.step(f"{family} {size} {objective.kind.value} {solver}")
                 run = _run(problem, solver, options, repeats)
@@ -304,6 +306,7 @@ def hrc_alb_benchmark(
     max_instances: int | None = None,
     time_limits: dict[int, float] | None = None,
     solvers: Sequence[str] = SOLVERS,
+    threads: int | None = None,
 ) -> tuple[dict[str, Any], str]:
     """The HRC line-balancing instances as one-human-one-robot cells.
 
@@ -322,6 +325,7 @@ def hrc_alb_benchmark(
             first 10 for larger sizes, whose 10 s budgets add up; quick 2).
         time_limits: Budget per solve by size (default 1 s for n=20, 10 s for n=50 and 100).
         solvers: The solvers to run.
+        threads: Solver worker threads (None: each solver's default).
 
     Without the data folder the result only says it was skipped and why.
     """
@@ -342,7 +346,7 @@ def hrc_alb_benchmark(
         for path in paths:
             problem = load_hrc_alb(path)
             for objective in objectives:
-                options = SolveOptions(objective=objective, time_limit=limits[n])
+                options = SolveOptions(objective=objective, time_limit=limits[n], threads=threads)
                 for solver in solvers:
                     ticker.step(f"{path.stem} {objective.kind.value} {solver}")
                     runs.append(
@@ -452,6 +456,7 @@ def otto_benchmark(
     max_instances: int | None = None,
     time_limit: float | None = None,
     solvers: Sequence[str] = ("greedy", "auto"),
+    threads: int | None = None,
 ) -> tuple[dict[str, Any], str]:
     """Otto et al. (2013) graphs: a valid plan within the budget at 1000 tasks.
 
@@ -466,6 +471,7 @@ def otto_benchmark(
         max_instances: At most this many graphs (default 10; quick 1).
         time_limit: Budget per solve (default 10 s; quick 2 s).
         solvers: The solvers to run.
+        threads: Solver worker threads (None: each solver's default).
 
     Without the data folder the result only says it was skipped and why.
     """
@@ -484,7 +490,8 @@ def otto_benchmark(
         for solver in solvers:
             ticker.step(f"{path.stem} {solver}")
             t0 = time.perf_counter()
-            run = _run(problem, solver, SolveOptions(objective=objective, time_limit=budget))
+            options = SolveOptions(objective=objective, time_limit=budget, threads=threads)
+            run = _run(problem, solver, options)
             run["load_and_solve_s"] = time.perf_counter() - t0
             runs.append(
                 {

@@ -12,7 +12,8 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from hatp.cli.common import console
+from hatp.cli.common import ThreadsOpt, console
+from hatp.planning.solvers.base import DEFAULT_THREADS
 
 ResultsDir = Annotated[Path, typer.Option(help="Results folder.")]
 DrapingCell = Annotated[Path, typer.Option(help="The cell.")]
@@ -63,6 +64,7 @@ def planning(
     peers: Annotated[
         bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")
     ] = True,
+    threads: ThreadsOpt = DEFAULT_THREADS,
 ) -> None:
     """Table III, solver scaling, hrc_alb and Otto instances, peer planners."""
     from hatp.bench import planning_scaling
@@ -96,7 +98,7 @@ def planning(
             ("planning_hrc_alb", planning_scaling.hrc_alb_benchmark),
             ("planning_otto", planning_scaling.otto_benchmark),
         ):
-            data, md = fn(quick=quick, progress=progress)
+            data, md = fn(quick=quick, progress=progress, threads=threads)
             write_results(out, name, data, md)
             parts.append(md)
     if peers:

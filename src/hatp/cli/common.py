@@ -55,6 +55,15 @@ LogOpt = Annotated[
     bool, typer.Option(help="Print every event as one line (always off a terminal).")
 ]
 
+ThreadsOpt = Annotated[
+    int,
+    typer.Option(
+        min=1,
+        help="Solver worker threads (CP-SAT's workers; auto's CP-SAT phase). The default is "
+        "what proved fastest on a 2-core machine.",
+    ),
+]
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 

@@ -9,12 +9,36 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.table import Table
 
-from hatp.cli.common import CellDir, console, output
+from hatp.cli.common import CellDir, ThreadsOpt, console, err_console, output
 from hatp.planning.objective import ObjectiveKind
+from hatp.planning.solvers.base import DEFAULT_THREADS
 
 if TYPE_CHECKING:
     from hatp.planning.problem import SchedulingProblem
-    from hatp.planning.solvers.base import SolveOptions
+    from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions
+
+PROGRESS_AFTER_S = 1.0
+"""A search shows its progress (best, bound, gap) once it has run this long, then at most once
+per this many seconds: short solves stay quiet."""
+
+
+def progress_printer() -> ProgressCallback:
+    """A :attr:`SolveOptions.progress` callback printing each improvement, on stderr, after the
+    first :data:`PROGRESS_AFTER_S` seconds and at most once per that interval."""
+    t0 = time.perf_counter()
+    last = [0.0]
+
+    def report(p: Progress) -> None:
+        now = time.perf_counter() - t0
+        if now - last[0] < PROGRESS_AFTER_S:
+            return
+        last[0] = now
+        err_console.print(
+            f"  {now:6.1f} s  {p.phase}: best {p.best:.6g}, bound {p.bound:.6g}, gap {p.gap:.2%}",
+            highlight=False,
+        )
+
+    return report
 
 
 def plan(
@@ -37,6 +61,10 @@ def plan(
     ] = False,
     effort_weight: Annotated[float, typer.Option(help="a of the weighted objective.")] = 1.0,
     makespan_weight: Annotated[float, typer.Option(help="b of the weighted objective.")] = 1.0,
+    threads: ThreadsOpt = DEFAULT_THREADS,
+    progress: Annotated[
+        bool, typer.Option(help="Show a long search's best, bound and gap as it improves.")
+    ] = True,
 ) -> None:
     """Plan a cell: the plan as a table, cost terms, proof status; JSON and Gantt on request."""
     from hatp.errors import PlanningError
@@ -53,6 +81,8 @@ def plan(
         objective=Objective(objective, effort_weight, makespan_weight),
         time_limit=time_limit,
         max_tasks=max_tasks,
+        threads=threads,
+        progress=progress_printer() if progress else None,
     )
     if pareto:
         _pareto(problem, options)

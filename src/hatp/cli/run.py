@@ -18,12 +18,14 @@ from hatp.cli.common import (
     LogOpt,
     MaxReplansOpt,
     MaxRetriesOpt,
+    ThreadsOpt,
     console,
 )
 from hatp.execution.central import DEFAULT_MAX_REPLANS
 from hatp.execution.commands import DEFAULT_COMMAND_RATE
 from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.planning.objective import ObjectiveKind
+from hatp.planning.solvers.base import DEFAULT_THREADS
 
 
 def real_time_factor(value: float) -> float:
@@ -64,6 +66,7 @@ def run(
         ObjectiveKind, typer.Option(help="What plans minimise.")
     ] = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: Annotated[float, typer.Option(help="Planning budget per plan, seconds.")] = 2.0,
+    threads: ThreadsOpt = DEFAULT_THREADS,
     max_retries: MaxRetriesOpt = DEFAULT_MAX_RETRIES,
     max_replans: MaxReplansOpt = DEFAULT_MAX_REPLANS,
     command_rate: CommandRateOpt = DEFAULT_COMMAND_RATE,
@@ -126,6 +129,7 @@ def run(
         solver=solver,
         objective=objective,
         time_limit=time_limit,
+        threads=threads,
         plan=plan,
         max_retries=max_retries,
         max_replans=max_replans,

@@ -59,6 +59,7 @@ class RunOptions:
         solver: Solver name.
         objective: What plans minimise.
         time_limit: Planning budget per plan (seconds).
+        threads: Solver worker threads (None: the solver's default).
         plan: A plan file to execute first instead of planning from scratch.
         deadlines: Node role -> seconds of silence before the robot lane stops.
         max_retries: Retry budget of each task (every agent counted).
@@ -78,6 +79,7 @@ class RunOptions:
     solver: str = "auto"
     objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
     time_limit: float = 2.0
+    threads: int | None = None
     plan: Path | None = None
     deadlines: Mapping[str, float] = field(default_factory=dict)
     max_retries: int = DEFAULT_MAX_RETRIES
@@ -126,6 +128,7 @@ class RunOptions:
             solver=get_solver(self.solver),
             objective=Objective(self.objective),
             time_limit=self.time_limit,
+            threads=self.threads,
             seed=self.seed,
             faults=Faults.parse(self.faults),
             scenario=scenario,

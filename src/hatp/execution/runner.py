@@ -37,6 +37,7 @@ class RunConfig:
         solver: The planning engine.
         objective: What plans minimise.
         time_limit: Planning budget per plan (seconds).
+        threads: Solver worker threads (None: the solver's default).
         seed: Seed of the simulated cell.
         faults: Fault injection.
         scenario: Scripted commands and faults.
@@ -63,6 +64,7 @@ class RunConfig:
     solver: Solver
     objective: Objective = field(default_factory=lambda: Objective(ObjectiveKind.LEXICOGRAPHIC))
     time_limit: float = 2.0
+    threads: int | None = None
     seed: int = 0
     faults: Faults = field(default_factory=Faults)
     scenario: Scenario = field(default_factory=Scenario)
@@ -83,7 +85,8 @@ class RunConfig:
 
 def local_planner(cell: Cell, config: RunConfig) -> Planner:
     """The in-process planner of ``config`` (its solver, objective and time limit)."""
-    return Planner(cell, config.solver, SolveOptions(config.objective, config.time_limit))
+    options = SolveOptions(config.objective, config.time_limit, threads=config.threads)
+    return Planner(cell, config.solver, options)
 
 
 async def run_node(

@@ -79,8 +79,8 @@ tasks."""
 
 
 CPSAT_WORKERS = 2
-"""CP-SAT workers of the last phase, at least (``options.threads`` when larger), within the
-machine's cores."""
+"""CP-SAT workers of the last phase when ``options.threads`` is not given, within the machine's
+cores."""
 
 
 def count_ideals(c: Compiled, limit: int) -> int:
@@ -148,7 +148,7 @@ class AutoSolver(Solver):
         remaining = left() - _RESERVE * budget
         if remaining > 0.01:
             lower = max(bounds, default=None)
-            workers = max(options.threads, min(CPSAT_WORKERS, os.cpu_count() or 1))
+            workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
             plan = CpSatSolver(hint=best, lower_bound=lower).solve(
                 problem, replace(options, time_limit=remaining, threads=workers)
             )

@@ -7,12 +7,46 @@ the facade (:func:`hatp.planning.solve`) looks solvers up by name in :mod:`.regi
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import ClassVar, TypeAlias
 
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
 from hatp.planning.problem import SchedulingProblem
+
+DEFAULT_THREADS = 8
+"""Worker threads of ``hatp plan``, ``run`` and ``bench planning`` when ``--threads`` is not
+given: measured on the 2-core development machine (CP-SAT's portfolio of 8 workers proves more
+instances, sooner, than 1, 2 or 4 workers there, although they share two cores)."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """An improvement during a search.
+
+    Attributes:
+        phase: What is minimised (``effort``, ``makespan``, ``weighted``).
+        best: The best objective value found so far, in the objective's units.
+        bound: The best proven lower bound, in the same units.
+        elapsed: Seconds since the search started.
+    """
+
+    phase: str
+    best: float
+    bound: float
+    elapsed: float
+
+    @property
+    def gap(self) -> float:
+        """Relative gap ``(best - bound) / |best|`` (0 when both are 0)."""
+        if self.best == self.bound:
+            return 0.0
+        return (self.best - self.bound) / max(abs(self.best), 1e-9)
+
+
+ProgressCallback: TypeAlias = Callable[[Progress], None]
+"""What :attr:`SolveOptions.progress` is called with."""
 
 
 @dataclass(frozen=True)
@@ -24,14 +58,20 @@ class SolveOptions:
         time_limit: Wall-clock budget in seconds; a solver answers within it (best plan so far).
         seed: For randomised parts (CP-SAT workers, tie breaking).
         max_tasks: Size above which an exhaustive solver refuses (``None``: its own default).
-        threads: Worker threads for solvers that parallelise (CP-SAT).
+        threads: Worker threads for solvers that parallelise (CP-SAT's workers, ``auto``'s
+            CP-SAT phase); None: the solver's own default (``cpsat`` 1, deterministic;
+            ``auto`` :data:`~hatp.planning.solvers.auto.CPSAT_WORKERS`). The command line
+            passes :data:`DEFAULT_THREADS`.
+        progress: Called with each improvement of a long search, for an anytime display;
+            None: silent.
     """
 
     objective: Objective = field(default_factory=lambda: Objective(ObjectiveKind.LEXICOGRAPHIC))
     time_limit: float = 10.0
     seed: int = 0
     max_tasks: int | None = None
-    threads: int = 1
+    threads: int | None = None
+    progress: ProgressCallback | None = field(default=None, compare=False)
 
 
 class Solver(ABC):

@@ -42,7 +42,7 @@ from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, decode
 from hatp.planning.problem import Agent, SchedulingProblem
 from hatp.planning.solvers._core import MODES, Compiled, compile_problem, make_plan
-from hatp.planning.solvers.base import SolveOptions, Solver
+from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.greedy import greedy_schedule
 
 CIRCUIT_MAX_TASKS = 150
@@ -272,6 +272,27 @@ def decode_order(
     ]
 
 
+class _Reporter(cp_model.CpSolverSolutionCallback):
+    """Reports each plan CP-SAT finds (its value and the bound then) as a :class:`Progress`."""
+
+    def __init__(self, report: ProgressCallback, phase: str, unit: float) -> None:
+        super().__init__()
+        self._report = report
+        self._phase = phase
+        self._unit = unit
+        self._t0 = time.perf_counter()
+
+    def on_solution_callback(self) -> None:
+        self._report(
+            Progress(
+                self._phase,
+                self.objective_value * self._unit,
+                self.best_objective_bound * self._unit,
+                time.perf_counter() - self._t0,
+            )
+        )
+
+
 class CpSatSolver(Solver):
     """CP-SAT: OPTIMAL when proven, else FEASIBLE with CP-SAT's bound.
 
@@ -317,9 +338,10 @@ class CpSatSolver(Solver):
             "effort_scale": es,
             "exact_model": mdl.exact,
             "circuits": sorted(a.value for a in mdl.arcs),
+            "workers": max(1, options.threads or 1),
         }
         if kind is ObjectiveKind.LEXICOGRAPHIC:
-            solver, status = self._run(mdl, mdl.effort, options, deadline)
+            solver, status = self._run(mdl, mdl.effort, options, deadline, "effort", 1.0 / es)
             if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 return self._fallback(c, start, objective, info, solver, status)
             bound = solver.best_objective_bound / es
@@ -329,7 +351,9 @@ class CpSatSolver(Solver):
                 bound = best / es
                 self._hint_from(mdl, solver)
                 mdl.model.add(mdl.effort <= best)
-                second, status = self._run(mdl, mdl.makespan, options, deadline)
+                second, status = self._run(
+                    mdl, mdl.makespan, options, deadline, "makespan", 1.0 / ts
+                )
                 if status in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                     solver = second
                 else:
@@ -345,7 +369,7 @@ class CpSatSolver(Solver):
                     objective.makespan_weight / ts
                 ) * mdl.makespan
                 unit = 1.0
-            solver, status = self._run(mdl, expr, options, deadline)
+            solver, status = self._run(mdl, expr, options, deadline, kind.value, unit)
             if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 return self._fallback(c, start, objective, info, solver, status)
             bound = solver.best_objective_bound * unit
@@ -360,15 +384,25 @@ class CpSatSolver(Solver):
 
     @staticmethod
     def _run(
-        mdl: _Model, expr: Any, options: SolveOptions, deadline: float
+        mdl: _Model,
+        expr: Any,
+        options: SolveOptions,
+        deadline: float,
+        phase: str,
+        unit: float,
     ) -> tuple[cp_model.CpSolver, Any]:
+        """Minimise ``expr`` until ``deadline``; each new plan is reported to
+        ``options.progress`` (values times ``unit``: the objective's units), labelled ``phase``."""
         mdl.model.minimize(expr)
         solver = cp_model.CpSolver()
         params = solver.parameters
         params.max_time_in_seconds = max(0.01, deadline - time.perf_counter())
-        params.num_workers = max(1, options.threads)
+        params.num_workers = max(1, options.threads or 1)
         params.random_seed = options.seed
-        return solver, solver.solve(mdl.model)
+        if options.progress is None:
+            return solver, solver.solve(mdl.model)
+        reporter = _Reporter(options.progress, phase, unit)
+        return solver, solver.solve(mdl.model, reporter)
 
     def _hint_order(self, c: Compiled) -> tuple[list[int], list[int]] | None:
         """Order and mode codes of ``self.hint``; None when it is not a plan of this problem."""

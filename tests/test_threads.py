@@ -1,0 +1,78 @@
+"""``--threads`` reaches the solvers; a long CP-SAT search reports its progress."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from typer.testing import CliRunner
+
+from hatp.bench.instances import layered_instance
+from hatp.cli import app
+from hatp.execution.config import RunOptions
+from hatp.execution.runner import local_planner
+from hatp.model.cell import load_cell
+from hatp.planning.facade import solve
+from hatp.planning.solvers.base import Progress
+from tests.conftest import EXAMPLES
+
+runner = CliRunner()
+
+
+def test_cpsat_reports_each_plan_with_its_bound_and_uses_the_threads_asked() -> None:
+    reports: list[Progress] = []
+    problem = layered_instance(40, seed=3)
+    plan = solve(problem, "cpsat", "makespan", time_limit=5, threads=2, progress=reports.append)
+    assert plan.info["workers"] == 2
+    assert reports, "no progress reported"
+    assert {r.phase for r in reports} == {"makespan"}
+    assert all(r.best >= r.bound - 1e-6 and r.gap >= 0 for r in reports)
+    bests = [r.best for r in reports]
+    assert bests == sorted(bests, reverse=True)  # each report is an improvement
+    assert plan.terms is not None
+    assert abs(bests[-1] - plan.terms.makespan) < 1e-6
+
+
+def test_lexicographic_progress_names_both_phases() -> None:
+    reports: list[Progress] = []
+    solve(layered_instance(30, seed=1), "cpsat", time_limit=5, progress=reports.append)
+    phases = [r.phase for r in reports]
+    assert phases[0] == "effort" and phases[-1] == "makespan", phases
+    assert phases == sorted(phases)  # all effort reports before the makespan phase
+
+
+def test_auto_gives_its_cpsat_phase_the_threads_asked() -> None:
+    problem = layered_instance(120, seed=5)
+    for threads in (1, 3):
+        plan = solve(problem, "auto", "makespan", time_limit=1.0, threads=threads)
+        assert "cpsat" in plan.info["auto"] or plan.info.get("workers") is None
+        if "workers" in plan.info:
+            assert plan.info["workers"] == threads
+
+
+def test_plan_command_passes_threads(tmp_path: Path) -> None:
+    out = tmp_path / "plan.json"
+    result = runner.invoke(
+        app,
+        [
+            "plan",
+            str(EXAMPLES / "draping"),
+            "--solver",
+            "cpsat",
+            "--threads",
+            "3",
+            "--json",
+            str(out),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert json.loads(out.read_text())["info"]["workers"] == 3
+    refused = runner.invoke(app, ["plan", str(EXAMPLES / "draping"), "--threads", "0"])
+    assert refused.exit_code == 2 and "--threads" in refused.output
+
+
+def test_run_options_carry_threads_to_the_planner() -> None:
+    cell = load_cell(EXAMPLES / "kitting")
+    config = RunOptions(threads=3).config(cell)
+    assert local_planner(cell, config).options.threads == 3
+    assert local_planner(cell, RunOptions().config(cell)).options.threads is None
