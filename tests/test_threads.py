@@ -42,12 +42,12 @@ def test_lexicographic_progress_names_both_phases() -> None:
 
 
 def test_auto_gives_its_cpsat_phase_the_threads_asked() -> None:
-    problem = layered_instance(120, seed=5)
+    # 60 tasks, more than 20 000 order ideals: the exact search only probes, CP-SAT follows
+    problem = layered_instance(60, seed=5)
     for threads in (1, 3):
         plan = solve(problem, "auto", "makespan", time_limit=1.0, threads=threads)
-        assert "cpsat" in plan.info["auto"] or plan.info.get("workers") is None
-        if "workers" in plan.info:
-            assert plan.info["workers"] == threads
+        assert plan.info["auto"] == ["exact", "cpsat"], plan.info
+        assert plan.info["workers"] == threads
 
 
 def test_plan_command_passes_threads(tmp_path: Path) -> None:

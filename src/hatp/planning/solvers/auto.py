@@ -11,13 +11,14 @@ The problem is compiled once and every phase works on it:
    :data:`EXACT_PROBE_SHARE`: its root bound often proves the greedy plan optimal in
    milliseconds even on hundreds of tasks.
 3. CP-SAT gets what is left, warm-started from the best plan so far and bounded below by the
-   exact search's bound, with at least :data:`CPSAT_WORKERS` workers (within the machine's
-   cores). Measured on the hrc_alb n=20 task sets (makespan, 1 s, 2 cores): one CP-SAT worker
-   runs only its LP-based tree search, which proves well but finds good plans slowly; the second
-   worker adds CP-SAT's LNS neighbourhoods, whose plans close the gap. With one worker and an
-   exact share of 0.5, 88 of 100 were proven; with two workers and 0.3, all 100. More than two
-   workers on two cores, or one thread interleaving several (``interleave_search``, which also
-   once reported a non-optimal plan OPTIMAL within a short limit), did worse.
+   exact search's bound, with ``options.threads`` workers (``--threads``; when not given,
+   :data:`CPSAT_WORKERS` within the machine's cores). Measured on the hrc_alb n=20 task sets
+   (makespan, 1 s, 2 cores): one CP-SAT worker runs only its LP-based tree search, which
+   proves well but finds good plans slowly; the second worker adds CP-SAT's LNS
+   neighbourhoods, whose plans close the gap. With one worker and an exact share of 0.5, 88 of
+   100 were proven; with two workers and 0.3, all 100. More than two workers on two cores, or
+   one thread interleaving several (``interleave_search``, which also once reported a
+   non-optimal plan OPTIMAL within a short limit), did worse.
 
 A proof ends the solve. **Anytime rule** on large instances (more than
 :data:`COUNT_MAX_TASKS` tasks, where a proof is out of reach): the solve also ends as soon as

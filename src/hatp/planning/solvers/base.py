@@ -15,10 +15,11 @@ from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan
 from hatp.planning.problem import SchedulingProblem
 
-DEFAULT_THREADS = 8
+DEFAULT_THREADS = 2
 """Worker threads of ``hatp plan``, ``run`` and ``bench planning`` when ``--threads`` is not
-given: measured on the 2-core development machine (CP-SAT's portfolio of 8 workers proves more
-instances, sooner, than 1, 2 or 4 workers there, although they share two cores)."""
+given, measured on the 2-core development machine (shared, load 4-6): on 8 hrc_alb n=50 task
+sets (makespan, 10 s) ``auto`` proved 8 with 2 threads, 7 with 4 or 8, and 3 of 4 with 1;
+``cpsat`` proved 6 with 2 or 4 threads and 5 with 8. More workers than cores only share them."""
 
 
 @dataclass(frozen=True)
