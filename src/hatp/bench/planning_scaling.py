@@ -187,6 +187,7 @@ def scaling_benchmark(
             "enumerate_limit_s": enum_budget,
             "runs": repeats,
             "quick": quick,
+            "threads": threads,
         },
         "runs": rows,
         "enumerate": enum_rows,
@@ -366,6 +367,7 @@ def hrc_alb_benchmark(
             "time_limits_s": limits,
             "quick": quick,
             "max_instances": max_instances,
+            "threads": threads,
         },
         "summary": summary,
         "runs": runs,
@@ -503,7 +505,13 @@ def otto_benchmark(
             )
     summary = _summarise(({**r, "n": n} for r in runs), ("n", "solver"))
     data = {
-        "config": {"n": n, "time_limit_s": budget, "instances": count, "quick": quick},
+        "config": {
+            "n": n,
+            "time_limit_s": budget,
+            "instances": count,
+            "quick": quick,
+            "threads": threads,
+        },
         "summary": summary,
         "runs": runs,
     }
