@@ -121,3 +121,63 @@ def test_shipped_example_stream_is_recognised(model: GestureModel) -> None:
     assert rec.layout == "coco19"
     gestures = [name for name, _, _ in rec.segments if name[0].isupper()]
     assert [e.label for e in events(model, rec)] == gestures
+
+
+def subsample(rec: Recording, fps: float, jitter_s: float, seed: int) -> Recording:
+    """``rec`` as a slower sensor gives it: one frame every 1/fps s, each stamped up to
+    ``jitter_s`` off the grid (the nearest original frame is taken)."""
+    rng = np.random.default_rng(seed)
+    grid = np.arange(rec.times[0], rec.times[-1], 1.0 / fps)
+    stamps = np.sort(grid + rng.uniform(-jitter_s, jitter_s, len(grid)))
+    idx = np.unique(np.clip(np.searchsorted(rec.times, stamps), 0, len(rec.times) - 1))
+    return Recording(rec.times[idx], rec.joints[idx], rec.layout, rec.segments)
+
+
+@pytest.mark.parametrize("fps", [6.0, 10.0])
+def test_a_slow_jittery_sensor_gives_the_shipped_streams_gestures(
+    model: GestureModel, fps: float
+) -> None:
+    rec = load_recording(EXAMPLE)
+    slow = subsample(rec, fps, jitter_s=0.3 / fps, seed=int(fps))
+    assert len(slow.times) < len(rec.times) * fps / 25  # the shipped stream is 30 fps
+    gestures = [name for name, _, _ in rec.segments if name[0].isupper()]
+    recogniser = StreamingRecogniser(model)
+    assert [e.label for e in recogniser.run(slow.frames())] == gestures
+    assert recogniser.problem() is None and recogniser.classified > 0
+
+
+def test_a_stream_too_sparse_to_classify_says_why(model: GestureModel) -> None:
+    rec = load_recording(EXAMPLE)
+    sparse = subsample(rec, 1.5, jitter_s=0.0, seed=0)  # gaps of 0.67 s, over max_gap_s
+    recogniser = StreamingRecogniser(model)
+    assert list(recogniser.run(sparse.frames())) == []
+    problem = recogniser.problem()
+    assert problem is not None
+    assert "1.5 frames/s" in problem and "0% covered" in problem and "--max-gap" in problem
+    # allowing the gaps makes it classifiable
+    wide = StreamingRecogniser(model, StreamConfig(max_gap_s=1.0))
+    list(wide.run(sparse.frames()))
+    assert wide.classified > 0 and wide.problem() is None
+
+
+def test_short_blind_and_windowless_cases_are_explained(model: GestureModel) -> None:
+    rec = perform(["DrapeNext"], seed=9)
+    short = StreamingRecogniser(model)
+    list(short.run(Recording(rec.times[:30], rec.joints[:30], rec.layout).frames()))
+    assert "shorter than the model's 2.6 s window" in str(short.problem())
+    blind = StreamingRecogniser(model)
+    list(blind.run(Recording(rec.times, np.full_like(rec.joints, np.nan), rec.layout).frames()))
+    assert f"no joint in any of the stream's {len(rec.times)} frames" == blind.problem()
+    windowless = GestureModel(model.net, model.layout, model.class_names, model.preprocess, {})
+    with pytest.raises(ModelError, match="--window SECONDS"):
+        StreamingRecogniser(windowless)
+    assert StreamingRecogniser(windowless, StreamConfig(window_s=2.0)).window_s == 2.0
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("window_s", 0.0), ("hop_s", -1.0), ("min_coverage", 1.5), ("max_gap_s", 0.0)],
+)
+def test_stream_settings_out_of_range_are_refused(field: str, value: float) -> None:
+    with pytest.raises(ModelError, match=field):
+        StreamConfig(**{field: value})

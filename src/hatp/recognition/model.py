@@ -7,7 +7,8 @@ visibility channel, so occluded joints are an input the network learns about, no
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -218,6 +219,22 @@ def config_from_dict(data: Mapping[str, Any]) -> STGCNConfig:
     )
 
 
+def _positive(value: object) -> float | None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and value > 0
+    return float(value) if ok else None  # type: ignore[arg-type]
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Use ``n`` torch threads inside the block, then restore the previous number."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 MODEL_FORMAT = "hatp-gesture-model/1"
 # The shipped model (synthetic draping gestures, coco19); `make model` rebuilds it.
 DRAPING_MODEL = Path(__file__).parent / "models" / "draping_synthetic.pt"
@@ -240,6 +257,17 @@ class GestureModel:
     class_names: tuple[str, ...]
     preprocess: PreprocessConfig
     info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def window_s(self) -> float | None:
+        """Seconds of stream one input stands for (the training sequences' typical duration,
+        ``info["window_s"]``); ``None`` where training knew no frame rate."""
+        return _positive(self.info.get("window_s"))
+
+    @property
+    def fps(self) -> float | None:
+        """Frame rate of the training data (``info["fps"]``); ``None`` where unknown."""
+        return _positive(self.info.get("fps"))
 
     def inputs(self, sequences: FloatArray, mask: NDArray[np.bool_] | None = None) -> torch.Tensor:
         """Raw sequences ``(N, T, V, 3)`` (NaN = missing) to network inputs."""

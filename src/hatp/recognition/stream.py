@@ -1,7 +1,13 @@
 """Streaming gesture recognition: skeleton frames in, one :class:`RecognisedGesture` per gesture.
 
 Frames arrive with timestamps and may miss joints (NaN) or whole frames. Every ``hop_s`` seconds the
-last ``window_s`` seconds are resampled onto a regular time grid and classified; probabilities are
+last ``window_s`` seconds (the model's training window) are resampled *by time* onto the grid of
+the model's input frames and classified, so one model serves a 6 fps sensor and a 30 fps camera
+alike. A window is classified only when frames cover at least ``min_coverage`` of it, where the
+time between two consecutive frames counts as covered when they are at most ``max_gap_s`` apart
+(a longer gap is a hole; the same rule, per joint, decides which joints are missing from the
+window). What was skipped and why is kept (:meth:`StreamingRecogniser.problem`), so a stream that
+can never be classified is said, not silently ignored. Probabilities are
 averaged over the last few windows, and an event is emitted when a gesture class is confident
 enough. Three rules keep one gesture to one command: the ``unknown`` class and low confidence emit
 nothing, a fired class must fall below ``release`` before it can fire again, and no event follows
@@ -25,8 +31,6 @@ from numpy.typing import ArrayLike, NDArray
 from hatp.errors import Issue, ModelError
 from hatp.recognition.data import FloatArray, check_joints, check_layout, present, read_npz
 from hatp.recognition.model import GestureModel
-
-DEFAULT_WINDOW_S = 2.6
 
 
 @dataclass(frozen=True)
@@ -56,8 +60,12 @@ class StreamConfig:
         threshold: Smoothed probability a gesture needs to fire.
         release: A class that fired must drop below this before it can fire again.
         refractory_s: Seconds after an event during which no other event fires.
-        min_coverage: Share of the window's expected frames that must be present.
+        min_coverage: Share of the window's time its frames must cover (module docstring).
+        max_gap_s: Longest gap between two frames that still counts as covered (interpolated).
         unknown_label: The rejection class, which never fires.
+
+    Raises:
+        ModelError: A value out of range (the field named).
     """
 
     window_s: float | None = None
@@ -66,8 +74,32 @@ class StreamConfig:
     threshold: float = 0.6
     release: float = 0.3
     refractory_s: float = 1.5
-    min_coverage: float = 0.5
+    min_coverage: float = 0.6
+    max_gap_s: float = 0.5
     unknown_label: str = "unknown"
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("window_s", self.window_s is None or self.window_s > 0, "seconds > 0"),
+            ("hop_s", self.hop_s > 0, "seconds > 0"),
+            ("smoothing", self.smoothing >= 1, "at least 1"),
+            ("threshold", self.threshold >= 0, "at least 0 (above 1: never fires)"),
+            ("min_coverage", 0 <= self.min_coverage <= 1, "between 0 and 1"),
+            ("max_gap_s", self.max_gap_s > 0, "seconds > 0"),
+        )
+        for name, ok, want in checks:
+            if not ok:
+                raise ModelError(Issue(f"{getattr(self, name)!r}: must be {want}", field=name))
+
+
+def coverage(times: NDArray[np.float64], start: float, end: float, max_gap_s: float) -> float:
+    """Share of ``[start, end]`` lying between consecutive ``times`` at most ``max_gap_s`` apart."""
+    if len(times) < 2 or end <= start:
+        return 0.0
+    a, b = times[:-1], times[1:]
+    near = b - a <= max_gap_s
+    covered = np.minimum(b[near], end) - np.maximum(a[near], start)
+    return float(np.clip(covered, 0.0, None).sum() / (end - start))
 
 
 class StreamingRecogniser:
@@ -88,9 +120,25 @@ class StreamingRecogniser:
         self.model = model
         self.config = config or StreamConfig()
         self.on_event = on_event
-        window = self.config.window_s or float(model.info.get("window_s", DEFAULT_WINDOW_S))
+        window = self.config.window_s or model.window_s
+        if window is None:
+            raise ModelError(
+                Issue(
+                    "the model does not say which window (seconds) it was trained with "
+                    "(trained from data without a frame rate: hatp train --fps); "
+                    "give the window (--window SECONDS)",
+                    field="window_s",
+                )
+            )
         self.window_s = window
-        self.fps = float(model.info.get("fps", 30.0))
+        self.classified = 0
+        """Windows classified so far."""
+        self.skipped = 0
+        """Windows skipped so far for too little coverage."""
+        self._best_coverage = 0.0
+        self._frames_seen = 0
+        self._frames_with_joints = 0
+        self._first: float | None = None
         self._unknown = (
             model.class_names.index(self.config.unknown_label)
             if self.config.unknown_label in model.class_names
@@ -102,6 +150,7 @@ class StreamingRecogniser:
         self._armed = np.ones(len(model.class_names), dtype=bool)
         self._last_event = -np.inf
         self._last_inference = -np.inf
+        self._last: float | None = None
 
     def push(self, time: float, joints: ArrayLike) -> list[RecognisedGesture]:
         """Add one frame ``(V, 3)`` (NaN = missing joint); returns the events it triggers.
@@ -121,11 +170,19 @@ class StreamingRecogniser:
                     field="joints",
                 )
             )
-        if self._times and time <= self._times[-1]:
+        if self._last is not None and time <= self._last:
             return []
-        self._times.append(time)
-        self._frames.append(frame)
-        while self._times[0] < time - self.window_s:
+        self._last = time
+        self._frames_seen += 1
+        if self._first is None:
+            self._first = time
+        if present(frame).any():
+            # A frame with no joint tells nothing: it neither covers the window nor moves a joint.
+            self._frames_with_joints += 1
+            self._times.append(time)
+            self._frames.append(frame)
+        # Keep the last frame before the window, so its start is interpolated, not held.
+        while len(self._times) > 1 and self._times[1] <= time - self.window_s:
             self._times.popleft()
             self._frames.popleft()
         if time - self._last_inference < self.config.hop_s:
@@ -154,21 +211,46 @@ class StreamingRecogniser:
             if progress is not None and k % every == 0:
                 progress(k)
 
+    def problem(self) -> str | None:
+        """Why no window of the stream so far could be classified (``None`` once one was): what
+        to say once to the user."""
+        if self.classified or self._first is None or self._last is None:
+            return None
+        elapsed = self._last - self._first
+        if self._frames_with_joints == 0:
+            return f"no joint in any of the stream's {self._frames_seen} frames"
+        if elapsed < self.window_s:
+            return (
+                f"the stream lasts {elapsed:.1f} s, shorter than the model's "
+                f"{self.window_s:.2g} s window"
+            )
+        rate = self._frames_with_joints / max(elapsed, 1e-9)
+        return (
+            f"no window reached the coverage: the stream has {rate:.1f} frames/s with joints, "
+            f"the best {self.window_s:.2g} s window was {self._best_coverage:.0%} covered and "
+            f"--min-coverage is {self.config.min_coverage:.0%} (gaps over "
+            f"{self.config.max_gap_s:g} s are holes: raise --max-gap or lower --min-coverage)"
+        )
+
     def _classify(self, now: float) -> NDArray[np.float32] | None:
         times = np.fromiter(self._times, dtype=np.float64)
-        expected = self.window_s * self.fps
-        if now - times[0] < 0.9 * self.window_s or len(times) < self.config.min_coverage * expected:
+        start = now - self.window_s
+        covered = coverage(times, start, now, self.config.max_gap_s)
+        if covered < self.config.min_coverage:
             # After a gap, old windows say nothing about what comes next.
             self._recent.clear()
+            self.skipped += 1
+            self._best_coverage = max(self._best_coverage, covered)
             return None
+        self.classified += 1
         frames = np.stack(self._frames)
         n = self.model.preprocess.length
-        grid = np.linspace(now - self.window_s, now, n)
+        grid = np.linspace(start, now, n)
         window = np.full((n, frames.shape[1], 3), np.nan, dtype=np.float32)
         seen = present(frames)
         for j in range(frames.shape[1]):
             ok = seen[:, j]
-            if ok.sum() >= self.config.min_coverage * len(times):
+            if coverage(times[ok], start, now, self.config.max_gap_s) >= self.config.min_coverage:
                 for c in range(3):
                     window[:, j, c] = np.interp(grid, times[ok], frames[ok, j, c])
         probs = self.model.probabilities(self.model.inputs(window[None]))[0].numpy()

@@ -6,8 +6,7 @@ Also the per-dataset recipes and the train-then-test experiment behind ``hatp tr
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
@@ -31,7 +30,7 @@ from hatp.recognition.data import (
 from hatp.recognition.datasets import load_dataset
 from hatp.recognition.evaluate import Evaluation, evaluate
 from hatp.recognition.layouts import Layout, get_layout
-from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
+from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig, torch_threads
 from hatp.recognition.synthetic import SyntheticConfig
 
 
@@ -87,17 +86,6 @@ class TrainResult:
     history: tuple[EpochLog, ...]
     best_epoch: int
     seconds: float
-
-
-@contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Use ``n`` torch threads inside the block, then restore the previous number."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def _stratified_holdout(
