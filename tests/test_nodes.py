@@ -219,6 +219,25 @@ def test_recogniser_node_finds_the_recorded_streams_gestures() -> None:
     assert node.frames == len(recording.times)
 
 
+@torch_missing
+def test_recogniser_node_says_once_why_a_sparse_stream_gives_nothing(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    from hatp.nodes.recogniser import RecogniserNode
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamConfig, load_recording
+
+    model = GestureModel.load(DRAPING_MODEL)
+    recording = load_recording(STREAM)
+    with InProcBus() as bus:
+        node = RecogniserNode(model, bus, CellKeys("draping"), StreamConfig(max_gap_s=0.1))
+        for t, joints in list(recording.frames())[::5]:  # 6 fps: gaps of 0.17 s
+            node.take("cam0", t, recording.layout, joints, "cam0")
+    said = [r.getMessage() for r in caplog.records if "no gesture can be recognised" in r.message]
+    assert len(said) == 1 and "raise --max-gap" in said[0]
+    assert node.gestures == []
+
+
 def test_up_refuses_a_missing_pose_environment(tmp_path: Path) -> None:
     from rich.console import Console
 

@@ -111,3 +111,43 @@ def test_train_writes_its_model_under_out_by_default(
     assert result.exit_code == 0, result.output
     assert (tmp_path / "out" / "toy.pt").exists()
     assert not (tmp_path / "toy.pt").exists()
+
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
+
+
+def test_recognise_options_reach_the_recogniser_and_a_hopeless_stream_is_explained(
+    tmp_path: Path,
+) -> None:
+    from hatp.recognition.stream import Recording
+
+    rec = load_recording(EXAMPLE)
+    slow = tmp_path / "slow.npz"
+    Recording(rec.times[::5], rec.joints[::5], rec.layout, rec.segments).save(slow)  # 6 fps
+    result = runner.invoke(app, ["recognise", str(slow)])
+    assert result.exit_code == 0, result.output
+    gestures = [n for n, _, _ in rec.segments if n[0].isupper()]
+    assert [line.split()[2] for line in result.output.splitlines() if " s  " in line] == gestures
+    assert "warning" not in result.output
+    # gaps of 0.17 s are holes with --max-gap 0.1: nothing, and the reason, once
+    result = runner.invoke(app, ["recognise", str(slow), "--max-gap", "0.1", "--hop", "0.5"])
+    assert result.exit_code == 0, result.output
+    assert result.output.count("warning:") == 1
+    assert "6.0 frames/s" in result.output and "--min-coverage is 60%" in result.output
+    result = runner.invoke(app, ["recognise", str(slow), "--window", "100"])
+    assert "shorter than the model's 100 s window" in result.output
+    result = runner.invoke(app, ["recognise", str(slow), "--min-coverage", "2"])
+    assert result.exit_code == 2
+
+
+def test_stream_option_defaults_are_the_recognisers() -> None:
+    from dataclasses import fields
+
+    from hatp.cli.recognition import StreamOptions
+    from hatp.recognition.stream import StreamConfig
+
+    config, options = StreamConfig(), StreamOptions()
+    assert options.config() == config
+    names = {"window": "window_s", "hop": "hop_s", "max_gap": "max_gap_s"}
+    for f in fields(StreamOptions):
+        assert getattr(options, f.name) == getattr(config, names.get(f.name, f.name))

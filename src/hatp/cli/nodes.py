@@ -29,6 +29,15 @@ from hatp.cli.common import (
     MaxRetriesOpt,
     console,
 )
+from hatp.cli.recognition import (
+    HopOpt,
+    InferenceThreadsOpt,
+    MaxGapOpt,
+    MinCoverageOpt,
+    StreamOptions,
+    ThresholdOpt,
+    WindowOpt,
+)
 from hatp.cli.run import real_time_factor
 from hatp.errors import Issue, ModelError
 from hatp.execution.central import DEFAULT_MAX_REPLANS
@@ -240,12 +249,14 @@ class RecogniserOptions:
             nodes).
         ros2_topic: A ROS 2 topic of ``visualization_msgs/MarkerArray`` body-tracking markers
             to recognise too (the ``[ros2]`` extra).
+        stream: The streaming recogniser's window, hop, threshold and coverage.
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
     model: Path | None = None
     threads: int = 1
     ros2_topic: str | None = None
+    stream: StreamOptions = field(default_factory=StreamOptions)
 
 
 @dataclass(frozen=True)
@@ -518,7 +529,12 @@ def recogniser(
     model: Annotated[
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
-    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads for inference.")] = 1,
+    threads: InferenceThreadsOpt = 1,
+    window: WindowOpt = StreamOptions.window,
+    hop: HopOpt = StreamOptions.hop,
+    threshold: ThresholdOpt = StreamOptions.threshold,
+    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
+    max_gap: MaxGapOpt = StreamOptions.max_gap,
     ros2_topic: Annotated[
         str | None,
         typer.Option(
@@ -533,6 +549,7 @@ def recogniser(
         model=model,
         threads=threads,
         ros2_topic=ros2_topic,
+        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap),
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -553,6 +570,7 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     from hatp.model.cell import load_cell
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamingRecogniser
     from hatp.transport.bus import Bus
 
     torch.set_num_threads(options.threads)
@@ -561,9 +579,12 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     keys = _keys(load_cell(cell_dir))
     bus_config = options.endpoints.config("recogniser", keys)
     gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
+    stream_config = options.stream.config()
+    # A model without a window and no --window: refused here, before the node starts.
+    StreamingRecogniser(gesture_model, stream_config)
 
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
-        node = RecogniserNode(gesture_model, bus, keys)
+        node = RecogniserNode(gesture_model, bus, keys, stream_config)
         return await run_recogniser(node, stop, ros2_topic=options.ros2_topic)
 
     def report(node: RecogniserNode) -> str:

@@ -6,16 +6,81 @@ torch is imported inside the commands, so ``hatp --help`` stays fast.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from hatp.cli.common import console, err_console, output
 
+if TYPE_CHECKING:
+    from hatp.recognition.stream import StreamConfig
+
 LONG_STREAM_FRAMES = 9_000
 """Progress is printed every this many frames (5 minutes at 30 fps)."""
+
+
+@dataclass(frozen=True)
+class StreamOptions:
+    """The streaming recogniser's settings a user gives (``hatp recognise``, ``hatp node
+    recogniser``); the defaults are :class:`hatp.recognition.stream.StreamConfig`'s, repeated
+    here so that the commands' help needs no torch (a test holds them equal).
+
+    Attributes:
+        window: Seconds classified at once; ``None``: the model's training window.
+        hop: Seconds between two classifications.
+        threshold: Smoothed probability a gesture needs to fire.
+        min_coverage: Share of a window its frames must cover.
+        max_gap: Longest gap between two frames that still counts as covered, seconds.
+    """
+
+    window: float | None = None
+    hop: float = 0.2
+    threshold: float = 0.6
+    min_coverage: float = 0.6
+    max_gap: float = 0.5
+
+    def config(self) -> StreamConfig:
+        """The recogniser's configuration (imports torch)."""
+        from hatp.recognition.stream import StreamConfig
+
+        return StreamConfig(
+            window_s=self.window,
+            hop_s=self.hop,
+            threshold=self.threshold,
+            min_coverage=self.min_coverage,
+            max_gap_s=self.max_gap,
+        )
+
+
+WindowOpt = Annotated[
+    float | None,
+    typer.Option(min=0.05, help="Seconds classified at once (default: the model's window)."),
+]
+HopOpt = Annotated[float, typer.Option(min=0.001, help="Seconds between two classifications.")]
+ThresholdOpt = Annotated[float, typer.Option(min=0.0, help="Confidence a gesture needs to fire.")]
+MinCoverageOpt = Annotated[
+    float,
+    typer.Option(
+        min=0.0, max=1.0, help="Share of a window its frames must cover to be classified."
+    ),
+]
+MaxGapOpt = Annotated[
+    float,
+    typer.Option(
+        min=0.001, help="Longest gap between two frames that still counts as covered, seconds."
+    ),
+]
+InferenceThreadsOpt = Annotated[
+    int,
+    typer.Option(
+        min=1,
+        help="torch CPU threads for inference (one: beside other processes on a small "
+        "machine, more made it slower).",
+    ),
+]
 
 
 class Split(StrEnum):
@@ -140,25 +205,39 @@ def recognise(
         Path | None,
         typer.Option(help="Model file (default: the shipped synthetic draping model)."),
     ] = None,
-    threshold: Annotated[float, typer.Option(help="Confidence to fire.")] = 0.6,
+    window: WindowOpt = StreamOptions.window,
+    hop: HopOpt = StreamOptions.hop,
+    threshold: ThresholdOpt = StreamOptions.threshold,
+    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
+    max_gap: MaxGapOpt = StreamOptions.max_gap,
+    threads: InferenceThreadsOpt = 1,
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
-    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel, torch_threads
     from hatp.recognition.retarget import retarget_recording
-    from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
+    from hatp.recognition.stream import StreamingRecogniser, load_recording
 
     gm = GestureModel.load(model or DRAPING_MODEL)
     # A stream in another layout (a K4ABT bag imported with --layout k4abt32) is retargeted.
     rec = retarget_recording(load_recording(stream), gm.layout)
-    recogniser = StreamingRecogniser(gm, StreamConfig(threshold=threshold))
+    options = StreamOptions(window, hop, threshold, min_coverage, max_gap)
+    recogniser = StreamingRecogniser(gm, options.config())
     total = len(rec.times)
 
     def progress(done: int) -> None:
         # On stderr, so the events on stdout stay one per line for scripts.
         err_console.print(f"recognising: {done}/{total} frames ({100 * done // total} %)")
 
-    for ev in recogniser.run(rec.frames(), progress, every=LONG_STREAM_FRAMES):
-        console.print(f"{ev.time:7.2f} s  {ev.label:<12} {ev.confidence:.2f}")
+    with torch_threads(threads):
+        for ev in recogniser.run(rec.frames(), progress, every=LONG_STREAM_FRAMES):
+            console.print(f"{ev.time:7.2f} s  {ev.label:<12} {ev.confidence:.2f}")
+    problem = recogniser.problem()
+    if problem is not None:
+        err_console.print(
+            f"[yellow]warning:[/yellow] {stream}: nothing could be recognised: {problem}",
+            highlight=False,
+            soft_wrap=True,
+        )
     if rec.segments:
         console.print(
             "performed: " + ", ".join(f"{n} {a:.1f}-{b:.1f} s" for n, a, b in rec.segments)

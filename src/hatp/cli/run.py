@@ -19,6 +19,7 @@ from hatp.cli.common import (
     MaxReplansOpt,
     MaxRetriesOpt,
     console,
+    err_console,
 )
 from hatp.execution.central import DEFAULT_MAX_REPLANS
 from hatp.execution.commands import DEFAULT_COMMAND_RATE
@@ -194,12 +195,22 @@ def gestures_from_skeletons(
 ) -> tuple[tuple[float, str], ...]:
     """Recognise the gestures of a recorded skeleton stream: ``(time, label)`` for every event
     whose label the cell's ``gestures.yaml`` knows (the stream's clock is the cell's)."""
-    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel, torch_threads
     from hatp.recognition.retarget import retarget_recording
     from hatp.recognition.stream import StreamingRecogniser, load_recording
 
     gesture_model = GestureModel.load(model_path or DRAPING_MODEL)
     # A stream in another layout than the model's is retargeted to it.
     recording = retarget_recording(load_recording(path), gesture_model.layout)
-    events = StreamingRecogniser(gesture_model).run(recording.frames())
+    recogniser = StreamingRecogniser(gesture_model)
+    # One thread, as in the recogniser node: more made inference slower on a small machine.
+    with torch_threads(1):
+        events = list(recogniser.run(recording.frames()))
+    problem = recogniser.problem()
+    if problem is not None:
+        err_console.print(
+            f"[yellow]warning:[/yellow] {path}: no gesture recognised: {problem}",
+            highlight=False,
+            soft_wrap=True,
+        )
     return tuple((e.time, e.label) for e in events if e.label in known)

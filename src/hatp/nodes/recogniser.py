@@ -77,6 +77,7 @@ class RecogniserNode:
         self._streams: dict[str, StreamingRecogniser] = {}
         self._maps: dict[str, tuple[tuple[int, ...], ...] | None] = {}
         self._several_logged: set[str] = set()
+        self._problem_logged: set[str] = set()
 
     def _mapping(self, layout: str) -> tuple[tuple[int, ...], ...] | None:
         if layout not in self._maps:
@@ -134,6 +135,16 @@ class RecogniserNode:
             self.bus.drops.drop(f"a frame the recogniser cannot use on {where}", str(exc))
             return
         self.frames += 1
+        if (
+            camera not in self._problem_logged
+            and stream.skipped
+            and stream.skipped * stream.config.hop_s >= 2 * stream.window_s
+        ):
+            # Said once per stream, after two windows' worth of skipped classifications.
+            problem = stream.problem()
+            if problem is not None:
+                self._problem_logged.add(camera)
+                log.warning("%s: no gesture can be recognised yet: %s", where, problem)
         for e in events:
             gesture = GestureEvent(e.time, e.label, e.confidence, ROLE)
             self.gestures.append(gesture)

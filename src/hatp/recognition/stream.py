@@ -222,12 +222,12 @@ class StreamingRecogniser:
         if elapsed < self.window_s:
             return (
                 f"the stream lasts {elapsed:.1f} s, shorter than the model's "
-                f"{self.window_s:.2g} s window"
+                f"{self.window_s:g} s window"
             )
         rate = self._frames_with_joints / max(elapsed, 1e-9)
         return (
             f"no window reached the coverage: the stream has {rate:.1f} frames/s with joints, "
-            f"the best {self.window_s:.2g} s window was {self._best_coverage:.0%} covered and "
+            f"the best {self.window_s:g} s window was {self._best_coverage:.0%} covered and "
             f"--min-coverage is {self.config.min_coverage:.0%} (gaps over "
             f"{self.config.max_gap_s:g} s are holes: raise --max-gap or lower --min-coverage)"
         )

@@ -30,7 +30,8 @@ from hatp.recognition.data import (
 from hatp.recognition.datasets import load_dataset
 from hatp.recognition.evaluate import Evaluation, evaluate
 from hatp.recognition.layouts import Layout, get_layout
-from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig, torch_threads
+from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
+from hatp.recognition.model import torch_threads as torch_threads  # its former home
 from hatp.recognition.synthetic import SyntheticConfig
 
 
