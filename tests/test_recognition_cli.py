@@ -151,3 +151,29 @@ def test_stream_option_defaults_are_the_recognisers() -> None:
     names = {"window": "window_s", "hop": "hop_s", "max_gap": "max_gap_s"}
     for f in fields(StreamOptions):
         assert getattr(options, f.name) == getattr(config, names.get(f.name, f.name))
+
+
+def test_train_and_evaluate_print_the_per_class_table_and_confusion_matrix(
+    tmp_path: Path,
+) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    model = tmp_path / "toy.pt"
+    args = ["train", "--data", str(data), "--epochs", "2", "--threads", "1", "--out", str(model)]
+    for result in (
+        runner.invoke(app, args),
+        runner.invoke(app, ["evaluate", str(model), "--data", str(data)]),
+    ):
+        assert result.exit_code == 0, result.output
+        lines = result.output.splitlines()
+        head = next(i for i, line in enumerate(lines) if line.split()[:2] == ["#", "class"])
+        rows = [line.split() for line in lines[head + 1 : head + 3]]
+        assert [r[:3] for r in rows] == [["0", "still", "8"], ["1", "raise", "8"]]
+        k = lines.index("confusion (rows true, columns predicted):")
+        assert lines[k + 1].split() == ["0", "1"]
+        matrix = [[0 if v == "." else int(v) for v in line.split()[1:]] for line in lines[k + 2 :]]
+        gm = GestureModel.load(model)
+        from hatp.recognition.evaluate import evaluate
+        from hatp.recognition.train import test_part
+
+        assert matrix == evaluate(gm, test_part(str(data), gm)).confusion.tolist()
+        assert not list(tmp_path.glob("*.png"))

@@ -16,6 +16,7 @@ import typer
 from hatp.cli.common import console, err_console, output
 
 if TYPE_CHECKING:
+    from hatp.recognition.evaluate import Evaluation
     from hatp.recognition.stream import StreamConfig
 
 LONG_STREAM_FRAMES = 9_000
@@ -124,6 +125,21 @@ def train(
     ] = None,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    fps: Annotated[
+        float | None,
+        typer.Option(
+            min=0.1,
+            help="Frames per second of the data, where it does not say (a .npz without fps): "
+            "gives the model the window the streaming recogniser uses.",
+        ),
+    ] = None,
+    time_limit: Annotated[
+        float | None,
+        typer.Option(
+            min=1.0,
+            help="Seconds training may take: the epochs are cut to what fits after the first.",
+        ),
+    ] = None,
     confusion: Annotated[
         Path | None, typer.Option(help="Also write the test confusion matrix PNG here.")
     ] = None,
@@ -140,6 +156,8 @@ def train(
         threads=threads,
         test_subjects=_subjects(test_subjects),
         progress=True,
+        fps=fps,
+        time_limit_s=time_limit,
     )
     path = output(out or Path("out") / f"{Path(data).stem}.pt")
     result.model.save(path)
@@ -150,6 +168,15 @@ def train(
         f"({result.epochs_run} epochs, best {result.best_epoch})"
     )
     console.print(f"test Top-1 [bold]{e.top1:.3f}[/bold]  Top-3 {e.top3:.3f}  -> {path}")
+    window = result.model.window_s
+    if window is None:
+        console.print(
+            "no frame rate known (the data has no fps; give --fps): streams need --window",
+            highlight=False,
+        )
+    else:
+        console.print(f"streaming window {window:g} s at {result.model.fps:g} fps")
+    print_evaluation(e)
     if confusion is not None:
         from hatp.recognition.evaluate import save_confusion_png
 
@@ -164,9 +191,9 @@ def evaluate(
         typer.Option(help="subject, given or all (default: the model's training split)."),
     ] = None,
     confusion: Annotated[Path | None, typer.Option(help="Confusion matrix PNG.")] = None,
-    per_class: Annotated[bool, typer.Option(help="Print per-class accuracy.")] = True,
 ) -> None:
-    """Top-1, Top-3 and per-class accuracy of MODEL on the test part of a dataset."""
+    """Top-1, Top-3, per-class figures and confusion matrix of MODEL on the test part of a
+    dataset."""
     from hatp.recognition.evaluate import evaluate as evaluate_model
     from hatp.recognition.evaluate import save_confusion_png
     from hatp.recognition.model import GestureModel
@@ -176,12 +203,40 @@ def evaluate(
     test = test_part(data, gm, split)
     e = evaluate_model(gm, test)
     console.print(f"{e.count} sequences: Top-1 [bold]{e.top1:.3f}[/bold]  Top-3 {e.top3:.3f}")
-    if per_class:
-        for name, acc in zip(e.class_names, e.per_class, strict=True):
-            console.print(f"  {name:<24} {acc:.3f}")
+    print_evaluation(e)
     if confusion is not None:
         save_confusion_png(e, output(confusion))
         console.print(f"confusion matrix -> {confusion}")
+
+
+def print_evaluation(e: Evaluation) -> None:
+    """The per-class table (test sequences, recall, precision) and the text confusion matrix
+    (rows true, columns predicted by class number), as ``hatp train`` and ``hatp evaluate``
+    print them."""
+    cm = e.confusion
+    width = max(len(n) for n in e.class_names)
+    console.print(f"{'#':>3}  {'class':<{width}} {'n':>5} {'recall':>7} {'precision':>9}")
+    for k, name in enumerate(e.class_names):
+        n, predicted = int(cm[k].sum()), int(cm[:, k].sum())
+        recall = f"{cm[k, k] / n:.3f}" if n else "-"
+        precision = f"{cm[k, k] / predicted:.3f}" if predicted else "-"
+        console.print(
+            f"{k:>3}  {name:<{width}} {n:>5} {recall:>7} {precision:>9}",
+            markup=False,
+            highlight=False,
+            soft_wrap=True,
+        )
+    cell = max(3, len(str(int(cm.max(initial=0)))) + 1)
+    console.print(
+        "confusion (rows true, columns predicted):\n"
+        + " " * 5
+        + "".join(f"{k:>{cell}}" for k in range(len(cm))),
+        highlight=False,
+        soft_wrap=True,
+    )
+    for k, row in enumerate(cm):
+        cells = "".join(f"{int(v) if v else '.':>{cell}}" for v in row)
+        console.print(f"{k:>3}  {cells}", highlight=False, soft_wrap=True)
 
 
 def synth_stream(

@@ -11,8 +11,13 @@ class_names (C,) str          class names
 subjects   (N,) i8            performer id, -1 where unknown
 layout     () str             layout name (built in) or path of a layout YAML file
 mask       (N, T) bool        True on real frames; sequences shorter than T are padded
+lengths    (N,) int           instead of ``mask``: real frames of each sequence (the first ones)
 split      (N,) str, optional ``train`` / ``test`` for datasets with a given split
+fps        () float, optional frames per second (gives a model its streaming window)
 ========== ================== ==========================================================
+
+A layout YAML path in ``layout`` is read relative to the ``.npz``'s folder (where it is not
+absolute), so the two travel together.
 
 The public datasets are read in place from ``$HATP_SHARED/datasets/skeleton`` (default: the
 ``shared`` folder beside the repository); they are research-only and never copied.
@@ -27,7 +32,7 @@ import math
 import os
 import tarfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
@@ -53,6 +58,7 @@ class SkeletonDataset:
     layout: str
     mask: NDArray[np.bool_]
     split: NDArray[np.str_] | None = None
+    fps: float | None = None
 
     def __len__(self) -> int:
         return int(self.X.shape[0])
@@ -67,7 +73,15 @@ class SkeletonDataset:
             layout=self.layout,
             mask=self.mask[index],
             split=None if self.split is None else self.split[index],
+            fps=self.fps,
         )
+
+    def window_s(self) -> float | None:
+        """Median duration of a sequence, seconds (``None`` without a frame rate): the window a
+        model trained on these sequences classifies in a stream."""
+        if self.fps is None or not len(self):
+            return None
+        return round(float(np.median(self.mask.sum(axis=1))) / self.fps, 3)
 
     def save(self, path: Path | str) -> None:
         """Write the dataset as a compressed ``.npz``."""
@@ -81,6 +95,8 @@ class SkeletonDataset:
         }
         if self.split is not None:
             arrays["split"] = self.split.astype(np.str_)
+        if self.fps is not None:
+            arrays["fps"] = np.array(self.fps, dtype=np.float64)
         np.savez_compressed(Path(path), **arrays)  # type: ignore[arg-type]
 
 
@@ -227,20 +243,21 @@ def load_npz(path: Path | str) -> SkeletonDataset:
         return arrays[key]
 
     x, labels, names = need("X"), need("labels"), need("class_names")
-    subjects, layout, mask = need("subjects"), need("layout"), need("mask")
+    subjects, layout = need("subjects"), need("layout")
     if x.ndim != 4 or x.shape[3] != 3:
         raise ModelError(Issue(f"shape {x.shape} is not (N, T, V, 3)", file=path, field="X"))
     n, t = x.shape[:2]
+    mask = _mask(arrays, n, t, path)
     for key, arr, shape in (
         ("labels", labels, (n,)),
         ("subjects", subjects, (n,)),
-        ("mask", mask, (n, t)),
     ):
         if arr.shape != shape:
             raise ModelError(Issue(f"shape {arr.shape}, expected {shape}", file=path, field=key))
     if layout.ndim != 0 or not np.issubdtype(layout.dtype, np.str_):
         raise ModelError(Issue("expected one string", file=path, field="layout"))
-    check_layout(str(layout), x.shape[2], path, "X")
+    layout_name = layout_path(str(layout), path)
+    check_layout(layout_name, x.shape[2], path, "X")
     check_joints(x, path, "X")
     if not np.issubdtype(labels.dtype, np.integer):
         raise ModelError(Issue(f"expected integers, got {labels.dtype}", file=path, field="labels"))
@@ -254,10 +271,79 @@ def load_npz(path: Path | str) -> SkeletonDataset:
         labels=labels.astype(np.int64),
         class_names=tuple(str(c) for c in names.tolist()),
         subjects=subjects.astype(np.int64),
-        layout=str(layout),
+        layout=layout_name,
         mask=mask.astype(bool),
         split=None if split is None else split.astype(np.str_),
+        fps=_fps(arrays, path),
     )
+
+
+def layout_path(name: str, path: Path) -> str:
+    """A file's layout label, with a relative YAML path made relative to the file's folder.
+
+    Raises:
+        ModelError: the YAML file is not there.
+    """
+    if not name.endswith((".yaml", ".yml")):
+        return name
+    resolved = path.parent / name
+    if not resolved.is_file():
+        raise ModelError(
+            Issue(
+                f"layout file {resolved} not found (a layout path is read relative to the "
+                "folder of the file that names it)",
+                file=path,
+                field="layout",
+            )
+        )
+    return str(resolved)
+
+
+def _mask(arrays: dict[str, NDArray[np.generic]], n: int, t: int, path: Path) -> NDArray[np.bool_]:
+    """The frame mask, given as ``mask`` or as ``lengths``."""
+    if ("mask" in arrays) == ("lengths" in arrays):
+        raise ModelError(
+            Issue(
+                "give either mask (N, T) or lengths (N,), not "
+                + ("both" if "mask" in arrays else "neither"),
+                file=path,
+                field="mask",
+            )
+        )
+    if "mask" in arrays:
+        mask = arrays["mask"]
+        if mask.shape != (n, t):
+            raise ModelError(
+                Issue(f"shape {mask.shape}, expected {(n, t)}", file=path, field="mask")
+            )
+        return mask.astype(bool)
+    lengths = arrays["lengths"]
+    if lengths.shape != (n,) or not np.issubdtype(lengths.dtype, np.integer):
+        raise ModelError(
+            Issue(
+                f"expected {n} integers, got {lengths.dtype} {lengths.shape}",
+                file=path,
+                field="lengths",
+            )
+        )
+    if n and (lengths.min() < 1 or lengths.max() > t):
+        raise ModelError(
+            Issue(f"each length must be 1..{t} (the frames of X)", file=path, field="lengths")
+        )
+    lengths_mask: NDArray[np.bool_] = np.arange(t)[None, :] < lengths.astype(np.int64)[:, None]
+    return lengths_mask
+
+
+def _fps(arrays: dict[str, NDArray[np.generic]], path: Path) -> float | None:
+    if "fps" not in arrays:
+        return None
+    fps = arrays["fps"]
+    ok = fps.shape == () and np.issubdtype(fps.dtype, np.number)
+    if not ok or not (np.isfinite(fps) and 0 < float(fps) <= 10_000):
+        raise ModelError(
+            Issue("expected one frame rate, frames per second (> 0)", file=path, field="fps")
+        )
+    return float(fps)
 
 
 def from_sequences(
@@ -648,6 +734,7 @@ def load_msrc12(root: Path | None = None, window: int = 60, after: int = 15) -> 
         subjects=np.array(subjects, dtype=np.int64),
         layout="kinect_v1",
         mask=np.asarray(present(x).any(axis=2), dtype=bool),
+        fps=30.0,  # SOURCE.md: 30 Hz
     )
 
 
@@ -699,6 +786,6 @@ def load_msr_action3d(root: Path | None = None) -> SkeletonDataset:
             labels.append(int(stem[1:3]) - 1)
             subjects.append(int(stem[5:7]))
     split = ["train" if s % 2 else "test" for s in subjects]
-    return from_sequences(
-        sequences, labels, MSR_ACTION3D_CLASSES, subjects, "kinect_v1", split=split
-    )
+    ds = from_sequences(sequences, labels, MSR_ACTION3D_CLASSES, subjects, "kinect_v1", split=split)
+    # The rate the dataset is commonly described with (SOURCE.md: not verified).
+    return replace(ds, fps=15.0)

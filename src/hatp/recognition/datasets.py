@@ -7,6 +7,7 @@ back.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 from hatp.errors import Issue, ModelError
@@ -39,7 +40,8 @@ def load_dataset(name_or_path: str | Path, root: Path | None = None) -> Skeleton
     if key == "msr_action3d":
         return load_msr_action3d(root)
     if key == "synthetic":
-        return synthetic_dataset(SyntheticConfig())
+        config = SyntheticConfig()
+        return replace(synthetic_dataset(config), fps=config.fps)
     if key.endswith(".npz"):
         return load_npz(key)
     raise ModelError(

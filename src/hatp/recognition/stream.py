@@ -14,7 +14,8 @@ nothing, a fired class must fall below ``release`` before it can fire again, and
 another within ``refractory_s``.
 
 Recorded streams (``.npz``): ``times`` (F,) float64 seconds, ``joints`` (F, V, 3) float32 with NaN
-for missing joints, ``layout`` (str), and optionally the script that produced them
+for missing joints, ``layout`` (str: a built-in name, or a YAML path relative to the file), and
+optionally the script that produced them
 (``segment_names``, ``segment_start``, ``segment_end``, seconds).
 """
 
@@ -29,7 +30,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hatp.errors import Issue, ModelError
-from hatp.recognition.data import FloatArray, check_joints, check_layout, present, read_npz
+from hatp.recognition.data import (
+    FloatArray,
+    check_joints,
+    check_layout,
+    layout_path,
+    present,
+    read_npz,
+)
 from hatp.recognition.model import GestureModel
 
 
@@ -358,7 +366,8 @@ def load_recording(path: Path | str) -> Recording:
         )
     if layout.ndim != 0 or not np.issubdtype(layout.dtype, np.str_):
         raise ModelError(Issue("expected one string", file=path, field="layout"))
-    check_layout(str(layout), joints.shape[1], path, "joints")
+    layout_name = layout_path(str(layout), path)
+    check_layout(layout_name, joints.shape[1], path, "joints")
     check_joints(joints, path, "joints")
     _check_times(times, path)
     names = arrays.get("segment_names", np.array([], dtype=np.str_))
@@ -377,7 +386,7 @@ def load_recording(path: Path | str) -> Recording:
                 field="segment_names",
             )
         ) from None
-    return Recording(times.astype(np.float64), joints.astype(np.float32), str(layout), segments)
+    return Recording(times.astype(np.float64), joints.astype(np.float32), layout_name, segments)
 
 
 def _check_times(times: NDArray[np.generic], path: Path) -> None:

@@ -5,6 +5,7 @@ Also the per-dataset recipes and the train-then-test experiment behind ``hatp tr
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
@@ -50,6 +51,9 @@ class TrainConfig:
             stopping; 0 trains on all of them for ``epochs``.
         seed: Seeds initialisation, shuffling, augmentation and the validation draw.
         threads: torch CPU threads during training.
+        time_limit_s: Seconds training may take; ``None``: no limit. After the first epoch the
+            run is cut to the epochs that fit (the learning rate schedule restarts over them,
+            so it still decays to zero), and it stops at the limit whatever happens.
         model: Network shape.
         preprocess: Input preprocessing (stored in the model file).
         augment: Training augmentation; ``None`` for none.
@@ -64,6 +68,7 @@ class TrainConfig:
     val_fraction: float = 0.1
     seed: int = 0
     threads: int = 2
+    time_limit_s: float | None = None
     model: STGCNConfig = field(default_factory=STGCNConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     augment: AugmentConfig | None = field(default_factory=AugmentConfig)
@@ -148,6 +153,8 @@ def train(
             "torch": str(torch.__version__),
         }
     )
+    if config.time_limit_s is not None:
+        model.info["time_limit_s"] = config.time_limit_s
     return TrainResult(model, tuple(history), best_epoch, seconds)
 
 
@@ -164,9 +171,16 @@ def _fit(
     net = model.net
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     steps_per_epoch = max(1, -(-len(fit) // config.batch_size))
-    schedule = torch.optim.lr_scheduler.OneCycleLR(
-        opt, max_lr=config.lr, total_steps=config.epochs * steps_per_epoch, pct_start=0.1
-    )
+
+    def one_cycle(epochs: int) -> torch.optim.lr_scheduler.OneCycleLR:
+        return torch.optim.lr_scheduler.OneCycleLR(
+            opt, max_lr=config.lr, total_steps=epochs * steps_per_epoch, pct_start=0.1
+        )
+
+    schedule = one_cycle(config.epochs)
+    epochs = config.epochs
+    start = time.perf_counter()
+    limit = math.inf if config.time_limit_s is None else config.time_limit_s
     loss_fn = nn.CrossEntropyLoss(label_smoothing=config.label_smoothing)
     fit_t = torch.from_numpy(fit)
     history: list[EpochLog] = []
@@ -182,8 +196,10 @@ def _fit(
         disable=not progress,
     )
     with bar:
-        task = bar.add_task("train", total=config.epochs, status="")
-        for epoch in range(1, config.epochs + 1):
+        task = bar.add_task("train", total=epochs, status="")
+        epoch = 0
+        while epoch < epochs:
+            epoch += 1
             net.train()
             order = fit_t[torch.randperm(len(fit_t), generator=generator)]
             total, count = 0.0, 0
@@ -191,6 +207,9 @@ def _fit(
                 idx = order[i : i + config.batch_size]
                 if len(idx) < 2:  # batch norm needs two samples
                     continue
+                if time.perf_counter() - start > limit:
+                    epochs = epoch  # out of time: this epoch is the last, cut short
+                    break
                 x = inputs[idx]
                 if config.augment is not None:
                     x = augment(x, config.augment, model.layout.vertical, generator)
@@ -221,6 +240,13 @@ def _fit(
             bar.update(task, advance=1, status=status)
             if stale >= config.patience:
                 break
+            if epoch == 1 and limit < math.inf:
+                fits = max(1, int(limit / (time.perf_counter() - start)))
+                if fits < epochs:
+                    epochs = fits
+                    bar.update(task, total=epochs)
+                    if epochs > 1:
+                        schedule = one_cycle(epochs - 1)
     if len(val):
         net.load_state_dict(best_state)
     return history, best_epoch
@@ -259,14 +285,18 @@ class Experiment:
     best_epoch: int
 
 
-def _open(data: str) -> tuple[str, SkeletonDataset, dict[str, object]]:
-    """Dataset name for reports, the dataset, and facts to keep in the model file."""
+def _open(data: str, fps: float | None = None) -> tuple[str, SkeletonDataset, dict[str, object]]:
+    """Dataset name for reports, the dataset (at frame rate ``fps`` where given), and facts to
+    keep in the model file: the streaming recogniser reads its window and frame rate there."""
+    ds = load_dataset(data)
+    if fps is not None:
+        ds = replace(ds, fps=fps)
     facts: dict[str, object] = {}
+    if ds.fps is not None:
+        facts = {"window_s": ds.window_s(), "fps": ds.fps}
     if data == "synthetic":
-        # The streaming recogniser reads its window and frame rate from here.
-        cfg = SyntheticConfig()
-        facts = {"window_s": cfg.window_s, "fps": cfg.fps, "synthetic": asdict(cfg)}
-    return Path(data).stem if data.endswith(".npz") else data, load_dataset(data), facts
+        facts["synthetic"] = asdict(SyntheticConfig())
+    return Path(data).stem if data.endswith(".npz") else data, ds, facts
 
 
 def run_experiment(
@@ -279,6 +309,8 @@ def run_experiment(
     test_subjects: tuple[int, ...] | None = None,
     progress: bool = True,
     config: TrainConfig | None = None,
+    fps: float | None = None,
+    time_limit_s: float | None = None,
 ) -> Experiment:
     """Load ``data``, split it, train with the dataset's recipe, and test on the held-out part.
 
@@ -292,14 +324,22 @@ def run_experiment(
         test_subjects: Held-out subjects for ``subject`` (default: every third).
         progress: Show the progress bar.
         config: Full training settings, instead of the recipe.
+        fps: The data's frame rate, where the dataset does not say it (or says it wrong).
+        time_limit_s: Seconds training may take (:class:`TrainConfig`).
 
     Raises:
         ModelError: Unknown data or layout, impossible split.
     """
-    name, ds, facts = _open(data)
+    name, ds, facts = _open(data, fps)
     lay = get_layout(layout or ds.layout)
     base = config or RECIPES.get(name, TrainConfig())
-    cfg = replace(base, seed=seed, threads=threads, epochs=epochs or base.epochs)
+    cfg = replace(
+        base,
+        seed=seed,
+        threads=threads,
+        epochs=epochs or base.epochs,
+        time_limit_s=time_limit_s if time_limit_s is not None else base.time_limit_s,
+    )
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(Issue("the split leaves no test sequences", field="split"))
