@@ -163,3 +163,73 @@ def test_subject_split_holds_out_every_third_subject() -> None:
 def test_given_split_needs_a_split_array() -> None:
     with pytest.raises(ModelError, match="no given"):
         split_indices(_subjects_ds(), "given")
+
+
+def _arrays(n: int = 3, t: int = 6) -> dict[str, np.ndarray]:
+    return {
+        "X": np.zeros((n, t, 19, 3), np.float32),
+        "labels": np.arange(n) % 2,
+        "class_names": np.array(["a", "b"]),
+        "subjects": np.arange(n),
+        "layout": np.array("coco19"),
+    }
+
+
+def test_lengths_stand_in_for_the_mask_and_fps_is_kept(tmp_path: Path) -> None:
+    path = tmp_path / "d.npz"
+    np.savez(path, **_arrays(), lengths=np.array([6, 2, 4]), fps=np.array(12.0))
+    ds = load_npz(path)
+    assert ds.mask.sum(axis=1).tolist() == [6, 2, 4]
+    assert ds.mask[1].tolist() == [True, True, False, False, False, False]
+    assert ds.fps == 12.0 and ds.window_s() == round(4 / 12, 3)
+    ds.save(tmp_path / "again.npz")
+    back = load_npz(tmp_path / "again.npz")
+    assert back.fps == 12.0 and (back.mask == ds.mask).all()
+    assert ds.subset(np.array([0])).fps == 12.0
+    no_rate = tmp_path / "n.npz"
+    np.savez(no_rate, **_arrays(), mask=np.ones((3, 6), bool))
+    assert load_npz(no_rate).fps is None and load_npz(no_rate).window_s() is None
+
+
+@pytest.mark.parametrize(
+    ("extra", "field", "words"),
+    [
+        ({}, "mask", "neither"),
+        ({"mask": np.ones((3, 6), bool), "lengths": np.array([1, 1, 1])}, "mask", "both"),
+        ({"lengths": np.array([1, 7, 1])}, "lengths", "1..6"),
+        ({"lengths": np.array([1.0, 2.0, 3.0])}, "lengths", "integers"),
+        ({"mask": np.ones((3, 5), bool)}, "mask", "expected (3, 6)"),
+        ({"mask": np.ones((3, 6), bool), "fps": np.array(-30.0)}, "fps", "frame rate"),
+        ({"mask": np.ones((3, 6), bool), "fps": np.array([30.0, 30.0])}, "fps", "frame rate"),
+    ],
+)
+def test_mask_lengths_and_fps_errors_name_file_and_field(
+    tmp_path: Path, extra: dict[str, np.ndarray], field: str, words: str
+) -> None:
+    path = tmp_path / "bad.npz"
+    np.savez(path, **_arrays(), **extra)
+    with pytest.raises(ModelError, match=words.replace("(", r"\(").replace(")", r"\)")) as err:
+        load_npz(path)
+    assert err.value.issues[0].field == field and err.value.issues[0].file == path
+
+
+def test_a_layout_path_in_a_file_is_read_relative_to_the_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from hatp.recognition.layouts import get_layout
+
+    folder = tmp_path / "data"
+    folder.mkdir()
+    (folder / "mine.yaml").write_text(
+        "name: mine\njoints: [a, b]\nbones: [[a, b]]\ncenter: a\nvertical: y-down\n"
+    )
+    arrays = {**_arrays(), "X": np.zeros((3, 6, 2, 3), np.float32)}
+    np.savez(folder / "d.npz", **{**arrays, "layout": np.array("mine.yaml")}, lengths=[6, 6, 6])
+    monkeypatch.chdir(tmp_path)  # not the data's folder
+    ds = load_npz(Path("data/d.npz"))
+    assert Path(ds.layout) == Path("data/mine.yaml")
+    assert get_layout(ds.layout).vertical_sign == -1
+    np.savez(folder / "e.npz", **{**arrays, "layout": np.array("gone.yaml")}, lengths=[6, 6, 6])
+    with pytest.raises(ModelError, match="relative to the folder") as err:
+        load_npz(folder / "e.npz")
+    assert err.value.issues[0].field == "layout"

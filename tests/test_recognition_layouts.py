@@ -118,3 +118,81 @@ def test_unparsable_yaml_gives_line(tmp_path: Path) -> None:
 def test_unknown_layout_name_lists_the_builtins() -> None:
     with pytest.raises(ModelError, match="coco19"):
         get_layout("openpose25")
+
+
+@pytest.mark.parametrize(
+    ("value", "axis", "sign"),
+    [
+        ("1", 1, 1),
+        ("2", 2, 1),
+        ("y-up", 1, 1),
+        ("y-down", 1, -1),
+        ("z-down", 2, -1),
+        ("{axis: 1, sign: -1}", 1, -1),
+        ("{axis: x}", 0, 1),
+    ],
+)
+def test_vertical_axis_with_a_sign_and_the_old_index_form(
+    tmp_path: Path, value: str, axis: int, sign: int
+) -> None:
+    from hatp.recognition.layouts import layout_from_dict
+
+    path = tmp_path / "v.yaml"
+    path.write_text(GOOD_YAML + f"vertical: {value}\n")
+    layout = load_layout_yaml(path)
+    assert (layout.vertical, layout.vertical_sign) == (axis, sign)
+    assert layout_from_dict(layout.to_dict()) == layout
+    # the old form stays what model files hold where the axis points up
+    assert layout.to_dict()["vertical"] == (axis if sign > 0 else f"{'xyz'[axis]}-down")
+
+
+@pytest.mark.parametrize("value", ["3", "y-sideways", "w-up", "{axis: 1, sign: 2}", "true", "-1"])
+def test_bad_vertical_names_the_field_and_the_forms(tmp_path: Path, value: str) -> None:
+    path = tmp_path / "v.yaml"
+    path.write_text(GOOD_YAML + f"vertical: {value}\n")
+    with pytest.raises(ModelError, match="y-down") as err:
+        load_layout_yaml(path)
+    assert err.value.issues[0].field == "vertical"
+
+
+def test_y_down_points_are_turned_upright_without_a_mirror(tmp_path: Path) -> None:
+    path = tmp_path / "v.yaml"
+    path.write_text(GOOD_YAML + "vertical: y-down\n")
+    down = load_layout_yaml(path)
+    up = load_layout_yaml(_write(tmp_path / "u.yaml", GOOD_YAML))
+    p = np.array([[1.0, -2.0, 3.0], [0.5, 0.25, -1.0]], np.float32)
+    np.testing.assert_array_equal(down.upright(p), [[-1.0, 2.0, 3.0], [-0.5, -0.25, -1.0]])
+    np.testing.assert_array_equal(down.upright(down.upright(p)), p)
+    assert up.upright(p) is p
+    # the network sees a y-down recording as the same recording given y-up
+    from hatp.recognition.data import PreprocessConfig, preprocess_sequence
+
+    x = np.random.default_rng(0).normal(0, 0.3, (20, 5, 3)).astype(np.float32)
+    cfg = PreprocessConfig(length=8, view=True)
+    np.testing.assert_allclose(
+        preprocess_sequence(x, None, down, cfg),
+        preprocess_sequence(down.upright(x), None, up, cfg),
+        atol=1e-6,
+    )
+    changed = preprocess_sequence(x, None, up, cfg)
+    assert not np.allclose(changed, preprocess_sequence(x, None, down, cfg))
+
+
+def test_center_is_accepted_as_well_as_centre(tmp_path: Path) -> None:
+    american = load_layout_yaml(
+        _write(tmp_path / "c.yaml", GOOD_YAML.replace("centre:", "center:"))
+    )
+    assert american == load_layout_yaml(_write(tmp_path / "g.yaml", GOOD_YAML))
+    both = GOOD_YAML + "center: neck\n"
+    with pytest.raises(ModelError, match="not both"):
+        load_layout_yaml(_write(tmp_path / "b.yaml", both))
+    with pytest.raises(ModelError, match="belly") as err:
+        load_layout_yaml(
+            _write(tmp_path / "x.yaml", GOOD_YAML.replace("centre: pelvis", "center: belly"))
+        )
+    assert err.value.issues[0].field == "center"
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path

@@ -85,3 +85,35 @@ def test_scores_top1_top3_per_class_and_confusion(tmp_path: Path) -> None:
     png = tmp_path / "cm.png"
     save_confusion_png(ev, png)
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_time_limit_cuts_the_epochs_and_is_recorded() -> None:
+    cfg = TrainConfig(**{**TINY.__dict__, "epochs": 100_000, "time_limit_s": 1.0})
+    result = train(toy_set(8, seed=3), COCO19, cfg, progress=False)
+    # an epoch of 24 tiny sequences cannot take 10 microseconds
+    assert 1 <= len(result.history) < 100_000
+    assert result.model.info["time_limit_s"] == 1.0
+    assert result.model.info["epochs_run"] == len(result.history)
+
+
+def test_the_model_stores_the_datas_frame_rate_and_window(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from hatp.recognition.train import run_experiment
+
+    ds = toy_set(4, seed=4)
+    ds = replace(ds, subjects=np.arange(len(ds)) % 3 + 1)
+    path = tmp_path / "toy.npz"
+    ds.save(path)  # no frame rate in the file
+    quick = TrainConfig(**{**TINY.__dict__, "epochs": 1})
+    unknown = run_experiment(str(path), "subject", config=quick, threads=1, progress=False)
+    assert unknown.model.window_s is None and unknown.model.fps is None
+    given = run_experiment(str(path), "subject", config=quick, threads=1, progress=False, fps=10)
+    assert given.model.fps == 10.0 and given.model.window_s == 2.0  # 20 frames
+    replace(ds, fps=20.0).save(path)
+    stored = run_experiment(str(path), "subject", config=quick, threads=1, progress=False)
+    assert stored.model.fps == 20.0 and stored.model.window_s == 1.0
+    stored.model.save(tmp_path / "m.pt")
+    from hatp.recognition.model import GestureModel
+
+    assert GestureModel.load(tmp_path / "m.pt").window_s == 1.0

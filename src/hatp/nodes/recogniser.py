@@ -34,7 +34,7 @@ from hatp.errors import ModelError
 from hatp.recognition.layouts import K4ABT32, get_layout
 from hatp.recognition.markers import MARKER_ARRAY, MarkerReader
 from hatp.recognition.model import GestureModel
-from hatp.recognition.retarget import retarget, retarget_map
+from hatp.recognition.retarget import reorient, retarget, retarget_map
 from hatp.recognition.stream import StreamConfig, StreamingRecogniser
 from hatp.transport.bus import Bus, on_loop
 from hatp.transport.heartbeat import PERIOD, beating
@@ -124,7 +124,7 @@ class RecogniserNode:
             if mapping is None or joints.shape != (len(get_layout(layout).joints), 3):
                 self.dropped += 1
                 return
-            joints = retarget(joints, mapping)
+            joints = reorient(retarget(joints, mapping), get_layout(layout), self.model.layout)
         stream = self._streams.get(camera)
         if stream is None:
             stream = self._streams[camera] = StreamingRecogniser(self.model, self.config)

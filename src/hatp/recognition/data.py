@@ -438,15 +438,16 @@ def preprocess_sequence(
 ) -> FloatArray:
     """One ``(T, V, 3)`` sequence to a ``(config.length, V, 3)`` network input.
 
-    Padding frames and frames with no joint at all are dropped, gaps are interpolated; a sequence
-    with nothing in it becomes all NaN (the network sees every joint as missing) instead of failing.
+    Padding frames and frames with no joint at all are dropped, gaps are interpolated, a
+    ``-down`` layout's points are turned upright (:meth:`Layout.upright`); a sequence with nothing
+    in it becomes all NaN (the network sees every joint as missing) instead of failing.
     """
     frames = present(x).any(axis=1)
     if mask is not None:
         frames &= mask
     if not frames.any():
         return np.full((config.length, x.shape[1], 3), np.nan, dtype=np.float32)
-    y = resample(fill_gaps(x[frames].astype(np.float32)), config.length)
+    y = layout.upright(resample(fill_gaps(x[frames].astype(np.float32)), config.length))
     with np.errstate(invalid="ignore"):
         if config.centre:
             centre = np.nanmean(y[:, list(layout.centre)], axis=1)

@@ -8,24 +8,34 @@ writing a layout, not code. Users add one in YAML::
     joints: [pelvis, neck, head, l_shoulder, l_elbow, l_wrist, r_shoulder, r_elbow, r_wrist]
     bones: [[pelvis, neck], [neck, head], [neck, l_shoulder], [l_shoulder, l_elbow],
             [l_elbow, l_wrist], [neck, r_shoulder], [r_shoulder, r_elbow], [r_elbow, r_wrist]]
-    centre: pelvis            # one joint, or a list whose mean is the centre
+    centre: pelvis            # (or center:) one joint, or a list whose mean is the centre
     lateral: [r_shoulder, l_shoulder]   # optional: right then left, for view normalisation
-    vertical: 1               # optional: index of the "up" axis, default 1 (y)
+    vertical: y-up            # optional: the axis pointing up, default y-up
 
-Coordinates are expected with the ``vertical`` axis pointing up.
+``vertical`` is ``x-up``, ``y-up``, ``z-up``, or ``-down`` for data whose axis points down (a
+camera's optical frame is ``y-down``); also ``{axis: 1, sign: -1}``, or the axis's index alone
+(0, 1, 2: up). Points of a ``-down`` layout are turned half a turn about the next axis (z for y:
+``(x, y, z) -> (-x, -y, z)``, as :func:`hatp.recognition.retarget.from_optical` does) before the
+network sees them, so that the axis points up and the frame stays right-handed (flipping one axis
+would mirror the body).
 """
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from hatp.errors import Issue, ModelError
 from hatp.model.yamlio import load_yaml
+
+FloatArray = NDArray[np.float32]
 
 
 @dataclass(frozen=True)
@@ -40,7 +50,8 @@ class Layout:
             MediaPipe has no pelvis, so it uses both hips).
         lateral: ``(right, left)`` joint indices whose difference gives the body's left-right axis,
             used by view normalisation; ``None`` where the layout has no such pair.
-        vertical: Index of the coordinate axis that points up.
+        vertical: Index of the vertical coordinate axis.
+        vertical_sign: ``1`` where that axis points up, ``-1`` where it points down.
         description: Where the layout comes from.
     """
 
@@ -50,6 +61,7 @@ class Layout:
     centre: tuple[int, ...]
     lateral: tuple[int, int] | None = None
     vertical: int = 1
+    vertical_sign: int = 1
     description: str = field(default="", compare=False)
 
     @property
@@ -80,6 +92,15 @@ class Layout:
                     queue.append(w)
         return tuple(parent)
 
+    def upright(self, points: FloatArray) -> FloatArray:
+        """Points ``(..., 3)`` with the vertical axis turned up (the same points where it is);
+        the half turn of the module docstring, its own inverse."""
+        if self.vertical_sign > 0:
+            return points
+        out = points.copy()
+        out[..., [self.vertical, (self.vertical + 2) % 3]] *= -1.0
+        return out
+
     def neighbours(self) -> tuple[tuple[int, ...], ...]:
         """Adjacent joints of every joint."""
         adj: list[list[int]] = [[] for _ in self.joints]
@@ -96,7 +117,10 @@ class Layout:
             "bones": [[self.joints[a], self.joints[b]] for a, b in self.bones],
             "centre": [self.joints[c] for c in self.centre],
             "lateral": None if self.lateral is None else [self.joints[i] for i in self.lateral],
-            "vertical": self.vertical,
+            # The old form (an index) where it points up: model files stay readable by older code.
+            "vertical": (
+                self.vertical if self.vertical_sign > 0 else f"{AXES[self.vertical]}-down"
+            ),
             "description": self.description,
         }
 
@@ -147,22 +171,23 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
         if a == b:
             raise fail(f"bone joins {joints[a]!r} to itself", f"bones[{k}]")
         bones.append((a, b))
-    raw_centre = data.get("centre")
+    if "centre" in data and "center" in data:
+        raise fail("give centre or center, not both", "center")
+    centre_key = "center" if "center" in data else "centre"
+    raw_centre = data.get(centre_key)
     if raw_centre is None:
-        raise fail("missing centre joint", "centre")
+        raise fail("missing centre joint (centre: or center:)", "centre")
     centre_list = raw_centre if isinstance(raw_centre, list) else [raw_centre]
     if not centre_list:
-        raise fail("needs at least one joint", "centre")
-    centre = tuple(joint_index(c, "centre") for c in centre_list)
+        raise fail("needs at least one joint", centre_key)
+    centre = tuple(joint_index(c, centre_key) for c in centre_list)
     raw_lateral = data.get("lateral")
     lateral: tuple[int, int] | None = None
     if raw_lateral is not None:
         if not isinstance(raw_lateral, list) or len(raw_lateral) != 2:
             raise fail("must be [right_joint, left_joint]", "lateral")
         lateral = (joint_index(raw_lateral[0], "lateral"), joint_index(raw_lateral[1], "lateral"))
-    vertical = data.get("vertical", 1)
-    if vertical not in (0, 1, 2) or isinstance(vertical, bool):
-        raise fail(f"must be 0, 1 or 2, not {vertical!r}", "vertical")
+    vertical, vertical_sign = _vertical(data.get("vertical", 1), fail)
     description = data.get("description", "")
     layout = Layout(
         name=name,
@@ -170,7 +195,8 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
         bones=tuple(bones),
         centre=centre,
         lateral=lateral,
-        vertical=int(vertical),
+        vertical=vertical,
+        vertical_sign=vertical_sign,
         description=str(description),
     )
     unreachable = [layout.joints[v] for v, p in enumerate(layout.parents()) if p < 0]
@@ -179,6 +205,36 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
             f"joints not connected to the centre by bones: {', '.join(unreachable)}", "bones"
         )
     return layout
+
+
+AXES = "xyz"
+
+
+def _vertical(value: object, fail: Callable[[str, str], ModelError]) -> tuple[int, int]:
+    """``(axis, sign)`` of a layout's ``vertical`` entry (module docstring: the forms)."""
+    axis: object = value
+    sign: object = 1
+    if isinstance(value, str):
+        name, _, direction = value.partition("-")
+        axis = AXES.find(name) if len(name) == 1 else -1
+        sign = {"up": 1, "down": -1}.get(direction, 0)
+    elif isinstance(value, Mapping):
+        if set(value) - {"axis", "sign"} or "axis" not in value:
+            raise fail(
+                f"expected {{axis: 0|1|2|x|y|z, sign: 1|-1}}, not {dict(value)!r}", "vertical"
+            )
+        axis, sign = value["axis"], value.get("sign", 1)
+        if isinstance(axis, str) and len(axis) == 1:
+            axis = AXES.find(axis)
+    ok_axis = isinstance(axis, int) and not isinstance(axis, bool) and axis in (0, 1, 2)
+    ok_sign = isinstance(sign, int) and not isinstance(sign, bool) and sign in (1, -1)
+    if not ok_axis or not ok_sign:
+        raise fail(
+            f"must be x-up, y-up, z-up, x-down, y-down, z-down, {{axis: 1, sign: -1}} or an "
+            f"axis index 0, 1, 2 (up), not {value!r}",
+            "vertical",
+        )
+    return int(axis), int(sign)  # type: ignore[call-overload]
 
 
 def load_layout_yaml(path: Path | str) -> Layout:

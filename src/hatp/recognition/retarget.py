@@ -109,7 +109,12 @@ def retarget_recording(recording: Recording, target: Layout) -> Recording:
 
     if recording.layout == target.name:
         return recording
-    mapping = retarget_map(get_layout(recording.layout), target)
-    return Recording(
-        recording.times, retarget(recording.joints, mapping), target.name, recording.segments
-    )
+    source = get_layout(recording.layout)
+    joints = reorient(retarget(recording.joints, retarget_map(source, target)), source, target)
+    return Recording(recording.times, joints, target.name, recording.segments)
+
+
+def reorient(points: NDArray[np.float32], source: Layout, target: Layout) -> NDArray[np.float32]:
+    """Points retargeted from ``source`` turned into ``target``'s orientation: half a turn where
+    one's vertical axis points down and the other's up (:meth:`Layout.upright`)."""
+    return target.upright(source.upright(points))
