@@ -238,6 +238,27 @@ def test_recogniser_node_says_once_why_a_sparse_stream_gives_nothing(
     assert node.gestures == []
 
 
+@torch_missing
+def test_recogniser_node_refuses_a_model_without_a_window_before_it_starts(
+    tmp_path: Path,
+) -> None:
+    from rich.console import Console
+
+    from hatp.cli.nodes import RecogniserOptions, run_recogniser_node
+    from hatp.cli.recognition import StreamOptions
+    from hatp.errors import ModelError
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+
+    shipped = GestureModel.load(DRAPING_MODEL)
+    path = tmp_path / "windowless.pt"
+    GestureModel(shipped.net, shipped.layout, shipped.class_names, shipped.preprocess).save(path)
+    with pytest.raises(ModelError, match="--window SECONDS"):
+        run_recogniser_node(Console(), DRAPING, RecogniserOptions(model=path))
+    with pytest.raises(ModelError, match="min_coverage"):
+        options = RecogniserOptions(model=path, stream=StreamOptions(window=2.0, min_coverage=3))
+        run_recogniser_node(Console(), DRAPING, options)
+
+
 def test_up_refuses_a_missing_pose_environment(tmp_path: Path) -> None:
     from rich.console import Console
 

@@ -177,3 +177,21 @@ def test_train_and_evaluate_print_the_per_class_table_and_confusion_matrix(
 
         assert matrix == evaluate(gm, test_part(str(data), gm)).confusion.tolist()
         assert not list(tmp_path.glob("*.png"))
+
+
+def test_train_takes_fps_and_a_time_limit_and_the_node_takes_the_stream_options(
+    tmp_path: Path,
+) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    model = tmp_path / "toy.pt"
+    args = ["train", "--data", str(data), "--epochs", "3", "--threads", "1", "--out", str(model)]
+    result = runner.invoke(app, [*args, "--fps", "24", "--time-limit", "60"])
+    assert result.exit_code == 0, result.output
+    assert "streaming window 0.5 s at 24 fps" in result.output  # 12 frames
+    gm = GestureModel.load(model)
+    assert (gm.window_s, gm.fps, gm.info["time_limit_s"]) == (0.5, 24.0, 60.0)
+    result = runner.invoke(app, [*args, "--fps", "0"])
+    assert result.exit_code == 2
+    result = runner.invoke(app, ["node", "recogniser", "--help"], env={"COLUMNS": "200"})
+    for option in ("--window", "--hop", "--threshold", "--min-coverage", "--max-gap", "--threads"):
+        assert option in result.output
