@@ -111,3 +111,87 @@ def test_train_writes_its_model_under_out_by_default(
     assert result.exit_code == 0, result.output
     assert (tmp_path / "out" / "toy.pt").exists()
     assert not (tmp_path / "toy.pt").exists()
+
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
+
+
+def test_recognise_options_reach_the_recogniser_and_a_hopeless_stream_is_explained(
+    tmp_path: Path,
+) -> None:
+    from hatp.recognition.stream import Recording
+
+    rec = load_recording(EXAMPLE)
+    slow = tmp_path / "slow.npz"
+    Recording(rec.times[::5], rec.joints[::5], rec.layout, rec.segments).save(slow)  # 6 fps
+    result = runner.invoke(app, ["recognise", str(slow)])
+    assert result.exit_code == 0, result.output
+    gestures = [n for n, _, _ in rec.segments if n[0].isupper()]
+    assert [line.split()[2] for line in result.output.splitlines() if " s  " in line] == gestures
+    assert "warning" not in result.output
+    # gaps of 0.17 s are holes with --max-gap 0.1: nothing, and the reason, once
+    result = runner.invoke(app, ["recognise", str(slow), "--max-gap", "0.1", "--hop", "0.5"])
+    assert result.exit_code == 0, result.output
+    assert result.output.count("warning:") == 1
+    assert "6.0 frames/s" in result.output and "--min-coverage is 60%" in result.output
+    result = runner.invoke(app, ["recognise", str(slow), "--window", "100"])
+    assert "shorter than the model's 100 s window" in result.output
+    result = runner.invoke(app, ["recognise", str(slow), "--min-coverage", "2"])
+    assert result.exit_code == 2
+
+
+def test_stream_option_defaults_are_the_recognisers() -> None:
+    from dataclasses import fields
+
+    from hatp.cli.recognition import StreamOptions
+    from hatp.recognition.stream import StreamConfig
+
+    config, options = StreamConfig(), StreamOptions()
+    assert options.config() == config
+    names = {"window": "window_s", "hop": "hop_s", "max_gap": "max_gap_s"}
+    for f in fields(StreamOptions):
+        assert getattr(options, f.name) == getattr(config, names.get(f.name, f.name))
+
+
+def test_train_and_evaluate_print_the_per_class_table_and_confusion_matrix(
+    tmp_path: Path,
+) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    model = tmp_path / "toy.pt"
+    args = ["train", "--data", str(data), "--epochs", "2", "--threads", "1", "--out", str(model)]
+    for result in (
+        runner.invoke(app, args),
+        runner.invoke(app, ["evaluate", str(model), "--data", str(data)]),
+    ):
+        assert result.exit_code == 0, result.output
+        lines = result.output.splitlines()
+        head = next(i for i, line in enumerate(lines) if line.split()[:2] == ["#", "class"])
+        rows = [line.split() for line in lines[head + 1 : head + 3]]
+        assert [r[:3] for r in rows] == [["0", "still", "8"], ["1", "raise", "8"]]
+        k = lines.index("confusion (rows true, columns predicted):")
+        assert lines[k + 1].split() == ["0", "1"]
+        matrix = [[0 if v == "." else int(v) for v in line.split()[1:]] for line in lines[k + 2 :]]
+        gm = GestureModel.load(model)
+        from hatp.recognition.evaluate import evaluate
+        from hatp.recognition.train import test_part
+
+        assert matrix == evaluate(gm, test_part(str(data), gm)).confusion.tolist()
+        assert not list(tmp_path.glob("*.png"))
+
+
+def test_train_takes_fps_and_a_time_limit_and_the_node_takes_the_stream_options(
+    tmp_path: Path,
+) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    model = tmp_path / "toy.pt"
+    args = ["train", "--data", str(data), "--epochs", "3", "--threads", "1", "--out", str(model)]
+    result = runner.invoke(app, [*args, "--fps", "24", "--time-limit", "60"])
+    assert result.exit_code == 0, result.output
+    assert "streaming window 0.5 s at 24 fps" in result.output  # 12 frames
+    gm = GestureModel.load(model)
+    assert (gm.window_s, gm.fps, gm.info["time_limit_s"]) == (0.5, 24.0, 60.0)
+    result = runner.invoke(app, [*args, "--fps", "0"])
+    assert result.exit_code == 2
+    result = runner.invoke(app, ["node", "recogniser", "--help"], env={"COLUMNS": "200"})
+    for option in ("--window", "--hop", "--threshold", "--min-coverage", "--max-gap", "--threads"):
+        assert option in result.output

@@ -30,6 +30,15 @@ from hatp.cli.common import (
     MaxRetriesOpt,
     console,
 )
+from hatp.cli.recognition import (
+    HopOpt,
+    InferenceThreadsOpt,
+    MaxGapOpt,
+    MinCoverageOpt,
+    StreamOptions,
+    ThresholdOpt,
+    WindowOpt,
+)
 from hatp.cli.run import real_time_factor
 from hatp.errors import Issue, ModelError
 from hatp.execution.central import DEFAULT_MAX_REPLANS
@@ -257,6 +266,7 @@ class RecogniserOptions:
             to recognise too (the ``[ros2]`` extra).
         ros2_bus: Its bus is the ROS graph (``/hatp/<cell>/...`` topics: the gestures reach
             ``hatp node ros2``), not Zenoh (``endpoints`` then unused).
+        stream: The streaming recogniser's window, hop, threshold and coverage.
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
@@ -264,6 +274,7 @@ class RecogniserOptions:
     threads: int = 1
     ros2_topic: str | None = None
     ros2_bus: bool = False
+    stream: StreamOptions = field(default_factory=StreamOptions)
 
 
 @dataclass(frozen=True)
@@ -533,7 +544,12 @@ def recogniser(
     model: Annotated[
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
-    threads: Annotated[int, typer.Option(min=1, help="torch CPU threads for inference.")] = 1,
+    threads: InferenceThreadsOpt = 1,
+    window: WindowOpt = StreamOptions.window,
+    hop: HopOpt = StreamOptions.hop,
+    threshold: ThresholdOpt = StreamOptions.threshold,
+    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
+    max_gap: MaxGapOpt = StreamOptions.max_gap,
     ros2_topic: Annotated[
         str | None,
         typer.Option(
@@ -561,6 +577,7 @@ def recogniser(
         threads=threads,
         ros2_topic=ros2_topic,
         ros2_bus=transport is Transport.ros2,
+        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap),
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -581,6 +598,7 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     from hatp.model.cell import load_cell
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.stream import StreamingRecogniser
     from hatp.transport.bus import Bus
 
     torch.set_num_threads(options.threads)
@@ -598,9 +616,12 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     else:
         bus_config = options.endpoints.config("recogniser", keys)
     gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
+    stream_config = options.stream.config()
+    # A model without a window and no --window: refused here, before the node starts.
+    StreamingRecogniser(gesture_model, stream_config)
 
     async def main(bus: Bus, stop: asyncio.Event) -> RecogniserNode:
-        node = RecogniserNode(gesture_model, bus, keys)
+        node = RecogniserNode(gesture_model, bus, keys, stream_config)
         return await run_recogniser(node, stop, ros2_topic=options.ros2_topic)
 
     def report(node: RecogniserNode) -> str:

@@ -6,16 +6,82 @@ torch is imported inside the commands, so ``hatp --help`` stays fast.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from hatp.cli.common import console, err_console, output
 
+if TYPE_CHECKING:
+    from hatp.recognition.evaluate import Evaluation
+    from hatp.recognition.stream import StreamConfig
+
 LONG_STREAM_FRAMES = 9_000
 """Progress is printed every this many frames (5 minutes at 30 fps)."""
+
+
+@dataclass(frozen=True)
+class StreamOptions:
+    """The streaming recogniser's settings a user gives (``hatp recognise``, ``hatp node
+    recogniser``); the defaults are :class:`hatp.recognition.stream.StreamConfig`'s, repeated
+    here so that the commands' help needs no torch (a test holds them equal).
+
+    Attributes:
+        window: Seconds classified at once; ``None``: the model's training window.
+        hop: Seconds between two classifications.
+        threshold: Smoothed probability a gesture needs to fire.
+        min_coverage: Share of a window its frames must cover.
+        max_gap: Longest gap between two frames that still counts as covered, seconds.
+    """
+
+    window: float | None = None
+    hop: float = 0.2
+    threshold: float = 0.6
+    min_coverage: float = 0.6
+    max_gap: float = 0.5
+
+    def config(self) -> StreamConfig:
+        """The recogniser's configuration (imports torch)."""
+        from hatp.recognition.stream import StreamConfig
+
+        return StreamConfig(
+            window_s=self.window,
+            hop_s=self.hop,
+            threshold=self.threshold,
+            min_coverage=self.min_coverage,
+            max_gap_s=self.max_gap,
+        )
+
+
+WindowOpt = Annotated[
+    float | None,
+    typer.Option(min=0.05, help="Seconds classified at once (default: the model's window)."),
+]
+HopOpt = Annotated[float, typer.Option(min=0.001, help="Seconds between two classifications.")]
+ThresholdOpt = Annotated[float, typer.Option(min=0.0, help="Confidence a gesture needs to fire.")]
+MinCoverageOpt = Annotated[
+    float,
+    typer.Option(
+        min=0.0, max=1.0, help="Share of a window its frames must cover to be classified."
+    ),
+]
+MaxGapOpt = Annotated[
+    float,
+    typer.Option(
+        min=0.001, help="Longest gap between two frames that still counts as covered, seconds."
+    ),
+]
+InferenceThreadsOpt = Annotated[
+    int,
+    typer.Option(
+        min=1,
+        help="torch CPU threads for inference (one: beside other processes on a small "
+        "machine, more made it slower).",
+    ),
+]
 
 
 class Split(StrEnum):
@@ -59,6 +125,21 @@ def train(
     ] = None,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     threads: Annotated[int, typer.Option(help="torch CPU threads.")] = 2,
+    fps: Annotated[
+        float | None,
+        typer.Option(
+            min=0.1,
+            help="Frames per second of the data, where it does not say (a .npz without fps): "
+            "gives the model the window the streaming recogniser uses.",
+        ),
+    ] = None,
+    time_limit: Annotated[
+        float | None,
+        typer.Option(
+            min=1.0,
+            help="Seconds training may take: the epochs are cut to what fits after the first.",
+        ),
+    ] = None,
     confusion: Annotated[
         Path | None, typer.Option(help="Also write the test confusion matrix PNG here.")
     ] = None,
@@ -75,6 +156,8 @@ def train(
         threads=threads,
         test_subjects=_subjects(test_subjects),
         progress=True,
+        fps=fps,
+        time_limit_s=time_limit,
     )
     path = output(out or Path("out") / f"{Path(data).stem}.pt")
     result.model.save(path)
@@ -85,6 +168,15 @@ def train(
         f"({result.epochs_run} epochs, best {result.best_epoch})"
     )
     console.print(f"test Top-1 [bold]{e.top1:.3f}[/bold]  Top-3 {e.top3:.3f}  -> {path}")
+    window = result.model.window_s
+    if window is None:
+        console.print(
+            "no frame rate known (the data has no fps; give --fps): streams need --window",
+            highlight=False,
+        )
+    else:
+        console.print(f"streaming window {window:g} s at {result.model.fps:g} fps")
+    print_evaluation(e)
     if confusion is not None:
         from hatp.recognition.evaluate import save_confusion_png
 
@@ -99,9 +191,9 @@ def evaluate(
         typer.Option(help="subject, given or all (default: the model's training split)."),
     ] = None,
     confusion: Annotated[Path | None, typer.Option(help="Confusion matrix PNG.")] = None,
-    per_class: Annotated[bool, typer.Option(help="Print per-class accuracy.")] = True,
 ) -> None:
-    """Top-1, Top-3 and per-class accuracy of MODEL on the test part of a dataset."""
+    """Top-1, Top-3, per-class figures and confusion matrix of MODEL on the test part of a
+    dataset."""
     from hatp.recognition.evaluate import evaluate as evaluate_model
     from hatp.recognition.evaluate import save_confusion_png
     from hatp.recognition.model import GestureModel
@@ -111,12 +203,40 @@ def evaluate(
     test = test_part(data, gm, split)
     e = evaluate_model(gm, test)
     console.print(f"{e.count} sequences: Top-1 [bold]{e.top1:.3f}[/bold]  Top-3 {e.top3:.3f}")
-    if per_class:
-        for name, acc in zip(e.class_names, e.per_class, strict=True):
-            console.print(f"  {name:<24} {acc:.3f}")
+    print_evaluation(e)
     if confusion is not None:
         save_confusion_png(e, output(confusion))
         console.print(f"confusion matrix -> {confusion}")
+
+
+def print_evaluation(e: Evaluation) -> None:
+    """The per-class table (test sequences, recall, precision) and the text confusion matrix
+    (rows true, columns predicted by class number), as ``hatp train`` and ``hatp evaluate``
+    print them."""
+    cm = e.confusion
+    width = max(len(n) for n in e.class_names)
+    console.print(f"{'#':>3}  {'class':<{width}} {'n':>5} {'recall':>7} {'precision':>9}")
+    for k, name in enumerate(e.class_names):
+        n, predicted = int(cm[k].sum()), int(cm[:, k].sum())
+        recall = f"{cm[k, k] / n:.3f}" if n else "-"
+        precision = f"{cm[k, k] / predicted:.3f}" if predicted else "-"
+        console.print(
+            f"{k:>3}  {name:<{width}} {n:>5} {recall:>7} {precision:>9}",
+            markup=False,
+            highlight=False,
+            soft_wrap=True,
+        )
+    cell = max(3, len(str(int(cm.max(initial=0)))) + 1)
+    console.print(
+        "confusion (rows true, columns predicted):\n"
+        + " " * 5
+        + "".join(f"{k:>{cell}}" for k in range(len(cm))),
+        highlight=False,
+        soft_wrap=True,
+    )
+    for k, row in enumerate(cm):
+        cells = "".join(f"{int(v) if v else '.':>{cell}}" for v in row)
+        console.print(f"{k:>3}  {cells}", highlight=False, soft_wrap=True)
 
 
 def synth_stream(
@@ -140,25 +260,39 @@ def recognise(
         Path | None,
         typer.Option(help="Model file (default: the shipped synthetic draping model)."),
     ] = None,
-    threshold: Annotated[float, typer.Option(help="Confidence to fire.")] = 0.6,
+    window: WindowOpt = StreamOptions.window,
+    hop: HopOpt = StreamOptions.hop,
+    threshold: ThresholdOpt = StreamOptions.threshold,
+    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
+    max_gap: MaxGapOpt = StreamOptions.max_gap,
+    threads: InferenceThreadsOpt = 1,
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
-    from hatp.recognition.model import DRAPING_MODEL, GestureModel
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel, torch_threads
     from hatp.recognition.retarget import retarget_recording
-    from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
+    from hatp.recognition.stream import StreamingRecogniser, load_recording
 
     gm = GestureModel.load(model or DRAPING_MODEL)
     # A stream in another layout (a K4ABT bag imported with --layout k4abt32) is retargeted.
     rec = retarget_recording(load_recording(stream), gm.layout)
-    recogniser = StreamingRecogniser(gm, StreamConfig(threshold=threshold))
+    options = StreamOptions(window, hop, threshold, min_coverage, max_gap)
+    recogniser = StreamingRecogniser(gm, options.config())
     total = len(rec.times)
 
     def progress(done: int) -> None:
         # On stderr, so the events on stdout stay one per line for scripts.
         err_console.print(f"recognising: {done}/{total} frames ({100 * done // total} %)")
 
-    for ev in recogniser.run(rec.frames(), progress, every=LONG_STREAM_FRAMES):
-        console.print(f"{ev.time:7.2f} s  {ev.label:<12} {ev.confidence:.2f}")
+    with torch_threads(threads):
+        for ev in recogniser.run(rec.frames(), progress, every=LONG_STREAM_FRAMES):
+            console.print(f"{ev.time:7.2f} s  {ev.label:<12} {ev.confidence:.2f}")
+    problem = recogniser.problem()
+    if problem is not None:
+        err_console.print(
+            f"[yellow]warning:[/yellow] {stream}: nothing could be recognised: {problem}",
+            highlight=False,
+            soft_wrap=True,
+        )
     if rec.segments:
         console.print(
             "performed: " + ", ".join(f"{n} {a:.1f}-{b:.1f} s" for n, a, b in rec.segments)
