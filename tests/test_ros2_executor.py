@@ -123,15 +123,21 @@ def ros2_run(cell: Cell, speed: float, bindings: Path = BINDINGS, listener=None,
     return run_over_ros2(cell, config, bindings, listener)
 
 
-def test_the_scripted_scenario_over_ros2_tells_the_in_process_story() -> None:
+def test_the_scripted_scenario_over_ros2_tells_the_in_process_story(tmp_path: Path) -> None:
     cell = load_cell(CELL)
     options = {"commands": SCENARIO, "faults": "spread=0"}
     speed = 60.0
+    # The story, not the liveness (the kill test's): a heartbeat late on a loaded machine must
+    # not stop the robot lane and change what happens.
+    bindings = tmp_path / "ros2.yaml"
+    text = BINDINGS.read_text()
+    assert "deadline: 0.5," in text
+    bindings.write_text(text.replace("deadline: 0.5,", "deadline: 5,"))
     fake = Robot(speed, "--commands", str(SCENARIO))  # it starts while the cell runs in-process
     try:
         local = run_cell(cell, RunOptions(**options).config(cell))  # type: ignore[arg-type]
         fake.wait_ready()
-        result = ros2_run(cell, speed, **options)
+        result = ros2_run(cell, speed, bindings, **options)
     finally:
         fake.stop()
     assert result.reached_goal, result.reason
