@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -56,10 +57,17 @@ def rclpy_array(rows: Rows, seconds: float, action: int = 0) -> Any:
     return out
 
 
-def publish(ros: RosNode, recording: Recording, noisy: bool = False) -> int:
+def publish(
+    ros: RosNode,
+    recording: Recording,
+    noisy: bool = False,
+    read: Callable[[], int] | None = None,
+) -> int:
     """Publish ``recording`` on TOPIC as the Azure Kinect driver would (once a subscriber is
-    there), SPEED times faster; ``noisy``: with malformed markers and a second, farther body.
-    Returns the malformed markers sent."""
+    there), SPEED times faster; ``noisy``: with malformed markers and a second, farther body;
+    ``read``: how many arrays the receiver has read (then at most half its queue is in flight:
+    on a loaded machine a starved receiver's queue would overflow, and the test is about what
+    it recognises, not about the machine). Returns the malformed markers sent."""
     # Reliable, 100 deep like the subscription: a sample not acknowledged yet stays to be resent.
     marker_array = import_interface("visualization_msgs/msg/MarkerArray")
     pub = ros.node.create_publisher(marker_array, TOPIC, 100)
@@ -78,6 +86,8 @@ def publish(ros: RosNode, recording: Recording, noisy: bool = False) -> int:
             rows += [(1 * 100 + 55, 0.0, 0.0, 1.0), (1 * 100 + 7, 0.0, float("inf"), 1.0)]
             malformed += 2
         pub.publish(rclpy_array(rows, EPOCH + t))
+        if read is not None:
+            assert until(lambda k=k: k + 1 - read() <= 50, 30), "the receiver stopped reading"
         ahead = start + t / SPEED - time.monotonic()
         if ahead > 0:
             time.sleep(ahead)
@@ -110,7 +120,12 @@ def test_markers_on_a_topic_are_recognised_like_the_recorded_stream() -> None:
             stop = asyncio.Event()
             task = asyncio.ensure_future(run_recogniser(node, stop, ros2_topic=TOPIC))
             with RosNode("hatp_test_tracker") as ros:
-                await asyncio.to_thread(publish, ros, k4abt_recording(n))
+
+                def read() -> int:
+                    reader = node.markers.get(TOPIC)
+                    return 0 if reader is None else reader.stats.messages
+
+                await asyncio.to_thread(publish, ros, k4abt_recording(n), read=read)
                 # The last frames reach the node's loop after the last publish.
                 for _ in range(100):
                     if node.markers[TOPIC].stats.messages == n:
