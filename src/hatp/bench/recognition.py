@@ -11,6 +11,7 @@ from __future__ import annotations
 import tempfile
 import time
 from collections.abc import Sequence
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +19,9 @@ import numpy as np
 
 from hatp.bench.common import markdown_table, repeat, write_results
 from hatp.errors import ModelError
-from hatp.recognition.data import SplitName
+from hatp.recognition.data import PreprocessConfig, SplitName
+from hatp.recognition.stream import StreamConfig
+from hatp.recognition.train import TrainConfig
 
 # From each dataset's SOURCE.md (those marked "recalled" are unverified there, and say so here).
 PUBLISHED: dict[str, list[tuple[str, float]]] = {
@@ -121,6 +124,144 @@ def _stream_cost() -> dict[str, Any] | None:
         "events": [(e.label, round(e.time, 2), round(e.confidence, 3)) for e in events],
         "performed": [list(s) for s in rec.segments],
     }
+
+
+STREAM_TARGETS = {"f1": 0.90, "median_latency_s": 0.5, "false_per_minute": 1.0}
+"""Issue 14's targets for MSRC-12 continuous detection on held-out subjects."""
+STREAM_WINDOW_S = 2.0
+"""Seconds the MSRC-12 detector classifies at once (the dataset's usual 60-frame window)."""
+# Short enough to train in a few minutes on one thread: a shorter input and few epochs.
+STREAM_RECIPE = TrainConfig(
+    epochs=6, batch_size=64, preprocess=PreprocessConfig(length=32), patience=3
+)
+# Repetitions can follow 0.8-2.3 s apart (1st-10th percentile): a shorter refractory time.
+STREAM_CONFIG = StreamConfig(refractory_s=1.0)
+
+
+def msrc12_detection(
+    root: Path | None = None,
+    epochs: int | None = None,
+    seed: int = 0,
+    threads: int = 1,
+    max_test_streams: int | None = None,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """MSRC-12 continuous detection: train on two thirds of the subjects, detect on the rest.
+
+    The model learns the 12 gestures from one window per action point of the training streams
+    and an ``unknown`` class from their unlabelled time
+    (:func:`~hatp.recognition.events.training_windows`); the streaming recogniser then runs over
+    every stream of the held-out subjects (every third, as ``--split subject``), and its events
+    are matched to the action points (:mod:`hatp.recognition.events`: within 1 s before to 1 s
+    after).
+
+    Args:
+        root: Skeleton dataset root (default the shared folder).
+        epochs: Overrides :data:`STREAM_RECIPE`'s.
+        seed: Training seed.
+        threads: torch threads for training (detection runs on one).
+        max_test_streams: Detect on only the first this many held-out streams (smoke tests).
+        progress: Show the training progress bar.
+
+    Raises:
+        ModelError: The dataset is absent.
+    """
+    from hatp.recognition.data import MSRC12_CLASSES
+    from hatp.recognition.events import detect, msrc12_streams, training_windows
+    from hatp.recognition.layouts import get_layout
+    from hatp.recognition.train import train
+
+    streams = msrc12_streams(root)
+    subjects = sorted({s.subject for s in streams})
+    held = set(subjects[2::3])
+    fit = [s for s in streams if s.subject not in held]
+    test = [s for s in streams if s.subject in held][:max_test_streams]
+    ds = training_windows(fit, MSRC12_CLASSES, STREAM_WINDOW_S, "kinect_v1", seed=seed)
+    cfg = replace(STREAM_RECIPE, seed=seed, threads=threads, epochs=epochs or STREAM_RECIPE.epochs)
+    info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
+    result = train(ds, get_layout("kinect_v1"), cfg, progress=progress, info=info)
+    t0 = time.perf_counter()
+    report = detect(result.model, test, STREAM_CONFIG)
+    detect_s = time.perf_counter() - t0
+    overall = report.overall
+    figures = {
+        "f1": overall.f1,
+        "median_latency_s": overall.median_latency,
+        "false_per_minute": report.false_per_minute,
+    }
+    return {
+        "protocol": f"train on {len(subjects) - len(held)} subjects' streams, detect on "
+        f"subjects {sorted(held)} ({len(test)} streams, {report.minutes:.0f} min)",
+        "train_windows": len(ds),
+        "train_seconds": round(result.seconds, 1),
+        "train_threads": threads,
+        "epochs_run": len(result.history),
+        "detect_seconds": round(detect_s, 1),
+        "seed": seed,
+        "stream_config": asdict(STREAM_CONFIG),
+        **report.as_dict(),
+        "targets": STREAM_TARGETS,
+        "meets": {
+            "f1": figures["f1"] >= STREAM_TARGETS["f1"],
+            "median_latency_s": figures["median_latency_s"] <= STREAM_TARGETS["median_latency_s"],
+            "false_per_minute": figures["false_per_minute"] <= STREAM_TARGETS["false_per_minute"],
+        },
+        "table": report.table(),
+    }
+
+
+def stream_markdown(r: dict[str, Any]) -> str:
+    """The MSRC-12 continuous-detection result as markdown."""
+    o = r["overall"]
+
+    def verdict(key: str) -> str:
+        return "met" if r["meets"][key] else "missed"
+
+    return "\n".join(
+        [
+            "# MSRC-12 continuous detection (streaming recogniser, event level)",
+            "",
+            f"Protocol: {r['protocol']}; training {r['train_windows']} windows "
+            f"({r['train_seconds']} s, {r['train_threads']} thread(s), {r['epochs_run']} "
+            f"epochs, seed {r['seed']}); detection {r['detect_seconds']} s on one thread.",
+            "",
+            markdown_table(
+                ["figure", "value", "target", ""],
+                [
+                    ["event F1", o["f1"], f">= {STREAM_TARGETS['f1']}", verdict("f1")],
+                    ["precision", o["precision"], "", ""],
+                    ["recall", o["recall"], "", ""],
+                    [
+                        "median latency s (event - action point)",
+                        o["median_latency_s"],
+                        f"<= {STREAM_TARGETS['median_latency_s']}",
+                        verdict("median_latency_s"),
+                    ],
+                    [
+                        "false events / min",
+                        r["false_events_per_minute"],
+                        f"<= {STREAM_TARGETS['false_per_minute']}",
+                        verdict("false_per_minute"),
+                    ],
+                ],
+            ),
+            "",
+            "```",
+            r["table"],
+            "```",
+        ]
+    )
+
+
+def run_stream_benchmark(out_dir: Path, threads: int = 1, epochs: int | None = None) -> Path:
+    """MSRC-12 continuous detection; writes ``recognition_streams.{json,md}`` (skipped, with
+    the reason, when the dataset is absent)."""
+    try:
+        data = msrc12_detection(epochs=epochs, threads=threads, progress=True)
+    except ModelError as exc:
+        skipped = {"skipped": str(exc)}
+        return write_results(out_dir, "recognition_streams", skipped, f"skipped: {exc}")
+    return write_results(out_dir, "recognition_streams", data, stream_markdown(data))
 
 
 def run_benchmark(datasets: Sequence[str], out_dir: Path, threads: int = 2) -> Path:

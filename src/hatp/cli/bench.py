@@ -149,9 +149,24 @@ def recognition(
     ),
     out: ResultsDir = Path("benchmarks/results"),
     threads: Annotated[int, typer.Option(help="torch threads for training.")] = 2,
+    streams: Annotated[
+        bool,
+        typer.Option(
+            help="Also MSRC-12 continuous detection (recognition_streams.*, trained on one thread)."
+        ),
+    ] = True,
+    stream_epochs: Annotated[
+        int | None, typer.Option(help="Epochs of the detection model (default: its recipe's).")
+    ] = None,
 ) -> None:
-    """Train and test on each dataset; accuracy vs published figures, latency, size, time."""
-    from hatp.bench.recognition import run_benchmark
+    """Train and test on each dataset; accuracy vs published figures, latency, size, time;
+    event F1, latency and false events of the streaming recogniser on MSRC-12's streams.
+    ``--datasets ''`` runs the detection alone."""
+    from hatp.bench.recognition import run_benchmark, run_stream_benchmark
 
-    path = run_benchmark(tuple(d.strip() for d in datasets.split(",")), out, threads)
-    console.print(f"results -> {path} and {path.with_suffix('.md')}")
+    names = tuple(d.strip() for d in datasets.split(",") if d.strip())
+    for path in (
+        *([run_benchmark(names, out, threads)] if names else []),
+        *([run_stream_benchmark(out, 1, stream_epochs)] if streams else []),
+    ):
+        console.print(f"results -> {path} and {path.with_suffix('.md')}")

@@ -93,15 +93,28 @@ def train(
 
 def evaluate(
     model: Annotated[Path, typer.Argument(help="Model file from hatp train.")],
-    data: Annotated[str, typer.Option(help="A .npz file or a dataset name.")],
+    data: Annotated[str | None, typer.Option(help="A .npz file or a dataset name.")] = None,
     split: Annotated[
         str | None,
         typer.Option(help="subject, given or all (default: the model's training split)."),
     ] = None,
     confusion: Annotated[Path | None, typer.Option(help="Confusion matrix PNG.")] = None,
     per_class: Annotated[bool, typer.Option(help="Print per-class accuracy.")] = True,
+    streams: Annotated[
+        Path | None,
+        typer.Option(help="Labelled streams (.npz folder or file): event-level figures instead."),
+    ] = None,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="With --streams: also write the figures here.")
+    ] = None,
 ) -> None:
-    """Top-1, Top-3 and per-class accuracy of MODEL on the test part of a dataset."""
+    """Top-1, Top-3 and per-class accuracy of MODEL on the test part of a dataset, or with
+    --streams its events' precision, recall, F1 and latency on labelled recorded streams."""
+    if streams is not None or data is None:
+        from hatp.recognition.events import report_streams
+
+        console.print(report_streams(model, streams, json_out), markup=False, highlight=False)
+        return
     from hatp.recognition.evaluate import evaluate as evaluate_model
     from hatp.recognition.evaluate import save_confusion_png
     from hatp.recognition.model import GestureModel

@@ -1,0 +1,615 @@
+"""Event-level evaluation of the streaming recogniser on labelled continuous recordings.
+
+Labels of a stream
+------------------
+A recorded stream ``NAME.npz`` is labelled by a CSV file beside it, ``NAME.labels.csv``, or, where
+there is none, by the segments stored in the ``.npz`` (``segment_names``, ``segment_start``,
+``segment_end``: what ``hatp synth-stream`` writes). The CSV has a header naming its columns, in
+any order: ``label`` and ``time`` (action points: the moment a gesture should be recognised),
+``label``, ``start`` and ``end`` (segments: the gesture was performed from ``start`` to ``end``),
+or all four, where each row fills either ``time`` or ``start`` and ``end``. Times are seconds on
+the stream's clock (its ``times`` array). Blank lines and lines starting with ``#`` are skipped::
+
+    label,time
+    DrapeNext,4.20
+    Inspection,9.85
+
+Matching rule
+-------------
+An action accepts events of its own label inside its window: ``[time - before, time + after]``
+for an action point, ``[start - tolerance, end + tolerance]`` for a segment. Events are taken in
+time order; each one is matched to the unmatched action of its label whose window contains it and
+closes first (so an early event never takes the slot of a later action that only it could fill).
+An action is matched at most once: a second event for it, an event of the wrong label and an
+event outside every window are false events. Unmatched actions are misses.
+
+Detection latency is the event's time minus the action point, or minus the segment's end
+(negative: the gesture was recognised before it was over).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import lzma
+import math
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hatp.errors import Issue, ModelError
+from hatp.recognition.stream import RecognisedGesture, Recording, StreamConfig
+
+LABELS_SUFFIX = ".labels.csv"
+"""A stream ``NAME.npz`` is labelled by ``NAME.labels.csv`` beside it."""
+
+
+@dataclass(frozen=True)
+class Action:
+    """A labelled gesture in a stream: an action point (``start == end``) or a segment.
+
+    Attributes:
+        label: Class name.
+        start: Segment start, or the action point, seconds.
+        end: Segment end, or the action point, seconds.
+        is_point: An action point (matched within ``before``/``after``) rather than a segment.
+    """
+
+    label: str
+    start: float
+    end: float
+    is_point: bool = False
+
+    @classmethod
+    def point(cls, label: str, time: float) -> Action:
+        """An action point at ``time``."""
+        return cls(label, time, time, True)
+
+
+@dataclass(frozen=True)
+class MatchRule:
+    """How far from an action its event may be (module docstring: the rule).
+
+    Attributes:
+        before_s: An event this long before an action point still counts.
+        after_s: An event this long after an action point still counts.
+        tolerance_s: An event this long before a segment's start or after its end still counts.
+    """
+
+    before_s: float = 1.0
+    after_s: float = 1.0
+    tolerance_s: float = 0.5
+
+    def window(self, action: Action) -> tuple[float, float]:
+        """Times ``(first, last)`` at which an event can match ``action``."""
+        if action.is_point:
+            return action.start - self.before_s, action.end + self.after_s
+        return action.start - self.tolerance_s, action.end + self.tolerance_s
+
+
+@dataclass(frozen=True)
+class Matching:
+    """Events of one stream matched to its actions.
+
+    Attributes:
+        hits: ``(event, action)`` pairs.
+        false_events: Events that matched no action.
+        misses: Actions that no event matched.
+    """
+
+    hits: tuple[tuple[RecognisedGesture, Action], ...]
+    false_events: tuple[RecognisedGesture, ...]
+    misses: tuple[Action, ...]
+
+
+def match_events(
+    events: Iterable[RecognisedGesture], actions: Iterable[Action], rule: MatchRule | None = None
+) -> Matching:
+    """Match emitted events to labelled actions with the module's rule."""
+    rule = rule or MatchRule()
+    pending = sorted(actions, key=lambda a: (rule.window(a)[1], a.start))
+    taken = [False] * len(pending)
+    hits: list[tuple[RecognisedGesture, Action]] = []
+    false_events: list[RecognisedGesture] = []
+    for event in sorted(events, key=lambda e: e.time):
+        for k, action in enumerate(pending):
+            first, last = rule.window(action)
+            if not taken[k] and action.label == event.label and first <= event.time <= last:
+                taken[k] = True
+                hits.append((event, action))
+                break
+        else:
+            false_events.append(event)
+    misses = tuple(a for a, t in zip(pending, taken, strict=True) if not t)
+    return Matching(tuple(hits), tuple(false_events), tuple(sorted(misses, key=lambda a: a.start)))
+
+
+def latency(event: RecognisedGesture, action: Action) -> float:
+    """Event time minus the action point or the segment's end, seconds."""
+    return event.time - action.end
+
+
+@dataclass(frozen=True)
+class ClassScore:
+    """Event counts and latencies of one class (or of all: ``label == "all"``).
+
+    Attributes:
+        label: Class name.
+        actions: Labelled actions.
+        events: Emitted events.
+        hits: Events matched to an action.
+        latencies: Latency of every hit, seconds.
+    """
+
+    label: str
+    actions: int
+    events: int
+    hits: int
+    latencies: tuple[float, ...] = field(default=())
+
+    @property
+    def precision(self) -> float:
+        """Hits per event (NaN without events)."""
+        return self.hits / self.events if self.events else math.nan
+
+    @property
+    def recall(self) -> float:
+        """Hits per action (NaN without actions)."""
+        return self.hits / self.actions if self.actions else math.nan
+
+    @property
+    def f1(self) -> float:
+        """Harmonic mean of precision and recall (0 when nothing matched)."""
+        total = self.events + self.actions
+        return 2 * self.hits / total if total else math.nan
+
+    @property
+    def median_latency(self) -> float:
+        """Median latency of the hits, seconds (NaN without hits)."""
+        return float(np.median(self.latencies)) if self.latencies else math.nan
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data for JSON (NaN as ``None``)."""
+
+        def num(x: float) -> float | None:
+            return None if math.isnan(x) else round(x, 4)
+
+        return {
+            "actions": self.actions,
+            "events": self.events,
+            "hits": self.hits,
+            "precision": num(self.precision),
+            "recall": num(self.recall),
+            "f1": num(self.f1),
+            "median_latency_s": num(self.median_latency),
+        }
+
+
+@dataclass(frozen=True)
+class EventReport:
+    """Event-level figures over a set of streams.
+
+    Attributes:
+        per_class: One score per class, in the model's class order.
+        overall: All classes together (micro-averaged).
+        streams: Number of streams.
+        minutes: Their total duration.
+        rule: The matching rule used.
+    """
+
+    per_class: tuple[ClassScore, ...]
+    overall: ClassScore
+    streams: int
+    minutes: float
+    rule: MatchRule
+
+    @property
+    def false_per_minute(self) -> float:
+        """False events per minute of stream."""
+        false = self.overall.events - self.overall.hits
+        return false / self.minutes if self.minutes else math.nan
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data for JSON."""
+        return {
+            "streams": self.streams,
+            "minutes": round(self.minutes, 2),
+            "rule": {
+                "before_s": self.rule.before_s,
+                "after_s": self.rule.after_s,
+                "tolerance_s": self.rule.tolerance_s,
+            },
+            "overall": self.overall.as_dict(),
+            "false_events_per_minute": round(self.false_per_minute, 3),
+            "per_class": {c.label: c.as_dict() for c in self.per_class},
+        }
+
+    def table(self) -> str:
+        """Plain-text table: one row per class, then the overall row and the false-event rate."""
+        width = max([len(c.label) for c in self.per_class] + [len("class")])
+        head = f"{'class':<{width}}  actions  events  hits  precision  recall     F1  latency s"
+        lines = [head]
+        for c in (*self.per_class, self.overall):
+            lines.append(
+                f"{c.label:<{width}}  {c.actions:7d}  {c.events:6d}  {c.hits:4d}  "
+                f"{c.precision:9.3f}  {c.recall:6.3f}  {c.f1:5.3f}  {c.median_latency:9.2f}"
+            )
+        lines.append(
+            f"{self.streams} streams, {self.minutes:.1f} min: "
+            f"{self.overall.events - self.overall.hits} false events, "
+            f"{self.false_per_minute:.2f} per minute"
+        )
+        return "\n".join(lines)
+
+
+def score(
+    matchings: Sequence[Matching],
+    seconds: float,
+    class_names: Sequence[str] = (),
+    rule: MatchRule | None = None,
+) -> EventReport:
+    """Per-class and overall figures of ``matchings`` over ``seconds`` of stream.
+
+    Classes are ``class_names`` (the model's, less its ``unknown`` class) and any other label
+    that occurs.
+    """
+    hits = [h for m in matchings for h in m.hits]
+    false = [e for m in matchings for e in m.false_events]
+    missed = [a for m in matchings for a in m.misses]
+    labels = [c for c in class_names if c != StreamConfig().unknown_label]
+    for name in sorted(
+        {a.label for _, a in hits} | {e.label for e in false} | {a.label for a in missed}
+    ):
+        if name not in labels:
+            labels.append(name)
+
+    def of(label: str | None) -> ClassScore:
+        mine = [(e, a) for e, a in hits if label is None or a.label == label]
+        n_false = sum(1 for e in false if label is None or e.label == label)
+        n_missed = sum(1 for a in missed if label is None or a.label == label)
+        return ClassScore(
+            label or "all",
+            actions=len(mine) + n_missed,
+            events=len(mine) + n_false,
+            hits=len(mine),
+            latencies=tuple(latency(e, a) for e, a in mine),
+        )
+
+    return EventReport(
+        tuple(of(c) for c in labels), of(None), len(matchings), seconds / 60.0, rule or MatchRule()
+    )
+
+
+# --- labels files ------------------------------------------------------------------------------
+
+
+def _seconds(text: str, path: Path, line: int, column: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ModelError(
+            Issue(f"{text!r} is not a number of seconds", file=path, line=line, field=column)
+        ) from None
+    if not math.isfinite(value):
+        raise ModelError(Issue("must be finite seconds", file=path, line=line, field=column))
+    return value
+
+
+def load_labels(path: Path | str) -> tuple[Action, ...]:
+    """Read a labels CSV (module docstring: the format).
+
+    Raises:
+        ModelError: Unreadable file, a header without ``label`` and ``time`` or ``start``/``end``,
+            a row with an empty label, a time that is not a number, a row with neither a time
+            nor a segment (or both), a segment that ends before it starts (file, line, column).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelError(Issue(f"cannot read labels: {exc}", file=path)) from None
+    rows = [
+        (n, r)
+        for n, r in enumerate(csv.reader(text.splitlines()), 1)
+        if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")
+    ]
+    if not rows:
+        raise ModelError(Issue("no header: expected label,time or label,start,end", file=path))
+    header_line, header = rows[0]
+    columns = [c.strip().lower() for c in header]
+    has_point = "time" in columns
+    has_segment = "start" in columns and "end" in columns
+    if "label" not in columns or not (has_point or has_segment):
+        raise ModelError(
+            Issue(
+                f"header {','.join(columns)!r} needs label and time, or label, start and end",
+                file=path,
+                line=header_line,
+            )
+        )
+    actions = []
+    for line, row in rows[1:]:
+        if len(row) != len(columns):
+            raise ModelError(
+                Issue(f"{len(row)} fields, the header has {len(columns)}", file=path, line=line)
+            )
+        cell = {c: v.strip() for c, v in zip(columns, row, strict=True)}
+        label = cell["label"]
+        if not label:
+            raise ModelError(Issue("empty label", file=path, line=line, field="label"))
+        point = cell.get("time", "")
+        segment = cell.get("start", ""), cell.get("end", "")
+        if point and any(segment):
+            raise ModelError(
+                Issue("give either time or start and end, not both", file=path, line=line)
+            )
+        if point:
+            actions.append(Action.point(label, _seconds(point, path, line, "time")))
+            continue
+        for column, value in zip(("start", "end"), segment, strict=True):
+            if not value:
+                what = "time, or start and end" if has_point else column
+                raise ModelError(Issue(f"missing {what}", file=path, line=line, field=column))
+        start = _seconds(segment[0], path, line, "start")
+        end = _seconds(segment[1], path, line, "end")
+        if end < start:
+            raise ModelError(
+                Issue(
+                    f"ends at {end} s, before its start {start} s",
+                    file=path,
+                    line=line,
+                    field="end",
+                )
+            )
+        actions.append(Action(label, start, end))
+    return tuple(actions)
+
+
+def stream_actions(path: Path, recording: Recording) -> tuple[Action, ...]:
+    """The labelled actions of the stream at ``path``: its ``.labels.csv``, else its segments.
+
+    Raises:
+        ModelError: The labels file is invalid, or the stream has no labels at all.
+    """
+    labels = path.with_name(path.name.removesuffix(".npz") + LABELS_SUFFIX)
+    if labels.exists():
+        return load_labels(labels)
+    if recording.segments:
+        return tuple(Action(n, s, e) for n, s, e in recording.segments)
+    raise ModelError(
+        Issue(
+            f"no labels: write {labels.name} beside it (label,time or label,start,end) or store "
+            "segment_names, segment_start and segment_end in the .npz",
+            file=path,
+        )
+    )
+
+
+# --- running the recogniser over labelled streams -----------------------------------------------
+
+
+@dataclass(frozen=True)
+class LabelledStream:
+    """A recorded stream and what was performed in it.
+
+    Attributes:
+        name: File name or sequence name, for reports.
+        recording: The frames.
+        actions: The labelled actions.
+        subject: Performer id, -1 where unknown.
+    """
+
+    name: str
+    recording: Recording
+    actions: tuple[Action, ...]
+    subject: int = -1
+
+    @property
+    def seconds(self) -> float:
+        """Duration, first to last frame."""
+        return float(self.recording.times[-1] - self.recording.times[0])
+
+
+def stream_files(path: Path) -> list[Path]:
+    """The ``.npz`` streams of a folder (sorted), or the one file ``path``.
+
+    Raises:
+        ModelError: The path does not exist, or the folder has no ``.npz``.
+    """
+    if path.is_dir():
+        files = sorted(path.glob("*.npz"))
+        if not files:
+            raise ModelError(Issue("no .npz streams in this folder", file=path))
+        return files
+    if not path.exists():
+        raise ModelError(Issue("no such stream file or folder", file=path))
+    return [path]
+
+
+def detect(
+    model: Any,
+    streams: Iterable[LabelledStream],
+    config: StreamConfig | None = None,
+    rule: MatchRule | None = None,
+) -> EventReport:
+    """Run the streaming recogniser over each stream and score its events against the actions.
+
+    ``model`` is a :class:`~hatp.recognition.model.GestureModel`; inference runs on one thread,
+    as in the recogniser node.
+    """
+    from hatp.recognition.stream import StreamingRecogniser
+    from hatp.recognition.train import torch_threads
+
+    rule = rule or MatchRule()
+    matchings, seconds = [], 0.0
+    with torch_threads(1):
+        for s in streams:
+            events = StreamingRecogniser(model, config).run(s.recording.frames())
+            matchings.append(match_events(events, s.actions, rule))
+            seconds += s.seconds
+    return score(matchings, seconds, model.class_names, rule)
+
+
+def _labelled(path: Path, model: Any) -> Iterator[LabelledStream]:
+    from hatp.recognition.retarget import retarget_recording
+    from hatp.recognition.stream import load_recording
+
+    for file in stream_files(path):
+        rec = retarget_recording(load_recording(file), model.layout)
+        yield LabelledStream(file.name, rec, stream_actions(file, rec))
+
+
+def evaluate_streams(
+    model: Any, path: Path, config: StreamConfig | None = None, rule: MatchRule | None = None
+) -> EventReport:
+    """``hatp evaluate MODEL --streams PATH``: event figures of ``model`` on labelled streams
+    (a folder of ``.npz`` or one file).
+
+    Streams in another layout are retargeted to the model's, as ``hatp recognise`` does.
+
+    Raises:
+        ModelError: Missing or invalid streams or labels.
+    """
+    return detect(model, _labelled(path, model), config, rule)
+
+
+# --- training windows from labelled streams ----------------------------------------------------
+
+
+def training_windows(
+    streams: Sequence[LabelledStream],
+    class_names: Sequence[str],
+    window_s: float,
+    layout: str,
+    frames: int = 60,
+    seed: int = 0,
+    spread_s: float = 0.5,
+    background_every_s: float = 1.0,
+    margin_s: float = 0.25,
+    rule: MatchRule | None = None,
+) -> Any:
+    """Classification windows cut from labelled streams, with an ``unknown`` class.
+
+    Each action gives one window ending a random ``0..spread_s`` seconds after its action point
+    (or segment end), which teaches the model to fire soon after the gesture. The unlabelled time
+    gives ``unknown`` windows: one ending every ``background_every_s`` seconds wherever an event
+    would be false (more than ``margin_s`` outside every action's matching window), so the
+    recogniser learns when not to fire and its class probability falls between two repetitions
+    (which re-arms it). Each window is the ``window_s`` seconds before its end, resampled by time
+    onto ``frames`` frames as the streaming recogniser does; windows with under half their
+    frames tracked are left out.
+
+    Returns:
+        A :class:`~hatp.recognition.data.SkeletonDataset`; classes ``class_names`` then
+        ``unknown``; subjects from the streams.
+    """
+    from hatp.recognition.data import SkeletonDataset, present
+
+    rule = rule or MatchRule()
+    names = (*class_names, StreamConfig().unknown_label)
+    index = {n: k for k, n in enumerate(names)}
+    rng = np.random.default_rng(seed)
+    windows, labels, subjects = [], [], []
+    for s in streams:
+        times, joints = s.recording.times, s.recording.joints
+        seen = present(joints)
+        spans = np.array([rule.window(a) for a in s.actions]).reshape(-1, 2)
+        ends = [(a.end + rng.uniform(0.0, spread_s), index[a.label]) for a in s.actions]
+        for t in np.arange(times[0] + window_s, times[-1], background_every_s):
+            if not ((spans[:, 0] - margin_s <= t) & (t <= spans[:, 1] + margin_s)).any():
+                ends.append((float(t), len(names) - 1))
+        for t, label in ends:
+            # As the streaming recogniser sees it: the last window_s seconds on a regular grid.
+            grid = np.linspace(t - window_s, t, frames)
+            inside = (times > t - window_s) & (times <= t)
+            w = np.full((frames, joints.shape[1], 3), np.nan, dtype=np.float32)
+            for j in range(joints.shape[1]):
+                ok = inside & seen[:, j]
+                if ok.sum() < 0.5 * inside.sum() or not ok.any():
+                    continue
+                for c in range(3):
+                    w[:, j, c] = np.interp(grid, times[ok], joints[ok, j, c])
+            if not present(w).any() or inside.sum() < 0.5 * window_s / np.median(np.diff(times)):
+                continue  # mostly untracked or before the stream: nothing to learn from
+            windows.append(w)
+            labels.append(label)
+            subjects.append(s.subject)
+    x = np.stack(windows)
+    return SkeletonDataset(
+        X=x,
+        labels=np.array(labels, dtype=np.int64),
+        class_names=names,
+        subjects=np.array(subjects, dtype=np.int64),
+        layout=layout,
+        mask=np.asarray(present(x).any(axis=2), dtype=bool),
+    )
+
+
+# --- MSRC-12 as continuous streams --------------------------------------------------------------
+
+
+def msrc12_streams(root: Path | None = None) -> list[LabelledStream]:
+    """The MSRC-12 sequences as labelled streams (one action point per gesture instance).
+
+    Times are the sequences' own timestamps from their first frame; untracked (all-zero) frames
+    have every joint missing. Read in place from ``msrc12/`` under the skeleton root.
+
+    Raises:
+        ModelError: The dataset folder is absent.
+    """
+    from hatp.recognition.data import MSRC12_CLASSES, skeleton_root
+
+    folder = (root or skeleton_root()) / "msrc12"
+    if not folder.is_dir():
+        raise ModelError(
+            Issue(f"dataset folder not found: {folder} (set HATP_SHARED)", field="data")
+        )
+    with lzma.open(folder / "msrc12_joints_mm_delta_int16.npy.xz") as f:
+        deltas = np.load(io.BytesIO(f.read()))
+    with lzma.open(folder / "msrc12_timestamps_us_int64.npy.xz") as f:
+        stamps = np.load(io.BytesIO(f.read()))
+    with open(folder / "msrc12_sequences.csv", newline="") as f:
+        seqs = list(csv.DictReader(f))
+    points: dict[int, list[Action]] = {}
+    with open(folder / "msrc12_action_points.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    frame_of: dict[int, list[tuple[int, str]]] = {}
+    for p in rows:
+        label = MSRC12_CLASSES[int(p["gesture"]) - 1]
+        frame_of.setdefault(int(p["seq_index"]), []).append((int(p["frame_in_seq"]), label))
+    for r in seqs:
+        k, s, n = int(r["seq_index"]), int(r["frame_start"]), int(r["n_frames"])
+        mm = np.cumsum(deltas[s : s + n].astype(np.int32), axis=0)
+        joints = (mm / 1000.0).astype(np.float32)
+        joints[(mm == 0).all(axis=(1, 2))] = np.nan
+        times = (stamps[s : s + n] - stamps[s]).astype(np.float64) / 1e6
+        points[k] = [Action.point(lab, float(times[fr])) for fr, lab in frame_of.get(k, [])]
+        rec = Recording(times, joints, "kinect_v1")
+        out.append(LabelledStream(r["file"], rec, tuple(points[k]), int(r["subject"])))
+    return out
+
+
+def report_streams(model: Path, streams: Path | None, json_out: Path | None = None) -> str:
+    """``hatp evaluate MODEL --streams PATH [--json OUT]``: the table (and the JSON file).
+
+    Raises:
+        ModelError: Neither ``--streams`` nor ``--data`` given, or what :func:`evaluate_streams`
+            raises.
+    """
+    import json
+
+    from hatp.recognition.model import GestureModel
+
+    if streams is None:
+        raise ModelError(
+            Issue("give --data (a data set) or --streams (labelled streams)", field="--data")
+        )
+    report = evaluate_streams(GestureModel.load(model), streams)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(report.as_dict(), indent=2) + "\n")
+    return report.table()
