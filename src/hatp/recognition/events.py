@@ -198,6 +198,8 @@ class EventReport:
         streams: Number of streams.
         minutes: Their total duration.
         rule: The matching rule used.
+        background: Labels of the streams that are not classes of the model, taken as
+            unlabelled time.
     """
 
     per_class: tuple[ClassScore, ...]
@@ -205,6 +207,7 @@ class EventReport:
     streams: int
     minutes: float
     rule: MatchRule
+    background: tuple[str, ...] = ()
 
     @property
     def false_per_minute(self) -> float:
@@ -224,6 +227,7 @@ class EventReport:
             },
             "overall": self.overall.as_dict(),
             "false_events_per_minute": round(self.false_per_minute, 3),
+            "background_labels": list(self.background),
             "per_class": {c.label: c.as_dict() for c in self.per_class},
         }
 
@@ -242,6 +246,10 @@ class EventReport:
             f"{self.overall.events - self.overall.hits} false events, "
             f"{self.false_per_minute:.2f} per minute"
         )
+        if self.background:
+            lines.append(
+                "not classes of the model, taken as unlabelled time: " + ", ".join(self.background)
+            )
         return "\n".join(lines)
 
 
@@ -250,11 +258,12 @@ def score(
     seconds: float,
     class_names: Sequence[str] = (),
     rule: MatchRule | None = None,
+    background: tuple[str, ...] = (),
 ) -> EventReport:
     """Per-class and overall figures of ``matchings`` over ``seconds`` of stream.
 
     Classes are ``class_names`` (the model's, less its ``unknown`` class) and any other label
-    that occurs.
+    that occurs; ``background`` names the labels taken as unlabelled time.
     """
     hits = [h for m in matchings for h in m.hits]
     false = [e for m in matchings for e in m.false_events]
@@ -279,7 +288,12 @@ def score(
         )
 
     return EventReport(
-        tuple(of(c) for c in labels), of(None), len(matchings), seconds / 60.0, rule or MatchRule()
+        tuple(of(c) for c in labels),
+        of(None),
+        len(matchings),
+        seconds / 60.0,
+        rule or MatchRule(),
+        background,
     )
 
 
@@ -437,6 +451,10 @@ def detect(
 ) -> EventReport:
     """Run the streaming recogniser over each stream and score its events against the actions.
 
+    Actions whose label is none of the model's classes (the synthetic scripts' ``walking``, what
+    the model calls ``unknown``) are unlabelled time: nothing should fire there. The report names
+    them, so that a misspelt label is seen.
+
     ``model`` is a :class:`~hatp.recognition.model.GestureModel`; inference runs on one thread,
     as in the recogniser node.
     """
@@ -444,13 +462,16 @@ def detect(
     from hatp.recognition.train import torch_threads
 
     rule = rule or MatchRule()
-    matchings, seconds = [], 0.0
+    classes = set(model.class_names) - {(config or StreamConfig()).unknown_label}
+    matchings, seconds, background = [], 0.0, set()
     with torch_threads(1):
         for s in streams:
             events = StreamingRecogniser(model, config).run(s.recording.frames())
-            matchings.append(match_events(events, s.actions, rule))
+            actions = [a for a in s.actions if a.label in classes]
+            background |= {a.label for a in s.actions} - classes
+            matchings.append(match_events(events, actions, rule))
             seconds += s.seconds
-    return score(matchings, seconds, model.class_names, rule)
+    return score(matchings, seconds, model.class_names, rule, tuple(sorted(background)))
 
 
 def _labelled(path: Path, model: Any) -> Iterator[LabelledStream]:

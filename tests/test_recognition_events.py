@@ -1,0 +1,238 @@
+"""Event-level evaluation: the matching rule, scores, the labels files, ``hatp evaluate --streams``
+and the MSRC-12 streams (skipped without the shared folder)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from hatp.cli import app
+from hatp.errors import ModelError
+from hatp.recognition.data import MSRC12_CLASSES, skeleton_root
+from hatp.recognition.events import (
+    Action,
+    LabelledStream,
+    MatchRule,
+    load_labels,
+    match_events,
+    msrc12_streams,
+    score,
+    training_windows,
+)
+from hatp.recognition.model import DRAPING_MODEL
+from hatp.recognition.stream import RecognisedGesture, load_recording
+
+runner = CliRunner()
+STREAM = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
+
+
+def ev(label: str, time: float) -> RecognisedGesture:
+    return RecognisedGesture(label, 0.9, time)
+
+
+# --- the matching rule ---
+
+
+def test_an_event_near_its_action_point_is_a_hit_with_its_latency() -> None:
+    m = match_events([ev("wave", 10.3)], [Action.point("wave", 10.0)])
+    assert len(m.hits) == 1 and not m.false_events and not m.misses
+    event, action = m.hits[0]
+    assert event.time - action.end == pytest.approx(0.3)
+
+
+def test_an_event_outside_the_window_is_false_and_the_action_missed() -> None:
+    rule = MatchRule(before_s=0.5, after_s=1.0)
+    m = match_events([ev("wave", 11.2), ev("wave", 9.4)], [Action.point("wave", 10.0)], rule)
+    assert not m.hits
+    assert [e.time for e in m.false_events] == [9.4, 11.2]
+    assert m.misses == (Action.point("wave", 10.0),)
+
+
+def test_an_event_at_the_window_edge_counts() -> None:
+    rule = MatchRule(before_s=0.5, after_s=1.0)
+    assert match_events([ev("wave", 11.0)], [Action.point("wave", 10.0)], rule).hits
+    assert match_events([ev("wave", 9.5)], [Action.point("wave", 10.0)], rule).hits
+
+
+def test_a_second_event_for_one_action_is_false() -> None:
+    m = match_events([ev("wave", 10.1), ev("wave", 10.6)], [Action.point("wave", 10.0)])
+    assert [e.time for e, _ in m.hits] == [10.1]
+    assert [e.time for e in m.false_events] == [10.6]
+
+
+def test_an_event_of_the_wrong_label_is_false() -> None:
+    m = match_events([ev("point", 10.1)], [Action.point("wave", 10.0)])
+    assert not m.hits and len(m.false_events) == 1 and len(m.misses) == 1
+
+
+def test_greedy_matching_gives_each_event_the_action_that_closes_first() -> None:
+    # Two repetitions 1.2 s apart: the event at 10.5 may match either; it takes the first, so
+    # the one at 11.4 still finds the second.
+    actions = [Action.point("wave", 11.2), Action.point("wave", 10.0)]
+    m = match_events([ev("wave", 11.4), ev("wave", 10.5)], actions)
+    assert [(e.time, a.end) for e, a in m.hits] == [(10.5, 10.0), (11.4, 11.2)]
+    assert not m.false_events and not m.misses
+
+
+def test_segments_match_within_the_tolerance_and_latency_is_from_their_end() -> None:
+    seg = Action("drape", 4.0, 6.0)
+    rule = MatchRule(tolerance_s=0.5)
+    early = match_events([ev("drape", 3.6)], [seg], rule)
+    assert early.hits and early.hits[0][0].time - seg.end == pytest.approx(-2.4)
+    assert not match_events([ev("drape", 6.6)], [seg], rule).hits
+
+
+def test_scores_per_class_and_overall() -> None:
+    actions = [Action.point("a", 1.0), Action.point("a", 5.0), Action.point("b", 9.0)]
+    events = [ev("a", 1.2), ev("a", 5.4), ev("a", 20.0), ev("b", 30.0)]
+    report = score([match_events(events, actions)], 120.0, ("a", "b", "c", "unknown"))
+    a, b, c = report.per_class
+    assert (a.label, a.actions, a.events, a.hits) == ("a", 2, 3, 2)
+    assert a.precision == pytest.approx(2 / 3) and a.recall == 1.0
+    assert a.f1 == pytest.approx(0.8)
+    assert a.median_latency == pytest.approx(0.3)
+    assert (b.hits, b.f1) == (0, 0.0)
+    assert math.isnan(c.f1)  # no actions, no events
+    assert (report.overall.actions, report.overall.events, report.overall.hits) == (3, 4, 2)
+    assert report.false_per_minute == pytest.approx(1.0)  # 2 false events in 2 minutes
+    data = report.as_dict()
+    assert data["overall"]["f1"] == pytest.approx(4 / 7, abs=1e-4)
+    assert data["per_class"]["c"]["f1"] is None
+    assert "unknown" not in data["per_class"]
+
+
+# --- labels files ---
+
+
+def write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "s.labels.csv"
+    path.write_text(text)
+    return path
+
+
+def test_labels_points_segments_and_both(tmp_path: Path) -> None:
+    assert load_labels(write(tmp_path, "# recorded 2026\nlabel,time\nwave, 1.5\n\n")) == (
+        Action.point("wave", 1.5),
+    )
+    assert load_labels(write(tmp_path, "start,end,label\n1,2.5,drape\n")) == (
+        Action("drape", 1.0, 2.5),
+    )
+    both = load_labels(write(tmp_path, "label,time,start,end\nwave,3,,\ndrape,,4,5\n"))
+    assert both == (Action.point("wave", 3.0), Action("drape", 4.0, 5.0))
+
+
+@pytest.mark.parametrize(
+    ("text", "where", "message"),
+    [
+        ("", "s.labels.csv", "no header"),
+        ("label,when\nwave,1\n", "s.labels.csv:1", "needs label and time"),
+        ("label,time\nwave,soon\n", "s.labels.csv:2", "'soon' is not a number"),
+        ("label,time\nwave,1\nwave,nan\n", "s.labels.csv:3", "finite"),
+        ("label,time\n,1\n", "s.labels.csv:2", "empty label"),
+        ("label,time\nwave,1,2\n", "s.labels.csv:2", "3 fields, the header has 2"),
+        ("label,start,end\ndrape,5,4\n", "s.labels.csv:2", "before its start"),
+        ("label,start,end\ndrape,5,\n", "s.labels.csv:2", "missing end"),
+        ("label,time,start,end\nwave,1,2,3\n", "s.labels.csv:2", "not both"),
+        ("label,time,start,end\nwave,,,\n", "s.labels.csv:2", "missing time, or start and end"),
+    ],
+)
+def test_labels_errors_name_file_line_and_field(
+    tmp_path: Path, text: str, where: str, message: str
+) -> None:
+    with pytest.raises(ModelError) as info:
+        load_labels(write(tmp_path, text))
+    assert where in str(info.value) and message in str(info.value)
+
+
+def test_labels_error_names_the_column(tmp_path: Path) -> None:
+    with pytest.raises(ModelError, match=r"s\.labels\.csv:2.*end"):
+        load_labels(write(tmp_path, "label,start,end\ndrape,1,later\n"))
+
+
+# --- hatp evaluate --streams ---
+
+
+def test_evaluate_streams_on_the_shipped_stream(tmp_path: Path) -> None:
+    out = tmp_path / "events.json"
+    args = ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), "--json", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    # The script's four gestures; walking, standing and reaching are not gestures of the model.
+    assert data["overall"]["actions"] == 4
+    assert data["overall"]["f1"] >= 0.75
+    assert data["background_labels"] == ["reaching", "standing", "walking"]
+    assert "DrapeNext" in result.output and "false events" in result.output
+
+
+def test_a_labels_file_beside_the_stream_replaces_its_segments(tmp_path: Path) -> None:
+    stream = tmp_path / "s.npz"
+    shutil.copy(STREAM, stream)
+    # DrapeNext really happens at 13.0-15.1 s; labelled at 40 s, the event is false and the
+    # action missed.
+    (tmp_path / "s.labels.csv").write_text("label,time\nDrapeNext,40.0\n")
+    out = tmp_path / "e.json"
+    result = runner.invoke(
+        app, ["evaluate", str(DRAPING_MODEL), "--streams", str(tmp_path), "--json", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert data["overall"]["actions"] == 1 and data["overall"]["hits"] == 0
+    assert data["overall"]["events"] >= 1
+
+
+def test_evaluate_streams_user_errors(tmp_path: Path) -> None:
+    rec = load_recording(STREAM)
+    bare = tmp_path / "bare.npz"
+    type(rec)(rec.times, rec.joints, rec.layout).save(bare)
+    result = runner.invoke(app, ["evaluate", str(DRAPING_MODEL), "--streams", str(bare)])
+    assert result.exit_code == 2
+    assert "bare.npz" in result.output and "bare.labels.csv" in result.output
+    result = runner.invoke(app, ["evaluate", str(DRAPING_MODEL)])
+    assert result.exit_code == 2 and "--streams" in result.output
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    result = runner.invoke(app, ["evaluate", str(DRAPING_MODEL), "--streams", str(empty)])
+    assert result.exit_code == 2 and "no .npz streams" in result.output
+
+
+def test_training_windows_teach_gestures_and_unknown() -> None:
+    rec = load_recording(STREAM)
+    gestures = ("Detection", "DrapeNext", "Inspection", "TakePicture")
+    actions = tuple(Action(n, s, e) for n, s, e in rec.segments if n in gestures)
+    stream = LabelledStream("s", rec, actions, subject=0)
+    ds = training_windows([stream], gestures, 2.6, "coco19", frames=40)
+    assert ds.class_names == (*gestures, "unknown")
+    assert ds.X.shape[1:] == (40, rec.joints.shape[1], 3)
+    assert sorted(ds.labels[ds.labels < 4].tolist()) == [0, 1, 2, 3]  # one per action
+    unknown_ends = (ds.labels == 4).sum()
+    assert unknown_ends >= 5
+    assert (ds.subjects == 0).all()
+
+
+# --- MSRC-12 streams ---
+
+
+@pytest.mark.skipif(
+    not (skeleton_root() / "msrc12").is_dir(),
+    reason=f"MSRC-12 not found under {skeleton_root()} (set HATP_SHARED)",
+)
+def test_msrc12_streams() -> None:
+    streams = msrc12_streams()
+    assert len(streams) == 593  # one of the 594 is missing from the snapshot (SOURCE.md)
+    assert sum(len(s.actions) for s in streams) == 6243
+    assert len({s.subject for s in streams}) == 30
+    first = streams[0]
+    assert first.name == "P1_1_10_p06" and first.subject == 6
+    assert first.recording.times[0] == 0.0 and (np.diff(first.recording.times) >= 0).all()
+    assert {a.label for a in first.actions} == {MSRC12_CLASSES[9]}
+    assert all(a.is_point for a in first.actions)
+    # Action point 1 of P1_1_10_p06 is frame 310 at 30 Hz.
+    assert first.actions[0].end == pytest.approx(310 / 30, abs=0.1)
+    assert np.isnan(first.recording.joints[0]).all()  # an untracked (all-zero) frame
