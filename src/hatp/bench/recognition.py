@@ -134,6 +134,10 @@ STREAM_WINDOW_S = 2.0
 STREAM_RECIPE = TrainConfig(
     epochs=6, batch_size=64, preprocess=PreprocessConfig(length=32), patience=3
 )
+# Unknown windows right up to the matching windows (no margin): "wind it up" repeats 1.6-2.4 s
+# apart, which leaves no unlabelled time 0.25 s clear of them.
+STREAM_BACKGROUND_EVERY_S = 1.0
+STREAM_BACKGROUND_MARGIN_S = 0.0
 # Repetitions can follow 0.8-2.3 s apart (1st-10th percentile): a shorter refractory time.
 STREAM_CONFIG = StreamConfig(refractory_s=1.0)
 
@@ -176,7 +180,15 @@ def msrc12_detection(
     held = set(subjects[2::3])
     fit = [s for s in streams if s.subject not in held]
     test = [s for s in streams if s.subject in held][:max_test_streams]
-    ds = training_windows(fit, MSRC12_CLASSES, STREAM_WINDOW_S, "kinect_v1", seed=seed)
+    ds = training_windows(
+        fit,
+        MSRC12_CLASSES,
+        STREAM_WINDOW_S,
+        "kinect_v1",
+        seed=seed,
+        background_every_s=STREAM_BACKGROUND_EVERY_S,
+        margin_s=STREAM_BACKGROUND_MARGIN_S,
+    )
     cfg = replace(STREAM_RECIPE, seed=seed, threads=threads, epochs=epochs or STREAM_RECIPE.epochs)
     info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
     result = train(ds, get_layout("kinect_v1"), cfg, progress=progress, info=info)
@@ -199,6 +211,8 @@ def msrc12_detection(
         "detect_seconds": round(detect_s, 1),
         "seed": seed,
         "stream_config": asdict(STREAM_CONFIG),
+        "background_every_s": STREAM_BACKGROUND_EVERY_S,
+        "background_margin_s": STREAM_BACKGROUND_MARGIN_S,
         **report.as_dict(),
         "targets": STREAM_TARGETS,
         "meets": {
