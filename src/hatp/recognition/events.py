@@ -594,7 +594,6 @@ def msrc12_streams(root: Path | None = None) -> list[LabelledStream]:
         stamps = np.load(io.BytesIO(f.read()))
     with open(folder / "msrc12_sequences.csv", newline="") as f:
         seqs = list(csv.DictReader(f))
-    points: dict[int, list[Action]] = {}
     with open(folder / "msrc12_action_points.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     out = []
@@ -608,9 +607,9 @@ def msrc12_streams(root: Path | None = None) -> list[LabelledStream]:
         joints = (mm / 1000.0).astype(np.float32)
         joints[(mm == 0).all(axis=(1, 2))] = np.nan
         times = (stamps[s : s + n] - stamps[s]).astype(np.float64) / 1e6
-        points[k] = [Action.point(lab, float(times[fr])) for fr, lab in frame_of.get(k, [])]
+        points = tuple(Action.point(lab, float(times[fr])) for fr, lab in frame_of.get(k, []))
         rec = Recording(times, joints, "kinect_v1")
-        out.append(LabelledStream(r["file"], rec, tuple(points[k]), int(r["subject"])))
+        out.append(LabelledStream(r["file"], rec, points, int(r["subject"])))
     return out
 
 
