@@ -76,3 +76,36 @@ def test_run_options_carry_threads_to_the_planner() -> None:
     config = RunOptions(threads=3).config(cell)
     assert local_planner(cell, config).options.threads == 3
     assert local_planner(cell, RunOptions().config(cell)).options.threads is None
+
+
+def test_hatp_up_gives_its_threads_to_the_planner_node_and_the_local_planner() -> None:
+    from hatp.cli.nodes import UpOptions, _up_config, node_command
+
+    cell = load_cell(EXAMPLES / "draping")
+    options = UpOptions(threads=3)
+    cmd = node_command("planner", cell.path, "tcp/127.0.0.1:7447", options)
+    assert cmd[cmd.index("--threads") + 1] == "3"
+    assert "--threads" not in node_command("sim-cell", cell.path, "tcp/127.0.0.1:7447", options)
+    assert _up_config(cell, options, ["sim-cell", "planner"]).threads == 3
+    # The planner node takes the option it is given.
+    result = runner.invoke(app, ["node", "planner", str(EXAMPLES / "draping"), "--threads", "0"])
+    assert result.exit_code == 2 and "--threads" in result.output
+
+
+def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
+    from hatp.cli.nodes import UpOptions, node_command
+    from hatp.cli.recognition import StreamOptions
+
+    cell = EXAMPLES / "draping"
+    options = UpOptions(stream=StreamOptions(window=3.0, threshold=0.8))
+    cmd = node_command("recogniser", cell, "tcp/127.0.0.1:7447", options)
+    assert cmd[cmd.index("--window") + 1] == "3.0"
+    assert cmd[cmd.index("--threshold") + 1] == "0.8"
+    # What the recogniser node is given, it takes (its options parse).
+    default = node_command("recogniser", cell, "tcp/127.0.0.1:7447", UpOptions())
+    assert "--window" not in default and "--hop" in default
+    from typer.main import get_command
+
+    recogniser = get_command(app).commands["node"].commands["recogniser"]  # type: ignore[attr-defined]
+    ctx = recogniser.make_context("recogniser", cmd[cmd.index("recogniser") + 1 :])
+    assert ctx.params["window"] == 3.0 and ctx.params["threshold"] == 0.8

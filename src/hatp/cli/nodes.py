@@ -28,6 +28,7 @@ from hatp.cli.common import (
     LogOpt,
     MaxReplansOpt,
     MaxRetriesOpt,
+    ThreadsOpt,
     console,
 )
 from hatp.cli.recognition import (
@@ -45,6 +46,7 @@ from hatp.execution.central import DEFAULT_MAX_REPLANS
 from hatp.execution.commands import DEFAULT_COMMAND_RATE
 from hatp.execution.recovery import DEFAULT_MAX_RETRIES
 from hatp.planning.objective import ObjectiveKind
+from hatp.planning.solvers.base import DEFAULT_THREADS
 
 T = TypeVar("T")
 
@@ -224,12 +226,14 @@ class PlannerOptions:
         solver: Solver name.
         objective: What plans minimise.
         time_limit: Planning budget per plan (seconds).
+        threads: Solver worker threads.
     """
 
     endpoints: Endpoints = field(default_factory=Endpoints)
     solver: str = "auto"
     objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC
     time_limit: float = 2.0
+    threads: int = DEFAULT_THREADS
 
 
 @dataclass(frozen=True)
@@ -447,6 +451,7 @@ def planner(
     solver: SolverOpt = "auto",
     objective: ObjectiveOpt = ObjectiveKind.LEXICOGRAPHIC,
     time_limit: TimeLimitOpt = 2.0,
+    threads: ThreadsOpt = DEFAULT_THREADS,
 ) -> None:
     """The planner node: plans on request until stopped."""
     options = PlannerOptions(
@@ -454,6 +459,7 @@ def planner(
         solver=solver,
         objective=objective,
         time_limit=time_limit,
+        threads=threads,
     )
     _exit(run_planner_node(console, cell, options))
 
@@ -473,7 +479,7 @@ def run_planner_node(console: Console, cell_dir: Path, options: PlannerOptions) 
     cell = load_cell(cell_dir)
     keys = _keys(cell)
     bus_config = options.endpoints.config("planner", keys)
-    solve = SolveOptions(Objective(options.objective), options.time_limit)
+    solve = SolveOptions(Objective(options.objective), options.time_limit, threads=options.threads)
     service = PlannerService(Planner(cell, get_solver(options.solver), solve))
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
@@ -938,6 +944,9 @@ class UpOptions:
             loopback without authentication.
         ros2_topic: A ROS 2 topic of body-tracking markers for the recogniser node to
             recognise (a body tracker on the ROS graph instead of, or beside, a pose node).
+        threads: Solver worker threads of the planner node and the central node's local
+            planner.
+        stream: The recogniser node's window, hop, threshold and coverage.
         listen: More endpoints the central node listens on, for nodes on other computers
             (``hatp node pose --connect ...`` on a camera PC); beyond loopback only with
             ``auth`` or ``tls``.
@@ -959,6 +968,8 @@ class UpOptions:
     tls: Path | None = None
     ros2_topic: str | None = None
     listen: tuple[str, ...] = ()
+    threads: int = DEFAULT_THREADS
+    stream: StreamOptions = field(default_factory=StreamOptions)
 
 
 def up(
@@ -1011,6 +1022,12 @@ def up(
             "MarkerArray) from this ROS 2 topic (ros2 extra).",
         ),
     ] = None,
+    threads: ThreadsOpt = DEFAULT_THREADS,
+    window: WindowOpt = None,
+    hop: HopOpt = StreamOptions.hop,
+    threshold: ThresholdOpt = StreamOptions.threshold,
+    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
+    max_gap: MaxGapOpt = StreamOptions.max_gap,
     gantt: GanttOpt = Path("out/up-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -1036,6 +1053,8 @@ def up(
         tls=tls,
         listen=tuple(listen or ()),
         ros2_topic=ros2_topic,
+        threads=threads,
+        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap),
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
     if not result.reached_goal:
@@ -1078,6 +1097,9 @@ def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -
             cmd += ["--commands", str(options.commands)]
     if role == "planner":
         cmd += ["--solver", options.solver, "--objective", options.objective.value]
+        cmd += ["--threads", str(options.threads)]
+    if role == "recogniser":
+        cmd += options.stream.args()
     if role == "recogniser" and options.ros2_topic is not None:
         cmd += ["--ros2-topic", options.ros2_topic]
     if role == "pose" and options.skeletons is not None:
@@ -1120,6 +1142,7 @@ def _up_config(cell: Cell, options: UpOptions, roles: list[str]) -> RunConfig:
         solver=options.solver,
         objective=options.objective,
         deadlines=watched,
+        threads=options.threads,
     ).config(cell)
     return dataclasses.replace(config, scenario=dataclasses.replace(config.scenario, faults=()))
 

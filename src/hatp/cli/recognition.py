@@ -43,6 +43,17 @@ class StreamOptions:
     min_coverage: float = 0.6
     max_gap: float = 0.5
 
+    def args(self) -> list[str]:
+        """These settings as ``hatp node recogniser`` options (what ``hatp up`` passes on)."""
+        window = [] if self.window is None else ["--window", repr(self.window)]
+        return [
+            *window,
+            "--hop", repr(self.hop),
+            "--threshold", repr(self.threshold),
+            "--min-coverage", repr(self.min_coverage),
+            "--max-gap", repr(self.max_gap),
+        ]  # fmt: skip
+
     def config(self) -> StreamConfig:
         """The recogniser's configuration (imports torch)."""
         from hatp.recognition.stream import StreamConfig
