@@ -356,3 +356,14 @@ def test_the_transport_bench_times_gestures_over_ros2_and_a_goal_round_trip() ->
     assert r["messages_lost"] == 0 and r["messages_per_s"] > 0
     goals = goal_round_trip(5)
     assert goals is not None and goals["n"] == 5 and goals["min"] > 0
+
+
+def test_a_run_being_set_up_counts_as_going() -> None:
+    # `--once` polls whether the run ended while ~/start sets it up on the loop: a run without
+    # its task yet ended the node once (its bus closed under the starting run).
+    from hatp.nodes.ros2 import _Run
+
+    run = _Run()
+    assert run.going
+    run.abandoned = True
+    assert not run.going

@@ -201,10 +201,16 @@ class _Run:
     setup: RunSetup | None = None
     result: RunResult | None = None
     stopped: bool = False
+    abandoned: bool = False
+    """Never got going on the loop (its start timed out before the run's task existed)."""
 
     @property
     def going(self) -> bool:
-        return self.task is not None and not self.task.done()
+        # From its making on: a run still being set up on the loop (no task yet) is going, or
+        # `--once` would end the node, and a second ~/start begin another run, meanwhile.
+        if self.task is None:
+            return not self.abandoned
+        return not self.task.done()
 
 
 class RosCentral:
@@ -387,6 +393,7 @@ class RosCentral:
         try:
             begun.result(timeout)
         except TimeoutError:
+            run.abandoned = run.task is None
             return False, f"the run did not start within {timeout:g} s"
         if run.node is None:
             return False, "the run failed to start (see the node's log)"
