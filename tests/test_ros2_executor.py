@@ -211,11 +211,12 @@ def test_a_robot_killed_mid_goal_stops_the_robot_lane_and_a_restart_resumes_it()
 
 def test_a_rejected_goal_and_a_timeout_each_take_the_recovery_path(tmp_path: Path) -> None:
     cell = load_cell(CELL)
-    speed = 100.0
+    speed = 50.0
     bindings = tmp_path / "ros2.yaml"
     shutil.copy(BINDINGS, bindings)
-    # A 7 s move takes 0.07 s here: 0.15 s is late, and before the central node's own timeout.
-    edit(bindings, "    timeout: 60\n", "    timeout: 0.15\n")
+    # A 7 s move takes 0.14 s here: 0.6 s is late for it with room for a loaded machine's round
+    # trips (0.15 s was not, once), and before the central node's own timeout (at least 1 s).
+    edit(bindings, "    timeout: 60\n", "    timeout: 0.6\n")
     with robot(
         speed, "--reject", "move(ply2, home, table)", "--hang", "move(ply1, home, table)"
     ) as fake:
@@ -223,7 +224,7 @@ def test_a_rejected_goal_and_a_timeout_each_take_the_recovery_path(tmp_path: Pat
     assert result.reached_goal, result.reason
     failures = [(e.task, e.data["reason"]) for e in result.events if e.kind is EventKind.FAILURE]
     assert ("transport(ply2)", "goal rejected by /fake_robot/motion") in failures
-    assert ("transport(ply1)", "no result from /fake_robot/motion within 0.15 s") in failures
+    assert ("transport(ply1)", "no result from /fake_robot/motion within 0.6 s") in failures
     assert "fake-robot: reject move(ply2, home, table)" in fake.lines
     assert "fake-robot: cancel move(ply1, home, table)" in fake.lines  # the late goal stopped
     failed = [e.task for e in result.events if e.kind is EventKind.TASK_FAILED]

@@ -64,6 +64,10 @@ DEFAULT_MAX_REPLANS = 100
 """Default replan budget of a run (first plan aside). Runs of ``hatp bench cell`` with fault
 rates up to 0.3 and a few commands replan under 30 times; a run that needs more stops safely."""
 
+MIN_TIMEOUT_S = 1.0
+"""The shortest execution timeout, in seconds of the loop's clock: at 100x a 2 s primitive's
+16 s limit would be 0.16 s of wall time, less than a loaded machine's round trip to a robot."""
+
 
 @dataclass
 class RunResult:
@@ -522,8 +526,10 @@ class CentralNode:
         act.handle = handle
         limit = self.timeout_factor * nominal + self.timeout_margin
         try:
+            # Never under MIN_TIMEOUT_S on the loop's clock: a robot's round trip takes wall
+            # time, however fast a demo runs the cell's clock.
             result = await asyncio.wait_for(
-                self.executor.result(handle), timeout=limit / self.time_scale
+                self.executor.result(handle), timeout=max(limit / self.time_scale, MIN_TIMEOUT_S)
             )
         except TimeoutError:
             await self.executor.cancel(handle)
