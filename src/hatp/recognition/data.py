@@ -694,12 +694,38 @@ MSRC12_CLASSES = (
 )
 
 
-def load_msrc12(root: Path | None = None, window: int = 60, after: int = 15) -> SkeletonDataset:
-    """MSRC-12: one window per action point, ``window`` frames ending ``after`` frames past it.
+@dataclass(frozen=True)
+class Msrc12Files:
+    """The MSRC-12 files as stored (SOURCE.md): joints as int16 millimetre deltas along all
+    streams, one row per sequence, one row per action point.
 
-    The streams are continuous, so this is the segmentation the SOURCE.md describes (6,227 windows
-    of 2 s at 30 Hz). Untracked (all-zero) frames become missing; windows reaching past a stream's
-    start are padded and masked.
+    Attributes:
+        folder: The dataset folder.
+        deltas: (frames, 20, 3) int16 deltas; their running sum within a sequence is millimetres.
+        sequences: ``msrc12_sequences.csv`` rows by ``seq_index``.
+        points: ``msrc12_action_points.csv`` rows.
+    """
+
+    folder: Path
+    deltas: NDArray[np.int16]
+    sequences: dict[int, dict[str, str]]
+    points: list[dict[str, str]]
+
+    def joints(self, seq: int) -> FloatArray:
+        """Sequence ``seq``'s joints in metres; untracked (all-zero) frames missing (NaN)."""
+        r = self.sequences[seq]
+        s, n = int(r["frame_start"]), int(r["n_frames"])
+        mm = np.cumsum(self.deltas[s : s + n].astype(np.int32), axis=0)
+        xyz = (mm / 1000.0).astype(np.float32)
+        xyz[(mm == 0).all(axis=(1, 2))] = np.nan
+        return xyz
+
+
+def read_msrc12(root: Path | None = None) -> Msrc12Files:
+    """Read MSRC-12 in place from ``msrc12/`` under the skeleton root.
+
+    Raises:
+        ModelError: The dataset folder is absent.
     """
     folder = _dataset_dir("msrc12", root)
     with lzma.open(folder / "msrc12_joints_mm_delta_int16.npy.xz") as f:
@@ -708,17 +734,23 @@ def load_msrc12(root: Path | None = None, window: int = 60, after: int = 15) -> 
         seqs = {int(r["seq_index"]): r for r in csv.DictReader(f)}
     with open(folder / "msrc12_action_points.csv", newline="") as f:
         points = list(csv.DictReader(f))
+    return Msrc12Files(folder, deltas, seqs, points)
+
+
+def load_msrc12(root: Path | None = None, window: int = 60, after: int = 15) -> SkeletonDataset:
+    """MSRC-12: one window per action point, ``window`` frames ending ``after`` frames past it.
+
+    The streams are continuous, so this is the segmentation the SOURCE.md describes (6,227 windows
+    of 2 s at 30 Hz). Untracked (all-zero) frames become missing; windows reaching past a stream's
+    start are padded and masked.
+    """
+    files = read_msrc12(root)
     streams: dict[int, FloatArray] = {}
     windows, labels, subjects = [], [], []
-    for p in points:
+    for p in files.points:
         k = int(p["seq_index"])
         if k not in streams:
-            r = seqs[k]
-            s, n = int(r["frame_start"]), int(r["n_frames"])
-            mm = np.cumsum(deltas[s : s + n].astype(np.int32), axis=0)
-            xyz = (mm / 1000.0).astype(np.float32)
-            xyz[(mm == 0).all(axis=(1, 2))] = np.nan
-            streams[k] = xyz
+            streams[k] = files.joints(k)
         stream = streams[k]
         end = min(int(p["frame_in_seq"]) + after, len(stream))
         start = end - window

@@ -581,34 +581,21 @@ def msrc12_streams(root: Path | None = None) -> list[LabelledStream]:
     Raises:
         ModelError: The dataset folder is absent.
     """
-    from hatp.recognition.data import MSRC12_CLASSES, skeleton_root
+    from hatp.recognition.data import MSRC12_CLASSES, read_msrc12
 
-    folder = (root or skeleton_root()) / "msrc12"
-    if not folder.is_dir():
-        raise ModelError(
-            Issue(f"dataset folder not found: {folder} (set HATP_SHARED)", field="data")
-        )
-    with lzma.open(folder / "msrc12_joints_mm_delta_int16.npy.xz") as f:
-        deltas = np.load(io.BytesIO(f.read()))
-    with lzma.open(folder / "msrc12_timestamps_us_int64.npy.xz") as f:
+    files = read_msrc12(root)
+    with lzma.open(files.folder / "msrc12_timestamps_us_int64.npy.xz") as f:
         stamps = np.load(io.BytesIO(f.read()))
-    with open(folder / "msrc12_sequences.csv", newline="") as f:
-        seqs = list(csv.DictReader(f))
-    with open(folder / "msrc12_action_points.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
-    out = []
     frame_of: dict[int, list[tuple[int, str]]] = {}
-    for p in rows:
+    for p in files.points:
         label = MSRC12_CLASSES[int(p["gesture"]) - 1]
         frame_of.setdefault(int(p["seq_index"]), []).append((int(p["frame_in_seq"]), label))
-    for r in seqs:
-        k, s, n = int(r["seq_index"]), int(r["frame_start"]), int(r["n_frames"])
-        mm = np.cumsum(deltas[s : s + n].astype(np.int32), axis=0)
-        joints = (mm / 1000.0).astype(np.float32)
-        joints[(mm == 0).all(axis=(1, 2))] = np.nan
+    out = []
+    for k, r in files.sequences.items():
+        s, n = int(r["frame_start"]), int(r["n_frames"])
         times = (stamps[s : s + n] - stamps[s]).astype(np.float64) / 1e6
         points = tuple(Action.point(lab, float(times[fr])) for fr, lab in frame_of.get(k, []))
-        rec = Recording(times, joints, "kinect_v1")
+        rec = Recording(times, files.joints(k), "kinect_v1")
         out.append(LabelledStream(r["file"], rec, points, int(r["subject"])))
     return out
 
