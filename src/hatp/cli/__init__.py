@@ -16,7 +16,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
 - ``hatp.cli.bags``: ``import-bag``
 - ``hatp.cli.importers``: ``import hrc-alb|csv`` (scheduling-only cells from task tables)
-- ``hatp.cli.bench``: ``bench planning|cell|transport|recognition``
+- ``hatp.cli.bench``: ``bench planning|cell|transport|recognition|up``
 """
 
 from __future__ import annotations
@@ -92,6 +92,7 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (bench_app, "planning", bench.planning),
     (bench_app, "cell", bench.cell),
     (bench_app, "recognition", bench.recognition),
+    (bench_app, "up", bench.up),
 )
 """Every command: (its group, its name, its function)."""
 

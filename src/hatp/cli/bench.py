@@ -142,7 +142,6 @@ def cell(
         )
     write_results(out, "cell", data, md)
     console.print(f"results in {out}/cell.json and cell.md")
-    console.print(md, markup=False, highlight=False)
 
 
 def recognition(
@@ -172,3 +171,42 @@ def recognition(
         *([run_stream_benchmark(out, 1, stream_epochs)] if streams else []),
     ):
         console.print(f"results -> {path} and {path.with_suffix('.md')}")
+
+
+def up(
+    cell: DrapingCell = Path("examples/draping"),
+    skeletons: Annotated[
+        Path, typer.Option(help="The recorded skeleton stream the pose node plays.")
+    ] = Path("examples/draping/skeletons/synthetic_stream.npz"),
+    runs: Annotated[int, typer.Option(min=1, help="How many hatp up runs.")] = 10,
+    speed: Annotated[float, typer.Option(help="Real-time factor of every node.")] = 10.0,
+    out: ResultsDir = Path("benchmarks/results"),
+) -> None:
+    """``hatp up`` on the recorded stream, again and again: goal reached, node-silent stops,
+    gestures turned into commands, wall time per run (``up.{json,md}``)."""
+    from io import StringIO
+
+    from hatp.bench.up import bench_up
+    from hatp.cli.nodes import UpOptions, run_up
+
+    options = UpOptions(speed=speed, skeletons=skeletons)
+    quiet = Console(file=StringIO(), width=120)
+    describe = f"hatp up {cell} --skeletons {skeletons} --no-scenario --speed {speed:g}"
+
+    def tick(k: int, r: dict[str, object]) -> None:
+        console.print(
+            f"run {k}/{runs}: goal {r['reached_goal']}, node-silent {r['node_silent']}, "
+            f"commands {r['commands']}, {r['wall_s']} s",
+            highlight=False,
+        )
+
+    path, md = bench_up(
+        partial(run_up, quiet, cell, options, live=False, log=False, gantt=None),
+        runs,
+        out,
+        describe,
+        progress=tick,
+    )
+    console.print(f"results in {path} and {path.with_suffix('.md')}")
+
+    console.print(md, markup=False, highlight=False, soft_wrap=True)

@@ -163,7 +163,9 @@ def _build(c: Compiled, objective: Objective) -> _Model:
             w = trans[i + 1].get(j, 0.0)
             if w:
                 effort_terms.append(round(w * es) * lit)
-    return _Model(m, start, end, lits, arcs, sum(effort_terms), makespan, ts, es, exact, c)
+    return _Model(
+        m, start, end, lits, arcs, cp_model.LinearExpr.sum(effort_terms), makespan, ts, es, exact, c
+    )
 
 
 def _circuit(
