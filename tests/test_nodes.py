@@ -296,3 +296,44 @@ def test_transport_bench_times_both_plan_paths_to_the_same_plan() -> None:
     # What is timed is a replan with work left and a request first.
     snapshot = replan_snapshot(cell, Planner(cell, get_solver("greedy")))
     assert snapshot.done and snapshot.requested and snapshot.now > 0
+
+
+@pytest.mark.parametrize("starter", ["plan", "event"])
+def test_a_replay_waiting_for_the_run_listens_before_its_first_heartbeat(starter: str) -> None:
+    # `hatp up` starts the central node's run once the pose node has beaten: the first plan
+    # (or, were it lost, any later event of the run) must then reach the replay, which plays.
+    from hatp.nodes.replay import replay
+    from hatp.recognition.stream import load_recording
+    from hatp.transport.messages import JournalEvent, PlanEntry, PlanMessage, SkeletonFrame
+
+    recording = load_recording(STREAM)
+    keys = CellKeys("draping")
+
+    async def main() -> tuple[int, int]:
+        frames: list[SkeletonFrame] = []
+        with InProcBus() as bus:
+            stop = asyncio.Event()
+            beaten = asyncio.Event()
+            bus.subscribe(keys.heartbeat("pose"), lambda _k, _m: beaten.set())
+            bus.subscribe(keys.skeleton(), lambda _k, m: frames.append(m))  # type: ignore[arg-type]
+            node = asyncio.ensure_future(
+                replay(recording, bus, keys, stop, speed=1000.0, after_plan=True, period=0.05)
+            )
+            await asyncio.wait_for(beaten.wait(), 5)
+            await asyncio.sleep(0.1)
+            assert frames == []  # nothing before the run
+            if starter == "plan":
+                entry = PlanEntry("transport(ply1)", "robot", 0.0, 4.0)
+                bus.publish(
+                    keys.plan, PlanMessage(0.0, False, "first plan", 1.0, "optimal", 3.0, (entry,))
+                )
+            else:
+                bus.publish(keys.event, JournalEvent(1, 0.2, "dispatch", "transport(ply1)"))
+            while len(frames) < len(recording.times):
+                await asyncio.sleep(0.05)
+            stop.set()
+            sent = await asyncio.wait_for(node, 5)
+        return sent, len(frames)
+
+    sent, got = asyncio.run(main())
+    assert sent == got == len(recording.times)

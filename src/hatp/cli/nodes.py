@@ -1198,7 +1198,14 @@ def run_up(
     config = _up_config(cell, options, roles)
     if options.commands is not None:
         console.print(f"scenario: {options.commands}", highlight=False)
-    heartbeat_of = {"sim-cell": "cell", "planner": "planner", "recogniser": "recogniser"}
+    # The pose node too: a replay waits for the first plan, and the central node must not plan
+    # before the pose node listens for it.
+    heartbeat_of = {
+        "sim-cell": "cell",
+        "planner": "planner",
+        "recogniser": "recogniser",
+        "pose": "pose",
+    }
     # SIGTERM would end this process without stopping the nodes it started (their own session
     # keeps Ctrl-C from reaching them): turn it into an exit that runs the clean-up below.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)

@@ -12,7 +12,7 @@ from hatp.recognition.stream import Recording
 from hatp.transport.bus import Bus, on_loop
 from hatp.transport.heartbeat import PERIOD, beating
 from hatp.transport.keys import CellKeys
-from hatp.transport.messages import Message, PlanMessage, SkeletonFrame
+from hatp.transport.messages import JournalEvent, Message, PlanMessage, SkeletonFrame
 
 ROLE = "pose"
 """The heartbeat name of a pose node."""
@@ -47,26 +47,33 @@ async def replay(
         stop: Ends the node (also mid-stream).
         camera: The camera name the frames carry.
         speed: Real-time factor.
-        after_plan: Wait for the central node's first plan before playing, so that a run
-            started with the nodes sees the whole stream.
+        after_plan: Wait for the central node's first plan (or any event of its run) before
+            playing, so that a run started with the nodes sees the whole stream; the central
+            node waits for this node's first heartbeat before it plans.
         period: Seconds between heartbeats.
     """
     loop = asyncio.get_running_loop()
+    started = asyncio.Event()
+    subs = []
+    if after_plan:
+        # Subscribed before the first heartbeat, which the central node waits for before it
+        # plans: the first plan cannot pass unseen (under load it did, 4 runs in 10, and the
+        # stream was never played). Any journaled event of the run also starts the stream,
+        # should the plan itself be lost.
+        def on_run(key: str, message: Message) -> None:
+            if isinstance(message, PlanMessage | JournalEvent):
+                started.set()
+            else:
+                bus.drops.other_kind(key, message)
+
+        subs = [bus.subscribe(k, on_loop(loop, on_run)) for k in (keys.plan, keys.event)]
     async with beating(bus, keys, ROLE, period):
         if after_plan:
-            planned = asyncio.Event()
-
-            def on_plan(key: str, message: Message) -> None:
-                if isinstance(message, PlanMessage):
-                    planned.set()
-                else:
-                    bus.drops.other_kind(key, message)
-
-            sub = bus.subscribe(keys.plan, on_loop(loop, on_plan))
             try:
-                await _first(planned.wait(), stop.wait())
+                await _first(started.wait(), stop.wait())
             finally:
-                sub.close()
+                for sub in subs:
+                    sub.close()
         key = keys.skeleton(camera)
         t0 = loop.time()
         start = float(recording.times[0]) if len(recording.times) else 0.0
