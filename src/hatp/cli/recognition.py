@@ -17,7 +17,9 @@ from hatp.cli.common import console, err_console, output
 
 if TYPE_CHECKING:
     from hatp.recognition.evaluate import Evaluation
+    from hatp.recognition.model import GestureModel
     from hatp.recognition.stream import StreamConfig
+    from hatp.recognition.train import TrainConfig
 
 LONG_STREAM_FRAMES = 9_000
 """Progress is printed every this many frames (5 minutes at 30 fps)."""
@@ -117,10 +119,25 @@ def _subjects(text: str | None) -> tuple[int, ...] | None:
         ) from None
 
 
+def _names(text: str | None) -> tuple[str, ...] | None:
+    """A comma-separated list of class names (``None`` where not given)."""
+    if text is None:
+        return None
+    return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
 def train(
     data: Annotated[
-        str, typer.Option(help="A .npz file, or natops, msrc12, msr_action3d, synthetic.")
-    ],
+        str | None,
+        typer.Option(help="A .npz file, or natops, msrc12, msr_action3d, synthetic."),
+    ] = None,
+    streams: Annotated[
+        Path | None,
+        typer.Option(
+            help="Labelled recorded streams instead (.npz folder or file, each with "
+            "NAME.labels.csv or stored segments)."
+        ),
+    ] = None,
     split: Annotated[
         Split, typer.Option(help="subject: hold out subjects; given: the dataset's own split.")
     ] = Split.subject,
@@ -154,8 +171,101 @@ def train(
     confusion: Annotated[
         Path | None, typer.Option(help="Also write the test confusion matrix PNG here.")
     ] = None,
+    init: Annotated[
+        Path | None,
+        typer.Option(
+            help="Fine-tune this model file (its backbone kept, a head for the new classes) "
+            "instead of training from scratch."
+        ),
+    ] = None,
+    shots: Annotated[
+        int | None,
+        typer.Option(min=1, help="Train on this many examples per class (seeded draw)."),
+    ] = None,
+    freeze_epochs: Annotated[
+        int | None,
+        typer.Option(min=0, help="With --init: epochs that train the new head alone (default 8)."),
+    ] = None,
+    test_streams: Annotated[
+        Path | None,
+        typer.Option(
+            help="With --streams: held-out streams (default: every third subject where the "
+            "streams carry subjects, else --test-fraction of them)."
+        ),
+    ] = None,
+    test_fraction: Annotated[
+        float,
+        typer.Option(
+            min=0.0, max=0.9, help="With --streams: part of the streams held out (0: none)."
+        ),
+    ] = 0.25,
+    classes: Annotated[
+        str | None,
+        typer.Option(
+            help="With --streams: gesture classes, comma separated (default: every label); "
+            "any other label is an error."
+        ),
+    ] = None,
+    background: Annotated[
+        str | None,
+        typer.Option(
+            help="With --streams: labels whose time is unlabelled time (walking,standing)."
+        ),
+    ] = None,
+    unknown: Annotated[
+        bool,
+        typer.Option(
+            help="With --streams: learn an 'unknown' class from the unlabelled time, so the "
+            "recogniser stays quiet between gestures."
+        ),
+    ] = True,
+    window: Annotated[
+        float | None,
+        typer.Option(
+            min=0.1,
+            help="With --streams: seconds per window (default: --init's window, else the "
+            "median segment, else 2).",
+        ),
+    ] = None,
 ) -> None:
-    """Train an ST-GCN gesture model, report its test accuracy and save one model file."""
+    """Train an ST-GCN gesture model (from a dataset, or from labelled streams), report its test
+    accuracy and save one model file; --init fine-tunes an existing model on new classes."""
+    from dataclasses import replace
+
+    from hatp.errors import Issue, ModelError
+    from hatp.recognition.model import GestureModel
+    from hatp.recognition.train import FINE_TUNE
+
+    if (data is None) == (streams is None):
+        raise ModelError(Issue("give either --data or --streams", field="--data"))
+    base = GestureModel.load(init) if init is not None else None
+    config = None
+    if freeze_epochs is not None:
+        if base is None:
+            raise ModelError(Issue("only with --init", field="--freeze-epochs"))
+        config = replace(FINE_TUNE, freeze_epochs=freeze_epochs)
+    if streams is not None:
+        _train_streams(
+            streams,
+            out,
+            base,
+            shots,
+            config,
+            epochs,
+            seed,
+            threads,
+            time_limit,
+            confusion,
+            test_streams,
+            test_fraction,
+            classes,
+            background,
+            unknown,
+            window,
+            _subjects(test_subjects),
+        )
+        return
+    assert data is not None
     from hatp.recognition.train import run_experiment
 
     result = run_experiment(
@@ -169,6 +279,9 @@ def train(
         progress=True,
         fps=fps,
         time_limit_s=time_limit,
+        init=base,
+        shots=shots,
+        config=config,
     )
     path = output(out or Path("out") / f"{Path(data).stem}.pt")
     result.model.save(path)
@@ -179,19 +292,96 @@ def train(
         f"({result.epochs_run} epochs, best {result.best_epoch})"
     )
     console.print(f"test Top-1 [bold]{e.top1:.3f}[/bold]  Top-3 {e.top3:.3f}  -> {path}")
-    window = result.model.window_s
+    _print_window(result.model.window_s, result.model.fps)
+    print_evaluation(e)
+    if confusion is not None:
+        from hatp.recognition.evaluate import save_confusion_png
+
+        save_confusion_png(e, output(confusion), title=f"{result.dataset} ({split.value} split)")
+
+
+def _print_window(window: float | None, fps: float | None) -> None:
     if window is None:
         console.print(
             "no frame rate known (the data has no fps; give --fps): streams need --window",
             highlight=False,
         )
     else:
-        console.print(f"streaming window {window:g} s at {result.model.fps:g} fps")
+        console.print(f"streaming window {window:g} s at {fps:g} fps")
+
+
+def _train_streams(
+    streams: Path,
+    out: Path | None,
+    base: GestureModel | None,
+    shots: int | None,
+    config: TrainConfig | None,
+    epochs: int | None,
+    seed: int,
+    threads: int,
+    time_limit: float | None,
+    confusion: Path | None,
+    test_streams: Path | None,
+    test_fraction: float,
+    classes: str | None,
+    background: str | None,
+    unknown: bool,
+    window: float | None,
+    test_subjects: tuple[int, ...] | None,
+) -> None:
+    """``hatp train --streams``: train, save, and print the held-out figures."""
+    from hatp.recognition.train import StreamData, run_stream_experiment
+
+    data = StreamData(
+        streams,
+        test_streams=test_streams,
+        classes=_names(classes),
+        background=_names(background) or (),
+        unknown=unknown,
+        window_s=window,
+        test_subjects=test_subjects,
+        test_fraction=test_fraction,
+    )
+    result = run_stream_experiment(
+        data,
+        init=base,
+        shots=shots,
+        config=config,
+        epochs=epochs,
+        seed=seed,
+        threads=threads,
+        time_limit_s=time_limit,
+    )
+    path = output(out or Path("out") / f"{streams.stem}.pt")
+    result.model.save(path)
+    if result.unlabelled:
+        console.print(
+            f"left out, no labels: {', '.join(result.unlabelled)}", markup=False, highlight=False
+        )
+    origin = "fine-tuned" if base is not None else "trained"
+    console.print(
+        f"{origin} on {len(result.train_streams)} streams ({result.train_count} windows: "
+        f"{', '.join(result.model.class_names)}), {result.seconds:.0f} s "
+        f"({result.epochs_run} epochs, best {result.best_epoch}) -> {path}",
+        markup=False,
+        highlight=False,
+    )
+    _print_window(result.model.window_s, result.model.fps)
+    e = result.evaluation
+    if e is None or result.events is None:
+        console.print("held out: none (no figures; give --test-streams)", highlight=False)
+        return
+    console.print(
+        f"held out: {result.held_out}: {len(result.test_streams)} streams", highlight=False
+    )
+    console.print(f"held-out windows: {e.count}, Top-1 [bold]{e.top1:.3f}[/bold]")
     print_evaluation(e)
+    console.print("events on the held-out streams (streaming recogniser):")
+    console.print(result.events.table(), markup=False, highlight=False)
     if confusion is not None:
         from hatp.recognition.evaluate import save_confusion_png
 
-        save_confusion_png(e, output(confusion), title=f"{result.dataset} ({split.value} split)")
+        save_confusion_png(e, output(confusion), title=f"{streams.name} (held-out windows)")
 
 
 def evaluate(

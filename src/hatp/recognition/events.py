@@ -483,6 +483,141 @@ def _labelled(path: Path, model: Any) -> Iterator[LabelledStream]:
         yield LabelledStream(file.name, rec, stream_actions(file, rec))
 
 
+def _subject(file: Path) -> int:
+    """The ``subject`` array of a stream file (one integer), -1 where it has none."""
+    with np.load(file, allow_pickle=False) as z:
+        if "subject" not in z.files:
+            return -1
+        value = z["subject"]
+    if value.shape != () or not np.issubdtype(value.dtype, np.integer):
+        raise ModelError(
+            Issue("expected one integer, the performer's id", file=file, field="subject")
+        )
+    return int(value)
+
+
+@dataclass(frozen=True)
+class StreamSet:
+    """The labelled streams of a folder (or one file), as ``hatp train --streams`` reads them.
+
+    Attributes:
+        streams: Every stream with labels, in file order.
+        layout: Their (shared) layout as recorded, before any retargeting.
+        unlabelled: File names of the streams without labels, left out.
+    """
+
+    streams: tuple[LabelledStream, ...]
+    layout: str
+    unlabelled: tuple[str, ...] = ()
+
+
+def labelled_streams(path: Path, target: Any = None) -> StreamSet:
+    """The labelled streams at ``path`` (a folder of ``.npz`` or one file) for training.
+
+    A stream is labelled by its ``.labels.csv`` or the segments in its ``.npz``; streams with
+    neither are left out (and named). A stream may carry its performer's id as a ``subject``
+    array (one integer), which lets training hold out whole people. All streams must share one
+    layout; with ``target`` (a :class:`~hatp.recognition.layouts.Layout`) they are retargeted
+    to it, as ``hatp recognise`` does.
+
+    Raises:
+        ModelError: No stream, no labelled stream, a stream in another layout than the first
+            (the file named), an invalid labels file or stream.
+    """
+    from hatp.recognition.retarget import retarget_recording
+    from hatp.recognition.stream import load_recording
+
+    streams, unlabelled = [], []
+    layout: str | None = None
+    for file in stream_files(path):
+        rec = load_recording(file)
+        if layout is None:
+            layout = rec.layout
+        elif rec.layout != layout:
+            raise ModelError(
+                Issue(
+                    f"layout {rec.layout!r}, the streams before it have {layout!r}: the "
+                    "streams trained on together must share one layout",
+                    file=file,
+                    field="layout",
+                )
+            )
+        labels = file.with_name(file.name.removesuffix(".npz") + LABELS_SUFFIX)
+        if not labels.exists() and not rec.segments:
+            unlabelled.append(file.name)
+            continue
+        actions = stream_actions(file, rec)
+        if target is not None:
+            rec = retarget_recording(rec, target)
+        streams.append(LabelledStream(file.name, rec, actions, _subject(file)))
+    if not streams or layout is None:
+        raise ModelError(
+            Issue(
+                f"no labelled stream: write NAME{LABELS_SUFFIX} beside NAME.npz "
+                "(label,time or label,start,end)",
+                file=path,
+            )
+        )
+    return StreamSet(tuple(streams), layout, tuple(unlabelled))
+
+
+def stream_classes(
+    streams: Sequence[LabelledStream],
+    classes: Sequence[str] | None = None,
+    background: Sequence[str] = (),
+) -> tuple[str, ...]:
+    """The gesture classes to learn from ``streams``: ``classes`` where given, else every label
+    (in sorted order) but ``background`` and ``unknown``.
+
+    Raises:
+        ModelError: A label that is neither a class nor background (a misspelling would
+            otherwise teach the model a class of its own, or nothing), a class without any
+            labelled example, or no class at all.
+    """
+    unknown = StreamConfig().unknown_label
+    skip = {*background, unknown}
+    found = sorted({a.label for s in streams for a in s.actions} - skip)
+    if classes is None:
+        if not found:
+            raise ModelError(Issue("no gesture labels in the streams", field="streams"))
+        return tuple(found)
+    chosen = tuple(c for c in classes if c != unknown)
+    for s in streams:
+        for a in s.actions:
+            if a.label not in chosen and a.label not in skip:
+                raise ModelError(
+                    Issue(
+                        f"unknown label {a.label!r}: not one of the classes "
+                        f"({', '.join(chosen)}); add it there or to --background",
+                        file=s.name,
+                        field="label",
+                    )
+                )
+    missing = [c for c in chosen if c not in found]
+    if missing:
+        raise ModelError(
+            Issue(f"no labelled example of {', '.join(missing)} in the streams", field="classes")
+        )
+    if not chosen:
+        raise ModelError(Issue("no gesture class given", field="classes"))
+    return chosen
+
+
+def for_training(
+    streams: Sequence[LabelledStream], class_names: Sequence[str], unknown: bool = True
+) -> list[LabelledStream]:
+    """The streams with only the actions :func:`training_windows` learns from: those of
+    ``class_names`` (and ``unknown``-labelled ones while the unknown class is on); the time of
+    the others (background labels) is unlabelled time."""
+    keep = {*class_names, *([StreamConfig().unknown_label] if unknown else [])}
+    return [
+        LabelledStream(
+            s.name, s.recording, tuple(a for a in s.actions if a.label in keep), s.subject
+        )
+        for s in streams
+    ]
+
+
 def evaluate_streams(
     model: Any, path: Path, config: StreamConfig | None = None, rule: MatchRule | None = None
 ) -> EventReport:
@@ -511,6 +646,7 @@ def training_windows(
     background_every_s: float = 1.0,
     margin_s: float = 0.25,
     rule: MatchRule | None = None,
+    unknown: bool = True,
 ) -> Any:
     """Classification windows cut from labelled streams, with an ``unknown`` class.
 
@@ -521,16 +657,20 @@ def training_windows(
     recogniser learns when not to fire and its class probability falls between two repetitions
     (which re-arms it). Each window is the ``window_s`` seconds before its end, resampled by time
     onto ``frames`` frames as the streaming recogniser does; windows with under half their
-    frames tracked are left out.
+    frames tracked are left out. With ``unknown`` false, the unlabelled time gives nothing and
+    there is no ``unknown`` class (a model that must answer on every window).
 
     Returns:
         A :class:`~hatp.recognition.data.SkeletonDataset`; classes ``class_names`` then
         ``unknown``; subjects from the streams.
+
+    Raises:
+        ModelError: No window at all (every stream too short or untracked).
     """
     from hatp.recognition.data import SkeletonDataset, present
 
     rule = rule or MatchRule()
-    names = (*class_names, StreamConfig().unknown_label)
+    names = (*class_names, StreamConfig().unknown_label) if unknown else tuple(class_names)
     index = {n: k for k, n in enumerate(names)}
     rng = np.random.default_rng(seed)
     windows, labels, subjects = [], [], []
@@ -539,7 +679,8 @@ def training_windows(
         seen = present(joints)
         spans = np.array([rule.window(a) for a in s.actions]).reshape(-1, 2)
         ends = [(a.end + rng.uniform(0.0, spread_s), index[a.label]) for a in s.actions]
-        for t in np.arange(times[0] + window_s, times[-1], background_every_s):
+        background = np.arange(times[0] + window_s, times[-1], background_every_s)
+        for t in background if unknown else ():
             if not ((spans[:, 0] - margin_s <= t) & (t <= spans[:, 1] + margin_s)).any():
                 ends.append((float(t), len(names) - 1))
         for t, label in ends:
@@ -558,6 +699,14 @@ def training_windows(
             windows.append(w)
             labels.append(label)
             subjects.append(s.subject)
+    if not windows:
+        raise ModelError(
+            Issue(
+                f"no training window: every stream is shorter than the {window_s:g} s window "
+                "or mostly untracked",
+                field="streams",
+            )
+        )
     x = np.stack(windows)
     return SkeletonDataset(
         X=x,

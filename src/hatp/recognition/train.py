@@ -7,10 +7,11 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -35,6 +36,10 @@ from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
 from hatp.recognition.model import torch_threads as torch_threads  # its former home
 from hatp.recognition.synthetic import SyntheticConfig
 
+if TYPE_CHECKING:
+    from hatp.recognition.events import EventReport, LabelledStream
+    from hatp.recognition.stream import StreamConfig
+
 
 @dataclass(frozen=True)
 class TrainConfig:
@@ -57,6 +62,8 @@ class TrainConfig:
         model: Network shape.
         preprocess: Input preprocessing (stored in the model file).
         augment: Training augmentation; ``None`` for none.
+        freeze_epochs: Train only the classifier head for this many first epochs (fine-tuning:
+            a new head learns on the kept backbone before the backbone moves).
     """
 
     epochs: int = 60
@@ -72,6 +79,7 @@ class TrainConfig:
     model: STGCNConfig = field(default_factory=STGCNConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     augment: AugmentConfig | None = field(default_factory=AugmentConfig)
+    freeze_epochs: int = 0
 
 
 @dataclass(frozen=True)
@@ -169,6 +177,8 @@ def _fit(
     progress: bool,
 ) -> tuple[list[EpochLog], int]:
     net = model.net
+    # Fixed edge weights (no edge importance) stay fixed when the backbone thaws.
+    trainable = {name: param.requires_grad for name, param in net.named_parameters()}
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     steps_per_epoch = max(1, -(-len(fit) // config.batch_size))
 
@@ -201,6 +211,13 @@ def _fit(
         while epoch < epochs:
             epoch += 1
             net.train()
+            frozen = epoch <= config.freeze_epochs
+            for name, param in net.named_parameters():
+                param.requires_grad_(trainable[name] and (not frozen or name.startswith("head.")))
+            if frozen:
+                # The kept backbone's batch-norm statistics stay as learnt while the head starts.
+                for module in (net.data_bn, net.blocks):
+                    module.eval()
             order = fit_t[torch.randperm(len(fit_t), generator=generator)]
             total, count = 0.0, 0
             for i in range(0, len(order), config.batch_size):
@@ -247,9 +264,151 @@ def _fit(
                     bar.update(task, total=epochs)
                     if epochs > 1:
                         schedule = one_cycle(epochs - 1)
+    for name, param in net.named_parameters():
+        param.requires_grad_(trainable[name])
     if len(val):
         net.load_state_dict(best_state)
     return history, best_epoch
+
+
+def select_shots(
+    labels: NDArray[np.int64], shots: int, seed: int, keep_all: Sequence[int] = ()
+) -> NDArray[np.int64]:
+    """Indices of ``shots`` examples per class (all of a class that has fewer), drawn with
+    ``seed``, in increasing order: the few-shot training part.
+
+    Args:
+        labels: Class of every example.
+        shots: Examples per class.
+        seed: The draw's seed (the same seed gives the same examples).
+        keep_all: Classes kept whole (``unknown``: unlabelled time costs the user nothing).
+
+    Raises:
+        ModelError: ``shots`` below 1.
+    """
+    if shots < 1:
+        raise ModelError(Issue(f"{shots}: must be at least 1 example per class", field="--shots"))
+    rng = np.random.default_rng(seed)
+    picked = []
+    for c in np.unique(labels):
+        idx = np.flatnonzero(labels == c)
+        picked.append(idx if c in keep_all else rng.permutation(idx)[:shots])
+    return np.sort(np.concatenate(picked)) if picked else np.zeros(0, dtype=np.int64)
+
+
+def retarget_dataset(ds: SkeletonDataset, target: Layout) -> SkeletonDataset:
+    """``ds`` in ``target``'s layout (the same dataset where it already is), as
+    :func:`hatp.recognition.retarget.retarget_recording` does for a stream.
+
+    Raises:
+        ModelError: The dataset's joints cannot give ``target``'s (the joints named).
+    """
+    from hatp.recognition.retarget import reorient, retarget, retarget_map
+
+    source = get_layout(ds.layout)
+    if source == target:
+        return ds
+    x = reorient(retarget(ds.X, retarget_map(source, target)), source, target)
+    return replace(ds, X=x, layout=target.name)
+
+
+# Fine-tuning on a few examples: a lower peak rate than training from scratch, the head alone
+# for the first epochs, every example trained on (no validation part: from 10 examples a class
+# one held out is noise), and stronger augmentation, since each example is seen many times.
+FINE_TUNE = TrainConfig(
+    epochs=40,
+    batch_size=16,
+    lr=1e-3,
+    val_fraction=0.0,
+    freeze_epochs=8,
+    augment=AugmentConfig(
+        yaw_deg=40.0, tilt_deg=12.0, scale=0.2, crop=0.25, warp=0.3, joint_dropout=0.1
+    ),
+)
+FINE_TUNE_VALIDATION_FROM = 20
+"""Examples in the smallest class from which fine-tuning keeps a validation part (when its
+configuration asks for one)."""
+
+
+def fine_tune(
+    base: GestureModel,
+    ds: SkeletonDataset,
+    config: TrainConfig = FINE_TUNE,
+    progress: bool = True,
+    info: dict[str, object] | None = None,
+) -> TrainResult:
+    """Train ``base``'s network further on ``ds``, whose classes may differ from ``base``'s.
+
+    The ST-GCN blocks (and the input batch norm) keep ``base``'s weights; the classifier head
+    gets one row per class of ``ds``: the row of ``base``'s class of that name where it has
+    one, a new random row otherwise. ``config.freeze_epochs`` first epochs train the head alone.
+    The network shape and the input preprocessing are ``base``'s (``config.model`` and
+    ``config.preprocess`` are not used); ``ds`` must be in ``base``'s layout
+    (:func:`retarget_dataset`).
+
+    Args:
+        base: The model to start from (not changed).
+        ds: The new training examples.
+        config: The run's settings; :data:`FINE_TUNE` suits a few examples per class.
+        progress: Show a progress bar.
+        info: Extra plain data for the model file; ``base``'s ``window_s`` and ``fps`` are
+            kept unless given here.
+
+    Raises:
+        ModelError: Empty data, or data in another layout than ``base``'s.
+    """
+    if len(ds) == 0:
+        raise ModelError("no training sequences")
+    layout = base.layout
+    if ds.X.shape[2] != layout.num_joints or get_layout(ds.layout).joints != layout.joints:
+        raise ModelError(
+            Issue(
+                f"data in layout {ds.layout!r} ({ds.X.shape[2]} joints), the model's is "
+                f"{layout.name!r} ({layout.num_joints} joints): retarget it first",
+                field="layout",
+            )
+        )
+    counts = np.bincount(ds.labels, minlength=len(ds.class_names))
+    if counts[counts > 0].min() < FINE_TUNE_VALIDATION_FROM:
+        config = replace(config, val_fraction=0.0)
+    rng = np.random.default_rng(config.seed)
+    generator = torch.Generator().manual_seed(config.seed)
+    torch.manual_seed(config.seed)
+    start = time.perf_counter()
+    with torch_threads(config.threads):
+        net = STGCN(layout, len(ds.class_names), base.net.config)
+        old = base.net.state_dict()
+        net.load_state_dict(
+            {k: v.clone() for k, v in old.items() if not k.startswith("head.")}, strict=False
+        )
+        with torch.no_grad():
+            for k, name in enumerate(ds.class_names):
+                if name in base.class_names:
+                    row = base.class_names.index(name)
+                    net.head.weight[k] = old["head.weight"][row]
+                    net.head.bias[k] = old["head.bias"][row]
+        facts: dict[str, object] = {k: base.info[k] for k in ("window_s", "fps") if k in base.info}
+        reused = [c for c in ds.class_names if c in base.class_names]
+        origin = {"dataset": base.info.get("dataset"), "class_names": list(base.class_names)}
+        facts |= {"fine_tuned_from": origin, "reused_classes": reused}
+        model = GestureModel(net, layout, ds.class_names, base.preprocess, facts | dict(info or {}))
+        inputs = torch.from_numpy(preprocess(ds, layout, base.preprocess))
+        labels = torch.from_numpy(ds.labels)
+        fit, val = _stratified_holdout(ds.labels, config.val_fraction, rng)
+        history, best_epoch = _fit(model, inputs, labels, fit, val, config, generator, progress)
+    model.net.eval()
+    seconds = time.perf_counter() - start
+    model.info.update(
+        {
+            "train_seconds": round(seconds, 1),
+            "epochs_run": len(history),
+            "best_epoch": best_epoch,
+            "train_sequences": len(ds),
+            "freeze_epochs": config.freeze_epochs,
+            "torch": str(torch.__version__),
+        }
+    )
+    return TrainResult(model, tuple(history), best_epoch, seconds)
 
 
 DEEPER = STGCNConfig(
@@ -311,8 +470,14 @@ def run_experiment(
     config: TrainConfig | None = None,
     fps: float | None = None,
     time_limit_s: float | None = None,
+    init: GestureModel | None = None,
+    shots: int | None = None,
 ) -> Experiment:
     """Load ``data``, split it, train with the dataset's recipe, and test on the held-out part.
+
+    With ``init``, the model is fine-tuned from that one (:func:`fine_tune`, recipe
+    :data:`FINE_TUNE`) on the data retargeted to its layout; ``shots`` keeps that many training
+    examples per class (:func:`select_shots`, drawn with ``seed``).
 
     Args:
         data: A dataset name or a ``.npz`` file.
@@ -326,13 +491,25 @@ def run_experiment(
         config: Full training settings, instead of the recipe.
         fps: The data's frame rate, where the dataset does not say it (or says it wrong).
         time_limit_s: Seconds training may take (:class:`TrainConfig`).
+        init: A model to fine-tune instead of training from scratch.
+        shots: Training examples per class.
 
     Raises:
-        ModelError: Unknown data or layout, impossible split.
+        ModelError: Unknown data or layout, impossible split, a layout that cannot be
+            retargeted to ``init``'s.
     """
     name, ds, facts = _open(data, fps)
-    lay = get_layout(layout or ds.layout)
-    base = config or RECIPES.get(name, TrainConfig())
+    if init is not None:
+        if layout is not None and get_layout(layout).joints != init.layout.joints:
+            raise ModelError(
+                Issue(
+                    f"the model to fine-tune has layout {init.layout.name!r}, not {layout!r}",
+                    field="--layout",
+                )
+            )
+        ds = retarget_dataset(ds, init.layout)
+    lay = init.layout if init is not None else get_layout(layout or ds.layout)
+    base = config or (FINE_TUNE if init is not None else RECIPES.get(name, TrainConfig()))
     cfg = replace(
         base,
         seed=seed,
@@ -343,8 +520,15 @@ def run_experiment(
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(Issue("the split leaves no test sequences", field="split"))
+    if shots is not None:
+        train_idx = train_idx[select_shots(ds.labels[train_idx], shots, seed)]
     info = {"dataset": name, "split": split, "test_subjects": list(held), "seed": seed, **facts}
-    result = train(ds.subset(train_idx), lay, cfg, progress=progress, info=info)
+    if shots is not None:
+        info["shots"] = shots
+    if init is not None:
+        result = fine_tune(init, ds.subset(train_idx), cfg, progress=progress, info=info)
+    else:
+        result = train(ds.subset(train_idx), lay, cfg, progress=progress, info=info)
     with torch_threads(threads):
         evaluation = evaluate(result.model, ds.subset(test_idx))
     result.model.info["test"] = {
@@ -381,3 +565,249 @@ def test_part(data: str, model: GestureModel, split: str | None = None) -> Skele
     held = model.info.get("test_subjects") or None
     _, test_idx, _ = split_indices(ds, "subject" if chosen == "subject" else "given", held)
     return ds.subset(test_idx)
+
+
+# --- training from labelled streams -------------------------------------------------------------
+
+DEFAULT_STREAM_WINDOW_S = 2.0
+"""Seconds a model trained from action points classifies at once, where no segment or model
+says better (the MSRC-12 convention: a gesture takes 1-2 s)."""
+
+
+@dataclass(frozen=True)
+class StreamData:
+    """What ``hatp train --streams`` learns from, and what it holds out.
+
+    Attributes:
+        streams: A folder of ``.npz`` streams or one file.
+        test_streams: Held-out streams; ``None``: held out from ``streams`` (by subject where
+            the streams carry at least three, else ``test_fraction`` of them).
+        classes: Gesture classes, in order; ``None``: every label of the training streams.
+        background: Labels whose time is unlabelled time (what the ``unknown`` class learns).
+        unknown: Learn an ``unknown`` class from the unlabelled time (the streaming recogniser
+            then stays quiet between gestures).
+        window_s: Seconds per window; ``None``: the model to fine-tune's window, else the
+            median labelled segment (rounded up to 0.1 s), else
+            :data:`DEFAULT_STREAM_WINDOW_S`.
+        test_subjects: Held-out subject ids (default every third).
+        test_fraction: Part of the streams held out where they carry no subjects.
+    """
+
+    streams: Path
+    test_streams: Path | None = None
+    classes: tuple[str, ...] | None = None
+    background: tuple[str, ...] = ()
+    unknown: bool = True
+    window_s: float | None = None
+    test_subjects: tuple[int, ...] | None = None
+    test_fraction: float = 0.25
+
+
+@dataclass(frozen=True)
+class StreamExperiment:
+    """A model trained from labelled streams, and its figures on the held-out ones.
+
+    Attributes:
+        model: The trained model (its info holds ``window_s`` and ``fps``).
+        train_streams: Names of the streams trained on.
+        test_streams: Names of the held-out streams (empty: none).
+        held_out: How the held-out streams were chosen, in words.
+        train_count: Training windows.
+        evaluation: Window-level figures on the held-out streams' windows (``None``: none).
+        events: The streaming recogniser's event figures on the held-out streams.
+        unlabelled: Streams left out for want of labels.
+        seconds: Training time.
+        epochs_run: Epochs trained.
+        best_epoch: The epoch whose weights were kept.
+    """
+
+    model: GestureModel
+    train_streams: tuple[str, ...]
+    test_streams: tuple[str, ...]
+    held_out: str
+    train_count: int
+    evaluation: Evaluation | None
+    events: EventReport | None
+    unlabelled: tuple[str, ...]
+    seconds: float
+    epochs_run: int
+    best_epoch: int
+
+
+def _frame_rate(streams: Sequence[LabelledStream]) -> float:
+    steps = np.concatenate([np.diff(s.recording.times) for s in streams])
+    steps = steps[steps > 0]
+    return round(1.0 / float(np.median(steps)), 2) if len(steps) else 30.0
+
+
+def _window_of(data: StreamData, init: GestureModel | None, fit: Sequence[LabelledStream]) -> float:
+    if data.window_s is not None:
+        return data.window_s
+    if init is not None and init.window_s is not None:
+        return init.window_s
+    spans = [a.end - a.start for s in fit for a in s.actions if not a.is_point]
+    if spans:
+        return math.ceil(10 * float(np.median(spans))) / 10
+    return DEFAULT_STREAM_WINDOW_S
+
+
+def _hold_out(
+    streams: Sequence[LabelledStream], data: StreamData, seed: int
+) -> tuple[list[LabelledStream], list[LabelledStream], str]:
+    """Training and held-out streams of one set, and how they were chosen."""
+    known = sorted({s.subject for s in streams if s.subject >= 0})
+    if data.test_subjects is not None or len(known) >= 3:
+        held = data.test_subjects if data.test_subjects is not None else tuple(known[2::3])
+        missing = set(held) - set(known)
+        if missing:
+            raise ModelError(
+                Issue(f"no stream of subjects {sorted(missing)}", field="--test-subjects")
+            )
+        fit = [s for s in streams if s.subject not in held]
+        test = [s for s in streams if s.subject in held]
+        return fit, test, f"subjects {', '.join(map(str, held))} held out"
+    k = 0
+    if data.test_fraction > 0 and len(streams) > 1:
+        # At least one stream each side.
+        k = min(max(round(data.test_fraction * len(streams)), 1), len(streams) - 1)
+    order = np.random.default_rng(seed).permutation(len(streams))
+    test_idx = set(order[:k].tolist())
+    fit = [s for i, s in enumerate(streams) if i not in test_idx]
+    test = [s for i, s in enumerate(streams) if i in test_idx]
+    how = f"{k} of {len(streams)} streams held out (drawn with seed {seed})" if k else "none"
+    return fit, test, how
+
+
+def run_stream_experiment(
+    data: StreamData,
+    init: GestureModel | None = None,
+    shots: int | None = None,
+    config: TrainConfig | None = None,
+    epochs: int | None = None,
+    seed: int = 0,
+    threads: int = 2,
+    time_limit_s: float | None = None,
+    progress: bool = True,
+    stream_config: StreamConfig | None = None,
+) -> StreamExperiment:
+    """Train (or, with ``init``, fine-tune) a model from labelled streams and test it on the
+    held-out ones: per-class figures on their windows, and the streaming recogniser's events
+    matched to their labels (:func:`hatp.recognition.events.detect`).
+
+    Windows come from :func:`hatp.recognition.events.training_windows`: one per action point
+    or segment, and ``unknown`` windows from the unlabelled time. The model stores its window
+    and the streams' frame rate for the streaming recogniser.
+
+    Args:
+        data: The streams and how to use them.
+        init: A model to fine-tune (the streams are retargeted to its layout).
+        shots: Training windows per gesture class (the ``unknown`` windows are all kept).
+        config: Training settings (default: :data:`FINE_TUNE` with ``init``, else the
+            ``msrc12`` recipe's network on a 32-frame input, 30 epochs).
+        epochs: Overrides the settings' epochs.
+        seed: Seeds the held-out draw, the windows, the shots and training.
+        threads: torch threads for training (detection runs on one).
+        time_limit_s: Seconds training may take.
+        progress: Show the progress bar.
+        stream_config: The streaming recogniser's settings for the event figures.
+
+    Raises:
+        ModelError: No labelled streams, streams of different layouts, an unknown label, a
+            class without examples, no window.
+    """
+    from hatp.recognition.events import (
+        detect,
+        for_training,
+        labelled_streams,
+        stream_classes,
+        training_windows,
+    )
+
+    target = init.layout if init is not None else None
+    found = labelled_streams(data.streams, target)
+    if data.test_streams is not None:
+        held = labelled_streams(data.test_streams, target)
+        if target is None and held.layout != found.layout:
+            raise ModelError(
+                Issue(
+                    f"layout {held.layout!r}, the training streams' is {found.layout!r}",
+                    file=data.test_streams,
+                    field="layout",
+                )
+            )
+        fit, test = list(found.streams), list(held.streams)
+        how = f"--test-streams {data.test_streams}"
+    else:
+        fit, test, how = _hold_out(found.streams, data, seed)
+    names = stream_classes(fit, data.classes, data.background)
+    window = _window_of(data, init, fit)
+    fps = _frame_rate(fit)
+    layout = target or get_layout(found.layout)
+    base = config or (
+        FINE_TUNE
+        if init is not None
+        else replace(RECIPES["msrc12"], epochs=30, preprocess=PreprocessConfig(length=32))
+    )
+    cfg = replace(
+        base,
+        seed=seed,
+        threads=threads,
+        epochs=epochs or base.epochs,
+        time_limit_s=time_limit_s if time_limit_s is not None else base.time_limit_s,
+    )
+    frames = (init.preprocess if init is not None else cfg.preprocess).length
+
+    def windows(streams: Sequence[LabelledStream], draw: int) -> SkeletonDataset:
+        ds: SkeletonDataset = training_windows(
+            for_training(streams, names, data.unknown),
+            names,
+            window,
+            layout.name,
+            frames=frames,
+            seed=draw,
+            unknown=data.unknown,
+        )
+        return replace(ds, fps=fps)
+
+    ds = windows(fit, seed)
+    if shots is not None:
+        unknown = [len(names)] if data.unknown else []
+        ds = ds.subset(select_shots(ds.labels, shots, seed, keep_all=unknown))
+    info: dict[str, object] = {
+        "dataset": f"streams {data.streams}",
+        "window_s": window,
+        "fps": fps,
+        "seed": seed,
+        "train_streams": [s.name for s in fit],
+        "test_streams": [s.name for s in test],
+        "held_out": how,
+    }
+    if shots is not None:
+        info["shots"] = shots
+    if init is not None:
+        result = fine_tune(init, ds, cfg, progress=progress, info=info)
+    else:
+        result = train(ds, layout, cfg, progress=progress, info=info)
+    evaluation, events = None, None
+    if test:
+        with torch_threads(threads):
+            evaluation = evaluate(result.model, windows(test, seed + 1))
+        events = detect(result.model, test, stream_config)
+        result.model.info["test"] = {
+            "top1": round(evaluation.top1, 4),
+            "event_f1": round(events.overall.f1, 4),
+            "streams": len(test),
+        }
+    return StreamExperiment(
+        result.model,
+        tuple(s.name for s in fit),
+        tuple(s.name for s in test),
+        how,
+        len(ds),
+        evaluation,
+        events,
+        found.unlabelled,
+        result.seconds,
+        len(result.history),
+        result.best_epoch,
+    )
