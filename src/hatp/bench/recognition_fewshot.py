@@ -32,9 +32,10 @@ Figures, on the held-out subjects only:
 
 from __future__ import annotations
 
+import json
 import statistics
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -91,6 +92,7 @@ def few_shot(
     base_time_limit_s: float | None = None,
     threads: int = 1,
     progress: bool = False,
+    say: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run the module's protocol; plain data for JSON.
 
@@ -102,6 +104,7 @@ def few_shot(
         base_time_limit_s: Overrides :data:`BASE_RECIPE`'s time limit.
         threads: torch threads for training (detection runs on one).
         progress: Show training progress bars.
+        say: Called with a line after the base model and after each run (a log).
 
     Raises:
         ModelError: MSRC-12 is absent.
@@ -149,6 +152,8 @@ def few_shot(
     info = {"dataset": "msrc12 base gestures", "window_s": WINDOW_S, "fps": 30.0}
     base = train(base_windows, layout, base_cfg, progress=progress, info=info)
     base_s = time.perf_counter() - t0
+    if say is not None:
+        say(f"base model: {len(base_windows)} windows, {len(base.history)} epochs, {base_s:.0f} s")
 
     pool = windows(of(NEW_GESTURES, False), NEW_GESTURES, 0)
     unknown = len(NEW_GESTURES)
@@ -216,6 +221,8 @@ def few_shot(
                         "seconds": round(time.perf_counter() - t1, 1),
                     }
                 )
+                if say is not None:
+                    say(json.dumps(runs[-1]))
     summary: list[dict[str, Any]] = []
     for k in shots:
         for method in ("fine-tuned", "from scratch"):
@@ -322,9 +329,14 @@ def markdown(r: dict[str, Any]) -> str:
 
 def run_fewshot_benchmark(out_dir: Path, threads: int = 1) -> Path:
     """The few-shot protocol; writes ``recognition_fewshot.{json,md}`` (skipped, with the
-    reason, when MSRC-12 is absent)."""
+    reason, when MSRC-12 is absent). Each run's figures go to stderr as it ends."""
+    import sys
+
+    def say(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+
     try:
-        data = few_shot(threads=threads, progress=True)
+        data = few_shot(threads=threads, say=say)
     except ModelError as exc:
         skipped = {"skipped": str(exc)}
         return write_results(out_dir, "recognition_fewshot", skipped, f"skipped: {exc}")

@@ -160,15 +160,25 @@ def recognition(
     stream_epochs: Annotated[
         int | None, typer.Option(help="Epochs of the detection model (default: its recipe's).")
     ] = None,
+    few_shot: Annotated[
+        bool,
+        typer.Option(
+            help="Also few-shot fine-tuning on new MSRC-12 gestures (recognition_fewshot.*, "
+            "one thread, about 20 minutes)."
+        ),
+    ] = True,
 ) -> None:
     """Train and test on each dataset; accuracy vs published figures, latency, size, time;
-    event F1, latency and false events of the streaming recogniser on MSRC-12's streams.
+    event F1, latency and false events of the streaming recogniser on MSRC-12's streams;
+    Top-1 and event F1 against examples per class when fine-tuning on new gestures.
     ``--datasets ''`` runs the detection alone."""
     from hatp.bench.recognition import run_benchmark, run_stream_benchmark
+    from hatp.bench.recognition_fewshot import run_fewshot_benchmark
 
     names = tuple(d.strip() for d in datasets.split(",") if d.strip())
     for path in (
         *([run_benchmark(names, out, threads)] if names else []),
         *([run_stream_benchmark(out, 1, stream_epochs)] if streams else []),
+        *([run_fewshot_benchmark(out, 1)] if few_shot else []),
     ):
         console.print(f"results -> {path} and {path.with_suffix('.md')}")

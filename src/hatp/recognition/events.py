@@ -548,7 +548,11 @@ def labelled_streams(path: Path, target: Any = None) -> StreamSet:
             continue
         actions = stream_actions(file, rec)
         if target is not None:
-            rec = retarget_recording(rec, target)
+            try:
+                rec = retarget_recording(rec, target)
+            except ModelError as exc:
+                issue = exc.issues[0]
+                raise ModelError(Issue(issue.message, file=file, field="layout")) from None
         streams.append(LabelledStream(file.name, rec, actions, _subject(file)))
     if not streams or layout is None:
         raise ModelError(
