@@ -19,7 +19,7 @@ from hatp.recognition.layouts import COCO19
 from hatp.recognition.model import DRAPING_MODEL, BlockConfig, GestureModel, STGCNConfig
 from hatp.recognition.stream import Recording, load_recording
 from hatp.recognition.synthetic import Subject, synthetic_performance
-from hatp.recognition.train import TrainConfig, fine_tune, select_shots, train
+from hatp.recognition.train import PER_ACTION, TrainConfig, fine_tune, select_shots, train
 
 runner = CliRunner()
 
@@ -100,7 +100,7 @@ def test_fine_tuning_refuses_another_layout() -> None:
         layout="natops8",
         mask=np.ones((4, 10), bool),
     )
-    with pytest.raises(ModelError, match="natops8.*coco19.*retarget"):
+    with pytest.raises(ModelError, match=r"natops8.*coco19.*retarget"):
         fine_tune(base.model, natops, TINY, progress=False)
 
 
@@ -222,7 +222,9 @@ def test_init_fine_tunes_the_shipped_model_on_a_new_class_list(
     assert gm.class_names == ("RaiseHand", "DrapeNext", "Detection", "unknown")
     assert gm.info["reused_classes"] == ["DrapeNext", "Detection", "unknown"]
     assert gm.info["shots"] == 3 and gm.window_s == shipped.window_s
-    assert gm.info["train_sequences"] > 9  # 3 per gesture, and every unknown window
+    # 3 actions per gesture, PER_ACTION windows each; every unknown window
+    each = 3 * PER_ACTION
+    assert f"RaiseHand {each}, DrapeNext {each}, Detection {each}, unknown " in result.output
     test = load_recording(streams / "test" / "op4.npz")
     labels = (streams / "test" / "op4.labels.csv").read_text().replace("Inspection", "RaiseHand")
     held = tmp_path / "held"

@@ -65,13 +65,13 @@ TARGET = {"shots": 5, "top1": 0.90}
 """Issue 14: with 5 examples per class, at least 0.90 Top-1 on held-out subjects."""
 WINDOW_S = 2.0
 BASE_RECIPE = TrainConfig(
-    epochs=30,
+    epochs=5,
     batch_size=64,
-    patience=5,
+    val_fraction=0.0,
     preprocess=PreprocessConfig(length=32),
-    time_limit_s=200.0,
 )
-"""The base model: the detection benchmark's input (32 frames), cut to 200 s on one thread."""
+"""The base model: the detection benchmark's input (32 frames); a fixed number of epochs, not
+a time limit, so that a busy machine gets the same model (about 200 s on one thread)."""
 SCRATCH = replace(FINE_TUNE, lr=3e-3, freeze_epochs=0)
 """From scratch on the same few windows: the fine-tuning recipe at the usual peak rate."""
 
@@ -89,7 +89,7 @@ def few_shot(
     shots: Sequence[int] = SHOTS,
     seeds: Sequence[int] = SEEDS,
     streams_per_gesture: int = STREAMS_PER_GESTURE,
-    base_time_limit_s: float | None = None,
+    base_epochs: int | None = None,
     threads: int = 1,
     progress: bool = False,
     say: Callable[[str], None] | None = None,
@@ -101,7 +101,7 @@ def few_shot(
         shots: Examples per new gesture.
         seeds: One fine-tuning (and one from-scratch run) per seed and K.
         streams_per_gesture: Held-out streams per new gesture the streaming recogniser runs on.
-        base_time_limit_s: Overrides :data:`BASE_RECIPE`'s time limit.
+        base_epochs: Overrides :data:`BASE_RECIPE`'s epochs (smoke tests).
         threads: torch threads for training (detection runs on one).
         progress: Show training progress bars.
         say: Called with a line after the base model and after each run (a log).
@@ -147,7 +147,7 @@ def few_shot(
     base_cfg = replace(
         BASE_RECIPE,
         threads=threads,
-        time_limit_s=base_time_limit_s or BASE_RECIPE.time_limit_s,
+        epochs=base_epochs or BASE_RECIPE.epochs,
     )
     info = {"dataset": "msrc12 base gestures", "window_s": WINDOW_S, "fps": 30.0}
     base = train(base_windows, layout, base_cfg, progress=progress, info=info)

@@ -359,12 +359,16 @@ def _train_streams(
             f"left out, no labels: {', '.join(result.unlabelled)}", markup=False, highlight=False
         )
     origin = "fine-tuned" if base is not None else "trained"
+    counts = ", ".join(
+        f"{n} {c}" for n, c in zip(result.model.class_names, result.class_counts, strict=True)
+    )
     console.print(
         f"{origin} on {len(result.train_streams)} streams ({result.train_count} windows: "
-        f"{', '.join(result.model.class_names)}), {result.seconds:.0f} s "
-        f"({result.epochs_run} epochs, best {result.best_epoch}) -> {path}",
+        f"{counts}), {result.seconds:.0f} s ({result.epochs_run} epochs, best "
+        f"{result.best_epoch}) -> {path}",
         markup=False,
         highlight=False,
+        soft_wrap=True,
     )
     _print_window(result.model.window_s, result.model.fps)
     e = result.evaluation

@@ -651,18 +651,22 @@ def training_windows(
     margin_s: float = 0.25,
     rule: MatchRule | None = None,
     unknown: bool = True,
+    per_action: int = 1,
 ) -> Any:
     """Classification windows cut from labelled streams, with an ``unknown`` class.
 
-    Each action gives one window ending a random ``0..spread_s`` seconds after its action point
-    (or segment end), which teaches the model to fire soon after the gesture. The unlabelled time
-    gives ``unknown`` windows: one ending every ``background_every_s`` seconds wherever an event
-    would be false (more than ``margin_s`` outside every action's matching window), so the
-    recogniser learns when not to fire and its class probability falls between two repetitions
-    (which re-arms it). Each window is the ``window_s`` seconds before its end, resampled by time
-    onto ``frames`` frames as the streaming recogniser does; windows with under half their
-    frames tracked are left out. With ``unknown`` false, the unlabelled time gives nothing and
-    there is no ``unknown`` class (a model that must answer on every window).
+    Each action gives ``per_action`` windows, each ending a random ``0..spread_s`` seconds after
+    its action point (or segment end), which teaches the model to fire soon after the gesture.
+    The unlabelled time gives ``unknown`` windows: one ending every ``background_every_s``
+    seconds wherever an event would be false (more than ``margin_s`` outside every action's
+    matching window), so the recogniser learns when not to fire and its class probability falls
+    between two repetitions (which re-arms it). An action whose label is not a class gives no
+    window, and its matching window no ``unknown`` windows either (a gesture left out of a
+    few-shot draw is not idle time; labels meant as idle time are left out of the actions).
+    Each window is the ``window_s`` seconds before its end, resampled by time onto ``frames``
+    frames as the streaming recogniser does; windows with under half their frames tracked are
+    left out. With ``unknown`` false, the unlabelled time gives nothing and there is no
+    ``unknown`` class (a model that must answer on every window).
 
     Returns:
         A :class:`~hatp.recognition.data.SkeletonDataset`; classes ``class_names`` then
@@ -682,7 +686,12 @@ def training_windows(
         times, joints = s.recording.times, s.recording.joints
         seen = present(joints)
         spans = np.array([rule.window(a) for a in s.actions]).reshape(-1, 2)
-        ends = [(a.end + rng.uniform(0.0, spread_s), index[a.label]) for a in s.actions]
+        ends = [
+            (a.end + rng.uniform(0.0, spread_s), index[a.label])
+            for a in s.actions
+            if a.label in index
+            for _ in range(per_action)
+        ]
         background = np.arange(times[0] + window_s, times[-1], background_every_s)
         for t in background if unknown else ():
             if not ((spans[:, 0] - margin_s <= t) & (t <= spans[:, 1] + margin_s)).any():

@@ -574,6 +574,16 @@ DEFAULT_STREAM_WINDOW_S = 2.0
 says better (the MSRC-12 convention: a gesture takes 1-2 s)."""
 
 
+STREAM_TRAIN = TrainConfig(
+    epochs=30, batch_size=16, val_fraction=0.0, preprocess=PreprocessConfig(length=32)
+)
+"""Training from a user's streams: a few hundred windows at most, so small batches (enough
+steps per epoch) and no validation part; the 32-frame input of the MSRC-12 detector."""
+
+
+PER_ACTION = 3
+
+
 @dataclass(frozen=True)
 class StreamData:
     """What ``hatp train --streams`` learns from, and what it holds out.
@@ -613,6 +623,7 @@ class StreamExperiment:
         test_streams: Names of the held-out streams (empty: none).
         held_out: How the held-out streams were chosen, in words.
         train_count: Training windows.
+        class_counts: Training windows per class, in the model's class order.
         evaluation: Window-level figures on the held-out streams' windows (``None``: none).
         events: The streaming recogniser's event figures on the held-out streams.
         unlabelled: Streams left out for want of labels.
@@ -626,6 +637,7 @@ class StreamExperiment:
     test_streams: tuple[str, ...]
     held_out: str
     train_count: int
+    class_counts: tuple[int, ...]
     evaluation: Evaluation | None
     events: EventReport | None
     unlabelled: tuple[str, ...]
@@ -640,12 +652,17 @@ def _frame_rate(streams: Sequence[LabelledStream]) -> float:
     return round(1.0 / float(np.median(steps)), 2) if len(steps) else 30.0
 
 
-def _window_of(data: StreamData, init: GestureModel | None, fit: Sequence[LabelledStream]) -> float:
+def _window_of(
+    data: StreamData,
+    init: GestureModel | None,
+    fit: Sequence[LabelledStream],
+    names: Sequence[str],
+) -> float:
     if data.window_s is not None:
         return data.window_s
     if init is not None and init.window_s is not None:
         return init.window_s
-    spans = [a.end - a.start for s in fit for a in s.actions if not a.is_point]
+    spans = [a.end - a.start for s in fit for a in s.actions if not a.is_point and a.label in names]
     if spans:
         return math.ceil(10 * float(np.median(spans))) / 10
     return DEFAULT_STREAM_WINDOW_S
@@ -678,6 +695,36 @@ def _hold_out(
     return fit, test, how
 
 
+def _draw(
+    streams: Sequence[LabelledStream], names: Sequence[str], shots: int, seed: int
+) -> list[LabelledStream]:
+    """The streams with ``shots`` actions per class drawn (:func:`select_shots`) and the others
+    relabelled as no class: they give no window, and their time no ``unknown`` window."""
+    from hatp.recognition.events import Action, LabelledStream
+
+    where = [(i, j) for i, s in enumerate(streams) for j, a in enumerate(s.actions)]
+    labels = [streams[i].actions[j].label for i, j in where]
+    classes = np.array([names.index(n) if n in names else -1 for n in labels], dtype=np.int64)
+    drawn = {where[k] for k in select_shots(classes, shots, seed, keep_all=[-1])}
+    return [
+        LabelledStream(
+            s.name,
+            s.recording,
+            tuple(
+                a if (i, j) in drawn else Action(NOT_DRAWN, a.start, a.end, a.is_point)
+                for j, a in enumerate(s.actions)
+            ),
+            s.subject,
+        )
+        for i, s in enumerate(streams)
+    ]
+
+
+NOT_DRAWN = ""
+"""The label of an action left out of a few-shot draw (no labels file can give it: an empty
+label is refused)."""
+
+
 def run_stream_experiment(
     data: StreamData,
     init: GestureModel | None = None,
@@ -701,9 +748,10 @@ def run_stream_experiment(
     Args:
         data: The streams and how to use them.
         init: A model to fine-tune (the streams are retargeted to its layout).
-        shots: Training windows per gesture class (the ``unknown`` windows are all kept).
-        config: Training settings (default: :data:`FINE_TUNE` with ``init``, else the
-            ``msrc12`` recipe's network on a 32-frame input, 30 epochs).
+        shots: Labelled actions per gesture class to train on (drawn with ``seed``; the
+            ``unknown`` windows of the unlabelled time are all kept).
+        config: Training settings (default: :data:`FINE_TUNE` with ``init``, else
+            :data:`STREAM_TRAIN`).
         epochs: Overrides the settings' epochs.
         seed: Seeds the held-out draw, the windows, the shots and training.
         threads: torch threads for training (detection runs on one).
@@ -740,14 +788,10 @@ def run_stream_experiment(
     else:
         fit, test, how = _hold_out(found.streams, data, seed)
     names = stream_classes(fit, data.classes, data.background)
-    window = _window_of(data, init, fit)
+    window = _window_of(data, init, fit, names)
     fps = _frame_rate(fit)
     layout = target or get_layout(found.layout)
-    base = config or (
-        FINE_TUNE
-        if init is not None
-        else replace(RECIPES["msrc12"], epochs=30, preprocess=PreprocessConfig(length=32))
-    )
+    base = config or (FINE_TUNE if init is not None else STREAM_TRAIN)
     cfg = replace(
         base,
         seed=seed,
@@ -757,22 +801,25 @@ def run_stream_experiment(
     )
     frames = (init.preprocess if init is not None else cfg.preprocess).length
 
-    def windows(streams: Sequence[LabelledStream], draw: int) -> SkeletonDataset:
+    def windows(
+        streams: Sequence[LabelledStream], draw: int, shots: int | None = None
+    ) -> SkeletonDataset:
+        kept = for_training(streams, names, data.unknown)
+        if shots is not None:
+            kept = _draw(kept, names, shots, draw)
         ds: SkeletonDataset = training_windows(
-            for_training(streams, names, data.unknown),
+            kept,
             names,
             window,
             layout.name,
             frames=frames,
             seed=draw,
             unknown=data.unknown,
+            per_action=PER_ACTION,
         )
         return replace(ds, fps=fps)
 
-    ds = windows(fit, seed)
-    if shots is not None:
-        unknown = [len(names)] if data.unknown else []
-        ds = ds.subset(select_shots(ds.labels, shots, seed, keep_all=unknown))
+    ds = windows(fit, seed, shots)
     info: dict[str, object] = {
         "dataset": f"streams {data.streams}",
         "window_s": window,
@@ -804,6 +851,7 @@ def run_stream_experiment(
         tuple(s.name for s in test),
         how,
         len(ds),
+        tuple(int(n) for n in np.bincount(ds.labels, minlength=len(ds.class_names))),
         evaluation,
         events,
         found.unlabelled,
