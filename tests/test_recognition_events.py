@@ -236,3 +236,59 @@ def test_msrc12_streams() -> None:
     # Action point 1 of P1_1_10_p06 is frame 310 at 30 Hz.
     assert first.actions[0].end == pytest.approx(310 / 30, abs=0.1)
     assert np.isnan(first.recording.joints[0]).all()  # an untracked (all-zero) frame
+
+
+# --- labelled streams for training ---
+
+
+def test_training_windows_per_action_without_unknown_and_actions_of_no_class() -> None:
+    rec = load_recording(STREAM)
+    gestures = ("Detection", "DrapeNext", "Inspection", "TakePicture")
+    actions = tuple(Action(n, s, e) for n, s, e in rec.segments if n in gestures)
+    stream = LabelledStream("s", rec, actions, subject=0)
+    ds = training_windows([stream], gestures, 2.6, "coco19", frames=20, per_action=3)
+    assert np.bincount(ds.labels, minlength=5)[:4].tolist() == [3, 3, 3, 3]
+    only = training_windows([stream], gestures, 2.6, "coco19", frames=20, unknown=False)
+    assert only.class_names == gestures and sorted(only.labels.tolist()) == [0, 1, 2, 3]
+    # An action of no class gives no window, and keeps the unknown windows off its time.
+    hidden = tuple(a if a.label != "Inspection" else Action("", a.start, a.end) for a in actions)
+    some = training_windows([LabelledStream("s", rec, hidden)], gestures, 2.6, "coco19", frames=20)
+    full = training_windows([stream], gestures, 2.6, "coco19", frames=20)
+    assert (some.labels == 2).sum() == 0
+    assert (some.labels == 4).sum() == (full.labels == 4).sum()
+    dropped = tuple(a for a in actions if a.label != "Inspection")
+    idle = training_windows([LabelledStream("s", rec, dropped)], gestures, 2.6, "coco19", frames=20)
+    assert (idle.labels == 4).sum() > (full.labels == 4).sum()  # its time became idle time
+
+
+def test_labelled_streams_read_subjects_skip_unlabelled_and_agree_on_a_layout(
+    tmp_path: Path,
+) -> None:
+    from hatp.recognition.events import labelled_streams, stream_classes
+    from hatp.recognition.layouts import get_layout
+    from hatp.recognition.stream import Recording
+
+    rec = load_recording(STREAM)
+    shutil.copy(STREAM, tmp_path / "a.npz")
+    np.savez(tmp_path / "b.npz", times=rec.times, joints=rec.joints, layout=rec.layout, subject=7)
+    (tmp_path / "b.labels.csv").write_text("label,time\nwave,3.0\nwalking,9.0\n")
+    Recording(rec.times, rec.joints, rec.layout).save(tmp_path / "c.npz")  # no labels
+    found = labelled_streams(tmp_path)
+    assert [s.name for s in found.streams] == ["a.npz", "b.npz"]
+    assert [s.subject for s in found.streams] == [-1, 7]
+    assert found.unlabelled == ("c.npz",) and found.layout == "coco19"
+    classes = stream_classes(found.streams, background=("walking", "standing", "reaching"))
+    assert classes == ("Detection", "DrapeNext", "Inspection", "TakePicture", "wave")
+    with pytest.raises(ModelError, match=r"a\.npz: label: unknown label 'walking'"):
+        stream_classes(found.streams, classes=("wave", *classes[:4]), background=("standing",))
+    with pytest.raises(ModelError, match="no labelled example of Transport"):
+        stream_classes(found.streams, ("Transport", *classes), ("walking", "standing", "reaching"))
+    mediapipe = labelled_streams(tmp_path / "a.npz", get_layout("coco19"))
+    assert mediapipe.streams[0].recording.layout == "coco19"
+    np.savez(tmp_path / "d.npz", times=rec.times, joints=rec.joints[:, :8], layout="natops8")
+    (tmp_path / "d.labels.csv").write_text("label,time\nwave,3.0\n")
+    with pytest.raises(ModelError, match=r"d\.npz: layout: layout 'natops8', the streams before"):
+        labelled_streams(tmp_path)
+    np.savez(tmp_path / "d.npz", times=rec.times, joints=rec.joints, layout="coco19", subject=1.5)
+    with pytest.raises(ModelError, match=r"d\.npz: subject: expected one integer"):
+        labelled_streams(tmp_path)

@@ -160,6 +160,8 @@ def test_train_from_streams_gives_a_model_whose_events_on_a_held_out_stream_are_
         str(streams / "test"),
         "--background",
         "walking",
+        "--epochs",
+        "12",
         "--threads",
         "1",
         "--out",
@@ -285,3 +287,35 @@ def test_train_streams_user_errors_are_one_line_and_exit_2(streams: Path, tmp_pa
     fails(["--streams", str(streams / "train"), "--freeze-epochs", "2"], "--init")
     fails(["--streams", str(streams / "train"), "--init", str(tmp_path / "none.pt")], "none.pt")
     fails(["--streams", str(mixed / "b.npz"), "--init", str(DRAPING_MODEL)], "b.npz")
+
+
+def test_init_with_data_fine_tunes_on_k_shots_of_a_dataset(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    labels = np.arange(48) % 2
+    x = rng.normal(0, 0.3, (48, 12, 8, 3)).astype(np.float32)
+    x[labels == 1, :, 1, 1] += np.linspace(0, 2, 12, dtype=np.float32)  # "raise" lifts a hand
+    data = tmp_path / "toy.npz"
+    SkeletonDataset(
+        X=x,
+        labels=labels,
+        class_names=("still", "raise"),
+        subjects=np.arange(48) % 6 + 1,
+        layout="natops8",
+        mask=np.ones((48, 12), bool),
+    ).save(data)
+    base = tmp_path / "base.pt"
+    common = ["--epochs", "1", "--threads", "1", "--data", str(data)]
+    assert runner.invoke(app, ["train", *common, "--out", str(base)]).exit_code == 0
+    tuned = tmp_path / "tuned.pt"
+    args = ["train", *common, "--init", str(base), "--shots", "2", "--out", str(tuned)]
+    result = runner.invoke(app, [*args, "--freeze-epochs", "1"])
+    assert result.exit_code == 0, result.output
+    assert "4 train / 16 test sequences" in result.output  # 2 per class; subjects 3 and 6
+    gm = GestureModel.load(tuned)
+    assert gm.info["shots"] == 2 and gm.info["freeze_epochs"] == 1
+    assert gm.info["reused_classes"] == ["still", "raise"]
+    # Another layout than the model's, which no retargeting gives: one line, exit 2.
+    coco = GestureModel.load(DRAPING_MODEL)
+    coco.save(tmp_path / "coco.pt")
+    result = runner.invoke(app, ["train", *common, "--init", str(tmp_path / "coco.pt")])
+    assert result.exit_code == 2 and "natops8" in result.output and "coco19" in result.output
