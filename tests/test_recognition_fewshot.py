@@ -285,6 +285,8 @@ def test_train_streams_user_errors_are_one_line_and_exit_2(streams: Path, tmp_pa
     fails(["--streams", str(mixed)], "b.npz", "layout")
     fails(["--streams", str(streams / "train"), "--data", "x.npz"], "either --data or --streams")
     fails(["--streams", str(streams / "train"), "--freeze-epochs", "2"], "--init")
+    fails(["--streams", str(streams / "train"), "--fps", "30"], "--fps: only with --data")
+    fails(["--data", "synthetic", "--classes", "a,b"], "--classes: only with --streams")
     fails(["--streams", str(streams / "train"), "--init", str(tmp_path / "none.pt")], "none.pt")
     fails(["--streams", str(mixed / "b.npz"), "--init", str(DRAPING_MODEL)], "b.npz")
 

@@ -238,6 +238,20 @@ def train(
 
     if (data is None) == (streams is None):
         raise ModelError(Issue("give either --data or --streams", field="--data"))
+    only = (
+        {"--fps": fps, "--layout": layout}
+        if streams is not None
+        else {
+            "--test-streams": test_streams,
+            "--classes": classes,
+            "--background": background,
+            "--window": window,
+        }
+    )
+    for option, value in only.items():
+        if value is not None:
+            other = "--data" if streams is not None else "--streams"
+            raise ModelError(Issue(f"only with {other}", field=option))
     base = GestureModel.load(init) if init is not None else None
     config = None
     if freeze_epochs is not None:
