@@ -582,6 +582,9 @@ steps per epoch) and no validation part; the 32-frame input of the MSRC-12 detec
 
 
 PER_ACTION = 3
+"""Training windows per labelled action of a stream, each ending at another random moment just
+after it: the streaming recogniser sees a gesture at every hop, and with one window per action
+a class learnt from a few performances often never fired on a held-out stream."""
 
 
 @dataclass(frozen=True)
@@ -649,6 +652,7 @@ class StreamExperiment:
 def _frame_rate(streams: Sequence[LabelledStream]) -> float:
     steps = np.concatenate([np.diff(s.recording.times) for s in streams])
     steps = steps[steps > 0]
+    # Streams of one frame each say nothing: take a camera's usual rate.
     return round(1.0 / float(np.median(steps)), 2) if len(steps) else 30.0
 
 
