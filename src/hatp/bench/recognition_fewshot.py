@@ -296,8 +296,8 @@ def markdown(r: dict[str, Any]) -> str:
             "",
             f"Base model: the six metaphoric gestures ({', '.join(p['base_gestures'])}) + "
             f"unknown, {p['base_train_windows']} windows of the training subjects, "
-            f"{p['base_train_seconds']} s on {p['threads']} thread(s) ({p['base_epochs_run']} "
-            "epochs). New gestures: the six iconic ones "
+            f"{p['base_train_seconds']} s (wall clock) on {p['threads']} thread(s) "
+            f"({p['base_epochs_run']} epochs). New gestures: the six iconic ones "
             f"({', '.join(p['new_gestures'])}); K windows each from the training subjects "
             "(plus K x 6 unknown windows), fine-tuned "
             f"({p['fine_tune']['epochs']} epochs, lr {p['fine_tune']['lr']}, head alone for "
@@ -323,6 +323,9 @@ def markdown(r: dict[str, Any]) -> str:
             "",
             f"Target: Top-1 >= {r['target']['top1']} with {r['target']['shots']} examples per "
             f"class (fine-tuned): {verdict}.",
+            "",
+            "Command: `hatp bench recognition --datasets '' --no-streams` (the few-shot part "
+            "alone; one thread).",
         ]
     )
 
