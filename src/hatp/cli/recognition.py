@@ -146,7 +146,8 @@ def train(
     ] = None,
     epochs: Annotated[int | None, typer.Option(help="Most epochs (default: the recipe's).")] = None,
     out: Annotated[
-        Path | None, typer.Option(help="Model file to write (default: out/DATA.pt).")
+        Path | None,
+        typer.Option(help="Model file to write (default: out/DATA.pt or out/STREAMS.pt)."),
     ] = None,
     test_subjects: Annotated[
         str | None, typer.Option(help="Held-out subject ids, comma separated.")
