@@ -296,9 +296,15 @@ def test_a_node_signalled_again_while_it_stops_still_exits_0() -> None:
 def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     tmp_path: Path,
 ) -> None:
+    from hatp.recognition.model import DRAPING_MODEL
+
     stream = DRAPING / "skeletons" / "synthetic_stream.npz"
+    # The user's model reaches the recogniser node (here a copy of the shipped one).
+    model = tmp_path / "my-model.pt"
+    model.write_bytes(DRAPING_MODEL.read_bytes())
     cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--skeletons", str(stream)]
     cmd += ["--speed", str(SPEED), "--no-live", "--gantt", str(tmp_path / "gantt.png")]
+    cmd += ["--model", str(model)]
     # Without the tests' OMP_NUM_THREADS: the recogniser node sets its own thread count.
     env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path, env=env)
@@ -309,6 +315,7 @@ def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     assert "0 gestures" not in recogniser and "gestures" in recogniser
     # Inference on one thread, as the node sets it.
     assert "(1 torch thread)" in recogniser
+    assert f"model {model}" in recogniser
     assert "frames sent" in (logs / "pose.log").read_text()
     served = (logs / "sim-cell.log").read_text()
     assert "executions served" in served and " 0 executions" not in served
@@ -359,3 +366,12 @@ def test_every_node_of_hatp_up_exits_0_when_up_is_stopped(
     assert "planner=planner node" in out, out
     if auth:
         assert f"listening for other computers on {extra}" in out, out
+
+
+def test_hatp_up_refuses_a_missing_model_in_one_line(tmp_path: Path) -> None:
+    cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--no-live"]
+    cmd += ["--model", str(tmp_path / "nope.pt")]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.strip().count("\n") == 0 and "nope.pt: no such model file" in done.stderr
+    assert "Traceback" not in done.stderr + done.stdout

@@ -621,7 +621,8 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
         bus_config = Ros2BusConfig(f"hatp_{ros_name(keys.cell)}_recogniser")
     else:
         bus_config = options.endpoints.config("recogniser", keys)
-    gesture_model = GestureModel.load(options.model or DRAPING_MODEL)
+    model_path = options.model or DRAPING_MODEL
+    gesture_model = GestureModel.load(model_path)
     stream_config = options.stream.config()
     # A model without a window and no --window: refused here, before the node starts.
     StreamingRecogniser(gesture_model, stream_config)
@@ -634,7 +635,8 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
         markers = "".join(f"; {t}: {r.stats.describe()}" for t, r in node.markers.items())
         return (
             f"recogniser: {node.frames} frames, {len(node.gestures)} gestures, "
-            f"{node.dropped} dropped ({torch.get_num_threads()} torch thread){markers}"
+            f"{node.dropped} dropped ({torch.get_num_threads()} torch thread){markers}; "
+            f"model {model_path}"
         )
 
     return _serve(console, "recogniser", bus_config, main, report)
@@ -947,6 +949,7 @@ class UpOptions:
         threads: Solver worker threads of the planner node and the central node's local
             planner.
         stream: The recogniser node's window, hop, threshold and coverage.
+        model: The recogniser node's gesture model (None: the shipped one).
         listen: More endpoints the central node listens on, for nodes on other computers
             (``hatp node pose --connect ...`` on a camera PC); beyond loopback only with
             ``auth`` or ``tls``.
@@ -970,6 +973,7 @@ class UpOptions:
     listen: tuple[str, ...] = ()
     threads: int = DEFAULT_THREADS
     stream: StreamOptions = field(default_factory=StreamOptions)
+    model: Path | None = None
 
 
 def up(
@@ -1028,6 +1032,9 @@ def up(
     threshold: ThresholdOpt = StreamOptions.threshold,
     min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
     max_gap: MaxGapOpt = StreamOptions.max_gap,
+    model: Annotated[
+        Path | None, typer.Option(help="The recogniser's gesture model (default: the shipped one).")
+    ] = None,
     gantt: GanttOpt = Path("out/up-gantt.png"),
     live: LiveOpt = True,
     log: LogOpt = False,
@@ -1055,6 +1062,7 @@ def up(
         ros2_topic=ros2_topic,
         threads=threads,
         stream=StreamOptions(window, hop, threshold, min_coverage, max_gap),
+        model=model,
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
     if not result.reached_goal:
@@ -1100,6 +1108,8 @@ def node_command(role: str, cell_dir: Path, endpoint: str, options: UpOptions) -
         cmd += ["--threads", str(options.threads)]
     if role == "recogniser":
         cmd += options.stream.args()
+        if options.model is not None:
+            cmd += ["--model", str(options.model)]
     if role == "recogniser" and options.ros2_topic is not None:
         cmd += ["--ros2-topic", options.ros2_topic]
     if role == "pose" and options.skeletons is not None:
@@ -1187,6 +1197,8 @@ def run_up(
         roles.append("recogniser")
     if options.skeletons is not None and options.video is not None:
         raise ModelError(Issue("give --skeletons or --video, not both", field="hatp up"))
+    if options.model is not None and not options.model.is_file():
+        raise ModelError(Issue(f"{options.model}: no such model file", field="--model"))
     if options.video is not None and not (POSE_ENV / "bin" / "python").exists():
         raise ModelError(Issue(f"--video needs {POSE_ENV}: run `make pose-env`", field="hatp up"))
     if options.ros2_topic is not None:
