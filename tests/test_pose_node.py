@@ -22,9 +22,12 @@ import numpy as np
 import pytest
 
 from hatp.nodes.pose import (
+    DEFAULT_MIN_KEY_JOINTS,
     KEY_JOINTS,
     LANDMARK_OF_JOINT,
     MEDIAPIPE_LANDMARKS,
+    convert_frame,
+    hidden_joints,
     landmarks_to_joints,
     layout_joint_name,
     missing_key_joints,
@@ -136,21 +139,63 @@ def test_bad_landmarks_are_refused() -> None:
         landmarks_to_joints(broken)
 
 
-def test_a_frame_is_dropped_only_when_key_joints_are_unseen() -> None:
+def test_an_unseen_landmark_is_missing_not_the_frame() -> None:
     landmarks = person_facing_camera()
-    assert missing_key_joints(landmarks) == ()
-    # An ankle out of the frame does not matter, a wrist does.
-    for name, vis in (("LEFT_ANKLE", 0.01), ("RIGHT_WRIST", 0.2)):
+    assert hidden_joints(landmarks) == ()
+    # An ankle out of the frame and an occluded wrist: those two joints go missing, nothing else.
+    for name, vis in (("LEFT_ANKLE", 0.01), ("RIGHT_WRIST", 0.37)):
         k = MEDIAPIPE_LANDMARKS.index(name)
         landmarks[k] = (*landmarks[k][:3], vis)
+    assert hidden_joints(landmarks) == ("r_wrist", "l_ankle")  # the layout's order
+    assert hidden_joints(landmarks, min_visibility=0.1) == ("l_ankle",)
+    assert hidden_joints(landmarks, min_visibility=0.0) == ()
+    assert hidden_joints([lm[:3] for lm in landmarks]) == ()  # no visibility: seen
+    joints, hidden = convert_frame(landmarks)
+    assert joints is not None and hidden == ("r_wrist", "l_ankle")
+    wrist, ankle = MEDIAPIPE33.index("r_wrist"), MEDIAPIPE33.index("l_ankle")
+    assert joints[wrist] == joints[ankle] == (None, None, None)
+    assert sum(j == (None, None, None) for j in joints) == 2
+    x, y, z, _ = landmarks[MEDIAPIPE_LANDMARKS.index("LEFT_WRIST")]
+    assert joints[MEDIAPIPE33.index("l_wrist")] == pytest.approx((-x, -y, z))
     assert missing_key_joints(landmarks) == ("r_wrist",)
-    assert missing_key_joints(landmarks, min_visibility=0.1) == ()
-    assert missing_key_joints(landmarks, min_visibility=0.0) == ()
-    without_visibility = [lm[:3] for lm in landmarks]
-    assert missing_key_joints(without_visibility) == ()
     assert set(KEY_JOINTS) <= set(MEDIAPIPE33.joints)
-    with pytest.raises(ValueError):
-        missing_key_joints(landmarks, key_joints=("l_hand",))
+
+
+def test_a_frame_is_dropped_only_when_too_few_key_joints_are_seen() -> None:
+    landmarks = person_facing_camera()
+    # The whole right arm and the left wrist hidden: 2 of the 6 key joints seen.
+    for name in ("RIGHT_SHOULDER", "RIGHT_ELBOW", "RIGHT_WRIST", "LEFT_WRIST"):
+        k = MEDIAPIPE_LANDMARKS.index(name)
+        landmarks[k] = (*landmarks[k][:3], 0.2)
+    assert DEFAULT_MIN_KEY_JOINTS == 3
+    joints, hidden = convert_frame(landmarks)
+    assert joints is None and len(hidden) == 4
+    kept, _ = convert_frame(landmarks, min_key_joints=2)
+    assert kept is not None and kept[MEDIAPIPE33.index("l_elbow")][0] is not None
+    everything, none_hidden = convert_frame(landmarks, min_visibility=0.0)
+    assert everything is not None and none_hidden == ()
+    left = ("l_shoulder", "l_elbow")
+    assert convert_frame(landmarks, key_joints=left, min_key_joints=2)[0] is not None
+    with pytest.raises(ValueError, match="l_hand"):
+        convert_frame(landmarks, key_joints=("l_hand",))
+    with pytest.raises(ValueError, match="min_key_joints"):
+        convert_frame(landmarks, min_key_joints=7)
+    with pytest.raises(ValueError, match="no joints"):
+        landmarks_to_joints(landmarks, hidden=("l_hand",))
+
+
+def test_a_frame_with_hidden_joints_reaches_the_recogniser_as_nan() -> None:
+    landmarks = person_facing_camera()
+    k = MEDIAPIPE_LANDMARKS.index("RIGHT_WRIST")
+    landmarks[k] = (*landmarks[k][:3], 0.1)
+    joints, _ = convert_frame(landmarks)
+    assert joints is not None
+    back = decode(encode(SkeletonFrame(0.5, "cam0", "mediapipe33", joints, 3)))
+    assert isinstance(back, SkeletonFrame)
+    # What the recogniser node does with a frame: None on the wire -> NaN, the rest as sent.
+    array = np.asarray(back.joints, dtype=np.float32)
+    assert np.isnan(array[MEDIAPIPE33.index("r_wrist")]).all()
+    assert np.isfinite(np.delete(array, MEDIAPIPE33.index("r_wrist"), axis=0)).all()
 
 
 def test_a_converted_frame_survives_the_wire_and_feeds_the_recogniser() -> None:
@@ -235,19 +280,34 @@ def test_node_reads_a_video_without_a_person(tmp_path: Path) -> None:
     done = run_node("--source", str(video), "--print", "--max-frames", "10")
     assert done.returncode == 0, done.stderr
     assert done.stdout == ""
-    assert "10 frames read, 0 published, 10 without a person" in done.stderr
+    assert "10 frames read, 0 published (0 with joints hidden), 10 without a person" in done.stderr
 
 
 @needs_pose_env
 def test_node_publishes_the_person_of_a_real_picture(tmp_path: Path) -> None:
     video = tmp_path / "astronaut.avi"
     make_video(video, 6, ASTRONAUT)
-    # Her wrists are out of the picture: the default threshold drops every frame ...
-    dropped = run_node("--source", str(video), "--print")
+    # Her wrists and her left elbow are out of the picture: by default they are missing from
+    # every frame, and the frames are published (both shoulders and an elbow are seen) ...
+    partial = run_node("--source", str(video), "--print")
+    assert partial.returncode == 0, partial.stderr
+    assert "6 frames read, 6 published (6 with joints hidden), 0 without a person" in partial.stderr
+    seen = [decode(line) for line in partial.stdout.splitlines()]
+    assert len(seen) == 6 and all(isinstance(f, SkeletonFrame) for f in seen)
+    first = seen[0]
+    assert isinstance(first, SkeletonFrame)
+    for joint in ("l_wrist", "r_wrist", "l_elbow"):
+        assert first.joints[MEDIAPIPE33.index(joint)] == (None, None, None)
+    for joint in ("nose", "l_shoulder", "r_shoulder", "r_elbow"):
+        assert None not in first.joints[MEDIAPIPE33.index(joint)]
+    # ... with four key joints required, none is ...
+    dropped = run_node("--source", str(video), "--print", "--min-key-joints", "4")
     assert dropped.returncode == 0, dropped.stderr
     assert dropped.stdout == ""
-    assert "6 frames read, 0 published, 0 without a person, 6 with key joints" in dropped.stderr
-    # ... and with none, every frame is a mediapipe33 skeleton stamped with the video's clock.
+    assert "6 frames read, 0 published (0 with joints hidden), 0 without a person, 6 dropped" in (
+        dropped.stderr
+    )
+    # ... and with no threshold, every frame is a whole skeleton stamped with the video's clock.
     kept = run_node("--source", str(video), "--print", "--min-visibility", "0")
     assert kept.returncode == 0, kept.stderr
     frames = [decode(line) for line in kept.stdout.splitlines()]

@@ -196,3 +196,91 @@ def test_center_is_accepted_as_well_as_centre(tmp_path: Path) -> None:
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+@pytest.mark.parametrize("name", ["coco19", "kinect_v1", "mediapipe33", "k4abt32"])
+def test_builtin_bodies_name_both_arms_and_the_legs(name: str) -> None:
+    layout = BUILTIN_LAYOUTS[name]
+    assert layout.part_names == ("left_arm", "right_arm", "legs")
+    left, right = layout.part("left_arm"), layout.part("right_arm")
+    assert layout.index("l_wrist") in left and layout.index("r_wrist") in right
+    assert all(layout.joints[j].startswith("l_") for j in left)
+    assert all(layout.joints[j].startswith("r_") for j in right)
+    assert {layout.index("l_knee"), layout.index("r_ankle")} <= set(layout.part("legs"))
+    # What preprocessing normalises with stays out of every part (the occlusion module's premise).
+    assert layout.lateral is not None
+    kept = set(layout.centre) | set(layout.lateral)
+    assert not kept & {j for _, part in layout.parts for j in part}
+
+
+def test_natops_parts_are_its_hands_and_a_layout_may_have_none() -> None:
+    natops = BUILTIN_LAYOUTS["natops8"]
+    assert natops.part_names == ("left_arm", "right_arm")
+    assert natops.index("l_elbow") not in natops.part("left_arm")  # half of the centre
+    with pytest.raises(ModelError, match=r"no body part 'legs'.*left_arm, right_arm"):
+        natops.part("legs")
+
+
+PARTS_YAML = (
+    GOOD_YAML
+    + """\
+parts:
+  left_arm: [l_hand]
+  upper: [neck, head]
+"""
+)
+
+
+def test_yaml_layout_parts_load_and_round_trip(tmp_path: Path) -> None:
+    path = tmp_path / "tiny.yaml"
+    path.write_text(PARTS_YAML)
+    layout = load_layout_yaml(path)
+    assert layout.parts == (("left_arm", (3,)), ("upper", (1, 2)))
+    from hatp.recognition.layouts import layout_from_dict
+
+    back = layout_from_dict(layout.to_dict())
+    assert back.parts == layout.parts
+    # A model file written before layouts had parts still loads, with none.
+    old = layout.to_dict()
+    del old["parts"]
+    assert layout_from_dict(old).parts == ()
+    assert load_layout_yaml(_layout_file(tmp_path, GOOD_YAML)).parts == ()
+
+
+def _layout_file(folder: Path, text: str) -> Path:
+    path = folder / "layout.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("text", "field", "line", "words"),
+    [
+        (
+            PARTS_YAML.replace("upper: [neck, head]", "upper: [neck, hed]"),
+            "parts.upper[1]",
+            8,
+            "hed",
+        ),
+        (
+            PARTS_YAML.replace("upper: [neck, head]", "upper: [neck, neck]"),
+            "parts.upper[1]",
+            8,
+            "twice",
+        ),
+        (PARTS_YAML.replace("[l_hand]", "[]"), "parts.left_arm", 7, "non-empty"),
+        (PARTS_YAML.replace("[l_hand]", "l_hand"), "parts.left_arm", 7, "list"),
+        (GOOD_YAML + "parts: [l_hand]\n", "parts", 6, "map part names"),
+        (GOOD_YAML.replace("centre: pelvis", "centre: belly"), "centre", 4, "belly"),
+    ],
+)
+def test_bad_parts_name_file_line_and_field(
+    tmp_path: Path, text: str, field: str, line: int, words: str
+) -> None:
+    path = _layout_file(tmp_path, text)
+    with pytest.raises(ModelError) as err:
+        load_layout_yaml(path)
+    issue = err.value.issues[0]
+    assert (issue.file, issue.line, issue.field) == (path, line, field)
+    assert words in issue.message
+    assert f"{path}:{line}: {field}: " in str(err.value)

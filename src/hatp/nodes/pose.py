@@ -23,19 +23,23 @@ would mirror the skeleton (a left arm on the side where a right arm belongs), wh
 could not undo; the half turn gives the convention of the synthetic training puppet and of the
 Kinect (camera looking along +z, y up, a person facing the camera has its left side at -x).
 
-Visibility. MediaPipe estimates every landmark, occluded or out-of-frame ones too; those estimates
-are plausible, whereas a hole (NaN) would also empty every joint the recogniser derives from it (a
-neck is the mean of both shoulders), so every value is kept. A frame is dropped whole only when one
-of the key joints (shoulders, elbows, wrists: the joints the draping gestures are made with) falls
-below ``min_visibility``; such frames and frames without a person are counted and logged at debug
-level, never published.
+Visibility. MediaPipe estimates every landmark, occluded or out-of-frame ones too, with a
+visibility in [0, 1]. A landmark less visible than ``min_visibility`` is published as missing
+(``null`` on the wire, NaN once the recogniser has it), the rest of the frame as seen: the
+recogniser classifies a window from the joints it has (per-joint coverage), and was trained with
+body parts hidden (occlusion augmentation), so one occluded wrist costs that wrist, not the frame.
+A frame is dropped whole only when it has no person, or when fewer than ``min_key_joints`` of the
+key joints (shoulders, elbows, wrists: the joints the draping gestures are made with) are seen:
+with less than half of them (default 3 of 6) no arm gesture can be told apart. The node counts
+frames read, published, published with some joints hidden, without a person and dropped, logs
+the counts when it ends, and each dropped frame at debug level (``-v``).
 
 Time stamps: a video file's frames are stamped ``index / fps`` (the video's own clock, so a file
 gives the same stream however fast it is processed); a camera's are stamped ``time.time()``.
 
 Only this module's :func:`run_pose` and :func:`main` need OpenCV and MediaPipe, and they import
-them when called: the conversion (:func:`landmarks_to_joints`, :func:`missing_key_joints`) works,
-and is tested, in the main environment.
+them when called: the conversion (:func:`landmarks_to_joints`, :func:`hidden_joints`,
+:func:`convert_frame`) works, and is tested, in the main environment.
 """
 
 from __future__ import annotations
@@ -47,7 +51,8 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -106,10 +111,17 @@ KEY_JOINTS: tuple[str, ...] = (
     "l_wrist",
     "r_wrist",
 )
-"""Joints (layout names) a frame needs to be seen for it to be published."""
+"""Joints (layout names) that decide whether a frame says anything about an arm gesture."""
 
 DEFAULT_MIN_VISIBILITY = 0.5
 """MediaPipe's own threshold for drawing a landmark as visible."""
+
+DEFAULT_MIN_KEY_JOINTS = 3
+"""Fewest key joints a published frame has seen: half of them (one whole arm, or both shoulders
+and an elbow); below that a frame is dropped."""
+
+Joint = tuple[float, float, float] | tuple[None, None, None]
+"""A published joint: metres, or three ``None`` where the camera did not see it."""
 
 DEFAULT_FPS = 30.0
 """Assumed when a video file does not say its frame rate."""
@@ -148,35 +160,97 @@ LANDMARK_OF_JOINT: tuple[int, ...] = _landmark_order()
 """For each joint of the ``mediapipe33`` layout, the index of its MediaPipe landmark."""
 
 
+@dataclass
+class PoseCounts:
+    """What became of the frames of a source.
+
+    Attributes:
+        read: Frames read.
+        published: Frames published (``partial`` of them with some joints hidden).
+        partial: Published frames with at least one joint missing.
+        nobody: Frames without a person.
+        dropped: Frames with a person but fewer key joints seen than the node needs.
+    """
+
+    read: int = 0
+    published: int = 0
+    partial: int = 0
+    nobody: int = 0
+    dropped: int = 0
+
+    def __str__(self) -> str:
+        return (
+            f"{self.read} frames read, {self.published} published ({self.partial} with joints "
+            f"hidden), {self.nobody} without a person, {self.dropped} dropped (too few key "
+            "joints seen)"
+        )
+
+
 class PoseError(RuntimeError):
     """The node cannot run: the source does not open, or the model would need a download."""
 
 
+def hidden_joints(
+    landmarks: Sequence[Sequence[float]], min_visibility: float = DEFAULT_MIN_VISIBILITY
+) -> tuple[str, ...]:
+    """The joints (layout names, in the layout's order) whose visibility is below
+    ``min_visibility``.
+
+    Args:
+        landmarks: 33 ``(x, y, z[, visibility])`` in MediaPipe's order; a landmark without a
+            visibility, or with a NaN one, counts as seen.
+        min_visibility: Threshold in [0, 1]; 0 hides nothing.
+
+    Raises:
+        ValueError: not 33 landmarks.
+    """
+    _check_count(landmarks)
+    out: list[str] = []
+    for joint, k in zip(MEDIAPIPE33.joints, LANDMARK_OF_JOINT, strict=True):
+        lm = landmarks[k]
+        # NaN compares false, so an unknown visibility is treated as seen, like a missing one.
+        if len(lm) > 3 and lm[3] < min_visibility:
+            out.append(joint)
+    return tuple(out)
+
+
 def landmarks_to_joints(
-    landmarks: Sequence[Sequence[float]],
-) -> tuple[tuple[float, float, float], ...]:
+    landmarks: Sequence[Sequence[float]], hidden: Collection[str] = ()
+) -> tuple[Joint, ...]:
     """MediaPipe world landmarks -> the joints of a ``mediapipe33`` skeleton frame.
 
     Args:
         landmarks: 33 ``(x, y, z[, visibility])`` in MediaPipe's order (metres, y down).
+        hidden: Layout joint names to publish as missing (:func:`hidden_joints`).
 
     Returns:
         One ``(x, y, z)`` per joint in the layout's order, as ``(-x, -y, z)``: y up, still
-        right-handed (see the module docstring); values are kept whatever their visibility.
+        right-handed (see the module docstring); ``(None, None, None)`` for a hidden joint.
 
     Raises:
-        ValueError: not 33 landmarks, or a landmark with fewer than 3 coordinates.
+        ValueError: not 33 landmarks, a landmark with fewer than 3 coordinates, or an unknown
+            joint in ``hidden``.
     """
-    if len(landmarks) != len(MEDIAPIPE_LANDMARKS):
-        raise ValueError(f"expected {len(MEDIAPIPE_LANDMARKS)} landmarks, got {len(landmarks)}")
-    joints: list[tuple[float, float, float]] = []
-    for k in LANDMARK_OF_JOINT:
+    _check_count(landmarks)
+    unknown = set(hidden) - set(MEDIAPIPE33.joints)
+    if unknown:
+        raise ValueError(f"layout {LAYOUT} has no joints {sorted(unknown)}")
+    joints: list[Joint] = []
+    for joint, k in zip(MEDIAPIPE33.joints, LANDMARK_OF_JOINT, strict=True):
         lm = landmarks[k]
         if len(lm) < 3:
             raise ValueError(f"landmark {MEDIAPIPE_LANDMARKS[k]} has {len(lm)} coordinates")
-        # A half turn about z, not a flip of y alone: a flip would mirror the body.
-        joints.append((-float(lm[0]), -float(lm[1]), float(lm[2])))
+        if joint in hidden:
+            joints.append((None, None, None))
+        else:
+            # A half turn about z, not a flip of y alone: a flip would mirror the body.
+            joints.append((-float(lm[0]), -float(lm[1]), float(lm[2])))
     return tuple(joints)
+
+
+def _check_count(landmarks: Sequence[Sequence[float]]) -> None:
+    if len(landmarks) != len(MEDIAPIPE_LANDMARKS):
+        raise ValueError(f"expected {len(MEDIAPIPE_LANDMARKS)} landmarks, got {len(landmarks)}")
 
 
 def missing_key_joints(
@@ -184,24 +258,53 @@ def missing_key_joints(
     min_visibility: float = DEFAULT_MIN_VISIBILITY,
     key_joints: Sequence[str] = KEY_JOINTS,
 ) -> tuple[str, ...]:
-    """The key joints whose visibility is below ``min_visibility`` (empty: publish the frame).
+    """The key joints whose visibility is below ``min_visibility``, in ``key_joints``' order.
 
     Args:
         landmarks: 33 ``(x, y, z[, visibility])`` in MediaPipe's order; a landmark without a
             visibility counts as seen.
-        min_visibility: Threshold in [0, 1]; 0 keeps every frame.
-        key_joints: Layout joint names that must be seen.
+        min_visibility: Threshold in [0, 1]; 0 hides nothing.
+        key_joints: Layout joint names.
 
     Raises:
         ValueError: a key joint the layout does not have.
     """
-    out: list[str] = []
-    for joint in key_joints:
-        lm = landmarks[LANDMARK_OF_JOINT[MEDIAPIPE33.index(joint)]]
-        # NaN compares false, so an unknown visibility is treated as seen, like a missing one.
-        if len(lm) > 3 and lm[3] < min_visibility:
-            out.append(joint)
-    return tuple(out)
+    unknown = [j for j in key_joints if j not in MEDIAPIPE33.joints]
+    if unknown:
+        raise ValueError(f"layout {LAYOUT} has no key joints {unknown}")
+    hidden = set(hidden_joints(landmarks, min_visibility))
+    return tuple(j for j in key_joints if j in hidden)
+
+
+def convert_frame(
+    landmarks: Sequence[Sequence[float]],
+    min_visibility: float = DEFAULT_MIN_VISIBILITY,
+    key_joints: Sequence[str] = KEY_JOINTS,
+    min_key_joints: int = DEFAULT_MIN_KEY_JOINTS,
+) -> tuple[tuple[Joint, ...] | None, tuple[str, ...]]:
+    """One person's landmarks -> the frame to publish, and the joints hidden in it.
+
+    Args:
+        landmarks: 33 ``(x, y, z[, visibility])`` in MediaPipe's order.
+        min_visibility: A landmark less visible than this is published as missing.
+        key_joints: The joints that decide whether the frame is worth publishing.
+        min_key_joints: Fewest of ``key_joints`` that must be seen; 0 publishes every frame.
+
+    Returns:
+        The joints (:func:`landmarks_to_joints`), ``None`` where fewer than ``min_key_joints``
+        key joints are seen (the frame is dropped), and the hidden joints' names.
+
+    Raises:
+        ValueError: bad landmarks, an unknown key joint, or ``min_key_joints`` outside
+            ``0..len(key_joints)``.
+    """
+    unseen = missing_key_joints(landmarks, min_visibility, key_joints)
+    if not 0 <= min_key_joints <= len(key_joints):
+        raise ValueError(f"min_key_joints must be 0..{len(key_joints)}, not {min_key_joints}")
+    hidden = hidden_joints(landmarks, min_visibility)
+    if len(key_joints) - len(unseen) < min_key_joints:
+        return None, hidden
+    return landmarks_to_joints(landmarks, hidden), hidden
 
 
 def _is_live(source: str | int) -> bool:
@@ -233,10 +336,11 @@ def run_pose(
     *,
     min_visibility: float = DEFAULT_MIN_VISIBILITY,
     key_joints: Sequence[str] = KEY_JOINTS,
+    min_key_joints: int = DEFAULT_MIN_KEY_JOINTS,
     model_complexity: int = 1,
     realtime: bool = False,
     stop: threading.Event | None = None,
-) -> int:
+) -> PoseCounts:
     """Estimate the 3D pose in every frame of ``source`` and publish the skeletons.
 
     Args:
@@ -245,18 +349,21 @@ def run_pose(
         camera: Camera name put in the frames.
         max_frames: Stop after this many frames read (published or not); ``None``: to the end
             of the video, or until ``stop`` for a camera.
-        min_visibility: A frame whose key joints are less visible than this is dropped.
-        key_joints: The joints that decide that (layout names).
+        min_visibility: A landmark less visible than this is published as missing.
+        key_joints: The joints that decide whether a frame is published (layout names).
+        min_key_joints: Fewest key joints seen for a frame to be published
+            (:func:`convert_frame`).
         model_complexity: MediaPipe's pose landmark model; only 1 ships in the wheel.
         realtime: Pace a video file at its frame rate (a camera paces itself).
         stop: Set from another thread (a signal handler) to end the loop after the current frame.
 
     Returns:
-        The number of frames published.
+        How many frames were read, published, and not.
 
     Raises:
         PoseError: MediaPipe or OpenCV is not installed, the source does not open, or the model
             is not in the wheel.
+        ValueError: an unknown key joint, or ``min_key_joints`` out of range.
     """
     try:
         import cv2
@@ -271,8 +378,8 @@ def run_pose(
         raise PoseError(f"no video file {source!r}")
     _check_model(Path(mp.__file__).parent, model_complexity)
     _check_landmark_names([lm.name for lm in mp.solutions.pose.PoseLandmark])
-    for joint in key_joints:
-        MEDIAPIPE33.index(joint)  # a typo in a key joint must fail now, not on the first person
+    # A typo in a key joint, or an impossible count, must fail now, not on the first person.
+    convert_frame([(0.0, 0.0, 0.0)] * len(MEDIAPIPE_LANDMARKS), 0.0, key_joints, min_key_joints)
 
     capture: Any = cv2.VideoCapture(source)
     if not capture.isOpened():
@@ -282,7 +389,7 @@ def run_pose(
         log.warning("%s does not say its frame rate; assuming %g fps", source, DEFAULT_FPS)
         fps = DEFAULT_FPS
 
-    read = published = nobody = unseen = 0
+    counts = PoseCounts()
     try:
         with mp.solutions.pose.Pose(
             static_image_mode=False,
@@ -292,12 +399,12 @@ def run_pose(
         ) as pose:
             # After the model has loaded (a second or so), or pacing would start behind.
             started = time.monotonic()
-            while (max_frames is None or read < max_frames) and not (stop and stop.is_set()):
+            while (max_frames is None or counts.read < max_frames) and not (stop and stop.is_set()):
                 ok, image = capture.read()
                 if not ok:
                     break
-                index = read
-                read += 1
+                index = counts.read
+                counts.read += 1
                 stamp = time.time() if live else index / fps
                 if realtime and not live:
                     delay = started + stamp - time.monotonic()
@@ -308,28 +415,24 @@ def run_pose(
                 result = pose.process(rgb)
                 world = result.pose_world_landmarks
                 if world is None:
-                    nobody += 1
+                    counts.nobody += 1
                     log.debug("frame %d: no person", index)
                     continue
                 landmarks = [(p.x, p.y, p.z, p.visibility) for p in world.landmark]
-                hidden = missing_key_joints(landmarks, min_visibility, key_joints)
-                if hidden:
-                    unseen += 1
-                    log.debug("frame %d: key joints not seen: %s", index, ", ".join(hidden))
+                joints, hidden = convert_frame(
+                    landmarks, min_visibility, key_joints, min_key_joints
+                )
+                if joints is None:
+                    counts.dropped += 1
+                    log.debug("frame %d: too few key joints seen, hidden: %s", index, hidden)
                     continue
-                publish(SkeletonFrame(stamp, camera, LAYOUT, landmarks_to_joints(landmarks), index))
-                published += 1
+                publish(SkeletonFrame(stamp, camera, LAYOUT, joints, index))
+                counts.published += 1
+                counts.partial += bool(hidden)
     finally:
         capture.release()
-    log.info(
-        "%s: %d frames read, %d published, %d without a person, %d with key joints unseen",
-        source,
-        read,
-        published,
-        nobody,
-        unseen,
-    )
-    return published
+    log.info("%s: %s", source, counts)
+    return counts
 
 
 def _parse_source(text: str) -> str | int:
@@ -374,7 +477,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--min-visibility",
         type=float,
         default=DEFAULT_MIN_VISIBILITY,
-        help="drop frames whose shoulders, elbows or wrists are less visible (0: keep all)",
+        help="publish a landmark less visible than this as missing (default "
+        f"{DEFAULT_MIN_VISIBILITY}; 0: every landmark as seen)",
+    )
+    p.add_argument(
+        "--min-key-joints",
+        type=int,
+        default=DEFAULT_MIN_KEY_JOINTS,
+        help="drop a frame with fewer of the shoulders, elbows and wrists seen (0..6, default "
+        f"{DEFAULT_MIN_KEY_JOINTS}; 0: publish every frame with a person)",
     )
     p.add_argument("--realtime", action="store_true", help="pace a video file at its frame rate")
     p.add_argument(
@@ -414,6 +525,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "camera": args.camera,
         "max_frames": args.max_frames,
         "min_visibility": args.min_visibility,
+        "min_key_joints": args.min_key_joints,
         "realtime": args.realtime,
         "stop": stop,
     }

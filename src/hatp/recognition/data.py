@@ -42,6 +42,7 @@ from numpy.typing import NDArray
 
 from hatp.errors import Issue, ModelError
 from hatp.recognition.layouts import Layout
+from hatp.recognition.occlusion import OcclusionConfig, occlude
 
 FloatArray = NDArray[np.float32]
 SplitName = Literal["subject", "given"]
@@ -507,6 +508,9 @@ class AugmentConfig:
         crop: Keep a random sub-interval of at least ``1 - crop`` of the time span (speed, timing).
         warp: Strength of a smooth monotone time warp, below 1/pi keeps it monotone (tempo changes).
         joint_dropout: Probability that a joint is missing over a random stretch (occlusion).
+        occlusion: Body parts hidden in whole sequences (an arm behind the body, legs behind a
+            table; :mod:`hatp.recognition.occlusion`); ``None``, the default, hides none. Applied
+            last, and drawn from the generator only when set, so runs without it are unchanged.
     """
 
     yaw_deg: float = 30.0
@@ -515,6 +519,7 @@ class AugmentConfig:
     crop: float = 0.15
     warp: float = 0.2
     joint_dropout: float = 0.05
+    occlusion: OcclusionConfig | None = None
 
 
 def _rotation(angles: torch.Tensor) -> torch.Tensor:
@@ -568,6 +573,8 @@ def augment(
         frame = torch.arange(t).view(1, t, 1)
         gone = dropped & (frame >= first) & (frame < first + length)
         y = y.masked_fill(gone.unsqueeze(-1), math.nan)
+    if config.occlusion is not None and config.occlusion.p > 0:
+        y = occlude(y, config.occlusion, generator)
     return y
 
 

@@ -11,6 +11,9 @@ writing a layout, not code. Users add one in YAML::
     centre: pelvis            # (or center:) one joint, or a list whose mean is the centre
     lateral: [r_shoulder, l_shoulder]   # optional: right then left, for view normalisation
     vertical: y-up            # optional: the axis pointing up, default y-up
+    parts:                    # optional: body parts that can be hidden together (occlusion)
+      left_arm: [l_elbow, l_wrist]
+      right_arm: [r_elbow, r_wrist]
 
 ``vertical`` is ``x-up``, ``y-up``, ``z-up``, or ``-down`` for data whose axis points down (a
 camera's optical frame is ``y-down``); also ``{axis: 1, sign: -1}``, or the axis's index alone
@@ -18,6 +21,13 @@ camera's optical frame is ``y-down``); also ``{axis: 1, sign: -1}``, or the axis
 ``(x, y, z) -> (-x, -y, z)``, as :func:`hatp.recognition.retarget.from_optical` does) before the
 network sees them, so that the axis points up and the frame stays right-handed (flipping one axis
 would mirror the body).
+
+``parts`` names groups of joints that an occlusion hides together (an arm behind the body, legs
+behind a table): occlusion augmentation hides them in training (:mod:`hatp.recognition.occlusion`)
+and the occlusion benchmark hides them in testing. The built-in layouts' parts are ``left_arm``,
+``right_arm`` (elbow to fingers) and ``legs`` (knees to feet) where the layout has those joints.
+The shoulders and hips are in no part: they carry the body centre, the lateral axis and the
+scale, and stay in sight when an arm or the legs do not.
 """
 
 from __future__ import annotations
@@ -53,6 +63,8 @@ class Layout:
         vertical: Index of the vertical coordinate axis.
         vertical_sign: ``1`` where that axis points up, ``-1`` where it points down.
         description: Where the layout comes from.
+        parts: Named body parts, each a tuple of joint indices, in the file's order (module
+            docstring); empty where the layout names none.
     """
 
     name: str
@@ -63,11 +75,35 @@ class Layout:
     vertical: int = 1
     vertical_sign: int = 1
     description: str = field(default="", compare=False)
+    # Not compared: parts change what can be hidden, not what the network's input means.
+    parts: tuple[tuple[str, tuple[int, ...]], ...] = field(default=(), compare=False)
 
     @property
     def num_joints(self) -> int:
         """Number of keypoints ``V``."""
         return len(self.joints)
+
+    @property
+    def part_names(self) -> tuple[str, ...]:
+        """The names of the layout's body parts."""
+        return tuple(name for name, _ in self.parts)
+
+    def part(self, name: str) -> tuple[int, ...]:
+        """Joint indices of body part ``name``.
+
+        Raises:
+            ModelError: the layout has no such part (its parts named).
+        """
+        for part, joints in self.parts:
+            if part == name:
+                return joints
+        known = ", ".join(self.part_names) or "none"
+        raise ModelError(
+            Issue(
+                f"layout {self.name!r} has no body part {name!r} (its parts: {known})",
+                field="parts",
+            )
+        )
 
     def index(self, joint: str) -> int:
         """Index of ``joint``; raises :class:`KeyError` for an unknown name."""
@@ -122,6 +158,7 @@ class Layout:
                 self.vertical if self.vertical_sign > 0 else f"{AXES[self.vertical]}-down"
             ),
             "description": self.description,
+            "parts": {name: [self.joints[j] for j in joints] for name, joints in self.parts},
         }
 
 
@@ -130,15 +167,18 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
 
     Args:
         data: Mapping with ``name``, ``joints``, ``bones``, ``centre`` and optionally ``lateral``,
-            ``vertical``, ``description``.
+            ``vertical``, ``description``, ``parts``.
         source: File the data came from, named in errors.
 
     Raises:
-        ModelError: Naming the file and the offending field.
+        ModelError: Naming the file, the line (where the data was read from YAML) and the
+            offending field.
     """
 
-    def fail(message: str, fld: str) -> ModelError:
-        return ModelError(Issue(message, file=source, field=fld))
+    def fail(message: str, fld: str, line: int | None = None) -> ModelError:
+        if line is None:
+            line = _line(data, fld.split("[")[0].split(".")[0])
+        return ModelError(Issue(message, file=source, line=line, field=fld))
 
     if not isinstance(data, Mapping):
         raise fail("a layout must be a mapping", "layout")
@@ -189,6 +229,7 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
         lateral = (joint_index(raw_lateral[0], "lateral"), joint_index(raw_lateral[1], "lateral"))
     vertical, vertical_sign = _vertical(data.get("vertical", 1), fail)
     description = data.get("description", "")
+    parts = _parts(data.get("parts"), index, fail)
     layout = Layout(
         name=name,
         joints=tuple(joints),
@@ -198,6 +239,7 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
         vertical=vertical,
         vertical_sign=vertical_sign,
         description=str(description),
+        parts=parts,
     )
     unreachable = [layout.joints[v] for v, p in enumerate(layout.parents()) if p < 0]
     if unreachable:
@@ -208,6 +250,47 @@ def layout_from_dict(data: Mapping[str, Any], source: Path | str | None = None) 
 
 
 AXES = "xyz"
+
+
+def _line(container: object, key: str | int) -> int | None:
+    """Where ``key`` of a mapping or item of a sequence read by :func:`load_yaml` is (its
+    ``lines``); ``None`` for plain data."""
+    lines = getattr(container, "lines", None)
+    if isinstance(lines, dict):
+        found = lines.get(key)
+        return found if isinstance(found, int) else getattr(container, "line", None)
+    if isinstance(lines, list) and isinstance(key, int) and 0 <= key < len(lines):
+        line = lines[key]
+        return line if isinstance(line, int) else None
+    return getattr(container, "line", None)
+
+
+def _parts(
+    raw: object, index: Mapping[str, int], fail: Callable[[str, str, int | None], ModelError]
+) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    """The ``parts`` entry: a mapping of part names to non-empty lists of joint names."""
+    if raw is None:
+        return ()
+    if not isinstance(raw, Mapping):
+        raise fail("must map part names to lists of joint names", "parts", None)
+    parts: list[tuple[str, tuple[int, ...]]] = []
+    for name, joints in raw.items():
+        fld, line = f"parts.{name}", _line(raw, name)
+        if not isinstance(name, str) or not name:
+            raise fail("a part name must be a non-empty name", "parts", line)
+        if not isinstance(joints, list) or not joints:
+            raise fail("must be a non-empty list of joint names", fld, line)
+        found: list[int] = []
+        for k, joint in enumerate(joints):
+            if not isinstance(joint, str) or joint not in index:
+                raise fail(f"unknown joint {joint!r}", f"{fld}[{k}]", _line(joints, k) or line)
+            if index[joint] in found:
+                raise fail(
+                    f"joint {joint!r} is listed twice", f"{fld}[{k}]", _line(joints, k) or line
+                )
+            found.append(index[joint])
+        parts.append((name, tuple(found)))
+    return tuple(parts)
 
 
 def _vertical(value: object, fail: Callable[[str, str], ModelError]) -> tuple[int, int]:
@@ -250,9 +333,16 @@ def load_layout_yaml(path: Path | str) -> Layout:
 
 
 def _builtin(
-    name: str, joints: str, bones: str, centre: str, lateral: str | None, description: str
+    name: str,
+    joints: str,
+    bones: str,
+    centre: str,
+    lateral: str | None,
+    description: str,
+    parts: Mapping[str, str] | None = None,
 ) -> Layout:
-    """A layout from compact text: joints separated by spaces, bones as ``a-b`` pairs."""
+    """A layout from compact text: joints separated by spaces, bones as ``a-b`` pairs, each
+    part's joints separated by spaces."""
     return layout_from_dict(
         {
             "name": name,
@@ -261,6 +351,7 @@ def _builtin(
             "centre": centre.split(),
             "lateral": None if lateral is None else lateral.split(),
             "description": description,
+            "parts": None if parts is None else {k: v.split() for k, v in parts.items()},
         }
     )
 
@@ -275,6 +366,11 @@ COCO19 = _builtin(
     "pelvis",
     "r_shoulder l_shoulder",
     "19 keypoints in CMU Panoptic order (MeTRAbs 'coco_19'), used by the reference paper",
+    {
+        "left_arm": "l_elbow l_wrist",
+        "right_arm": "r_elbow r_wrist",
+        "legs": "l_knee l_ankle r_knee r_ankle",
+    },
 )
 
 KINECT_V1 = _builtin(
@@ -289,6 +385,11 @@ KINECT_V1 = _builtin(
     "hip_centre",
     "r_shoulder l_shoulder",
     "Kinect SDK v1, 20 joints (MSRC-12; MSR Action3D is reordered into it by its loader)",
+    {
+        "left_arm": "l_elbow l_wrist l_hand",
+        "right_arm": "r_elbow r_wrist r_hand",
+        "legs": "l_knee l_ankle l_foot r_knee r_ankle r_foot",
+    },
 )
 
 NATOPS8 = _builtin(
@@ -300,6 +401,8 @@ NATOPS8 = _builtin(
     "l_elbow r_elbow",
     "r_elbow l_elbow",
     "NATOPS (UEA archive) 8 upper-limb points; the left-right elbow edge joins the two arms",
+    # The elbows are the centre: an arm is its hand.
+    {"left_arm": "l_wrist l_hand_tip l_thumb", "right_arm": "r_wrist r_hand_tip r_thumb"},
 )
 
 MEDIAPIPE33 = _builtin(
@@ -322,6 +425,11 @@ MEDIAPIPE33 = _builtin(
     "l_hip r_hip",
     "r_shoulder l_shoulder",
     "MediaPipe Pose, 33 landmarks (world landmarks; flip y so that it points up)",
+    {
+        "left_arm": "l_elbow l_wrist l_pinky l_index l_thumb",
+        "right_arm": "r_elbow r_wrist r_pinky r_index r_thumb",
+        "legs": "l_knee r_knee l_ankle r_ankle l_heel r_heel l_foot_index r_foot_index",
+    },
 )
 
 K4ABT32 = _builtin(
@@ -343,6 +451,11 @@ K4ABT32 = _builtin(
     "Azure Kinect Body Tracking SDK, 32 joints (K4ABT); the SDK and the ROS driver give them in "
     "the depth camera's optical frame (y down), hatp turns them y up as they come in "
     "(hatp.recognition.retarget.from_optical)",
+    {
+        "left_arm": "l_elbow l_wrist l_hand l_hand_tip l_thumb",
+        "right_arm": "r_elbow r_wrist r_hand r_hand_tip r_thumb",
+        "legs": "l_knee l_ankle l_foot r_knee r_ankle r_foot",
+    },
 )
 
 BUILTIN_LAYOUTS: Mapping[str, Layout] = MappingProxyType(
