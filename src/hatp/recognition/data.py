@@ -574,7 +574,7 @@ def augment(
         gone = dropped & (frame >= first) & (frame < first + length)
         y = y.masked_fill(gone.unsqueeze(-1), math.nan)
     if config.occlusion is not None and config.occlusion.p > 0:
-        y = occlude(y, config.occlusion, generator)
+        y = occlude(y, config.occlusion, generator, reference=x)
     return y
 
 

@@ -10,10 +10,14 @@ interpolates a joint's short gaps, and leaves a joint that is missing in the who
 the network turns NaN into a zero position with a zero "seen" channel
 (:meth:`hatp.recognition.model.STGCN.streams`). A body part hidden in the whole window is
 therefore a set of joints that are NaN in every frame of the preprocessed input, and that is what
-:func:`occlude` makes of a training batch. Hiding them after preprocessing instead of before is
-the same input because the parts (:attr:`hatp.recognition.layouts.Layout.parts`) leave out the
-joints that preprocessing normalises with: the body centre, the lateral pair (shoulders) and
-most bones of the median bone length.
+:func:`occlude` makes of a training batch. Preprocessing also normalises with the body centre,
+the lateral pair (view) and the median bone length (scale). The parts
+(:attr:`hatp.recognition.layouts.Layout.parts`) leave out the centre and lateral joints, so those
+come out the same; the median bone length does not (hiding the legs of ``coco19`` leaves shorter
+bones, and the body looks 1.4 times larger), so :func:`occlude` divides each occluded sequence by
+the median length of the bones it has left, as preprocessing the hidden sequence would. The
+augmentation's other changes are linear in the positions, so occluding after them is occluding
+before them.
 
 Test-time hiding (:func:`hide_in_dataset`, :func:`hide_in_stream`) works on raw joints, before
 preprocessing, as a pose node would publish them.
@@ -49,6 +53,10 @@ class OcclusionConfig:
             exactly one part.
         layout: The layout the indices belong to, named in errors.
         num_joints: Its joint count; a batch with another count is refused.
+        bones: Its bones, as joint index pairs: what the median bone length is taken over.
+        rescale: Divide an occluded sequence by the median length of its remaining bones (the
+            inputs were preprocessed with ``scale``, the default); ``False`` for inputs that
+            were not.
 
     Raises:
         ModelError: ``p`` outside [0, 1], a negative ``extra_joints``, no parts, or a joint index
@@ -60,6 +68,8 @@ class OcclusionConfig:
     extra_joints: int = 0
     layout: str = ""
     num_joints: int = 0
+    bones: tuple[tuple[int, int], ...] = ()
+    rescale: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.p <= 1.0:
@@ -75,7 +85,8 @@ class OcclusionConfig:
                     field="occlusion.parts",
                 )
             )
-        if any(not 0 <= j < self.num_joints for part in self.parts for j in part):
+        joints = [j for part in self.parts for j in part] + [j for b in self.bones for j in b]
+        if any(not 0 <= j < self.num_joints for j in joints):
             raise ModelError(
                 Issue(
                     f"a part's joint is outside layout {self.layout!r} ({self.num_joints} joints)",
@@ -90,6 +101,7 @@ class OcclusionConfig:
         p: float,
         extra_joints: int = 0,
         parts: tuple[str, ...] | None = None,
+        rescale: bool = True,
     ) -> OcclusionConfig:
         """Hide ``layout``'s body parts (all of them, or those named in ``parts``).
 
@@ -103,13 +115,28 @@ class OcclusionConfig:
             extra_joints=extra_joints,
             layout=layout.name,
             num_joints=layout.num_joints,
+            bones=layout.bones,
+            rescale=rescale,
         )
 
 
-def occlude(x: torch.Tensor, config: OcclusionConfig, generator: torch.Generator) -> torch.Tensor:
+def occlude(
+    x: torch.Tensor,
+    config: OcclusionConfig,
+    generator: torch.Generator,
+    reference: torch.Tensor | None = None,
+) -> torch.Tensor:
     """A copy of a preprocessed batch ``(N, T, V, 3)`` with, in each sequence drawn with
     probability ``config.p``, one body part (and up to ``extra_joints`` other joints) NaN in
-    every frame.
+    every frame, and the sequence rescaled as preprocessing would have (module docstring).
+
+    Args:
+        x: The batch.
+        config: What to hide.
+        generator: Source of randomness.
+        reference: The batch as preprocessing made it, before linear changes (rotation,
+            scaling, time warp) made ``x`` of it: the median bone lengths are taken there, as
+            preprocessing took them; default ``x``.
 
     Raises:
         ModelError: the batch's joint count is not the layout's.
@@ -136,7 +163,26 @@ def occlude(x: torch.Tensor, config: OcclusionConfig, generator: torch.Generator
         # The `count` joints with the lowest random keys: a random subset of that size.
         rank = torch.rand(n, v, generator=generator).argsort(dim=1).argsort(dim=1)
         hidden |= (rank < count) & hit.unsqueeze(1)
-    return x.masked_fill(hidden.view(n, 1, v, 1), float("nan"))
+    out = x.masked_fill(hidden.view(n, 1, v, 1), float("nan"))
+    if config.rescale and config.bones and bool(hit.any()):
+        out = out / _scale_left(x if reference is None else reference, hidden, config.bones)
+    return out
+
+
+def _scale_left(
+    x: torch.Tensor, hidden: torch.Tensor, bones: tuple[tuple[int, int], ...]
+) -> torch.Tensor:
+    """Per sequence, the median length of the bones between joints not ``hidden``, over all
+    frames, relative to that of all bones (1 for a sequence with nothing hidden, or none left):
+    ``(N, 1, 1, 1)``."""
+    import torch
+
+    a, b = (torch.tensor(ends) for ends in zip(*bones, strict=True))
+    lengths = (x[:, :, a] - x[:, :, b]).norm(dim=-1)  # (N, T, B); NaN where a joint is missing
+    left = lengths.masked_fill((hidden[:, a] | hidden[:, b]).unsqueeze(1), float("nan"))
+    ratio = _nanmedian(left.flatten(1)) / _nanmedian(lengths.flatten(1))
+    ok = torch.isfinite(ratio) & (ratio > 1e-6)
+    return torch.where(ok, ratio, torch.ones_like(ratio)).view(-1, 1, 1, 1)
 
 
 def part_joints(layout: Layout, part: str | None) -> tuple[int, ...]:
@@ -174,3 +220,16 @@ def hide_in_dataset(ds: SkeletonDataset, layout: Layout, part: str | None) -> Sk
         ModelError: the layout has no such part, or does not fit the data.
     """
     return replace(ds, X=hide_in_stream(ds.X, layout, part))
+
+
+def _nanmedian(x: torch.Tensor) -> torch.Tensor:
+    """Median of each row's finite values, the mean of the two middle ones for an even count
+    (numpy's, which preprocessing uses; torch's is the lower one); NaN for a row without any."""
+    import torch
+
+    ordered = x.sort(dim=1).values  # NaN sorts last
+    count = torch.isfinite(x).sum(dim=1, keepdim=True)
+    lo = ((count - 1) // 2).clamp(min=0)
+    hi = (count // 2).clamp(max=x.shape[1] - 1)
+    middle = (ordered.gather(1, lo) + ordered.gather(1, hi)) / 2
+    return torch.where(count > 0, middle, torch.full_like(middle, float("nan"))).squeeze(1)
