@@ -14,6 +14,7 @@ Command modules import only Typer, Rich and hatp's light modules at import time;
 - ``hatp.cli.nodes``: ``node central|planner|sim-cell|recogniser|pose|ros2``, ``up``
 - ``hatp.cli.ros2``: ``node fake-robot``
 - ``hatp.cli.recognition``: ``train``, ``evaluate``, ``synth-stream``, ``recognise``
+- ``hatp.cli.record``: ``record`` (a video or a camera -> a skeleton stream, MediaPipe env)
 - ``hatp.cli.bags``: ``import-bag``
 - ``hatp.cli.importers``: ``import hrc-alb|csv`` (scheduling-only cells from task tables)
 - ``hatp.cli.bench``: ``bench planning|cell|transport|recognition``
@@ -36,6 +37,7 @@ from hatp.cli import (
     nodes,
     plan,
     recognition,
+    record,
     ros2,
     run,
     serve,
@@ -85,6 +87,7 @@ COMMANDS: tuple[tuple[typer.Typer, str, Callable[..., Any]], ...] = (
     (app, "evaluate", recognition.evaluate),
     (app, "synth-stream", recognition.synth_stream),
     (app, "recognise", recognition.recognise),
+    (app, "record", record.record),
     (app, "import-bag", bags.import_bag),
     (import_app, "hrc-alb", importers.hrc_alb),
     (import_app, "csv", importers.csv),
