@@ -31,6 +31,7 @@ from typing import Any
 from hatp.bench.common import markdown_table, write_results
 from hatp.errors import ModelError
 from hatp.recognition.data import AugmentConfig, SkeletonDataset
+from hatp.recognition.events import Action, LabelledStream
 from hatp.recognition.layouts import Layout
 from hatp.recognition.occlusion import OcclusionConfig, hide_in_dataset, hide_in_stream
 from hatp.recognition.train import TrainConfig
@@ -41,8 +42,11 @@ OCCLUSION_EXTRA_JOINTS = 2
 """Most other joints hidden with the part."""
 HIDDEN: tuple[str | None, ...] = (None, "left_arm", "right_arm", "legs")
 """What is hidden at test time: nothing, then each body part."""
-SYNTHETIC_STREAMS = 8
+SYNTHETIC_STREAMS = 4
 """Synthetic test streams (every gesture once, and the unknown motions, each)."""
+MSRC12_STREAMS = 4
+"""MSRC-12 held-out streams for event F1: the streaming recogniser runs over each once per hidden
+part and training, the benchmark's largest cost."""
 
 
 def _label(part: str | None) -> str:
@@ -202,26 +206,35 @@ def msrc12_occlusion(
     }
 
 
-def synthetic_occlusion(train_s: float, seed: int = 0) -> dict[str, Any]:
-    """The synthetic draping gestures: Top-1 on held-out subjects, event F1 on
-    :data:`SYNTHETIC_STREAMS` streams of new performers."""
-    from hatp.recognition.data import split_indices
-    from hatp.recognition.datasets import load_dataset
-    from hatp.recognition.events import Action, LabelledStream
-    from hatp.recognition.layouts import COCO19
+def synthetic_streams(count: int = SYNTHETIC_STREAMS) -> list[LabelledStream]:
+    """``count`` synthetic streams of new performers (seeds 1000, 1001, ...), each performing
+    every gesture and unknown motion once, in a different order."""
     from hatp.recognition.synthetic import GESTURES, UNKNOWN_MOTIONS, example_recording
-    from hatp.recognition.train import RECIPES
 
-    ds = load_dataset("synthetic")
-    fit_idx, test_idx, held = split_indices(ds, "subject")
     script = (*GESTURES, *UNKNOWN_MOTIONS)
     streams = []
-    for k in range(SYNTHETIC_STREAMS):
+    for k in range(count):
         # A different order each time, so no gesture always follows the same one.
         order = [script[(i * 5 + k) % len(script)] for i in range(len(script))]
         rec = example_recording(order, 1000 + k)
         actions = tuple(Action(n, s, e) for n, s, e in rec.segments)
         streams.append(LabelledStream(f"synthetic-{k}", rec, actions))
+    return streams
+
+
+def synthetic_occlusion(
+    train_s: float, seed: int = 0, streams: int = SYNTHETIC_STREAMS
+) -> dict[str, Any]:
+    """The synthetic draping gestures: Top-1 on held-out subjects, event F1 on ``streams``
+    streams of new performers (:func:`synthetic_streams`)."""
+    from hatp.recognition.data import split_indices
+    from hatp.recognition.datasets import load_dataset
+    from hatp.recognition.layouts import COCO19
+    from hatp.recognition.train import RECIPES
+
+    ds = load_dataset("synthetic")
+    fit_idx, test_idx, held = split_indices(ds, "subject")
+    labelled = synthetic_streams(streams)
     runs: dict[str, Any] = {}
     for occlusion in (False, True):
         name = "occlusion" if occlusion else "plain"
@@ -236,23 +249,35 @@ def synthetic_occlusion(train_s: float, seed: int = 0) -> dict[str, Any]:
         )
         runs[name] = {
             "top1": occluded_top1(model, ds.subset(test_idx), COCO19),
-            "events": occluded_events(model, streams, COCO19),
+            "events": occluded_events(model, labelled, COCO19),
             "training": facts,
         }
-    minutes = sum(s.seconds for s in streams) / 60
+    minutes = sum(s.seconds for s in labelled) / 60
     return {
         "protocol": f"subjects {list(held)} of 12 held out: Top-1 on their {len(test_idx)} "
-        f"windows; event F1 on {len(streams)} streams of new performers ({minutes:.0f} min, "
+        f"windows; event F1 on {len(labelled)} streams of new performers ({minutes:.0f} min, "
         "every gesture and unknown motion once each)",
         "runs": runs,
     }
 
 
 def run_occlusion_benchmark(
-    out_dir: Path, train_s: float = 150.0, max_test_streams: int = 20, seed: int = 0
+    out_dir: Path,
+    train_s: float = 150.0,
+    max_test_streams: int = MSRC12_STREAMS,
+    seed: int = 0,
+    streams: int = SYNTHETIC_STREAMS,
 ) -> Path:
     """Both data sets; writes ``recognition_occlusion.{json,md}`` (MSRC-12 skipped, with the
-    reason, when it is absent)."""
+    reason, when it is absent).
+
+    Args:
+        out_dir: Results folder.
+        train_s: Training time of each model (six), seconds on one thread.
+        max_test_streams: MSRC-12 held-out streams for event F1.
+        seed: Training seed.
+        streams: Synthetic streams for event F1.
+    """
     t0 = time.perf_counter()
     data: dict[str, Any] = {
         "occlusion": {
@@ -268,7 +293,7 @@ def run_occlusion_benchmark(
         data["msrc12"] = msrc12_occlusion(train_s, max_test_streams, seed)
     except ModelError as exc:
         data["msrc12"] = {"skipped": str(exc)}
-    data["synthetic"] = synthetic_occlusion(train_s, seed)
+    data["synthetic"] = synthetic_occlusion(train_s, seed, streams)
     data["total_seconds"] = round(time.perf_counter() - t0, 1)
     return write_results(out_dir, "recognition_occlusion", data, occlusion_markdown(data))
 

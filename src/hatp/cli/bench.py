@@ -160,15 +160,24 @@ def recognition(
     stream_epochs: Annotated[
         int | None, typer.Option(help="Epochs of the detection model (default: its recipe's).")
     ] = None,
+    occlusion: Annotated[
+        bool,
+        typer.Option(
+            help="Also accuracy and event F1 with an arm or the legs hidden, trained without "
+            "and with occlusion augmentation (recognition_occlusion.*, ~20 min on one thread)."
+        ),
+    ] = False,
 ) -> None:
     """Train and test on each dataset; accuracy vs published figures, latency, size, time;
     event F1, latency and false events of the streaming recogniser on MSRC-12's streams.
     ``--datasets ''`` runs the detection alone."""
     from hatp.bench.recognition import run_benchmark, run_stream_benchmark
+    from hatp.bench.recognition_occlusion import run_occlusion_benchmark
 
     names = tuple(d.strip() for d in datasets.split(",") if d.strip())
     for path in (
         *([run_benchmark(names, out, threads)] if names else []),
         *([run_stream_benchmark(out, 1, stream_epochs)] if streams else []),
+        *([run_occlusion_benchmark(out)] if occlusion else []),
     ):
         console.print(f"results -> {path} and {path.with_suffix('.md')}")
