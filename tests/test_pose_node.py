@@ -332,6 +332,16 @@ def test_node_refuses_a_missing_file() -> None:
     assert "no video file" in done.stderr
 
 
+@needs_pose_env
+def test_node_refuses_more_key_joints_than_there_are(tmp_path: Path) -> None:
+    video = tmp_path / "synthetic.avi"
+    make_video(video, 2)
+    done = run_node("--source", str(video), "--print", "--min-key-joints", "7")
+    assert done.returncode == 2
+    assert "error: min_key_joints must be 0..6, not 7" in done.stderr
+    assert done.stdout == ""
+
+
 def test_module_imports_without_mediapipe() -> None:
     # The main environment has neither; importing the node must not need them.
     code = "import sys, hatp.nodes.pose; print('cv2' in sys.modules, 'mediapipe' in sys.modules)"

@@ -132,3 +132,31 @@ def test_bad_occlusion_settings_are_refused(tmp_path: Path) -> None:
         occlude(torch.zeros(2, 4, 20, 3), config, generator())
     with pytest.raises(ModelError, match="outside layout"):
         replace(config, parts=((0, 40),))
+
+
+def test_the_benchmark_scores_each_hidden_part_and_tabulates_them(small: SkeletonDataset) -> None:
+    from hatp.bench.recognition_occlusion import HIDDEN, occluded_top1, occlusion_markdown
+    from hatp.recognition.model import STGCN, GestureModel, STGCNConfig
+
+    torch.manual_seed(0)
+    net = STGCN(COCO19, len(small.class_names), STGCNConfig()).eval()
+    model = GestureModel(net, COCO19, small.class_names, PreprocessConfig())
+    top1 = occluded_top1(model, small, COCO19)
+    assert list(top1) == ["nothing", "left_arm", "right_arm", "legs"]
+    assert all(0.0 <= v <= 1.0 for v in top1.values())
+    events = {p: {"f1": 0.5} for p in top1}
+    run = {"top1": top1, "events": events}
+    data = {
+        "train_seconds_limit": 150.0,
+        "seed": 0,
+        "occlusion": {"p": 0.4, "extra_joints": 2},
+        "msrc12": {"skipped": "dataset folder not found"},
+        "synthetic": {"protocol": "p", "runs": {"plain": run, "occlusion": run}},
+        "total_seconds": 1.0,
+    }
+    text = occlusion_markdown(data)
+    assert "skipped: dataset folder not found" in text
+    rows = [line for line in text.splitlines() if line.startswith("| ") and "0.5" in line]
+    assert [r.split("|")[1].strip() for r in rows] == [
+        "nothing" if p is None else p for p in HIDDEN
+    ]
