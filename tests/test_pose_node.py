@@ -159,6 +159,10 @@ def test_an_unseen_landmark_is_missing_not_the_frame() -> None:
     assert joints[MEDIAPIPE33.index("l_wrist")] == pytest.approx((-x, -y, z))
     assert missing_key_joints(landmarks) == ("r_wrist",)
     assert set(KEY_JOINTS) <= set(MEDIAPIPE33.joints)
+    # The hips hold the world frame's origin (and the body centre): never hidden.
+    k = MEDIAPIPE_LANDMARKS.index("LEFT_HIP")
+    landmarks[k] = (*landmarks[k][:3], 0.05)
+    assert hidden_joints(landmarks) == ("r_wrist", "l_ankle")
 
 
 def test_a_frame_is_dropped_only_when_too_few_key_joints_are_seen() -> None:
@@ -298,8 +302,9 @@ def test_node_publishes_the_person_of_a_real_picture(tmp_path: Path) -> None:
     assert isinstance(first, SkeletonFrame)
     for joint in ("l_wrist", "r_wrist", "l_elbow"):
         assert first.joints[MEDIAPIPE33.index(joint)] == (None, None, None)
-    for joint in ("nose", "l_shoulder", "r_shoulder", "r_elbow"):
+    for joint in ("nose", "l_shoulder", "r_shoulder", "r_elbow", "l_hip", "r_hip"):
         assert None not in first.joints[MEDIAPIPE33.index(joint)]
+    assert first.joints[MEDIAPIPE33.index("l_knee")] == (None, None, None)
     # ... with four key joints required, none is ...
     dropped = run_node("--source", str(video), "--print", "--min-key-joints", "4")
     assert dropped.returncode == 0, dropped.stderr

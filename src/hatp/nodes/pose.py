@@ -30,7 +30,11 @@ recogniser classifies a window from the joints it has (per-joint coverage), and 
 body parts hidden (occlusion augmentation), so one occluded wrist costs that wrist, not the frame.
 A frame is dropped whole only when it has no person, or when fewer than ``min_key_joints`` of the
 key joints (shoulders, elbows, wrists: the joints the draping gestures are made with) are seen:
-with less than half of them (default 3 of 6) no arm gesture can be told apart. The node counts
+with less than half of them (default 3 of 6) no arm gesture can be told apart. The hips are
+never hidden: MediaPipe's world frame has its origin between them, so their estimates hold
+whatever their visibility, and they give the body centre that preprocessing subtracts (the
+``coco19`` pelvis of the shipped model is their mean); a person behind a table loses the knees
+down, as occlusion augmentation hides them. The node counts
 frames read, published, published with some joints hidden, without a person and dropped, logs
 the counts when it ends, and each dropped frame at debug level (``-v``).
 
@@ -120,6 +124,9 @@ DEFAULT_MIN_KEY_JOINTS = 3
 """Fewest key joints a published frame has seen: half of them (one whole arm, or both shoulders
 and an elbow); below that a frame is dropped."""
 
+ALWAYS_SEEN: tuple[str, ...] = ("l_hip", "r_hip")
+"""Joints published whatever their visibility: the world frame's origin is between them."""
+
 Joint = tuple[float, float, float] | tuple[None, None, None]
 """A published joint: metres, or three ``None`` where the camera did not see it."""
 
@@ -194,7 +201,7 @@ def hidden_joints(
     landmarks: Sequence[Sequence[float]], min_visibility: float = DEFAULT_MIN_VISIBILITY
 ) -> tuple[str, ...]:
     """The joints (layout names, in the layout's order) whose visibility is below
-    ``min_visibility``.
+    ``min_visibility``, but for :data:`ALWAYS_SEEN`.
 
     Args:
         landmarks: 33 ``(x, y, z[, visibility])`` in MediaPipe's order; a landmark without a
@@ -209,7 +216,7 @@ def hidden_joints(
     for joint, k in zip(MEDIAPIPE33.joints, LANDMARK_OF_JOINT, strict=True):
         lm = landmarks[k]
         # NaN compares false, so an unknown visibility is treated as seen, like a missing one.
-        if len(lm) > 3 and lm[3] < min_visibility:
+        if len(lm) > 3 and lm[3] < min_visibility and joint not in ALWAYS_SEEN:
             out.append(joint)
     return tuple(out)
 
