@@ -147,7 +147,7 @@ def test_the_benchmark_scores_each_hidden_part_and_tabulates_them(small: Skeleto
     events = {p: {"f1": 0.5} for p in top1}
     run = {"top1": top1, "events": events}
     data = {
-        "train_seconds_limit": 150.0,
+        "epochs": 5,
         "seed": 0,
         "occlusion": {"p": 0.4, "extra_joints": 2},
         "msrc12": {"skipped": "dataset folder not found"},

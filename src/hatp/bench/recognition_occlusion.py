@@ -16,8 +16,10 @@ preprocessing.
 - Synthetic draping gestures: Top-1 on the held-out subjects' windows (``--split subject``), and
   event F1 on synthetic streams of performers no training set has.
 
-Training is time-limited (``train_s`` seconds, one thread, each model), so the figures are those
-of short runs: they compare the two trainings, not the recipes' full results.
+Training is short (:data:`EPOCHS` epochs of each recipe, one thread, each model), so the figures
+are those of short runs: they compare the two trainings, not the recipes' full results. Epochs,
+not a time limit: on a loaded machine a time limit gives the training that runs in a quieter
+moment more epochs, and the comparison would measure the load.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ from hatp.recognition.layouts import Layout
 from hatp.recognition.occlusion import OcclusionConfig, hide_in_dataset, hide_in_stream
 from hatp.recognition.train import TrainConfig
 
+EPOCHS = 5
+"""Epochs of every model (the recipes' own: synthetic 30, MSRC-12 20, MSRC-12 detection 6)."""
 OCCLUSION_P = 0.4
 """Share of training sequences with a body part hidden."""
 OCCLUSION_EXTRA_JOINTS = 2
@@ -117,14 +121,14 @@ def _train(
     layout: Layout,
     base: TrainConfig,
     occlusion: bool,
-    train_s: float,
+    epochs: int,
     seed: int,
     info: dict[str, object],
 ) -> tuple[Any, dict[str, Any]]:
     from hatp.recognition.train import train
 
     augment = occlusion_config(layout) if occlusion else AugmentConfig()
-    cfg = replace(base, augment=augment, seed=seed, threads=1, time_limit_s=train_s)
+    cfg = replace(base, augment=augment, seed=seed, threads=1, epochs=epochs, time_limit_s=None)
     result = train(ds, layout, cfg, progress=False, info=info)
     return result.model, {
         "train_seconds": round(result.seconds, 1),
@@ -134,7 +138,7 @@ def _train(
 
 
 def msrc12_occlusion(
-    train_s: float, max_test_streams: int, seed: int = 0, root: Path | None = None
+    epochs: int, max_test_streams: int, seed: int = 0, root: Path | None = None
 ) -> dict[str, Any]:
     """MSRC-12: Top-1 on held-out subjects' windows, event F1 on their streams.
 
@@ -175,7 +179,7 @@ def msrc12_occlusion(
             KINECT_V1,
             RECIPES["msrc12"],
             occlusion,
-            train_s,
+            epochs,
             seed,
             {"dataset": "msrc12", "window_s": ds.window_s(), "fps": 30.0},
         )
@@ -184,7 +188,7 @@ def msrc12_occlusion(
             KINECT_V1,
             STREAM_RECIPE,
             occlusion,
-            train_s,
+            epochs,
             seed,
             {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0},
         )
@@ -223,7 +227,7 @@ def synthetic_streams(count: int = SYNTHETIC_STREAMS) -> list[LabelledStream]:
 
 
 def synthetic_occlusion(
-    train_s: float, seed: int = 0, streams: int = SYNTHETIC_STREAMS
+    epochs: int, seed: int = 0, streams: int = SYNTHETIC_STREAMS
 ) -> dict[str, Any]:
     """The synthetic draping gestures: Top-1 on held-out subjects, event F1 on ``streams``
     streams of new performers (:func:`synthetic_streams`)."""
@@ -243,7 +247,7 @@ def synthetic_occlusion(
             COCO19,
             RECIPES["synthetic"],
             occlusion,
-            train_s,
+            epochs,
             seed,
             {"dataset": "synthetic", "window_s": ds.window_s(), "fps": ds.fps},
         )
@@ -263,7 +267,7 @@ def synthetic_occlusion(
 
 def run_occlusion_benchmark(
     out_dir: Path,
-    train_s: float = 150.0,
+    epochs: int = EPOCHS,
     max_test_streams: int = MSRC12_STREAMS,
     seed: int = 0,
     streams: int = SYNTHETIC_STREAMS,
@@ -273,7 +277,7 @@ def run_occlusion_benchmark(
 
     Args:
         out_dir: Results folder.
-        train_s: Training time of each model (six), seconds on one thread.
+        epochs: Epochs of each model (six), on one thread.
         max_test_streams: MSRC-12 held-out streams for event F1.
         seed: Training seed.
         streams: Synthetic streams for event F1.
@@ -285,15 +289,15 @@ def run_occlusion_benchmark(
             "extra_joints": OCCLUSION_EXTRA_JOINTS,
             "parts": "the layout's: left_arm, right_arm, legs",
         },
-        "train_seconds_limit": train_s,
+        "epochs": epochs,
         "train_threads": 1,
         "seed": seed,
     }
     try:
-        data["msrc12"] = msrc12_occlusion(train_s, max_test_streams, seed)
+        data["msrc12"] = msrc12_occlusion(epochs, max_test_streams, seed)
     except ModelError as exc:
         data["msrc12"] = {"skipped": str(exc)}
-    data["synthetic"] = synthetic_occlusion(train_s, seed, streams)
+    data["synthetic"] = synthetic_occlusion(epochs, seed, streams)
     data["total_seconds"] = round(time.perf_counter() - t0, 1)
     return write_results(out_dir, "recognition_occlusion", data, occlusion_markdown(data))
 
@@ -303,7 +307,7 @@ def occlusion_markdown(data: dict[str, Any]) -> str:
     lines = [
         "# Recognition with body parts hidden (occlusion)",
         "",
-        f"Each model trained for at most {data['train_seconds_limit']:g} s on one thread "
+        f"Each model trained for {data['epochs']} epochs on one thread "
         f"(seed {data['seed']}), without (plain) and with occlusion augmentation (p = "
         f"{data['occlusion']['p']}, up to {data['occlusion']['extra_joints']} extra joints). "
         "Hidden: the part's joints missing in every test frame.",
