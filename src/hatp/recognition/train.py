@@ -31,9 +31,10 @@ from hatp.recognition.data import (
 )
 from hatp.recognition.datasets import load_dataset
 from hatp.recognition.evaluate import Evaluation, evaluate
-from hatp.recognition.layouts import Layout, get_layout
+from hatp.recognition.layouts import COCO19, Layout, get_layout
 from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
 from hatp.recognition.model import torch_threads as torch_threads  # its former home
+from hatp.recognition.occlusion import OcclusionConfig
 from hatp.recognition.synthetic import SyntheticConfig
 
 if TYPE_CHECKING:
@@ -420,7 +421,12 @@ DEEPER = STGCNConfig(
 # same everywhere; what differs is how long to train and what the data needs.
 RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
     {
-        "synthetic": TrainConfig(epochs=30),
+        # The shipped model feeds on the pose node, which publishes unseen joints as missing:
+        # 4 sequences in 10 lose an arm or the legs (and up to 2 joints) in training.
+        "synthetic": TrainConfig(
+            epochs=30,
+            augment=AugmentConfig(occlusion=OcclusionConfig.for_layout(COCO19, 0.4, 2)),
+        ),
         # 180 training sequences: a 10 % validation part is too noisy to stop on.
         "natops": TrainConfig(epochs=60, val_fraction=0.0),
         "msrc12": TrainConfig(epochs=20, batch_size=64),
