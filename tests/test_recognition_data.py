@@ -233,3 +233,22 @@ def test_a_layout_path_in_a_file_is_read_relative_to_the_file(
     with pytest.raises(ModelError, match="relative to the folder") as err:
         load_npz(folder / "e.npz")
     assert err.value.issues[0].field == "layout"
+
+
+def test_a_window_without_its_centre_joints_is_preprocessed_without_a_warning() -> None:
+    import warnings
+
+    from hatp.recognition.data import PreprocessConfig, preprocess_sequence
+    from hatp.recognition.layouts import get_layout
+
+    layout = get_layout("coco19")
+    x = np.random.default_rng(0).normal(size=(40, layout.num_joints, 3)).astype(np.float32)
+    x[:, list(layout.centre)] = np.nan  # the pelvis never seen
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        y = preprocess_sequence(x, None, layout, PreprocessConfig(length=32))
+    assert y.shape == (32, layout.num_joints, 3)
+    assert (
+        np.isnan(y[:, list(layout.centre)]).all()
+        and np.isfinite(np.delete(y, layout.centre, 1)).all()
+    )

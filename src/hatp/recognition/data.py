@@ -31,6 +31,7 @@ import lzma
 import math
 import os
 import tarfile
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -449,7 +450,10 @@ def preprocess_sequence(
     if not frames.any():
         return np.full((config.length, x.shape[1], 3), np.nan, dtype=np.float32)
     y = layout.upright(resample(fill_gaps(x[frames].astype(np.float32)), config.length))
-    with np.errstate(invalid="ignore"):
+    # A window may lack its centre joints (hidden, untracked): the mean of nothing is NaN and
+    # the step is skipped below, which is what is meant; numpy would warn on every such window.
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         if config.centre:
             centre = np.nanmean(y[:, list(layout.centre)], axis=1)
             offset = np.nanmean(centre, axis=0)
