@@ -1,19 +1,26 @@
 """Gesture recognition benchmark: accuracy per dataset next to published figures, latency, size.
 
 Each dataset is trained from scratch with its recipe (:data:`hatp.recognition.train.RECIPES`) and
-tested on its standard split; the figures are what ``hatp train --data NAME --split SPLIT`` prints.
-Latency is one window through the network on one CPU thread, alone and with preprocessing, and
-the streaming recogniser's cost per frame on the shipped model and the example stream.
+tested on its standard split, once per seed (default :data:`SEEDS`); every figure is the mean ±
+sample standard deviation over the seeds, and each seed's figures are kept in the JSON. One seed's
+figures are what ``hatp train --data NAME --split SPLIT --seed S`` prints. MSRC-12 is also tested
+leave-one-subject-out (one fold per subject, mean ± sd over the folds). Training may be cut to a
+time limit per run (wall clock, so a loaded machine trains fewer epochs; the markdown says the
+limit and the load). Latency is one window through the network on one CPU thread, alone and with
+preprocessing, and the streaming recogniser's cost per frame on the shipped model and the example
+stream.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +29,10 @@ from hatp.errors import ModelError
 from hatp.recognition.data import PreprocessConfig, SplitName
 from hatp.recognition.stream import StreamConfig
 from hatp.recognition.train import TrainConfig
+
+if TYPE_CHECKING:
+    from hatp.recognition.data import SkeletonDataset
+    from hatp.recognition.events import LabelledStream
 
 # From each dataset's SOURCE.md (those marked "recalled" are unverified there, and say so here).
 PUBLISHED: dict[str, list[tuple[str, float]]] = {
@@ -36,7 +47,14 @@ PUBLISHED: dict[str, list[tuple[str, float]]] = {
         ("Lie group, Vemulapalli et al. 2014 (recalled, unverified)", 0.8948),
     ],
 }
-TARGETS = {"synthetic": 0.95, "natops": 0.95, "msrc12": 0.95, "msr_action3d": 0.85}
+TARGETS = {"synthetic": 0.95, "natops": 0.96, "msrc12": 0.95, "msr_action3d": 0.90}
+"""Top-1 targets (issue 14), on the mean over the seeds."""
+LOSO_TARGET = 0.98
+"""MSRC-12 leave-one-subject-out Top-1 target (issue 14), on the mean over the folds."""
+SEEDS = (0, 1, 2)
+"""Seeds each dataset is trained with by default."""
+LOSO_TIME_LIMIT_S = 60.0
+"""Default training time per leave-one-subject-out fold: 30 folds must fit a benchmark run."""
 SPLITS: dict[str, SplitName] = {
     "synthetic": "subject",
     "natops": "given",
@@ -49,6 +67,36 @@ PROTOCOL = {
     "msrc12": "subjects 3, 6, ..., 30 of 30 held out; 2 s windows at action points",
     "msr_action3d": "cross-subject, odd train / even test, 557 sequences, 20 classes",
 }
+
+
+def mean_sd(values: Sequence[float | None]) -> dict[str, Any]:
+    """Mean and sample standard deviation of the known ``values`` (``None``/NaN left out).
+
+    Returns:
+        ``{"mean", "sd", "n"}``; ``sd`` is 0 for one value, mean and sd are ``None`` for none.
+    """
+    known = [float(v) for v in values if v is not None and not math.isnan(float(v))]
+    if not known:
+        return {"mean": None, "sd": None, "n": 0}
+    sd = float(np.std(known, ddof=1)) if len(known) > 1 else 0.0
+    return {"mean": round(float(np.mean(known)), 4), "sd": round(sd, 4), "n": len(known)}
+
+
+def format_mean_sd(stats: dict[str, Any], digits: int = 3) -> str:
+    """``0.956 ± 0.004`` (``-`` without values)."""
+    if stats["mean"] is None:
+        return "-"
+    return f"{stats['mean']:.{digits}f} ± {stats['sd']:.{digits}f}"
+
+
+def _load() -> str:
+    """The machine's load averages, for the markdown: other work slows a time-limited run."""
+    one, five, fifteen = os.getloadavg()
+    return f"{one:.1f} / {five:.1f} / {fifteen:.1f} (1 / 5 / 15 min) on {os.cpu_count()} cores"
+
+
+def _limit(seconds: float | None) -> str:
+    return "no time limit" if seconds is None else f"at most {seconds:g} s of training per run"
 
 
 def _percentile(samples: Sequence[float], q: float) -> float:
@@ -149,6 +197,10 @@ def msrc12_detection(
     threads: int = 1,
     max_test_streams: int | None = None,
     progress: bool = False,
+    streams: Sequence[LabelledStream] | None = None,
+    time_limit_s: float | None = None,
+    max_train_streams: int | None = None,
+    config: StreamConfig = STREAM_CONFIG,
 ) -> dict[str, Any]:
     """MSRC-12 continuous detection: train on two thirds of the subjects, detect on the rest.
 
@@ -166,6 +218,10 @@ def msrc12_detection(
         threads: torch threads for training (detection runs on one).
         max_test_streams: Detect on only the first this many held-out streams (smoke tests).
         progress: Show the training progress bar.
+        streams: The MSRC-12 streams, where already read (several seeds read them once).
+        time_limit_s: Seconds the training may take (:class:`~hatp.recognition.train.TrainConfig`).
+        max_train_streams: Train on only the first this many training streams (smoke tests).
+        config: The streaming recogniser's settings.
 
     Raises:
         ModelError: The dataset is absent.
@@ -175,10 +231,10 @@ def msrc12_detection(
     from hatp.recognition.layouts import get_layout
     from hatp.recognition.train import train
 
-    streams = msrc12_streams(root)
+    streams = msrc12_streams(root) if streams is None else streams
     subjects = sorted({s.subject for s in streams})
     held = set(subjects[2::3])
-    fit = [s for s in streams if s.subject not in held]
+    fit = [s for s in streams if s.subject not in held][:max_train_streams]
     test = [s for s in streams if s.subject in held][:max_test_streams]
     ds = training_windows(
         fit,
@@ -189,11 +245,17 @@ def msrc12_detection(
         background_every_s=STREAM_BACKGROUND_EVERY_S,
         margin_s=STREAM_BACKGROUND_MARGIN_S,
     )
-    cfg = replace(STREAM_RECIPE, seed=seed, threads=threads, epochs=epochs or STREAM_RECIPE.epochs)
+    cfg = replace(
+        STREAM_RECIPE,
+        seed=seed,
+        threads=threads,
+        epochs=epochs or STREAM_RECIPE.epochs,
+        time_limit_s=time_limit_s,
+    )
     info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
     result = train(ds, get_layout("kinect_v1"), cfg, progress=progress, info=info)
     t0 = time.perf_counter()
-    report = detect(result.model, test, STREAM_CONFIG)
+    report = detect(result.model, test, config)
     detect_s = time.perf_counter() - t0
     overall = report.overall
     figures = {
@@ -207,145 +269,401 @@ def msrc12_detection(
         "train_windows": len(ds),
         "train_seconds": round(result.seconds, 1),
         "train_threads": threads,
+        "time_limit_s": time_limit_s,
         "epochs_run": len(result.history),
         "detect_seconds": round(detect_s, 1),
         "seed": seed,
-        "stream_config": asdict(STREAM_CONFIG),
+        "stream_config": asdict(config),
         "background_every_s": STREAM_BACKGROUND_EVERY_S,
         "background_margin_s": STREAM_BACKGROUND_MARGIN_S,
         **report.as_dict(),
         "targets": STREAM_TARGETS,
-        "meets": {
-            "f1": figures["f1"] >= STREAM_TARGETS["f1"],
-            "median_latency_s": figures["median_latency_s"] <= STREAM_TARGETS["median_latency_s"],
-            "false_per_minute": figures["false_per_minute"] <= STREAM_TARGETS["false_per_minute"],
-        },
+        "meets": _stream_meets(figures),
         "table": report.table(),
     }
 
 
+def _stream_meets(figures: dict[str, Any]) -> dict[str, bool]:
+    def known(key: str) -> float:
+        value = figures[key]
+        return math.nan if value is None else float(value)
+
+    return {
+        "f1": known("f1") >= STREAM_TARGETS["f1"],
+        "median_latency_s": known("median_latency_s") <= STREAM_TARGETS["median_latency_s"],
+        "false_per_minute": known("false_per_minute") <= STREAM_TARGETS["false_per_minute"],
+    }
+
+
+STREAM_FIGURES = ("f1", "precision", "recall", "median_latency_s", "false_per_minute")
+"""The detection figures aggregated over seeds."""
+
+
+def stream_summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean ± sd over the seeds' :func:`msrc12_detection` results, and whether the means meet
+    :data:`STREAM_TARGETS`."""
+
+    def figure(run: dict[str, Any], key: str) -> float | None:
+        value = run["false_events_per_minute"] if key == "false_per_minute" else run["overall"][key]
+        return None if value is None else float(value)
+
+    summary = {key: mean_sd([figure(r, key) for r in runs]) for key in STREAM_FIGURES}
+    summary["train_seconds"] = mean_sd([r["train_seconds"] for r in runs])
+    summary["epochs_run"] = mean_sd([r["epochs_run"] for r in runs])
+    summary["detect_seconds"] = mean_sd([r["detect_seconds"] for r in runs])
+    meets = _stream_meets({k: summary[k]["mean"] for k in STREAM_TARGETS})
+    return {"summary": summary, "meets": meets}
+
+
 def stream_markdown(r: dict[str, Any]) -> str:
-    """The MSRC-12 continuous-detection result as markdown."""
-    o = r["overall"]
+    """The MSRC-12 continuous-detection results (mean ± sd over the seeds) as markdown."""
+    m, meets = r["summary"], r["meets"]
+    first = r["runs"][0]
 
     def verdict(key: str) -> str:
-        return "met" if r["meets"][key] else "missed"
+        return "met" if meets[key] else "missed"
 
+    seeds = ", ".join(str(x["seed"]) for x in r["runs"])
+    per_seed = [
+        [
+            x["seed"],
+            x["overall"]["f1"],
+            x["overall"]["precision"],
+            x["overall"]["recall"],
+            x["overall"]["median_latency_s"],
+            x["false_events_per_minute"],
+            x["train_seconds"],
+            x["epochs_run"],
+        ]
+        for x in r["runs"]
+    ]
     return "\n".join(
         [
             "# MSRC-12 continuous detection (streaming recogniser, event level)",
             "",
-            f"Protocol: {r['protocol']}; training {r['train_windows']} windows "
-            f"({r['train_seconds']} s, {r['train_threads']} thread(s), {r['epochs_run']} "
-            f"epochs, seed {r['seed']}); detection {r['detect_seconds']} s on one thread.",
+            f"Protocol: {first['protocol']}; seeds {seeds} (mean ± sample sd over the seeds); "
+            f"training {first['train_windows']} windows on {first['train_threads']} thread(s), "
+            f"{_limit(r['time_limit_s'])}; detection on one thread.",
+            f"Machine load (other processes were running) at the start {r['load_start']}, at "
+            f"the end {r['load_end']}: times are wall clock, so a time-limited run trained fewer "
+            "epochs than on a quiet machine.",
+            f"Decision rule: {_rule(r['stream_config'])}; {r['tuning']}",
             "",
             markdown_table(
-                ["figure", "value", "target", ""],
+                ["figure", "mean ± sd", "target", ""],
                 [
-                    ["event F1", o["f1"], f">= {STREAM_TARGETS['f1']}", verdict("f1")],
-                    ["precision", o["precision"], "", ""],
-                    ["recall", o["recall"], "", ""],
+                    [
+                        "event F1",
+                        format_mean_sd(m["f1"]),
+                        f">= {STREAM_TARGETS['f1']}",
+                        verdict("f1"),
+                    ],
+                    ["precision", format_mean_sd(m["precision"]), "", ""],
+                    ["recall", format_mean_sd(m["recall"]), "", ""],
                     [
                         "median latency s (event - action point)",
-                        o["median_latency_s"],
+                        format_mean_sd(m["median_latency_s"], 2),
                         f"<= {STREAM_TARGETS['median_latency_s']}",
                         verdict("median_latency_s"),
                     ],
                     [
                         "false events / min",
-                        r["false_events_per_minute"],
+                        format_mean_sd(m["false_per_minute"], 2),
                         f"<= {STREAM_TARGETS['false_per_minute']}",
                         verdict("false_per_minute"),
                     ],
+                    ["train s", format_mean_sd(m["train_seconds"], 0), "", ""],
+                    ["detect s", format_mean_sd(m["detect_seconds"], 0), "", ""],
                 ],
             ),
             "",
+            "Per seed:",
+            "",
+            markdown_table(
+                [
+                    "seed",
+                    "F1",
+                    "precision",
+                    "recall",
+                    "latency s",
+                    "false/min",
+                    "train s",
+                    "epochs",
+                ],
+                per_seed,
+            ),
+            "",
+            f"Per class, seed {first['seed']}:",
+            "",
             "```",
-            r["table"],
+            first["table"],
             "```",
         ]
     )
 
 
-def run_stream_benchmark(out_dir: Path, threads: int = 1, epochs: int | None = None) -> Path:
-    """MSRC-12 continuous detection; writes ``recognition_streams.{json,md}`` (skipped, with
-    the reason, when the dataset is absent)."""
+STREAM_TUNING = (
+    "tuned on the streams of 4 of the 20 training subjects (1, 8, 16, 23) with a model trained "
+    "on the other 16, never on the held-out subjects"
+)
+"""How :data:`STREAM_CONFIG` was chosen, for the markdown."""
+
+
+def _rule(cfg: dict[str, Any]) -> str:
+    keys = ("smoothing", "threshold", "release", "refractory_s", "margin", "rearm_drop", "hop_s")
+    return ", ".join(f"{k} {cfg[k]}" for k in keys)
+
+
+def run_stream_benchmark(
+    out_dir: Path,
+    threads: int = 1,
+    epochs: int | None = None,
+    seeds: Sequence[int] = SEEDS,
+    time_limit_s: float | None = None,
+    root: Path | None = None,
+    max_train_streams: int | None = None,
+    max_test_streams: int | None = None,
+) -> Path:
+    """MSRC-12 continuous detection once per seed; writes ``recognition_streams.{json,md}``
+    (skipped, with the reason, when the dataset is absent). The ``max_*`` arguments cut the
+    streams for smoke tests."""
+    from hatp.recognition.events import msrc12_streams
+
+    load_start = _load()
     try:
-        data = msrc12_detection(epochs=epochs, threads=threads, progress=True)
+        streams = msrc12_streams(root)
     except ModelError as exc:
         skipped = {"skipped": str(exc)}
         return write_results(out_dir, "recognition_streams", skipped, f"skipped: {exc}")
+    runs = [
+        msrc12_detection(
+            epochs=epochs,
+            seed=seed,
+            threads=threads,
+            progress=False,
+            streams=streams,
+            time_limit_s=time_limit_s,
+            max_train_streams=max_train_streams,
+            max_test_streams=max_test_streams,
+        )
+        for seed in seeds
+    ]
+    data = {
+        "seeds": list(seeds),
+        "time_limit_s": time_limit_s,
+        "load_start": load_start,
+        "load_end": _load(),
+        "stream_config": asdict(STREAM_CONFIG),
+        "tuning": STREAM_TUNING,
+        "targets": STREAM_TARGETS,
+        **stream_summary(runs),
+        "runs": runs,
+    }
     return write_results(out_dir, "recognition_streams", data, stream_markdown(data))
 
 
-def run_benchmark(datasets: Sequence[str], out_dir: Path, threads: int = 2) -> Path:
-    """Train and test on every dataset in ``datasets``; write ``recognition.{json,md}``.
+def _experiment(
+    ds: SkeletonDataset,
+    name: str,
+    split: SplitName,
+    seed: int,
+    threads: int,
+    time_limit_s: float | None,
+    test_subjects: tuple[int, ...] | None = None,
+) -> tuple[dict[str, Any], Any]:
+    """Train ``ds``'s training part with ``name``'s recipe and test on the rest, as
+    :func:`~hatp.recognition.train.run_experiment` does on a dataset already loaded (seeds and
+    folds read it once). Returns the figures and the model."""
+    from hatp.recognition.data import split_indices
+    from hatp.recognition.evaluate import evaluate
+    from hatp.recognition.layouts import get_layout
+    from hatp.recognition.train import RECIPES, torch_threads, train
+
+    base = RECIPES.get(name, TrainConfig())
+    cfg = replace(base, seed=seed, threads=threads, time_limit_s=time_limit_s)
+    train_idx, test_idx, held = split_indices(ds, split, test_subjects)
+    if len(test_idx) == 0:
+        raise ModelError(f"{name}: the split leaves no test sequences")
+    info: dict[str, object] = {"dataset": name, "split": split, "test_subjects": list(held)}
+    if ds.fps is not None:
+        info |= {"window_s": ds.window_s(), "fps": ds.fps}
+    result = train(ds.subset(train_idx), get_layout(ds.layout), cfg, progress=False, info=info)
+    with torch_threads(threads):
+        e = evaluate(result.model, ds.subset(test_idx))
+    figures = {
+        "seed": seed,
+        "test_subjects": list(held),
+        "train": len(train_idx),
+        "test": e.count,
+        "top1": round(e.top1, 4),
+        "top3": round(e.top3, 4),
+        "train_seconds": round(result.seconds, 1),
+        "epochs_run": len(result.history),
+        "best_epoch": result.best_epoch,
+        "per_class": e.as_dict()["per_class"],
+    }
+    return figures, result.model
+
+
+def _spread(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    return {k: mean_sd([r[k] for r in runs]) for k in ("top1", "top3", "train_seconds")}
+
+
+def run_benchmark(
+    datasets: Sequence[str],
+    out_dir: Path,
+    threads: int = 2,
+    seeds: Sequence[int] = SEEDS,
+    time_limit_s: float | None = None,
+    loso: bool = True,
+    loso_time_limit_s: float | None = LOSO_TIME_LIMIT_S,
+    loso_folds: int | None = None,
+    time_limits: Mapping[str, float] | None = None,
+) -> Path:
+    """Train and test on every dataset in ``datasets`` once per seed; with ``loso`` (and msrc12
+    among them) also MSRC-12 leave-one-subject-out, seed ``seeds[0]``, the first ``loso_folds``
+    subjects (all by default); write ``recognition.{json,md}``. Each training run may take
+    ``time_limit_s``, or ``time_limits[dataset]`` where given.
 
     A dataset whose files are absent is reported as skipped, not failed.
-    """
-    from hatp.recognition.train import run_experiment
 
+    Raises:
+        ModelError: An unknown dataset name, or no seed.
+    """
+    from hatp.recognition.datasets import load_dataset
+
+    if not seeds:
+        raise ModelError("give at least one seed")
+    load_start = _load()
     results: dict[str, Any] = {}
     latency: dict[str, Any] = {}
+
+    def write(stream: dict[str, Any] | None) -> Path:
+        data = {
+            "seeds": list(seeds),
+            "time_limit_s": time_limit_s,
+            "time_limits": dict(time_limits or {}),
+            "load_start": load_start,
+            "load_end": _load(),
+            "datasets": results,
+            "latency": latency,
+            "stream": stream,
+        }
+        return write_results(out_dir, "recognition", data, _markdown(data))
+
     for name in datasets:
         if name not in SPLITS:
             raise ModelError(f"unknown benchmark dataset {name!r}; one of {', '.join(SPLITS)}")
         try:
-            exp = run_experiment(name, SPLITS[name], threads=threads, progress=False)
+            ds = load_dataset(name)
         except ModelError as exc:
             results[name] = {"skipped": str(exc)}
             continue
-        e = exp.evaluation
+        runs, model = [], None
+        limit = (time_limits or {}).get(name, time_limit_s)
+        for seed in seeds:
+            figures, trained = _experiment(ds, name, SPLITS[name], seed, threads, limit)
+            runs.append(figures)
+            model = model or trained
+        spread = _spread(runs)
         results[name] = {
-            "split": exp.split,
+            "split": SPLITS[name],
             "protocol": PROTOCOL[name],
-            "classes": len(e.class_names),
-            "train": exp.train_count,
-            "test": e.count,
-            "top1": round(e.top1, 4),
-            "top3": round(e.top3, 4),
+            "classes": len(ds.class_names),
+            "train": runs[0]["train"],
+            "test": runs[0]["test"],
+            "seeds": list(seeds),
+            "time_limit_s": limit,
+            **spread,
             "target_top1": TARGETS[name],
-            "meets_target": e.top1 >= TARGETS[name],
+            "meets_target": spread["top1"]["mean"] >= TARGETS[name],
             "published": PUBLISHED[name],
-            "train_seconds": round(exp.seconds, 1),
             "train_threads": threads,
-            "epochs_run": exp.epochs_run,
-            "best_epoch": exp.best_epoch,
-            "per_class": e.as_dict()["per_class"],
+            "runs": runs,
         }
-        latency[name] = {**_latency(exp.model), **_size(exp.model)}
-    stream = _stream_cost()
-    data = {"datasets": results, "latency": latency, "stream": stream}
-    return write_results(out_dir, "recognition", data, _markdown(data))
+        latency[name] = {**_latency(model), **_size(model)}
+        # What is done is written at once: a run cut short (a budget) keeps it.
+        write(None)
+        if name == "msrc12" and loso:
+            results["msrc12 loso"] = _loso(ds, seeds[0], threads, loso_time_limit_s, loso_folds)
+            write(None)
+    return write(_stream_cost())
+
+
+def _loso(
+    ds: SkeletonDataset,
+    seed: int,
+    threads: int,
+    time_limit_s: float | None,
+    folds: int | None,
+) -> dict[str, Any]:
+    """MSRC-12 leave-one-subject-out: one model per subject, tested on that subject alone."""
+    subjects = sorted(int(x) for x in np.unique(ds.subjects))[:folds]
+    runs = [
+        _experiment(ds, "msrc12", "subject", seed, threads, time_limit_s, (s,))[0] for s in subjects
+    ]
+    for r in runs:
+        del r["per_class"]  # one subject's test set: too few sequences per class to tell
+    spread = _spread(runs)
+    return {
+        "split": "subject",
+        "protocol": f"leave-one-subject-out, {len(runs)} folds (mean ± sd over folds), seed "
+        f"{seed}, {_limit(time_limit_s)}; 2 s windows at action points",
+        "classes": len(ds.class_names),
+        "train": round(float(np.mean([r["train"] for r in runs]))),
+        "test": round(float(np.mean([r["test"] for r in runs]))),
+        "seeds": [seed],
+        "folds": len(runs),
+        "time_limit_s": time_limit_s,
+        **spread,
+        "target_top1": LOSO_TARGET,
+        "meets_target": spread["top1"]["mean"] >= LOSO_TARGET,
+        "published": PUBLISHED["msrc12"],
+        "train_threads": threads,
+        "runs": runs,
+    }
 
 
 def _markdown(data: dict[str, Any]) -> str:
     rows = []
     for name, r in data["datasets"].items():
         if "skipped" in r:
-            rows.append([name, "skipped", r["skipped"], "", "", "", "", "", ""])
+            rows.append([name, "skipped", r["skipped"], "", "", "", "", "", "", ""])
             continue
         published = "; ".join(f"{p} {a:.3f}" for p, a in r["published"])
+        folds = r.get("folds")
         rows.append(
             [
                 name,
                 r["protocol"],
-                f"{r['train']}/{r['test']}",
-                r["top1"],
-                r["top3"],
+                f"{folds} folds" if folds else ", ".join(str(x) for x in r["seeds"]),
+                f"{r['train']}/{r['test']}" + (" per fold" if folds else ""),
+                format_mean_sd(r["top1"]),
+                format_mean_sd(r["top3"]),
                 f">= {r['target_top1']}" + ("" if r["meets_target"] else " (missed)"),
                 published,
-                r["train_seconds"],
-                r["epochs_run"],
+                format_mean_sd(r["train_seconds"], 0)
+                + ("" if r["time_limit_s"] is None else f" (limit {r['time_limit_s']:g})"),
+                "/".join(str(x["epochs_run"]) for x in r["runs"][:3])
+                + ("/..." if len(r["runs"]) > 3 else ""),
             ]
         )
     parts = [
         "# Gesture recognition (ST-GCN, CPU)",
         "",
+        f"Each row: mean ± sample sd over the seeds listed (MSRC-12 leave-one-subject-out: over "
+        f"the folds); the target is on the mean. Training: {_limit(data['time_limit_s'])} "
+        + "".join(f", {n} {s:g} s" for n, s in data["time_limits"].items())
+        + " (wall clock; each row's train s says its limit), threads as in the JSON. "
+        "Machine load (other processes were running) at "
+        f"the start {data['load_start']}, at the end {data['load_end']}: a time-limited run "
+        "trains fewer epochs than on a quiet machine, and train s are slower.",
+        "",
         markdown_table(
             [
                 "dataset",
                 "protocol",
+                "seeds",
                 "train/test",
                 "Top-1",
                 "Top-3",
@@ -357,7 +675,8 @@ def _markdown(data: dict[str, Any]) -> str:
             rows,
         ),
         "",
-        "Latency per window, one thread (ms); network alone and raw window to probabilities:",
+        "Latency per window, one thread (ms), model of the first seed; network alone and raw "
+        "window to probabilities:",
         "",
     ]
     lat_rows = [

@@ -145,6 +145,29 @@ def cell(
     console.print(md, markup=False, highlight=False)
 
 
+def _time_limits(text: str | None) -> tuple[float | None, dict[str, float]]:
+    """``--time-limit 180,synthetic=60``: the default seconds and the per-dataset ones (exit 2
+    on anything else)."""
+    default: float | None = None
+    per: dict[str, float] = {}
+    for item in (text or "").split(","):
+        name, _, value = item.strip().rpartition("=")
+        if not value:
+            continue
+        try:
+            seconds = float(value)
+        except ValueError:
+            seconds = -1.0
+        if not seconds > 0:
+            console.print(f"[red]--time-limit {text!r}: {item!r} is not seconds > 0[/red]")
+            raise typer.Exit(2)
+        if name:
+            per[name.strip()] = seconds
+        else:
+            default = seconds
+    return default, per
+
+
 def recognition(
     datasets: Annotated[str, typer.Option(help="Comma-separated datasets.")] = (
         "synthetic,natops,msrc12,msr_action3d"
@@ -160,15 +183,63 @@ def recognition(
     stream_epochs: Annotated[
         int | None, typer.Option(help="Epochs of the detection model (default: its recipe's).")
     ] = None,
+    seeds: Annotated[
+        str, typer.Option(help="Comma-separated seeds; every figure is mean ± sd over them.")
+    ] = "0,1,2",
+    time_limit: Annotated[
+        str | None,
+        typer.Option(
+            help="Seconds each training run may take (default: no limit), then per-dataset "
+            "overrides (streams: the detection model): 180,synthetic=60,streams=400."
+        ),
+    ] = None,
+    loso: Annotated[
+        bool, typer.Option(help="Also MSRC-12 leave-one-subject-out (30 folds, first seed).")
+    ] = True,
+    loso_time_limit: Annotated[
+        float, typer.Option(help="Seconds each leave-one-subject-out fold may train.", min=1)
+    ] = 60.0,
 ) -> None:
-    """Train and test on each dataset; accuracy vs published figures, latency, size, time;
-    event F1, latency and false events of the streaming recogniser on MSRC-12's streams.
-    ``--datasets ''`` runs the detection alone."""
+    """Train and test on each dataset once per seed; accuracy vs published figures, latency,
+    size, time; event F1, latency and false events of the streaming recogniser on MSRC-12's
+    streams. ``--datasets ''`` runs the detection alone."""
     from hatp.bench.recognition import run_benchmark, run_stream_benchmark
 
     names = tuple(d.strip() for d in datasets.split(",") if d.strip())
+    try:
+        seed_list = tuple(int(x) for x in seeds.split(",") if x.strip())
+    except ValueError:
+        console.print(f"[red]--seeds {seeds!r}: expected integers like 0,1,2[/red]")
+        raise typer.Exit(2) from None
+    if not seed_list:
+        console.print("[red]--seeds: give at least one seed[/red]")
+        raise typer.Exit(2)
+    limit, per_dataset = _time_limits(time_limit)
     for path in (
-        *([run_benchmark(names, out, threads)] if names else []),
-        *([run_stream_benchmark(out, 1, stream_epochs)] if streams else []),
+        *(
+            [
+                run_benchmark(
+                    names,
+                    out,
+                    threads,
+                    seed_list,
+                    limit,
+                    loso,
+                    loso_time_limit,
+                    time_limits=per_dataset,
+                )
+            ]
+            if names
+            else []
+        ),
+        *(
+            [
+                run_stream_benchmark(
+                    out, 1, stream_epochs, seed_list, per_dataset.get("streams", limit)
+                )
+            ]
+            if streams
+            else []
+        ),
     ):
         console.print(f"results -> {path} and {path.with_suffix('.md')}")

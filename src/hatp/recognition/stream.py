@@ -9,9 +9,12 @@ time between two consecutive frames counts as covered when they are at most ``ma
 window). What was skipped and why is kept (:meth:`StreamingRecogniser.problem`), so a stream that
 can never be classified is said, not silently ignored. Probabilities are
 averaged over the last few windows, and an event is emitted when a gesture class is confident
-enough. Three rules keep one gesture to one command: the ``unknown`` class and low confidence emit
-nothing, a fired class must fall below ``release`` before it can fire again, and no event follows
-another within ``refractory_s``.
+enough (:class:`Decider`). Three rules keep one gesture to one command: the ``unknown`` class and
+low confidence emit nothing, a fired class must fall below ``release`` before it can fire again,
+and no event follows another within ``refractory_s``. Two optional rules sharpen them for real
+performers: a class must lead the runner-up by ``margin``, and a gesture repeated back to back
+(MSRC-12's "wind it up", 1.6 s apart), whose probability never falls to ``release`` between two
+repetitions, re-arms when it falls ``rearm_drop`` below its peak since it fired.
 
 Recorded streams (``.npz``): ``times`` (F,) float64 seconds, ``joints`` (F, V, 3) float32 with NaN
 for missing joints, ``layout`` (str: a built-in name, or a YAML path relative to the file), and
@@ -68,6 +71,12 @@ class StreamConfig:
         threshold: Smoothed probability a gesture needs to fire.
         release: A class that fired must drop below this before it can fire again.
         refractory_s: Seconds after an event during which no other event fires.
+        margin: The firing class must lead the runner-up's smoothed probability by at least
+            this (0: only the threshold counts); rejects windows torn between two gestures.
+        rearm_drop: A class that fired also re-arms once its smoothed probability has fallen
+            this far below its highest value since it fired, even if not below ``release``:
+            the dip between two repetitions of one gesture. ``None``: only ``release`` re-arms.
+            A steady probability over one long gesture never dips, so it still fires once.
         min_coverage: Share of the window's time its frames must cover (module docstring).
         max_gap_s: Longest gap between two frames that still counts as covered (interpolated).
         unknown_label: The rejection class, which never fires.
@@ -82,6 +91,8 @@ class StreamConfig:
     threshold: float = 0.6
     release: float = 0.3
     refractory_s: float = 1.5
+    margin: float = 0.0
+    rearm_drop: float | None = None
     min_coverage: float = 0.6
     max_gap_s: float = 0.5
     unknown_label: str = "unknown"
@@ -92,6 +103,8 @@ class StreamConfig:
             ("hop_s", self.hop_s > 0, "seconds > 0"),
             ("smoothing", self.smoothing >= 1, "at least 1"),
             ("threshold", self.threshold >= 0, "at least 0 (above 1: never fires)"),
+            ("margin", 0 <= self.margin <= 1, "between 0 and 1"),
+            ("rearm_drop", self.rearm_drop is None or 0 < self.rearm_drop <= 1, "in (0, 1]"),
             ("min_coverage", 0 <= self.min_coverage <= 1, "between 0 and 1"),
             ("max_gap_s", self.max_gap_s > 0, "seconds > 0"),
         )
@@ -108,6 +121,63 @@ def coverage(times: NDArray[np.float64], start: float, end: float, max_gap_s: fl
     near = b - a <= max_gap_s
     covered = np.minimum(b[near], end) - np.maximum(a[near], start)
     return float(np.clip(covered, 0.0, None).sum() / (end - start))
+
+
+class Decider:
+    """The decision rule of :class:`StreamingRecogniser`: window probabilities in, events out.
+
+    Kept apart from the windowing so that the rule can be replayed, and tuned, on probabilities
+    computed once (the benchmark tunes it on validation streams this way).
+
+    Args:
+        class_names: The model's classes, in its output order.
+        config: The rule's knobs (``smoothing``, ``threshold``, ``release``, ``refractory_s``,
+            ``margin``, ``rearm_drop``, ``unknown_label``).
+    """
+
+    def __init__(self, class_names: tuple[str, ...] | list[str], config: StreamConfig) -> None:
+        self.class_names = tuple(class_names)
+        self.config = config
+        self._unknown = (
+            self.class_names.index(config.unknown_label)
+            if config.unknown_label in self.class_names
+            else -1
+        )
+        self._recent: deque[NDArray[np.float32]] = deque(maxlen=config.smoothing)
+        self._armed = np.ones(len(self.class_names), dtype=bool)
+        self._peak = np.zeros(len(self.class_names), dtype=np.float32)
+        self._last_event = -np.inf
+
+    def gap(self) -> None:
+        """A window could not be classified: the windows before it say nothing about the next."""
+        self._recent.clear()
+
+    def update(self, probs: NDArray[np.float32], now: float) -> RecognisedGesture | None:
+        """Add one window's class probabilities at time ``now``; the event it fires, if any."""
+        cfg = self.config
+        self._recent.append(probs)
+        smoothed: NDArray[np.float32] = np.mean(self._recent, axis=0)
+        self._armed |= smoothed < cfg.release
+        if cfg.rearm_drop is not None:
+            # Between two repetitions the probability dips without reaching `release`.
+            self._peak = np.maximum(self._peak, smoothed)
+            self._armed |= smoothed <= self._peak - cfg.rearm_drop
+        order = np.argsort(smoothed)
+        best = int(order[-1])
+        confidence = float(smoothed[best])
+        runner_up = float(smoothed[order[-2]]) if len(order) > 1 else 0.0
+        if (
+            best == self._unknown
+            or confidence < cfg.threshold
+            or confidence - runner_up < cfg.margin
+            or not self._armed[best]
+            or now - self._last_event < cfg.refractory_s
+        ):
+            return None
+        self._armed[best] = False
+        self._peak[best] = confidence
+        self._last_event = now
+        return RecognisedGesture(self.class_names[best], confidence, now)
 
 
 class StreamingRecogniser:
@@ -147,16 +217,9 @@ class StreamingRecogniser:
         self._frames_seen = 0
         self._frames_with_joints = 0
         self._first: float | None = None
-        self._unknown = (
-            model.class_names.index(self.config.unknown_label)
-            if self.config.unknown_label in model.class_names
-            else -1
-        )
+        self.decider = Decider(model.class_names, self.config)
         self._times: deque[float] = deque()
         self._frames: deque[FloatArray] = deque()
-        self._recent: deque[NDArray[np.float32]] = deque(maxlen=self.config.smoothing)
-        self._armed = np.ones(len(model.class_names), dtype=bool)
-        self._last_event = -np.inf
         self._last_inference = -np.inf
         self._last: float | None = None
 
@@ -199,7 +262,7 @@ class StreamingRecogniser:
         probs = self._classify(time)
         if probs is None:
             return []
-        event = self._decide(probs, time)
+        event = self.decider.update(probs, time)
         if event is None:
             return []
         if self.on_event is not None:
@@ -245,8 +308,7 @@ class StreamingRecogniser:
         start = now - self.window_s
         covered = coverage(times, start, now, self.config.max_gap_s)
         if covered < self.config.min_coverage:
-            # After a gap, old windows say nothing about what comes next.
-            self._recent.clear()
+            self.decider.gap()
             self.skipped += 1
             self._best_coverage = max(self._best_coverage, covered)
             return None
@@ -261,25 +323,10 @@ class StreamingRecogniser:
             if coverage(times[ok], start, now, self.config.max_gap_s) >= self.config.min_coverage:
                 for c in range(3):
                     window[:, j, c] = np.interp(grid, times[ok], frames[ok, j, c])
-        probs = self.model.probabilities(self.model.inputs(window[None]))[0].numpy()
-        self._recent.append(probs)
-        smoothed: NDArray[np.float32] = np.mean(self._recent, axis=0)
-        return smoothed
-
-    def _decide(self, probs: NDArray[np.float32], now: float) -> RecognisedGesture | None:
-        self._armed |= probs < self.config.release
-        best = int(np.argmax(probs))
-        confidence = float(probs[best])
-        if (
-            best == self._unknown
-            or confidence < self.config.threshold
-            or not self._armed[best]
-            or now - self._last_event < self.config.refractory_s
-        ):
-            return None
-        self._armed[best] = False
-        self._last_event = now
-        return RecognisedGesture(self.model.class_names[best], confidence, now)
+        probs: NDArray[np.float32] = self.model.probabilities(self.model.inputs(window[None]))[
+            0
+        ].numpy()
+        return probs
 
 
 @dataclass(frozen=True)
