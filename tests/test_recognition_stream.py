@@ -15,6 +15,7 @@ import pytest
 from hatp.errors import ModelError
 from hatp.recognition.model import DRAPING_MODEL, GestureModel
 from hatp.recognition.stream import (
+    Decider,
     RecognisedGesture,
     Recording,
     StreamConfig,
@@ -176,8 +177,79 @@ def test_short_blind_and_windowless_cases_are_explained(model: GestureModel) -> 
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("window_s", 0.0), ("hop_s", -1.0), ("min_coverage", 1.5), ("max_gap_s", 0.0)],
+    [
+        ("window_s", 0.0),
+        ("hop_s", -1.0),
+        ("min_coverage", 1.5),
+        ("max_gap_s", 0.0),
+        ("margin", 1.5),
+        ("rearm_drop", 0.0),
+        ("repeat_s", -1.0),
+    ],
 )
 def test_stream_settings_out_of_range_are_refused(field: str, value: float) -> None:
     with pytest.raises(ModelError, match=field):
         StreamConfig(**{field: value})
+
+
+# --- the decision rule on probability sequences ------------------------------------------------
+# The shipped model keeps a gesture's probability at 0.95-0.99 straight through two back-to-back
+# repetitions (no dip at all), so the dip that real performers' repetitions give (MSRC-12's
+# "wind it up") is written here as the probabilities the rule sees, one window every 0.2 s.
+
+CLASSES = ("wave", "point", "unknown")
+
+
+def decide(probs_of_wave: list[float], **cfg: Any) -> list[RecognisedGesture]:
+    """Events of the rule over windows whose ``wave`` probability is given (``unknown`` takes
+    the rest, ``point`` none), 0.2 s apart."""
+    decider = Decider(CLASSES, StreamConfig(**{"smoothing": 1, "refractory_s": 1.0, **cfg}))
+    fired = []
+    for k, p in enumerate(probs_of_wave):
+        e = decider.update(np.array([p, 0.0, 1.0 - p], dtype=np.float32), 0.2 * k)
+        if e is not None:
+            fired.append(e)
+    return fired
+
+
+# Two repetitions: the probability dips to 0.65 between them, never near `release` (0.3).
+TWO_REPETITIONS = [0.1, 0.5, 0.9, 0.95, 0.9, 0.8, 0.7, 0.65, 0.7, 0.85, 0.95, 0.95, 0.9, 0.2]
+# One long gesture: high all along, a little noise.
+ONE_LONG = [0.1, 0.5, 0.9, *([0.93, 0.9, 0.95, 0.91, 0.94] * 4), 0.2]
+
+
+def test_two_repetitions_that_keep_the_probability_high_fire_twice_with_rearm_drop() -> None:
+    assert [e.time for e in decide(TWO_REPETITIONS)] == [pytest.approx(0.4)]
+    got = decide(TWO_REPETITIONS, rearm_drop=0.2)
+    assert [e.label for e in got] == ["wave", "wave"]
+    assert [e.time for e in got] == [pytest.approx(0.4), pytest.approx(1.8)]
+    # a dip shallower than rearm_drop does not re-arm
+    assert len(decide(TWO_REPETITIONS, rearm_drop=0.35)) == 1
+
+
+def test_one_long_gesture_fires_once_with_rearm_drop_and_per_repeat_s_with_repeat() -> None:
+    assert len(decide(ONE_LONG, rearm_drop=0.2)) == 1
+    assert len(decide(ONE_LONG)) == 1
+    # on time alone: a gesture held 4.4 s fires at 0.4, 2.4 and 4.4 s with repeat_s 2
+    assert [round(e.time, 1) for e in decide(ONE_LONG, repeat_s=2.0)] == [0.4, 2.4, 4.4]
+
+
+def test_margin_rejects_a_window_torn_between_two_gestures() -> None:
+    torn = np.array([0.62, 0.38, 0.0], dtype=np.float32)
+    assert Decider(CLASSES, StreamConfig(smoothing=1)).update(torn, 0.0) is not None
+    assert Decider(CLASSES, StreamConfig(smoothing=1, margin=0.3)).update(torn, 0.0) is None
+
+
+def test_a_gap_restarts_the_smoothing() -> None:
+    decider = Decider(CLASSES, StreamConfig(smoothing=3))
+    low, high = np.array([0.0, 0.0, 1.0], np.float32), np.array([1.0, 0.0, 0.0], np.float32)
+    assert decider.update(low, 0.0) is None and decider.update(low, 0.2) is None
+    assert decider.update(high, 0.4) is None  # mean 0.33 < threshold
+    decider.gap()
+    assert decider.update(high, 0.6) is not None  # the low windows are forgotten
+
+
+def test_the_rearm_rules_keep_the_shipped_example_streams_events(model: GestureModel) -> None:
+    rec = load_recording(EXAMPLE)
+    gestures = [name for name, _, _ in rec.segments if name[0].isupper()]
+    assert [e.label for e in events(model, rec, rearm_drop=0.2, margin=0.2)] == gestures

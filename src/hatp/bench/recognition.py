@@ -585,22 +585,34 @@ def run_benchmark(
         # What is done is written at once: a run cut short (a budget) keeps it.
         write(None)
         if name == "msrc12" and loso:
-            results["msrc12 loso"] = _loso(ds, seeds[0], threads, loso_time_limit_s, loso_folds)
+            results["msrc12 loso"] = leave_one_subject_out(
+                ds, name, seeds[0], threads, loso_time_limit_s, loso_folds
+            )
             write(None)
     return write(_stream_cost())
 
 
-def _loso(
+def leave_one_subject_out(
     ds: SkeletonDataset,
-    seed: int,
-    threads: int,
-    time_limit_s: float | None,
-    folds: int | None,
+    name: str,
+    seed: int = 0,
+    threads: int = 1,
+    time_limit_s: float | None = LOSO_TIME_LIMIT_S,
+    folds: int | None = None,
 ) -> dict[str, Any]:
-    """MSRC-12 leave-one-subject-out: one model per subject, tested on that subject alone."""
-    subjects = sorted(int(x) for x in np.unique(ds.subjects))[:folds]
+    """Leave-one-subject-out: one model per subject (``name``'s recipe), tested on that subject
+    alone; the first ``folds`` subjects (all by default). Mean ± sd over the folds, and each
+    fold's figures.
+
+    Raises:
+        ModelError: The dataset has fewer than two subjects.
+    """
+    subjects = sorted(int(x) for x in np.unique(ds.subjects))
+    if len(subjects) < 2:
+        raise ModelError(f"{name}: {len(subjects)} subject(s), no leave-one-subject-out")
     runs = [
-        _experiment(ds, "msrc12", "subject", seed, threads, time_limit_s, (s,))[0] for s in subjects
+        _experiment(ds, name, "subject", seed, threads, time_limit_s, (s,))[0]
+        for s in subjects[:folds]
     ]
     for r in runs:
         del r["per_class"]  # one subject's test set: too few sequences per class to tell
@@ -618,7 +630,7 @@ def _loso(
         **spread,
         "target_top1": LOSO_TARGET,
         "meets_target": spread["top1"]["mean"] >= LOSO_TARGET,
-        "published": PUBLISHED["msrc12"],
+        "published": PUBLISHED.get(name, []),
         "train_threads": threads,
         "runs": runs,
     }

@@ -74,9 +74,14 @@ class StreamConfig:
         margin: The firing class must lead the runner-up's smoothed probability by at least
             this (0: only the threshold counts); rejects windows torn between two gestures.
         rearm_drop: A class that fired also re-arms once its smoothed probability has fallen
-            this far below its highest value since it fired, even if not below ``release``:
-            the dip between two repetitions of one gesture. ``None``: only ``release`` re-arms.
-            A steady probability over one long gesture never dips, so it still fires once.
+            this far below its highest value since it fired, even if not below ``release`` (the
+            dip between two repetitions of one gesture), and then fires only once it has risen
+            this far again above its lowest value since (the next repetition, not the tail of
+            the last one). ``None``: only ``release`` re-arms. A steady probability over one
+            long gesture never dips, so it still fires once.
+        repeat_s: A class that fired re-arms this many seconds later whatever its probability:
+            a cyclic gesture repeated without any dip fires once per ``repeat_s``, and so does
+            one gesture held longer. ``None``: never on time alone.
         min_coverage: Share of the window's time its frames must cover (module docstring).
         max_gap_s: Longest gap between two frames that still counts as covered (interpolated).
         unknown_label: The rejection class, which never fires.
@@ -93,6 +98,7 @@ class StreamConfig:
     refractory_s: float = 1.5
     margin: float = 0.0
     rearm_drop: float | None = None
+    repeat_s: float | None = None
     min_coverage: float = 0.6
     max_gap_s: float = 0.5
     unknown_label: str = "unknown"
@@ -105,6 +111,7 @@ class StreamConfig:
             ("threshold", self.threshold >= 0, "at least 0 (above 1: never fires)"),
             ("margin", 0 <= self.margin <= 1, "between 0 and 1"),
             ("rearm_drop", self.rearm_drop is None or 0 < self.rearm_drop <= 1, "in (0, 1]"),
+            ("repeat_s", self.repeat_s is None or self.repeat_s > 0, "seconds > 0"),
             ("min_coverage", 0 <= self.min_coverage <= 1, "between 0 and 1"),
             ("max_gap_s", self.max_gap_s > 0, "seconds > 0"),
         )
@@ -132,7 +139,7 @@ class Decider:
     Args:
         class_names: The model's classes, in its output order.
         config: The rule's knobs (``smoothing``, ``threshold``, ``release``, ``refractory_s``,
-            ``margin``, ``rearm_drop``, ``unknown_label``).
+            ``margin``, ``rearm_drop``, ``repeat_s``, ``unknown_label``).
     """
 
     def __init__(self, class_names: tuple[str, ...] | list[str], config: StreamConfig) -> None:
@@ -146,6 +153,9 @@ class Decider:
         self._recent: deque[NDArray[np.float32]] = deque(maxlen=config.smoothing)
         self._armed = np.ones(len(self.class_names), dtype=bool)
         self._peak = np.zeros(len(self.class_names), dtype=np.float32)
+        # Lowest probability since a class re-armed on a dip; -inf: re-armed otherwise.
+        self._trough = np.full(len(self.class_names), -np.inf, dtype=np.float32)
+        self._fired = np.full(len(self.class_names), -np.inf)
         self._last_event = -np.inf
 
     def gap(self) -> None:
@@ -157,11 +167,20 @@ class Decider:
         cfg = self.config
         self._recent.append(probs)
         smoothed: NDArray[np.float32] = np.mean(self._recent, axis=0)
-        self._armed |= smoothed < cfg.release
+        released = smoothed < cfg.release
+        self._armed |= released
+        rise_ok = np.ones(len(smoothed), dtype=bool)
         if cfg.rearm_drop is not None:
             # Between two repetitions the probability dips without reaching `release`.
             self._peak = np.maximum(self._peak, smoothed)
-            self._armed |= smoothed <= self._peak - cfg.rearm_drop
+            dipped = ~self._armed & (smoothed <= self._peak - cfg.rearm_drop)
+            self._trough[dipped] = smoothed[dipped]
+            self._armed |= dipped
+            self._trough[released] = -np.inf
+            self._trough = np.minimum(self._trough, smoothed)
+            rise_ok = smoothed >= self._trough + cfg.rearm_drop
+        if cfg.repeat_s is not None:
+            self._armed |= now - self._fired >= cfg.repeat_s
         order = np.argsort(smoothed)
         best = int(order[-1])
         confidence = float(smoothed[best])
@@ -171,11 +190,14 @@ class Decider:
             or confidence < cfg.threshold
             or confidence - runner_up < cfg.margin
             or not self._armed[best]
+            or not rise_ok[best]
             or now - self._last_event < cfg.refractory_s
         ):
             return None
         self._armed[best] = False
         self._peak[best] = confidence
+        self._trough[best] = -np.inf
+        self._fired[best] = now
         self._last_event = now
         return RecognisedGesture(self.class_names[best], confidence, now)
 

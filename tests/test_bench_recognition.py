@@ -1,0 +1,110 @@
+"""Recognition benchmark: mean ± sd over seeds, leave-one-subject-out, and the runs end to end on
+a tiny budget (the public datasets are skipped without the shared folder)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from hatp.bench.recognition import (
+    STREAM_CONFIG,
+    STREAM_TARGETS,
+    format_mean_sd,
+    leave_one_subject_out,
+    mean_sd,
+    run_benchmark,
+    run_stream_benchmark,
+    stream_summary,
+)
+from hatp.recognition.data import skeleton_root
+from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
+
+
+def needs(name: str) -> pytest.MarkDecorator:
+    return pytest.mark.skipif(
+        not (skeleton_root() / name).is_dir(),
+        reason=f"{name} not found under {skeleton_root()} (set HATP_SHARED)",
+    )
+
+
+def test_mean_and_sample_sd_leave_out_what_is_unknown() -> None:
+    stats = mean_sd([0.90, 0.92, 0.94, None, math.nan])
+    assert stats == {"mean": 0.92, "sd": 0.02, "n": 3}
+    assert format_mean_sd(stats) == "0.920 ± 0.020"
+    assert format_mean_sd(mean_sd([0.5]), 2) == "0.50 ± 0.00"
+    assert mean_sd([None]) == {"mean": None, "sd": None, "n": 0}
+    assert format_mean_sd(mean_sd([])) == "-"
+
+
+def detection_run(
+    seed: int, f1: float, latency: float | None, false_per_min: float
+) -> dict[str, Any]:
+    return {
+        "seed": seed,
+        "overall": {"f1": f1, "precision": f1, "recall": f1, "median_latency_s": latency},
+        "false_events_per_minute": false_per_min,
+        "train_seconds": 10.0 * (seed + 1),
+        "epochs_run": 6,
+        "detect_seconds": 5.0,
+    }
+
+
+def test_stream_figures_aggregate_over_seeds_and_the_targets_apply_to_the_means() -> None:
+    runs = [detection_run(0, 0.88, 0.1, 0.5), detection_run(1, 0.92, None, 1.5)]
+    out = stream_summary(runs)
+    summary = out["summary"]
+    assert summary["f1"] == {"mean": 0.9, "sd": pytest.approx(0.0283, abs=1e-4), "n": 2}
+    assert summary["median_latency_s"] == {"mean": 0.1, "sd": 0.0, "n": 1}  # no hits: left out
+    assert summary["false_per_minute"]["mean"] == 1.0
+    assert summary["train_seconds"]["mean"] == 15.0
+    assert out["meets"] == {"f1": True, "median_latency_s": True, "false_per_minute": True}
+    worse = stream_summary([detection_run(0, 0.8, 0.7, 2.0)])["meets"]
+    assert worse == {"f1": False, "median_latency_s": False, "false_per_minute": False}
+    assert set(worse) == set(STREAM_TARGETS)
+
+
+def test_leave_one_subject_out_tests_each_subject_alone() -> None:
+    ds = synthetic_dataset(SyntheticConfig(subjects=3, repetitions=2, unknown_repetitions=1))
+    r = leave_one_subject_out(ds, "synthetic", seed=0, threads=1, time_limit_s=1.0)
+    assert r["folds"] == 3 and [f["test_subjects"] for f in r["runs"]] == [[1], [2], [3]]
+    per_subject = len(ds) // 3
+    assert all(f["test"] == per_subject and f["train"] == len(ds) - per_subject for f in r["runs"])
+    assert r["top1"]["n"] == 3 and 0.0 <= r["top1"]["mean"] <= 1.0
+    assert "leave-one-subject-out, 3 folds" in r["protocol"] and "at most 1 s" in r["protocol"]
+    assert leave_one_subject_out(ds, "synthetic", time_limit_s=1.0, folds=1)["folds"] == 1
+
+
+@needs("natops")
+def test_benchmark_runs_every_seed_and_reports_mean_sd(tmp_path: Path) -> None:
+    path = run_benchmark(["natops"], tmp_path, threads=1, seeds=(0, 1), time_limit_s=1.0)
+    data = json.loads(path.read_text())
+    natops = data["datasets"]["natops"]
+    assert [r["seed"] for r in natops["runs"]] == [0, 1]
+    assert natops["top1"]["n"] == 2 and natops["time_limit_s"] == 1.0
+    assert natops["top1"]["mean"] == pytest.approx(
+        sum(r["top1"] for r in natops["runs"]) / 2, abs=1e-4
+    )
+    md = path.with_suffix(".md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| natops"))
+    assert "| 0, 1 |" in row and "±" in row and "UEA train/test" in row and "(limit 1)" in row
+    assert "Machine load" in md and "at most 1 s of training per run" in md
+    assert data["latency"]["natops"]["window_median_ms"] > 0
+
+
+@needs("msrc12")
+def test_stream_benchmark_runs_every_seed_on_a_few_streams(tmp_path: Path) -> None:
+    path = run_stream_benchmark(
+        tmp_path, seeds=(0, 1), time_limit_s=1.0, max_train_streams=4, max_test_streams=2
+    )
+    data = json.loads(path.read_text())
+    assert [r["seed"] for r in data["runs"]] == [0, 1]
+    assert all(r["streams"] == 2 and r["time_limit_s"] == 1.0 for r in data["runs"])
+    assert data["summary"]["f1"]["n"] == 2
+    assert data["stream_config"]["rearm_drop"] == STREAM_CONFIG.rearm_drop
+    md = path.with_suffix(".md").read_text()
+    assert "seeds 0, 1" in md and "event F1" in md and "±" in md and "Machine load" in md
+    assert "never on the held-out subjects" in md
