@@ -123,9 +123,13 @@ def _latency(model: Any, runs: int = 300) -> dict[str, float]:
             t0 = time.perf_counter()
             model.probabilities(model.inputs(raw))
             full_ms.append((time.perf_counter() - t0) * 1e3)
+    # On a loaded machine the median and p99 include time other processes held the core; the
+    # fastest run is the closest to what the window costs on a core of its own.
     return {
+        "network_min_ms": float(np.min(net_ms)),
         "network_median_ms": float(np.median(net_ms)),
         "network_p99_ms": _percentile(net_ms, 99),
+        "window_min_ms": float(np.min(full_ms)),
         "window_median_ms": float(np.median(full_ms)),
         "window_p99_ms": _percentile(full_ms, 99),
     }
@@ -688,7 +692,9 @@ def _markdown(data: dict[str, Any]) -> str:
         ),
         "",
         "Latency per window, one thread (ms), model of the first seed; network alone and raw "
-        "window to probabilities:",
+        "window to probabilities (target <= 5 ms). On a loaded machine the fastest of the runs "
+        "(min) is the closest to the cost on a core of its own; median and p99 include waits "
+        "for the core:",
         "",
     ]
     lat_rows = [
@@ -696,8 +702,10 @@ def _markdown(data: dict[str, Any]) -> str:
             n,
             r["parameters"],
             r["file_kb"],
+            r["network_min_ms"],
             r["network_median_ms"],
             r["network_p99_ms"],
+            r["window_min_ms"],
             r["window_median_ms"],
             r["window_p99_ms"],
         ]
@@ -709,8 +717,10 @@ def _markdown(data: dict[str, Any]) -> str:
                 "model",
                 "parameters",
                 "file KB",
+                "net min",
                 "net median",
                 "net p99",
+                "window min",
                 "window median",
                 "window p99",
             ],
