@@ -190,8 +190,14 @@ STREAM_RECIPE = TrainConfig(
 # apart, which leaves no unlabelled time 0.25 s clear of them.
 STREAM_BACKGROUND_EVERY_S = 1.0
 STREAM_BACKGROUND_MARGIN_S = 0.0
-# Repetitions can follow 0.8-2.3 s apart (1st-10th percentile): a shorter refractory time.
-STREAM_CONFIG = StreamConfig(refractory_s=1.0)
+# Chosen on validation streams of training subjects (STREAM_TUNING), by event F1 over a grid of
+# smoothing, threshold, release, refractory_s, margin, rearm_drop and repeat_s. Repetitions can
+# follow 0.8-2.3 s apart (1st-10th percentile), so a short refractory time; "wind it up" keeps
+# its probability high from one repetition to the next, so it re-arms on a dip of 0.1 (then a
+# rise of 0.1) or 1.6 s after it fired. The margin over the runner-up changed nothing there.
+STREAM_CONFIG = StreamConfig(
+    smoothing=3, threshold=0.6, release=0.4, refractory_s=0.6, rearm_drop=0.1, repeat_s=1.6
+)
 
 
 def msrc12_detection(
@@ -414,7 +420,16 @@ STREAM_TUNING = (
 
 
 def _rule(cfg: dict[str, Any]) -> str:
-    keys = ("smoothing", "threshold", "release", "refractory_s", "margin", "rearm_drop", "hop_s")
+    keys = (
+        "smoothing",
+        "threshold",
+        "release",
+        "refractory_s",
+        "margin",
+        "rearm_drop",
+        "repeat_s",
+        "hop_s",
+    )
     return ", ".join(f"{k} {cfg[k]}" for k in keys)
 
 
