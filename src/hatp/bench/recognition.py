@@ -414,7 +414,9 @@ def stream_markdown(r: dict[str, Any]) -> str:
 
 STREAM_TUNING = (
     "tuned on the streams of 4 of the 20 training subjects (1, 8, 16, 23) with a model trained "
-    "on the other 16, never on the held-out subjects"
+    'on the other 16, never on the held-out subjects. Those 4 repeat "wind it up" 2.1-2.9 s '
+    "apart (10th-90th percentile); 4 held-out subjects (12, 18, 27, 30) repeat it 0.8-1.1 s "
+    "apart (median per stream), faster than the rule re-arms: most of its misses"
 )
 """How :data:`STREAM_CONFIG` was chosen, for the markdown."""
 
