@@ -199,6 +199,10 @@ def recognition(
     loso_time_limit: Annotated[
         float, typer.Option(help="Seconds each leave-one-subject-out fold may train.", min=1)
     ] = 60.0,
+    loso_folds: Annotated[
+        int | None,
+        typer.Option(help="Leave out only the first this many subjects (default: all).", min=1),
+    ] = None,
 ) -> None:
     """Train and test on each dataset once per seed; accuracy vs published figures, latency,
     size, time; event F1, latency and false events of the streaming recogniser on MSRC-12's
@@ -226,6 +230,7 @@ def recognition(
                     limit,
                     loso,
                     loso_time_limit,
+                    loso_folds,
                     time_limits=per_dataset,
                 )
             ]
