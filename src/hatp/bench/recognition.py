@@ -447,40 +447,50 @@ def run_stream_benchmark(
 ) -> Path:
     """MSRC-12 continuous detection once per seed; writes ``recognition_streams.{json,md}``
     (skipped, with the reason, when the dataset is absent). The ``max_*`` arguments cut the
-    streams for smoke tests."""
+    streams for smoke tests.
+
+    Raises:
+        ModelError: No seed.
+    """
     from hatp.recognition.events import msrc12_streams
 
+    if not seeds:
+        raise ModelError("give at least one seed")
     load_start = _load()
     try:
         streams = msrc12_streams(root)
     except ModelError as exc:
         skipped = {"skipped": str(exc)}
         return write_results(out_dir, "recognition_streams", skipped, f"skipped: {exc}")
-    runs = [
-        msrc12_detection(
-            epochs=epochs,
-            seed=seed,
-            threads=threads,
-            progress=False,
-            streams=streams,
-            time_limit_s=time_limit_s,
-            max_train_streams=max_train_streams,
-            max_test_streams=max_test_streams,
+    runs: list[dict[str, Any]] = []
+    path = out_dir / "recognition_streams.json"
+    for seed in seeds:
+        runs.append(
+            msrc12_detection(
+                epochs=epochs,
+                seed=seed,
+                threads=threads,
+                progress=False,
+                streams=streams,
+                time_limit_s=time_limit_s,
+                max_train_streams=max_train_streams,
+                max_test_streams=max_test_streams,
+            )
         )
-        for seed in seeds
-    ]
-    data = {
-        "seeds": list(seeds),
-        "time_limit_s": time_limit_s,
-        "load_start": load_start,
-        "load_end": _load(),
-        "stream_config": asdict(STREAM_CONFIG),
-        "tuning": STREAM_TUNING,
-        "targets": STREAM_TARGETS,
-        **stream_summary(runs),
-        "runs": runs,
-    }
-    return write_results(out_dir, "recognition_streams", data, stream_markdown(data))
+        data = {
+            "seeds": [r["seed"] for r in runs],
+            "time_limit_s": time_limit_s,
+            "load_start": load_start,
+            "load_end": _load(),
+            "stream_config": asdict(STREAM_CONFIG),
+            "tuning": STREAM_TUNING,
+            "targets": STREAM_TARGETS,
+            **stream_summary(runs),
+            "runs": runs,
+        }
+        # Written after every seed: a run cut short (a budget) keeps the seeds it finished.
+        path = write_results(out_dir, "recognition_streams", data, stream_markdown(data))
+    return path
 
 
 def _experiment(
