@@ -695,7 +695,7 @@ def _markdown(data: dict[str, Any]) -> str:
         "# Gesture recognition (ST-GCN, CPU)",
         "",
         f"Each row: mean ± sample sd over the seeds listed (MSRC-12 leave-one-subject-out: over "
-        f"the folds); the target is on the mean. Training: {_limit(data['time_limit_s'])} "
+        f"the folds); the target is on the mean. Training: {_limit(data['time_limit_s'])}"
         + "".join(f", {n} {s:g} s" for n, s in data["time_limits"].items())
         + " (wall clock; each row's train s says its limit), threads as in the JSON. "
         "Machine load (other processes were running) at "
