@@ -459,7 +459,7 @@ def detect(
     as in the recogniser node.
     """
     from hatp.recognition.stream import StreamingRecogniser
-    from hatp.recognition.train import torch_threads
+    from hatp.recognition.model import torch_threads
 
     rule = rule or MatchRule()
     classes = set(model.class_names) - {(config or StreamConfig()).unknown_label}
