@@ -171,6 +171,22 @@ def test_evaluate_streams_on_the_shipped_stream(tmp_path: Path) -> None:
     assert "DrapeNext" in result.output and "false events" in result.output
 
 
+def test_evaluate_streams_uses_the_recognisers_settings(tmp_path: Path) -> None:
+    # The same options as hatp recognise: a threshold nothing reaches gives no event at all,
+    # and --repeat (a held gesture fires again) gives at least the default's events.
+    def events(*options: str) -> int:
+        out = tmp_path / "e.json"
+        args = ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), "--json", str(out)]
+        result = runner.invoke(app, [*args, *options])
+        assert result.exit_code == 0, result.output
+        return int(json.loads(out.read_text())["overall"]["events"])
+
+    default = events()
+    assert default >= 4
+    assert events("--threshold", "1.01") == 0
+    assert events("--repeat", "0.5", "--rearm-drop", "0.05") >= default
+
+
 def test_a_labels_file_beside_the_stream_replaces_its_segments(tmp_path: Path) -> None:
     stream = tmp_path / "s.npz"
     shutil.copy(STREAM, stream)

@@ -97,9 +97,12 @@ def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
     from hatp.cli.recognition import StreamOptions
 
     cell = EXAMPLES / "draping"
-    options = UpOptions(stream=StreamOptions(window=3.0, threshold=0.8))
+    stream = StreamOptions(window=3.0, threshold=0.8, rearm_drop=0.1, repeat=1.6)
+    options = UpOptions(stream=stream)
     cmd = node_command("recogniser", cell, "tcp/127.0.0.1:7447", options)
     assert cmd[cmd.index("--window") + 1] == "3.0"
+    assert cmd[cmd.index("--rearm-drop") + 1] == "0.1"
+    assert cmd[cmd.index("--repeat") + 1] == "1.6"
     assert cmd[cmd.index("--threshold") + 1] == "0.8"
     # What the recogniser node is given, it takes (its options parse).
     default = node_command("recogniser", cell, "tcp/127.0.0.1:7447", UpOptions())
@@ -109,3 +112,4 @@ def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
     recogniser = get_command(app).commands["node"].commands["recogniser"]  # type: ignore[attr-defined]
     ctx = recogniser.make_context("recogniser", cmd[cmd.index("recogniser") + 1 :])
     assert ctx.params["window"] == 3.0 and ctx.params["threshold"] == 0.8
+    assert ctx.params["rearm_drop"] == 0.1 and ctx.params["repeat"] == 1.6

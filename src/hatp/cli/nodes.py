@@ -36,6 +36,8 @@ from hatp.cli.recognition import (
     InferenceThreadsOpt,
     MaxGapOpt,
     MinCoverageOpt,
+    RearmDropOpt,
+    RepeatOpt,
     StreamOptions,
     ThresholdOpt,
     WindowOpt,
@@ -556,6 +558,8 @@ def recogniser(
     threshold: ThresholdOpt = StreamOptions.threshold,
     min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
     max_gap: MaxGapOpt = StreamOptions.max_gap,
+    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
+    repeat: RepeatOpt = StreamOptions.repeat,
     ros2_topic: Annotated[
         str | None,
         typer.Option(
@@ -583,7 +587,7 @@ def recogniser(
         threads=threads,
         ros2_topic=ros2_topic,
         ros2_bus=transport is Transport.ros2,
-        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap),
+        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat),
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -1032,6 +1036,8 @@ def up(
     threshold: ThresholdOpt = StreamOptions.threshold,
     min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
     max_gap: MaxGapOpt = StreamOptions.max_gap,
+    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
+    repeat: RepeatOpt = StreamOptions.repeat,
     model: Annotated[
         Path | None, typer.Option(help="The recogniser's gesture model (default: the shipped one).")
     ] = None,
@@ -1061,7 +1067,7 @@ def up(
         listen=tuple(listen or ()),
         ros2_topic=ros2_topic,
         threads=threads,
-        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap),
+        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat),
         model=model,
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)
@@ -1187,9 +1193,9 @@ def run_up(
     keys = _keys(cell)
     endpoint = free_endpoint()
     # The nodes started here connect to the first endpoint; nodes elsewhere to the others.
-    bus_config = Endpoints(
-        (endpoint, *options.listen), auth=options.auth, tls=options.tls
-    ).config("central", keys)
+    bus_config = Endpoints((endpoint, *options.listen), auth=options.auth, tls=options.tls).config(
+        "central", keys
+    )
     roles = ["sim-cell", "planner"]
     if options.recogniser:
         if importlib.util.find_spec("torch") is None:

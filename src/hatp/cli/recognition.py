@@ -37,6 +37,10 @@ class StreamOptions:
         threshold: Smoothed probability a gesture needs to fire.
         min_coverage: Share of a window its frames must cover.
         max_gap: Longest gap between two frames that still counts as covered, seconds.
+        rearm_drop: A gesture that fired fires again after its probability dipped this far
+            (and rose again); ``None``: only after it fell below the release level.
+        repeat: A gesture that fired may fire again this many seconds later (a cyclic gesture
+            repeated without a dip); ``None``: never while it stays high.
     """
 
     window: float | None = None
@@ -44,12 +48,22 @@ class StreamOptions:
     threshold: float = 0.6
     min_coverage: float = 0.6
     max_gap: float = 0.5
+    rearm_drop: float | None = None
+    repeat: float | None = None
 
     def args(self) -> list[str]:
         """These settings as ``hatp node recogniser`` options (what ``hatp up`` passes on)."""
-        window = [] if self.window is None else ["--window", repr(self.window)]
+        optional = [
+            (flag, repr(value))
+            for flag, value in (
+                ("--window", self.window),
+                ("--rearm-drop", self.rearm_drop),
+                ("--repeat", self.repeat),
+            )
+            if value is not None
+        ]
         return [
-            *window,
+            *(part for pair in optional for part in pair),
             "--hop", repr(self.hop),
             "--threshold", repr(self.threshold),
             "--min-coverage", repr(self.min_coverage),
@@ -66,6 +80,8 @@ class StreamOptions:
             threshold=self.threshold,
             min_coverage=self.min_coverage,
             max_gap_s=self.max_gap,
+            rearm_drop=self.rearm_drop,
+            repeat_s=self.repeat,
         )
 
 
@@ -85,6 +101,23 @@ MaxGapOpt = Annotated[
     float,
     typer.Option(
         min=0.001, help="Longest gap between two frames that still counts as covered, seconds."
+    ),
+]
+RearmDropOpt = Annotated[
+    float | None,
+    typer.Option(
+        min=0.001,
+        max=1.0,
+        help="A gesture fires again after its probability dipped this far and rose again "
+        "(repetitions of one gesture; default: only after it fell below the release level).",
+    ),
+]
+RepeatOpt = Annotated[
+    float | None,
+    typer.Option(
+        min=0.001,
+        help="Seconds after which a gesture that fired may fire again while it stays high "
+        "(a cyclic gesture; default: never).",
     ),
 ]
 InferenceThreadsOpt = Annotated[
@@ -418,14 +451,23 @@ def evaluate(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="With --streams: also write the figures here.")
     ] = None,
+    window: WindowOpt = StreamOptions.window,
+    hop: HopOpt = StreamOptions.hop,
+    threshold: ThresholdOpt = StreamOptions.threshold,
+    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
+    max_gap: MaxGapOpt = StreamOptions.max_gap,
+    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
+    repeat: RepeatOpt = StreamOptions.repeat,
 ) -> None:
     """Top-1, Top-3, per-class figures and confusion matrix of MODEL on the test part of a
     dataset, or with --streams its events' precision, recall, F1 and latency on labelled
-    recorded streams."""
+    recorded streams, with the streaming recogniser's settings (as for ``hatp recognise``)."""
     if streams is not None or data is None:
         from hatp.recognition.events import report_streams
 
-        console.print(report_streams(model, streams, json_out), markup=False, highlight=False)
+        options = StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat)
+        table = report_streams(model, streams, json_out, options.config())
+        console.print(table, markup=False, highlight=False)
         return
     from hatp.recognition.evaluate import evaluate as evaluate_model
     from hatp.recognition.evaluate import save_confusion_png
@@ -498,6 +540,8 @@ def recognise(
     threshold: ThresholdOpt = StreamOptions.threshold,
     min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
     max_gap: MaxGapOpt = StreamOptions.max_gap,
+    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
+    repeat: RepeatOpt = StreamOptions.repeat,
     threads: InferenceThreadsOpt = 1,
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
@@ -508,7 +552,7 @@ def recognise(
     gm = GestureModel.load(model or DRAPING_MODEL)
     # A stream in another layout (a K4ABT bag imported with --layout k4abt32) is retargeted.
     rec = retarget_recording(load_recording(stream), gm.layout)
-    options = StreamOptions(window, hop, threshold, min_coverage, max_gap)
+    options = StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat)
     recogniser = StreamingRecogniser(gm, options.config())
     total = len(rec.times)
 

@@ -458,8 +458,8 @@ def detect(
     ``model`` is a :class:`~hatp.recognition.model.GestureModel`; inference runs on one thread,
     as in the recogniser node.
     """
-    from hatp.recognition.stream import StreamingRecogniser
     from hatp.recognition.model import torch_threads
+    from hatp.recognition.stream import StreamingRecogniser
 
     rule = rule or MatchRule()
     classes = set(model.class_names) - {(config or StreamConfig()).unknown_label}
@@ -762,8 +762,14 @@ def msrc12_streams(root: Path | None = None) -> list[LabelledStream]:
     return out
 
 
-def report_streams(model: Path, streams: Path | None, json_out: Path | None = None) -> str:
-    """``hatp evaluate MODEL --streams PATH [--json OUT]``: the table (and the JSON file).
+def report_streams(
+    model: Path,
+    streams: Path | None,
+    json_out: Path | None = None,
+    config: StreamConfig | None = None,
+) -> str:
+    """``hatp evaluate MODEL --streams PATH [--json OUT]``: the table (and the JSON file), with
+    the streaming recogniser's settings ``config`` (default :class:`StreamConfig`'s).
 
     Raises:
         ModelError: Neither ``--streams`` nor ``--data`` given, or what :func:`evaluate_streams`
@@ -777,7 +783,7 @@ def report_streams(model: Path, streams: Path | None, json_out: Path | None = No
         raise ModelError(
             Issue("give --data (a data set) or --streams (labelled streams)", field="--data")
         )
-    report = evaluate_streams(GestureModel.load(model), streams)
+    report = evaluate_streams(GestureModel.load(model), streams, config)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(report.as_dict(), indent=2) + "\n")
