@@ -151,6 +151,19 @@ def train(
         net = STGCN(layout, len(ds.class_names), config.model)
         model = GestureModel(net, layout, ds.class_names, config.preprocess, dict(info or {}))
         history, best_epoch = _fit(model, inputs, labels, fit, val, config, generator, progress)
+    return _finished(model, history, best_epoch, start, len(ds), config)
+
+
+def _finished(
+    model: GestureModel,
+    history: list[EpochLog],
+    best_epoch: int,
+    start: float,
+    sequences: int,
+    config: TrainConfig,
+    **facts: object,
+) -> TrainResult:
+    """The trained model in eval mode, with how it was trained in its file's info."""
     model.net.eval()
     seconds = time.perf_counter() - start
     model.info.update(
@@ -158,7 +171,8 @@ def train(
             "train_seconds": round(seconds, 1),
             "epochs_run": len(history),
             "best_epoch": best_epoch,
-            "train_sequences": len(ds),
+            "train_sequences": sequences,
+            **facts,
             "torch": str(torch.__version__),
         }
     )
@@ -397,19 +411,9 @@ def fine_tune(
         labels = torch.from_numpy(ds.labels)
         fit, val = _stratified_holdout(ds.labels, config.val_fraction, rng)
         history, best_epoch = _fit(model, inputs, labels, fit, val, config, generator, progress)
-    model.net.eval()
-    seconds = time.perf_counter() - start
-    model.info.update(
-        {
-            "train_seconds": round(seconds, 1),
-            "epochs_run": len(history),
-            "best_epoch": best_epoch,
-            "train_sequences": len(ds),
-            "freeze_epochs": config.freeze_epochs,
-            "torch": str(torch.__version__),
-        }
+    return _finished(
+        model, history, best_epoch, start, len(ds), config, freeze_epochs=config.freeze_epochs
     )
-    return TrainResult(model, tuple(history), best_epoch, seconds)
 
 
 DEEPER = STGCNConfig(
