@@ -458,15 +458,30 @@ def evaluate(
     max_gap: MaxGapOpt = StreamOptions.max_gap,
     rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
     repeat: RepeatOpt = StreamOptions.repeat,
+    tune: Annotated[
+        bool,
+        typer.Option(
+            help="With --streams: search --threshold, --rearm-drop and --repeat for the best "
+            "event F1 on these streams (from the values given) and print the options to use."
+        ),
+    ] = False,
 ) -> None:
     """Top-1, Top-3, per-class figures and confusion matrix of MODEL on the test part of a
     dataset, or with --streams its events' precision, recall, F1 and latency on labelled
     recorded streams, with the streaming recogniser's settings (as for ``hatp recognise``)."""
+    if tune and streams is None:
+        console.print("[red]--tune: give --streams (labelled streams to tune on)[/red]")
+        raise typer.Exit(2)
     if streams is not None or data is None:
-        from hatp.recognition.events import report_streams
-
         options = StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat)
-        table = report_streams(model, streams, json_out, options.config())
+        if tune:
+            from hatp.recognition.tuning import report_tuning
+
+            table = report_tuning(model, streams, options.config(), json_out)
+        else:
+            from hatp.recognition.events import report_streams
+
+            table = report_streams(model, streams, json_out, options.config())
         console.print(table, markup=False, highlight=False)
         return
     from hatp.recognition.evaluate import evaluate as evaluate_model

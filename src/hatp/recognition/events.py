@@ -474,7 +474,9 @@ def detect(
     return score(matchings, seconds, model.class_names, rule, tuple(sorted(background)))
 
 
-def _labelled(path: Path, model: Any) -> Iterator[LabelledStream]:
+def labelled(path: Path, model: Any) -> Iterator[LabelledStream]:
+    """The labelled streams of ``path`` (a folder of ``.npz`` or one file), each retargeted to
+    ``model``'s layout, read one at a time."""
     from hatp.recognition.retarget import retarget_recording
     from hatp.recognition.stream import load_recording
 
@@ -633,7 +635,7 @@ def evaluate_streams(
     Raises:
         ModelError: Missing or invalid streams or labels.
     """
-    return detect(model, _labelled(path, model), config, rule)
+    return detect(model, labelled(path, model), config, rule)
 
 
 # --- training windows from labelled streams ----------------------------------------------------

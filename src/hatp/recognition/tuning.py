@@ -1,0 +1,299 @@
+"""Tuning the streaming recogniser's decision rule on labelled streams.
+
+The decision rule (:class:`~hatp.recognition.stream.Decider`) sees only the class probabilities
+of the classified windows, so each stream is classified once (:func:`trace`) and the rule is
+replayed on those probabilities for every setting tried (:func:`replay`): a grid that would take
+hours through the network takes seconds. :func:`tune` searches one setting at a time (coordinate
+ascent on event F1, fewer false events breaking ties) from a starting configuration, until no
+single change improves it. Tune on streams the model was not trained on, and report on others.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hatp.errors import Issue, ModelError
+from hatp.recognition.events import (
+    EventReport,
+    LabelledStream,
+    MatchRule,
+    match_events,
+    score,
+)
+from hatp.recognition.stream import Decider, RecognisedGesture, StreamConfig, StreamingRecogniser
+
+DECISION_KNOBS = (
+    "smoothing",
+    "threshold",
+    "release",
+    "refractory_s",
+    "margin",
+    "rearm_drop",
+    "repeat_s",
+)
+"""The settings that act on the probabilities alone (the others change the windows)."""
+
+DEFAULT_GRID: Mapping[str, tuple[Any, ...]] = {
+    "threshold": (0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
+    "rearm_drop": (None, 0.05, 0.1, 0.2, 0.3),
+    "repeat_s": (None, 0.6, 0.8, 1.0, 1.2, 1.6, 2.0, 3.0),
+}
+"""What ``hatp evaluate --streams --tune`` searches: the rule's settings the commands take."""
+
+FULL_GRID: Mapping[str, tuple[Any, ...]] = {
+    **DEFAULT_GRID,
+    "smoothing": (1, 2, 3, 5),
+    "release": (0.2, 0.3, 0.4, 0.5),
+    "refractory_s": (0.3, 0.6, 1.0, 1.5),
+    "margin": (0.0, 0.1, 0.2),
+}
+"""Every decision setting (the benchmark's search)."""
+
+
+@dataclass(frozen=True)
+class WindowTrace:
+    """What the decision rule saw on one stream.
+
+    Attributes:
+        times: End time of each classified window.
+        probs: ``(windows, classes)`` probabilities of each classified window.
+        gap_before: Whether windows were skipped (too little coverage) just before this one.
+        actions: The stream's labelled actions, of the model's classes only.
+        seconds: The stream's duration.
+    """
+
+    times: NDArray[np.float64]
+    probs: NDArray[np.float32]
+    gap_before: NDArray[np.bool_]
+    actions: tuple[Any, ...]
+    seconds: float
+
+
+class _Tracer(Decider):
+    """A decision rule that fires nothing and keeps what it is given."""
+
+    def __init__(self, class_names: tuple[str, ...], config: StreamConfig) -> None:
+        super().__init__(class_names, config)
+        self.times: list[float] = []
+        self.probs: list[NDArray[np.float32]] = []
+        self.gaps: list[bool] = []
+        self._gap = False
+
+    def gap(self) -> None:
+        self._gap = True
+
+    def update(self, probs: NDArray[np.float32], now: float) -> RecognisedGesture | None:
+        self.times.append(now)
+        self.probs.append(probs)
+        self.gaps.append(self._gap)
+        self._gap = False
+        return None
+
+
+def trace(model: Any, stream: LabelledStream, config: StreamConfig | None = None) -> WindowTrace:
+    """Classify every window of ``stream`` once, as the streaming recogniser does with
+    ``config``'s window settings (``window_s``, ``hop_s``, ``min_coverage``, ``max_gap_s``).
+
+    ``model`` is a :class:`~hatp.recognition.model.GestureModel`; the caller sets the threads.
+    """
+    cfg = config or StreamConfig()
+    recogniser = StreamingRecogniser(model, cfg)
+    tracer = _Tracer(tuple(model.class_names), cfg)
+    recogniser.decider = tracer
+    for _ in recogniser.run(stream.recording.frames()):
+        pass
+    classes = set(model.class_names) - {cfg.unknown_label}
+    width = len(model.class_names)
+    return WindowTrace(
+        np.asarray(tracer.times, dtype=np.float64),
+        np.asarray(tracer.probs, dtype=np.float32).reshape(-1, width),
+        np.asarray(tracer.gaps, dtype=bool),
+        tuple(a for a in stream.actions if a.label in classes),
+        stream.seconds,
+    )
+
+
+def replay(
+    window_trace: WindowTrace, class_names: Sequence[str], config: StreamConfig
+) -> list[RecognisedGesture]:
+    """The events the decision rule of ``config`` fires on a traced stream: the same as the
+    streaming recogniser's with ``config`` (given the same window settings)."""
+    decider = Decider(tuple(class_names), config)
+    events = []
+    for t, p, gap in zip(
+        window_trace.times, window_trace.probs, window_trace.gap_before, strict=True
+    ):
+        if gap:
+            decider.gap()
+        event = decider.update(p, float(t))
+        if event is not None:
+            events.append(event)
+    return events
+
+
+def report(
+    traces: Sequence[WindowTrace],
+    class_names: Sequence[str],
+    config: StreamConfig,
+    rule: MatchRule | None = None,
+) -> EventReport:
+    """Event figures of ``config``'s decision rule over traced streams."""
+    rule = rule or MatchRule()
+    matchings = [match_events(replay(t, class_names, config), t.actions, rule) for t in traces]
+    return score(matchings, sum(t.seconds for t in traces), class_names, rule)
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """The result of :func:`tune`.
+
+    Attributes:
+        config: The best configuration found.
+        report: Its figures on the tuning streams.
+        start: The configuration the search started from.
+        before: The starting configuration's figures on the same streams.
+        tried: Configurations evaluated.
+        changes: ``(setting, value, F1)`` of each step that improved the result, in order.
+    """
+
+    config: StreamConfig
+    report: EventReport
+    start: StreamConfig
+    before: EventReport
+    tried: int
+    changes: tuple[tuple[str, Any, float], ...]
+
+    def summary(self) -> str:
+        """Before and after, and the settings that changed."""
+        moved = [
+            f"{k} {getattr(self.config, k)!r}"
+            for k in DECISION_KNOBS
+            if getattr(self.config, k) != getattr(self.start, k)
+        ]
+        return (
+            f"tuned on {self.report.streams} streams ({self.report.minutes:.1f} min), "
+            f"{self.tried} settings tried: F1 {self.before.overall.f1:.3f} -> "
+            f"{self.report.overall.f1:.3f}, false events per minute "
+            f"{self.before.false_per_minute:.2f} -> {self.report.false_per_minute:.2f}"
+            + (f"; changed: {', '.join(moved)}" if moved else "; no change improved it")
+        )
+
+
+def _key(r: EventReport) -> tuple[float, float]:
+    return (round(r.overall.f1, 6), -r.false_per_minute)
+
+
+def tune(
+    traces: Sequence[WindowTrace],
+    class_names: Sequence[str],
+    start: StreamConfig | None = None,
+    grid: Mapping[str, Sequence[Any]] = DEFAULT_GRID,
+    rule: MatchRule | None = None,
+    rounds: int = 3,
+) -> Tuning:
+    """Coordinate ascent on event F1 over ``grid`` (setting -> values), from ``start``.
+
+    Each round tries every value of every setting with the others held, keeping a change when
+    it raises F1 (or keeps F1 and lowers false events); it stops after a round with no change,
+    or after ``rounds``.
+
+    Raises:
+        ModelError: A setting of the grid is not a decision setting, a value is out of range,
+            or no stream has a labelled action.
+    """
+    unknown = set(grid) - set(DECISION_KNOBS)
+    if unknown:
+        raise ModelError(
+            Issue(
+                f"not decision settings: {', '.join(sorted(unknown))} (tune only "
+                f"{', '.join(DECISION_KNOBS)})",
+                field="grid",
+            )
+        )
+    if not any(t.actions for t in traces):
+        raise ModelError(Issue("no labelled action of the model's classes in these streams"))
+    origin = best_cfg = start or StreamConfig()
+    first = best = report(traces, class_names, best_cfg, rule)
+    tried, changes = 1, []
+    seen = {best_cfg}
+    for _ in range(rounds):
+        moved = False
+        for knob, values in grid.items():
+            for value in values:
+                candidate = replace(best_cfg, **{knob: value})
+                if candidate in seen:
+                    continue
+                seen.add(candidate)
+                tried += 1
+                r = report(traces, class_names, candidate, rule)
+                if _key(r) > _key(best):
+                    best_cfg, best, moved = candidate, r, True
+                    changes.append((knob, value, r.overall.f1))
+        if not moved:
+            break
+    return Tuning(best_cfg, best, origin, first, tried, tuple(changes))
+
+
+def flags(config: StreamConfig) -> str:
+    """The options of ``hatp recognise`` (and the recogniser node, ``hatp up``) that give
+    ``config``'s settings of :data:`DEFAULT_GRID`."""
+    parts = [f"--threshold {config.threshold:g}"]
+    if config.rearm_drop is not None:
+        parts.append(f"--rearm-drop {config.rearm_drop:g}")
+    if config.repeat_s is not None:
+        parts.append(f"--repeat {config.repeat_s:g}")
+    return " ".join(parts)
+
+
+def report_tuning(
+    model: Path,
+    streams: Path,
+    config: StreamConfig | None = None,
+    json_out: Path | None = None,
+) -> str:
+    """``hatp evaluate MODEL --streams PATH --tune``: the settings of :data:`DEFAULT_GRID` that
+    give the best event F1 on the streams, starting from ``config``; their table, what changed,
+    and the options that give them.
+
+    Args:
+        model: Model file.
+        streams: A folder of labelled ``.npz`` streams or one file.
+        config: The starting settings (also the window settings used).
+        json_out: Also write the tuned figures and settings here.
+
+    Raises:
+        ModelError: Missing or invalid streams or labels, or no labelled action.
+    """
+    import json
+    from dataclasses import asdict
+
+    from hatp.recognition.events import labelled
+    from hatp.recognition.model import GestureModel, torch_threads
+
+    gm = GestureModel.load(model)
+    cfg = config or StreamConfig()
+    with torch_threads(1):
+        traces = [trace(gm, s, cfg) for s in labelled(streams, gm)]
+    result = tune(traces, gm.class_names, cfg)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        data = {
+            "config": asdict(result.config),
+            "before": result.before.as_dict(),
+            **result.report.as_dict(),
+            "tried": result.tried,
+        }
+        json_out.write_text(json.dumps(data, indent=2) + "\n")
+    return "\n".join(
+        [
+            result.report.table(),
+            result.summary(),
+            f"use: {flags(result.config)} (tuned on these streams: check on others)",
+        ]
+    )

@@ -1,0 +1,119 @@
+"""Tuning the streaming decision rule: a replay of traced probabilities fires exactly what the
+live recogniser fires, the search improves event F1 from a poor start, and ``hatp evaluate
+--streams --tune`` prints the options to use."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from hatp.cli import app
+from hatp.errors import ModelError
+from hatp.recognition.events import LabelledStream, stream_actions
+from hatp.recognition.model import DRAPING_MODEL, GestureModel
+from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
+from hatp.recognition.tuning import FULL_GRID, flags, replay, report, trace, tune
+
+runner = CliRunner()
+STREAM = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
+
+
+@pytest.fixture(scope="module")
+def model() -> GestureModel:
+    return GestureModel.load(DRAPING_MODEL)
+
+
+@pytest.fixture(scope="module")
+def stream() -> LabelledStream:
+    rec = load_recording(STREAM)
+    return LabelledStream(STREAM.name, rec, stream_actions(STREAM, rec))
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        StreamConfig(),
+        StreamConfig(smoothing=1, threshold=0.4, release=0.5, refractory_s=0.3),
+        StreamConfig(rearm_drop=0.05, repeat_s=0.8, margin=0.1),
+        # Windows skipped for coverage: the replay must clear the smoothing where the live one did.
+        StreamConfig(min_coverage=0.99, max_gap_s=0.02, threshold=0.5),
+    ],
+)
+def test_a_replay_fires_what_the_live_recogniser_fires(
+    model: GestureModel, stream: LabelledStream, config: StreamConfig
+) -> None:
+    live = list(StreamingRecogniser(model, config).run(stream.recording.frames()))
+    replayed = replay(trace(model, stream, config), model.class_names, config)
+    assert [(e.label, e.time, round(e.confidence, 5)) for e in replayed] == [
+        (e.label, e.time, round(e.confidence, 5)) for e in live
+    ]
+
+
+def test_the_search_finds_a_better_rule_than_a_poor_start(
+    model: GestureModel, stream: LabelledStream
+) -> None:
+    start = StreamConfig(threshold=0.99)
+    traces = [trace(model, stream, start)]
+    assert report(traces, model.class_names, start).overall.events == 0
+    result = tune(traces, model.class_names, start)
+    assert result.before.overall.f1 == 0.0
+    assert result.report.overall.f1 >= 0.75
+    assert result.config.threshold < 0.99
+    assert result.changes and result.changes[0][0] == "threshold"
+    assert result.tried > 1
+    assert "F1 0.000 ->" in result.summary() and "threshold" in result.summary()
+    # The figures it reports are those of the configuration it returns.
+    again = report(traces, model.class_names, result.config)
+    assert again.overall.f1 == result.report.overall.f1
+
+
+def test_the_full_grid_never_ends_worse_than_it_started(
+    model: GestureModel, stream: LabelledStream
+) -> None:
+    traces = [trace(model, stream)]
+    before = report(traces, model.class_names, StreamConfig())
+    result = tune(traces, model.class_names, grid=FULL_GRID, rounds=1)
+    assert result.report.overall.f1 >= before.overall.f1
+
+
+def test_only_decision_settings_are_tuned(model: GestureModel, stream: LabelledStream) -> None:
+    with pytest.raises(ModelError, match="not decision settings: hop_s"):
+        tune([trace(model, stream)], model.class_names, grid={"hop_s": (0.1,)})
+
+
+def test_flags_name_the_options_of_the_commands() -> None:
+    assert flags(StreamConfig(threshold=0.7)) == "--threshold 0.7"
+    assert flags(StreamConfig(rearm_drop=0.1, repeat_s=1.6)) == (
+        "--threshold 0.6 --rearm-drop 0.1 --repeat 1.6"
+    )
+
+
+def test_evaluate_tune_prints_the_options_to_use(tmp_path: Path) -> None:
+    out = tmp_path / "tuned.json"
+    args = ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), "--tune"]
+    result = runner.invoke(app, [*args, "--threshold", "0.99", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "use: --threshold" in result.output and "F1 0.000 ->" in result.output
+    data = json.loads(out.read_text())
+    assert data["config"]["threshold"] < 0.99
+    assert data["before"]["overall"]["events"] == 0 and data["overall"]["f1"] >= 0.75
+    # What it says to use gives what it reports.
+    used = data["config"]
+    check = tmp_path / "check.json"
+    options = flags(StreamConfig(**{**used, "window_s": None})).split()
+    result = runner.invoke(
+        app,
+        ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), *options, "--json", str(check)],
+    )
+    assert result.exit_code == 0, result.output
+    assert json.loads(check.read_text())["overall"]["f1"] == data["overall"]["f1"]
+
+
+def test_tune_without_streams_is_one_line() -> None:
+    result = runner.invoke(app, ["evaluate", str(DRAPING_MODEL), "--tune"])
+    assert result.exit_code == 2
+    assert "--tune: give --streams" in result.output
+    assert "Traceback" not in result.output
