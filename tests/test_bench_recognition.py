@@ -19,6 +19,7 @@ from hatp.bench.recognition import (
     run_benchmark,
     run_stream_benchmark,
     stream_summary,
+    tune_stream_rule,
 )
 from hatp.recognition.data import skeleton_root
 from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
@@ -108,3 +109,19 @@ def test_stream_benchmark_runs_every_seed_on_a_few_streams(tmp_path: Path) -> No
     md = path.with_suffix(".md").read_text()
     assert "seeds 0, 1" in md and "event F1" in md and "±" in md and "Machine load" in md
     assert "never on the held-out subjects" in md
+
+
+@needs("msrc12")
+def test_the_rule_is_tuned_on_training_subjects_only(tmp_path: Path) -> None:
+    path = tune_stream_rule(tmp_path, time_limit_s=1.0, max_streams=3)
+    data = json.loads(path.read_text())
+    held = {3, 6, 9, 12, 15, 18, 21, 24, 27, 30}
+    assert data["tuning_subjects"] == [1, 8, 16, 23]
+    assert not held & set(data["train_subjects"]) and not {1, 8, 16, 23} & set(
+        data["train_subjects"]
+    )
+    assert data["tuning_streams"] == 3 and data["tried"] > 1
+    assert data["after"]["overall"]["f1"] >= data["before"]["overall"]["f1"]
+    assert isinstance(data["is_stream_config"], bool)
+    md = path.with_suffix(".md").read_text()
+    assert "Chosen:" in md and "coordinate ascent" in md and "--tune-streams" in md

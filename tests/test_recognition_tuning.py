@@ -79,6 +79,17 @@ def test_the_full_grid_never_ends_worse_than_it_started(
     assert result.report.overall.f1 >= before.overall.f1
 
 
+def test_a_false_event_budget_wins_over_f1(model: GestureModel, stream: LabelledStream) -> None:
+    traces = [trace(model, stream)]
+    free = tune(traces, model.class_names, StreamConfig(threshold=0.3, smoothing=1))
+    # No rule is allowed a false event: the search ends at one with none, whatever its F1.
+    strict = tune(
+        traces, model.class_names, StreamConfig(threshold=0.3, smoothing=1), max_false_per_minute=0
+    )
+    assert strict.report.false_per_minute == 0.0
+    assert free.report.overall.f1 >= strict.report.overall.f1
+
+
 def test_only_decision_settings_are_tuned(model: GestureModel, stream: LabelledStream) -> None:
     with pytest.raises(ModelError, match="not decision settings: hop_s"):
         tune([trace(model, stream)], model.class_names, grid={"hop_s": (0.1,)})

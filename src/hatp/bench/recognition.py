@@ -190,13 +190,20 @@ STREAM_RECIPE = TrainConfig(
 # apart, which leaves no unlabelled time 0.25 s clear of them.
 STREAM_BACKGROUND_EVERY_S = 1.0
 STREAM_BACKGROUND_MARGIN_S = 0.0
-# Chosen on validation streams of training subjects (STREAM_TUNING), by event F1 over a grid of
-# smoothing, threshold, release, refractory_s, margin, rearm_drop and repeat_s. Repetitions can
-# follow 0.8-2.3 s apart (1st-10th percentile), so a short refractory time; "wind it up" keeps
-# its probability high from one repetition to the next, so it re-arms on a dip of 0.1 (then a
-# rise of 0.1) or 1.6 s after it fired. The margin over the runner-up changed nothing there.
+# Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of 4 training subjects,
+# classified by a model trained on the other 16, the rule with the best event F1 among those
+# with at most 1 false event a minute (coordinate ascent from the recogniser's defaults over
+# FULL_GRID). Validation F1 0.933 and 0.78 false events a minute, against 0.918 and 0.86 for
+# the rule before it, from a grid search not kept in the repository (smoothing 3, threshold
+# 0.6, release 0.4, refractory 0.6 s, margin 0, re-arm on a 0.1 dip or after 1.6 s).
 STREAM_CONFIG = StreamConfig(
-    smoothing=3, threshold=0.6, release=0.4, refractory_s=0.6, rearm_drop=0.1, repeat_s=1.6
+    smoothing=5,
+    threshold=0.4,
+    release=0.5,
+    refractory_s=1.5,
+    margin=0.1,
+    rearm_drop=0.1,
+    repeat_s=3.0,
 )
 
 
@@ -413,12 +420,149 @@ def stream_markdown(r: dict[str, Any]) -> str:
 
 
 STREAM_TUNING = (
-    "tuned on the streams of 4 of the 20 training subjects (1, 8, 16, 23) with a model trained "
-    'on the other 16, never on the held-out subjects. Those 4 repeat "wind it up" 2.1-2.9 s '
-    "apart (10th-90th percentile); 4 held-out subjects (12, 18, 27, 30) repeat it 0.8-1.1 s "
-    "apart (median per stream), faster than the rule re-arms: most of its misses"
+    "chosen on the streams of 4 of the 20 training subjects (1, 8, 16, 23) with a model trained "
+    "on the other 16, never on the held-out subjects: the best event F1 with at most 1 false "
+    "event a minute (`hatp bench recognition --tune-streams`, recognition_stream_tuning.md). "
+    'Those 4 repeat "wind it up" 2.1-2.9 s apart (10th-90th percentile); 4 held-out subjects '
+    "(12, 18, 27, 30) repeat it 0.8-1.1 s apart (median per stream), faster than the rule "
+    "re-arms: most of its misses"
 )
 """How :data:`STREAM_CONFIG` was chosen, for the markdown."""
+
+
+STREAM_TUNING_SUBJECTS = (1, 8, 16, 23)
+"""Training subjects whose streams :func:`tune_stream_rule` tunes on (a model trained on the
+other training subjects classifies them)."""
+
+
+def tune_stream_rule(
+    out_dir: Path,
+    seed: int = 0,
+    time_limit_s: float | None = None,
+    root: Path | None = None,
+    max_streams: int | None = None,
+) -> Path:
+    """Choose the MSRC-12 decision rule without the held-out subjects; writes
+    ``recognition_stream_tuning.{json,md}``.
+
+    A detection model (:data:`STREAM_RECIPE`) is trained on the training subjects less
+    :data:`STREAM_TUNING_SUBJECTS`, their streams are classified once, and the decision rule is
+    searched over :data:`~hatp.recognition.tuning.FULL_GRID` from the recogniser's defaults
+    (:func:`~hatp.recognition.tuning.tune`). The result says whether it is
+    :data:`STREAM_CONFIG`, the rule the detection benchmark uses.
+
+    Args:
+        out_dir: Results folder.
+        seed: Training seed.
+        time_limit_s: Seconds the training may take.
+        root: Skeleton dataset root (default the shared folder).
+        max_streams: Train and tune on only the first this many streams of each part (tests).
+
+    Raises:
+        ModelError: The dataset is absent.
+    """
+    from hatp.recognition.data import MSRC12_CLASSES
+    from hatp.recognition.events import msrc12_streams, training_windows
+    from hatp.recognition.layouts import get_layout
+    from hatp.recognition.model import torch_threads
+    from hatp.recognition.train import train
+    from hatp.recognition.tuning import FULL_GRID, trace, tune
+    from hatp.recognition.tuning import report as tuning_report
+
+    load_start = _load()
+    streams = msrc12_streams(root)
+    subjects = sorted({s.subject for s in streams})
+    held = set(subjects[2::3])
+    tuning = set(STREAM_TUNING_SUBJECTS) & set(subjects)
+    fit = [s for s in streams if s.subject not in held | tuning][:max_streams]
+    check = [s for s in streams if s.subject in tuning][:max_streams]
+    ds = training_windows(
+        fit,
+        MSRC12_CLASSES,
+        STREAM_WINDOW_S,
+        "kinect_v1",
+        seed=seed,
+        background_every_s=STREAM_BACKGROUND_EVERY_S,
+        margin_s=STREAM_BACKGROUND_MARGIN_S,
+    )
+    cfg = replace(STREAM_RECIPE, seed=seed, threads=1, time_limit_s=time_limit_s)
+    info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
+    model = train(ds, get_layout("kinect_v1"), cfg, progress=False, info=info).model
+    t0 = time.perf_counter()
+    with torch_threads(1):
+        traces = [trace(model, s, StreamConfig(hop_s=STREAM_CONFIG.hop_s)) for s in check]
+    trace_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    result = tune(
+        traces,
+        model.class_names,
+        StreamConfig(hop_s=STREAM_CONFIG.hop_s),
+        FULL_GRID,
+        max_false_per_minute=STREAM_TARGETS["false_per_minute"],
+    )
+    search_s = time.perf_counter() - t0
+    # The benchmark's rule on the same streams, for comparison.
+    current = tuning_report(traces, model.class_names, STREAM_CONFIG)
+    chosen = asdict(result.config)
+    data = {
+        "seed": seed,
+        "train_subjects": sorted({s.subject for s in fit}),
+        "tuning_subjects": sorted(tuning),
+        "tuning_streams": len(check),
+        "train_windows": len(ds),
+        "grid": {k: list(v) for k, v in FULL_GRID.items()},
+        "tried": result.tried,
+        "changes": [list(c) for c in result.changes],
+        "config": chosen,
+        "is_stream_config": result.config == STREAM_CONFIG,
+        "before": result.before.as_dict(),
+        "after": result.report.as_dict(),
+        "max_false_per_minute": STREAM_TARGETS["false_per_minute"],
+        "stream_config_here": current.as_dict(),
+        "trace_seconds": round(trace_s, 1),
+        "search_seconds": round(search_s, 1),
+        "load_start": load_start,
+        "load_end": _load(),
+    }
+    same = (
+        "the benchmark's rule"
+        if data["is_stream_config"]
+        else (f"not the benchmark's rule ({_rule(asdict(STREAM_CONFIG))})")
+    )
+    md = "\n".join(
+        [
+            "# MSRC-12: choosing the streaming decision rule (no held-out subject)",
+            "",
+            f"Model: trained on subjects {data['train_subjects']} (seed {seed}, "
+            f"{len(ds)} windows, {cfg.epochs} epochs at most); tuned on the {len(check)} "
+            f"streams of subjects {sorted(tuning)} ({result.report.minutes:.1f} min), "
+            f"classified once ({trace_s:.0f} s), {result.tried} rules replayed "
+            f"({search_s:.0f} s). Load at the start {load_start}, at the end {_load()}.",
+            "",
+            "Search: coordinate ascent on event F1, among rules with at most "
+            f"{STREAM_TARGETS['false_per_minute']:g} false events a minute where any, from the "
+            "recogniser's defaults over "
+            + "; ".join(f"{k} {list(v)}" for k, v in FULL_GRID.items())
+            + ".",
+            "",
+            "Steps: "
+            + (", ".join(f"{k} {v!r} (F1 {f:.3f})" for k, v, f in result.changes) or "none"),
+            "",
+            f"Chosen: {_rule(chosen)}: {same}. The benchmark's rule on the same streams: "
+            f"F1 {current.overall.f1:.3f}, {current.false_per_minute:.2f} false events a "
+            "minute.",
+            "",
+            result.summary(),
+            "",
+            "```",
+            result.report.table(),
+            "```",
+            "",
+            f"Command: `hatp bench recognition --datasets '' --tune-streams --no-streams "
+            f"--no-few-shot --no-occlusion --seeds {seed}`",
+        ]
+    )
+    return write_results(out_dir, "recognition_stream_tuning", data, md)
 
 
 def _rule(cfg: dict[str, Any]) -> str:

@@ -179,6 +179,13 @@ def recognition(
             help="Also MSRC-12 continuous detection (recognition_streams.*, trained on one thread)."
         ),
     ] = True,
+    tune_streams: Annotated[
+        bool,
+        typer.Option(
+            help="Also choose the MSRC-12 decision rule on training subjects' streams "
+            "(recognition_stream_tuning.*, first seed, about 8 minutes on one thread)."
+        ),
+    ] = False,
     stream_epochs: Annotated[
         int | None, typer.Option(help="Epochs of the detection model (default: its recipe's).")
     ] = None,
@@ -222,7 +229,7 @@ def recognition(
     streams; Top-1 and event F1 against examples per class when fine-tuning on new gestures;
     accuracy and event F1 with body parts hidden. ``--datasets ''`` leaves out the per-dataset
     table."""
-    from hatp.bench.recognition import run_benchmark, run_stream_benchmark
+    from hatp.bench.recognition import run_benchmark, run_stream_benchmark, tune_stream_rule
     from hatp.bench.recognition_fewshot import run_fewshot_benchmark
     from hatp.bench.recognition_occlusion import run_occlusion_benchmark
 
@@ -252,6 +259,11 @@ def recognition(
                 )
             ]
             if names
+            else []
+        ),
+        *(
+            [tune_stream_rule(out, seed_list[0], per_dataset.get("streams", limit))]
+            if tune_streams
             else []
         ),
         *(

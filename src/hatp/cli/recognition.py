@@ -465,6 +465,13 @@ def evaluate(
             "event F1 on these streams (from the values given) and print the options to use."
         ),
     ] = False,
+    max_false_rate: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0,
+            help="With --tune: prefer settings with at most this many false events a minute.",
+        ),
+    ] = None,
 ) -> None:
     """Top-1, Top-3, per-class figures and confusion matrix of MODEL on the test part of a
     dataset, or with --streams its events' precision, recall, F1 and latency on labelled
@@ -474,10 +481,10 @@ def evaluate(
         raise typer.Exit(2)
     if streams is not None or data is None:
         options = StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat)
-        if tune:
+        if tune and streams is not None:
             from hatp.recognition.tuning import report_tuning
 
-            table = report_tuning(model, streams, options.config(), json_out)
+            table = report_tuning(model, streams, options.config(), json_out, max_false_rate)
         else:
             from hatp.recognition.events import report_streams
 

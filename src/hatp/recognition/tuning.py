@@ -185,8 +185,9 @@ class Tuning:
         )
 
 
-def _key(r: EventReport) -> tuple[float, float]:
-    return (round(r.overall.f1, 6), -r.false_per_minute)
+def _key(r: EventReport, max_false_per_minute: float | None) -> tuple[bool, float, float]:
+    within = max_false_per_minute is None or r.false_per_minute <= max_false_per_minute
+    return (within, round(r.overall.f1, 6), -r.false_per_minute)
 
 
 def tune(
@@ -196,12 +197,14 @@ def tune(
     grid: Mapping[str, Sequence[Any]] = DEFAULT_GRID,
     rule: MatchRule | None = None,
     rounds: int = 3,
+    max_false_per_minute: float | None = None,
 ) -> Tuning:
     """Coordinate ascent on event F1 over ``grid`` (setting -> values), from ``start``.
 
     Each round tries every value of every setting with the others held, keeping a change when
     it raises F1 (or keeps F1 and lowers false events); it stops after a round with no change,
-    or after ``rounds``.
+    or after ``rounds``. With ``max_false_per_minute``, a rule within that rate of false events
+    beats any rule above it (and among those above it, F1 still decides).
 
     Raises:
         ModelError: A setting of the grid is not a decision setting, a value is out of range,
@@ -232,7 +235,7 @@ def tune(
                 seen.add(candidate)
                 tried += 1
                 r = report(traces, class_names, candidate, rule)
-                if _key(r) > _key(best):
+                if _key(r, max_false_per_minute) > _key(best, max_false_per_minute):
                     best_cfg, best, moved = candidate, r, True
                     changes.append((knob, value, r.overall.f1))
         if not moved:
@@ -256,6 +259,7 @@ def report_tuning(
     streams: Path,
     config: StreamConfig | None = None,
     json_out: Path | None = None,
+    max_false_per_minute: float | None = None,
 ) -> str:
     """``hatp evaluate MODEL --streams PATH --tune``: the settings of :data:`DEFAULT_GRID` that
     give the best event F1 on the streams, starting from ``config``; their table, what changed,
@@ -266,6 +270,7 @@ def report_tuning(
         streams: A folder of labelled ``.npz`` streams or one file.
         config: The starting settings (also the window settings used).
         json_out: Also write the tuned figures and settings here.
+        max_false_per_minute: Prefer rules with at most this many false events a minute.
 
     Raises:
         ModelError: Missing or invalid streams or labels, or no labelled action.
@@ -280,7 +285,7 @@ def report_tuning(
     cfg = config or StreamConfig()
     with torch_threads(1):
         traces = [trace(gm, s, cfg) for s in labelled(streams, gm)]
-    result = tune(traces, gm.class_names, cfg)
+    result = tune(traces, gm.class_names, cfg, max_false_per_minute=max_false_per_minute)
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         data = {
