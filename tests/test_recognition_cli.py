@@ -148,7 +148,13 @@ def test_stream_option_defaults_are_the_recognisers() -> None:
 
     config, options = StreamConfig(), StreamOptions()
     assert options.config() == config
-    names = {"window": "window_s", "hop": "hop_s", "max_gap": "max_gap_s", "repeat": "repeat_s"}
+    names = {
+        "window": "window_s",
+        "hop": "hop_s",
+        "max_gap": "max_gap_s",
+        "repeat": "repeat_s",
+        "refractory": "refractory_s",
+    }
     for f in fields(StreamOptions):
         assert getattr(options, f.name) == getattr(config, names.get(f.name, f.name))
 

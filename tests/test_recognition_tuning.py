@@ -15,7 +15,7 @@ from hatp.errors import ModelError
 from hatp.recognition.events import LabelledStream, stream_actions
 from hatp.recognition.model import DRAPING_MODEL, GestureModel
 from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
-from hatp.recognition.tuning import FULL_GRID, flags, replay, report, trace, tune
+from hatp.recognition.tuning import DEFAULT_GRID, flags, replay, report, trace, tune
 
 runner = CliRunner()
 STREAM = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
@@ -70,12 +70,12 @@ def test_the_search_finds_a_better_rule_than_a_poor_start(
     assert again.overall.f1 == result.report.overall.f1
 
 
-def test_the_full_grid_never_ends_worse_than_it_started(
+def test_one_round_never_ends_worse_than_it_started(
     model: GestureModel, stream: LabelledStream
 ) -> None:
     traces = [trace(model, stream)]
     before = report(traces, model.class_names, StreamConfig())
-    result = tune(traces, model.class_names, grid=FULL_GRID, rounds=1)
+    result = tune(traces, model.class_names, grid=DEFAULT_GRID, rounds=1)
     assert result.report.overall.f1 >= before.overall.f1
 
 
@@ -96,10 +96,29 @@ def test_only_decision_settings_are_tuned(model: GestureModel, stream: LabelledS
 
 
 def test_flags_name_the_options_of_the_commands() -> None:
-    assert flags(StreamConfig(threshold=0.7)) == "--threshold 0.7"
+    rule = "--smoothing 3 --release 0.3 --refractory 1.5 --margin 0"
+    assert flags(StreamConfig(threshold=0.7)) == f"--threshold 0.7 {rule}"
     assert flags(StreamConfig(rearm_drop=0.1, repeat_s=1.6)) == (
-        "--threshold 0.6 --rearm-drop 0.1 --repeat 1.6"
+        f"--threshold 0.6 {rule} --rearm-drop 0.1 --repeat 1.6"
     )
+
+
+def test_the_benchmarks_rule_is_given_by_the_options_the_tuner_prints() -> None:
+    from hatp.bench.recognition import STREAM_CONFIG
+    from hatp.cli.recognition import StreamOptions
+
+    options = flags(STREAM_CONFIG).split()
+    given = dict(zip(options[::2], options[1::2], strict=True))
+    parsed = StreamOptions(
+        threshold=float(given["--threshold"]),
+        smoothing=int(given["--smoothing"]),
+        release=float(given["--release"]),
+        refractory=float(given["--refractory"]),
+        margin=float(given["--margin"]),
+        rearm_drop=float(given["--rearm-drop"]),
+        repeat=float(given["--repeat"]),
+    )
+    assert parsed.config() == STREAM_CONFIG
 
 
 def test_evaluate_tune_prints_the_options_to_use(tmp_path: Path) -> None:

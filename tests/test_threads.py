@@ -97,7 +97,15 @@ def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
     from hatp.cli.recognition import StreamOptions
 
     cell = EXAMPLES / "draping"
-    stream = StreamOptions(window=3.0, threshold=0.8, rearm_drop=0.1, repeat=1.6)
+    stream = StreamOptions(
+        window=3.0,
+        threshold=0.8,
+        rearm_drop=0.1,
+        repeat=1.6,
+        smoothing=5,
+        refractory=0.6,
+        margin=0.1,
+    )
     options = UpOptions(stream=stream)
     cmd = node_command("recogniser", cell, "tcp/127.0.0.1:7447", options)
     assert cmd[cmd.index("--window") + 1] == "3.0"
@@ -113,3 +121,5 @@ def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
     ctx = recogniser.make_context("recogniser", cmd[cmd.index("recogniser") + 1 :])
     assert ctx.params["window"] == 3.0 and ctx.params["threshold"] == 0.8
     assert ctx.params["rearm_drop"] == 0.1 and ctx.params["repeat"] == 1.6
+    assert ctx.params["smoothing"] == 5 and ctx.params["refractory"] == 0.6
+    assert ctx.params["margin"] == 0.1 and ctx.params["release"] == StreamOptions.release

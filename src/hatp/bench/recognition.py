@@ -193,7 +193,7 @@ STREAM_BACKGROUND_MARGIN_S = 0.0
 # Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of 4 training subjects,
 # classified by a model trained on the other 16, the rule with the best event F1 among those
 # with at most 1 false event a minute (coordinate ascent from the recogniser's defaults over
-# FULL_GRID). Validation F1 0.933 and 0.78 false events a minute, against 0.918 and 0.86 for
+# DEFAULT_GRID). Validation F1 0.933 and 0.78 false events a minute, against 0.918 and 0.86 for
 # the rule before it, from a grid search not kept in the repository (smoothing 3, threshold
 # 0.6, release 0.4, refractory 0.6 s, margin 0, re-arm on a 0.1 dip or after 1.6 s).
 STREAM_CONFIG = StreamConfig(
@@ -447,7 +447,7 @@ def tune_stream_rule(
 
     A detection model (:data:`STREAM_RECIPE`) is trained on the training subjects less
     :data:`STREAM_TUNING_SUBJECTS`, their streams are classified once, and the decision rule is
-    searched over :data:`~hatp.recognition.tuning.FULL_GRID` from the recogniser's defaults
+    searched over :data:`~hatp.recognition.tuning.DEFAULT_GRID` from the recogniser's defaults
     (:func:`~hatp.recognition.tuning.tune`). The result says whether it is
     :data:`STREAM_CONFIG`, the rule the detection benchmark uses.
 
@@ -466,7 +466,7 @@ def tune_stream_rule(
     from hatp.recognition.layouts import get_layout
     from hatp.recognition.model import torch_threads
     from hatp.recognition.train import train
-    from hatp.recognition.tuning import FULL_GRID, trace, tune
+    from hatp.recognition.tuning import DEFAULT_GRID, trace, tune
     from hatp.recognition.tuning import report as tuning_report
 
     load_start = _load()
@@ -497,7 +497,7 @@ def tune_stream_rule(
         traces,
         model.class_names,
         StreamConfig(hop_s=STREAM_CONFIG.hop_s),
-        FULL_GRID,
+        DEFAULT_GRID,
         max_false_per_minute=STREAM_TARGETS["false_per_minute"],
     )
     search_s = time.perf_counter() - t0
@@ -510,7 +510,7 @@ def tune_stream_rule(
         "tuning_subjects": sorted(tuning),
         "tuning_streams": len(check),
         "train_windows": len(ds),
-        "grid": {k: list(v) for k, v in FULL_GRID.items()},
+        "grid": {k: list(v) for k, v in DEFAULT_GRID.items()},
         "tried": result.tried,
         "changes": [list(c) for c in result.changes],
         "config": chosen,
@@ -542,7 +542,7 @@ def tune_stream_rule(
             "Search: coordinate ascent on event F1, among rules with at most "
             f"{STREAM_TARGETS['false_per_minute']:g} false events a minute where any, from the "
             "recogniser's defaults over "
-            + "; ".join(f"{k} {list(v)}" for k, v in FULL_GRID.items())
+            + "; ".join(f"{k} {list(v)}" for k, v in DEFAULT_GRID.items())
             + ".",
             "",
             "Steps: "

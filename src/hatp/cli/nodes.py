@@ -34,10 +34,14 @@ from hatp.cli.common import (
 from hatp.cli.recognition import (
     HopOpt,
     InferenceThreadsOpt,
+    MarginOpt,
     MaxGapOpt,
     MinCoverageOpt,
     RearmDropOpt,
+    RefractoryOpt,
+    ReleaseOpt,
     RepeatOpt,
+    SmoothingOpt,
     StreamOptions,
     ThresholdOpt,
     WindowOpt,
@@ -560,6 +564,10 @@ def recogniser(
     max_gap: MaxGapOpt = StreamOptions.max_gap,
     rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
     repeat: RepeatOpt = StreamOptions.repeat,
+    smoothing: SmoothingOpt = StreamOptions.smoothing,
+    release: ReleaseOpt = StreamOptions.release,
+    refractory: RefractoryOpt = StreamOptions.refractory,
+    margin: MarginOpt = StreamOptions.margin,
     ros2_topic: Annotated[
         str | None,
         typer.Option(
@@ -587,7 +595,19 @@ def recogniser(
         threads=threads,
         ros2_topic=ros2_topic,
         ros2_bus=transport is Transport.ros2,
-        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat),
+        stream=StreamOptions(
+            window=window,
+            hop=hop,
+            threshold=threshold,
+            min_coverage=min_coverage,
+            max_gap=max_gap,
+            rearm_drop=rearm_drop,
+            repeat=repeat,
+            smoothing=smoothing,
+            release=release,
+            refractory=refractory,
+            margin=margin,
+        ),
     )
     _exit(run_recogniser_node(console, cell, options))
 
@@ -1038,6 +1058,10 @@ def up(
     max_gap: MaxGapOpt = StreamOptions.max_gap,
     rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
     repeat: RepeatOpt = StreamOptions.repeat,
+    smoothing: SmoothingOpt = StreamOptions.smoothing,
+    release: ReleaseOpt = StreamOptions.release,
+    refractory: RefractoryOpt = StreamOptions.refractory,
+    margin: MarginOpt = StreamOptions.margin,
     model: Annotated[
         Path | None, typer.Option(help="The recogniser's gesture model (default: the shipped one).")
     ] = None,
@@ -1067,7 +1091,19 @@ def up(
         listen=tuple(listen or ()),
         ros2_topic=ros2_topic,
         threads=threads,
-        stream=StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat),
+        stream=StreamOptions(
+            window=window,
+            hop=hop,
+            threshold=threshold,
+            min_coverage=min_coverage,
+            max_gap=max_gap,
+            rearm_drop=rearm_drop,
+            repeat=repeat,
+            smoothing=smoothing,
+            release=release,
+            refractory=refractory,
+            margin=margin,
+        ),
         model=model,
     )
     result = run_up(console, cell, options, live=live, log=log, gantt=gantt)

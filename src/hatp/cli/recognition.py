@@ -41,6 +41,10 @@ class StreamOptions:
             (and rose again); ``None``: only after it fell below the release level.
         repeat: A gesture that fired may fire again this many seconds later (a cyclic gesture
             repeated without a dip); ``None``: never while it stays high.
+        smoothing: Consecutive windows whose probabilities are averaged.
+        release: A gesture that fired fires again once it fell below this.
+        refractory: Seconds after an event during which no other event fires.
+        margin: The lead over the runner-up a gesture needs to fire.
     """
 
     window: float | None = None
@@ -50,6 +54,10 @@ class StreamOptions:
     max_gap: float = 0.5
     rearm_drop: float | None = None
     repeat: float | None = None
+    smoothing: int = 3
+    release: float = 0.3
+    refractory: float = 1.5
+    margin: float = 0.0
 
     def args(self) -> list[str]:
         """These settings as ``hatp node recogniser`` options (what ``hatp up`` passes on)."""
@@ -68,6 +76,10 @@ class StreamOptions:
             "--threshold", repr(self.threshold),
             "--min-coverage", repr(self.min_coverage),
             "--max-gap", repr(self.max_gap),
+            "--smoothing", repr(self.smoothing),
+            "--release", repr(self.release),
+            "--refractory", repr(self.refractory),
+            "--margin", repr(self.margin),
         ]  # fmt: skip
 
     def config(self) -> StreamConfig:
@@ -82,6 +94,10 @@ class StreamOptions:
             max_gap_s=self.max_gap,
             rearm_drop=self.rearm_drop,
             repeat_s=self.repeat,
+            smoothing=self.smoothing,
+            release=self.release,
+            refractory_s=self.refractory,
+            margin=self.margin,
         )
 
 
@@ -118,6 +134,23 @@ RepeatOpt = Annotated[
         min=0.001,
         help="Seconds after which a gesture that fired may fire again while it stays high "
         "(a cyclic gesture; default: never).",
+    ),
+]
+SmoothingOpt = Annotated[
+    int, typer.Option(min=1, help="Consecutive windows whose probabilities are averaged.")
+]
+ReleaseOpt = Annotated[
+    float,
+    typer.Option(min=0.0, help="A gesture that fired fires again once it fell below this."),
+]
+RefractoryOpt = Annotated[
+    float,
+    typer.Option(min=0.0, help="Seconds after an event during which no other event fires."),
+]
+MarginOpt = Annotated[
+    float,
+    typer.Option(
+        min=0.0, max=1.0, help="Lead over the runner-up's probability a gesture needs to fire."
     ),
 ]
 InferenceThreadsOpt = Annotated[
@@ -458,6 +491,10 @@ def evaluate(
     max_gap: MaxGapOpt = StreamOptions.max_gap,
     rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
     repeat: RepeatOpt = StreamOptions.repeat,
+    smoothing: SmoothingOpt = StreamOptions.smoothing,
+    release: ReleaseOpt = StreamOptions.release,
+    refractory: RefractoryOpt = StreamOptions.refractory,
+    margin: MarginOpt = StreamOptions.margin,
     tune: Annotated[
         bool,
         typer.Option(
@@ -480,7 +517,19 @@ def evaluate(
         console.print("[red]--tune: give --streams (labelled streams to tune on)[/red]")
         raise typer.Exit(2)
     if streams is not None or data is None:
-        options = StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat)
+        options = StreamOptions(
+            window=window,
+            hop=hop,
+            threshold=threshold,
+            min_coverage=min_coverage,
+            max_gap=max_gap,
+            rearm_drop=rearm_drop,
+            repeat=repeat,
+            smoothing=smoothing,
+            release=release,
+            refractory=refractory,
+            margin=margin,
+        )
         if tune and streams is not None:
             from hatp.recognition.tuning import report_tuning
 
@@ -564,6 +613,10 @@ def recognise(
     max_gap: MaxGapOpt = StreamOptions.max_gap,
     rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
     repeat: RepeatOpt = StreamOptions.repeat,
+    smoothing: SmoothingOpt = StreamOptions.smoothing,
+    release: ReleaseOpt = StreamOptions.release,
+    refractory: RefractoryOpt = StreamOptions.refractory,
+    margin: MarginOpt = StreamOptions.margin,
     threads: InferenceThreadsOpt = 1,
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
@@ -574,7 +627,19 @@ def recognise(
     gm = GestureModel.load(model or DRAPING_MODEL)
     # A stream in another layout (a K4ABT bag imported with --layout k4abt32) is retargeted.
     rec = retarget_recording(load_recording(stream), gm.layout)
-    options = StreamOptions(window, hop, threshold, min_coverage, max_gap, rearm_drop, repeat)
+    options = StreamOptions(
+        window=window,
+        hop=hop,
+        threshold=threshold,
+        min_coverage=min_coverage,
+        max_gap=max_gap,
+        rearm_drop=rearm_drop,
+        repeat=repeat,
+        smoothing=smoothing,
+        release=release,
+        refractory=refractory,
+        margin=margin,
+    )
     recogniser = StreamingRecogniser(gm, options.config())
     total = len(rec.times)
 

@@ -43,17 +43,13 @@ DEFAULT_GRID: Mapping[str, tuple[Any, ...]] = {
     "threshold": (0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
     "rearm_drop": (None, 0.05, 0.1, 0.2, 0.3),
     "repeat_s": (None, 0.6, 0.8, 1.0, 1.2, 1.6, 2.0, 3.0),
-}
-"""What ``hatp evaluate --streams --tune`` searches: the rule's settings the commands take."""
-
-FULL_GRID: Mapping[str, tuple[Any, ...]] = {
-    **DEFAULT_GRID,
     "smoothing": (1, 2, 3, 5),
     "release": (0.2, 0.3, 0.4, 0.5),
     "refractory_s": (0.3, 0.6, 1.0, 1.5),
     "margin": (0.0, 0.1, 0.2),
 }
-"""Every decision setting (the benchmark's search)."""
+"""What :func:`tune` searches by default (``hatp evaluate --tune``, the benchmark): every
+decision setting, each an option of the commands (:func:`flags`)."""
 
 
 @dataclass(frozen=True)
@@ -244,9 +240,15 @@ def tune(
 
 
 def flags(config: StreamConfig) -> str:
-    """The options of ``hatp recognise`` (and the recogniser node, ``hatp up``) that give
-    ``config``'s settings of :data:`DEFAULT_GRID`."""
-    parts = [f"--threshold {config.threshold:g}"]
+    """The options of ``hatp recognise`` (and ``hatp evaluate``, the recogniser node,
+    ``hatp up``) that give ``config``'s decision settings."""
+    parts = [
+        f"--threshold {config.threshold:g}",
+        f"--smoothing {config.smoothing}",
+        f"--release {config.release:g}",
+        f"--refractory {config.refractory_s:g}",
+        f"--margin {config.margin:g}",
+    ]
     if config.rearm_drop is not None:
         parts.append(f"--rearm-drop {config.rearm_drop:g}")
     if config.repeat_s is not None:
@@ -261,8 +263,8 @@ def report_tuning(
     json_out: Path | None = None,
     max_false_per_minute: float | None = None,
 ) -> str:
-    """``hatp evaluate MODEL --streams PATH --tune``: the settings of :data:`DEFAULT_GRID` that
-    give the best event F1 on the streams, starting from ``config``; their table, what changed,
+    """``hatp evaluate MODEL --streams PATH --tune``: the decision settings (:data:`DEFAULT_GRID`)
+    that give the best event F1 on the streams, starting from ``config``; their table, what changed,
     and the options that give them.
 
     Args:
