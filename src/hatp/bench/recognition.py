@@ -33,6 +33,7 @@ from hatp.recognition.train import TrainConfig
 if TYPE_CHECKING:
     from hatp.recognition.data import SkeletonDataset
     from hatp.recognition.events import LabelledStream
+    from hatp.recognition.train import TrainResult
 
 # From each dataset's SOURCE.md (those marked "recalled" are unverified there, and say so here).
 PUBLISHED: dict[str, list[tuple[str, float]]] = {
@@ -207,6 +208,48 @@ STREAM_CONFIG = StreamConfig(
 )
 
 
+def detection_windows(streams: Sequence[LabelledStream], seed: int) -> SkeletonDataset:
+    """The MSRC-12 detector's training windows of ``streams``: one per action point of the 12
+    gestures, and ``unknown`` windows from their unlabelled time
+    (:func:`~hatp.recognition.events.training_windows` with the benchmarks' settings)."""
+    from hatp.recognition.data import MSRC12_CLASSES
+    from hatp.recognition.events import training_windows
+
+    windows: SkeletonDataset = training_windows(
+        streams,
+        MSRC12_CLASSES,
+        STREAM_WINDOW_S,
+        "kinect_v1",
+        seed=seed,
+        background_every_s=STREAM_BACKGROUND_EVERY_S,
+        margin_s=STREAM_BACKGROUND_MARGIN_S,
+    )
+    return windows
+
+
+def _train_detector(
+    ds: SkeletonDataset,
+    seed: int,
+    threads: int,
+    epochs: int | None,
+    time_limit_s: float | None,
+    progress: bool = False,
+) -> TrainResult:
+    """The MSRC-12 detector (:data:`STREAM_RECIPE`) trained on ``ds``."""
+    from hatp.recognition.layouts import get_layout
+    from hatp.recognition.train import train
+
+    cfg = replace(
+        STREAM_RECIPE,
+        seed=seed,
+        threads=threads,
+        epochs=epochs or STREAM_RECIPE.epochs,
+        time_limit_s=time_limit_s,
+    )
+    info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
+    return train(ds, get_layout("kinect_v1"), cfg, progress=progress, info=info)
+
+
 def msrc12_detection(
     root: Path | None = None,
     epochs: int | None = None,
@@ -243,34 +286,15 @@ def msrc12_detection(
     Raises:
         ModelError: The dataset is absent.
     """
-    from hatp.recognition.data import MSRC12_CLASSES
-    from hatp.recognition.events import detect, msrc12_streams, training_windows
-    from hatp.recognition.layouts import get_layout
-    from hatp.recognition.train import train
+    from hatp.recognition.events import detect, msrc12_streams
 
     streams = msrc12_streams(root) if streams is None else streams
     subjects = sorted({s.subject for s in streams})
     held = set(subjects[2::3])
     fit = [s for s in streams if s.subject not in held][:max_train_streams]
     test = [s for s in streams if s.subject in held][:max_test_streams]
-    ds = training_windows(
-        fit,
-        MSRC12_CLASSES,
-        STREAM_WINDOW_S,
-        "kinect_v1",
-        seed=seed,
-        background_every_s=STREAM_BACKGROUND_EVERY_S,
-        margin_s=STREAM_BACKGROUND_MARGIN_S,
-    )
-    cfg = replace(
-        STREAM_RECIPE,
-        seed=seed,
-        threads=threads,
-        epochs=epochs or STREAM_RECIPE.epochs,
-        time_limit_s=time_limit_s,
-    )
-    info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
-    result = train(ds, get_layout("kinect_v1"), cfg, progress=progress, info=info)
+    ds = detection_windows(fit, seed)
+    result = _train_detector(ds, seed, threads, epochs, time_limit_s, progress)
     t0 = time.perf_counter()
     report = detect(result.model, test, config)
     detect_s = time.perf_counter() - t0
@@ -461,11 +485,8 @@ def tune_stream_rule(
     Raises:
         ModelError: The dataset is absent.
     """
-    from hatp.recognition.data import MSRC12_CLASSES
-    from hatp.recognition.events import msrc12_streams, training_windows
-    from hatp.recognition.layouts import get_layout
+    from hatp.recognition.events import msrc12_streams
     from hatp.recognition.model import torch_threads
-    from hatp.recognition.train import train
     from hatp.recognition.tuning import DEFAULT_GRID, trace, tune
     from hatp.recognition.tuning import report as tuning_report
 
@@ -476,18 +497,8 @@ def tune_stream_rule(
     tuning = set(STREAM_TUNING_SUBJECTS) & set(subjects)
     fit = [s for s in streams if s.subject not in held | tuning][:max_streams]
     check = [s for s in streams if s.subject in tuning][:max_streams]
-    ds = training_windows(
-        fit,
-        MSRC12_CLASSES,
-        STREAM_WINDOW_S,
-        "kinect_v1",
-        seed=seed,
-        background_every_s=STREAM_BACKGROUND_EVERY_S,
-        margin_s=STREAM_BACKGROUND_MARGIN_S,
-    )
-    cfg = replace(STREAM_RECIPE, seed=seed, threads=1, time_limit_s=time_limit_s)
-    info = {"dataset": "msrc12 streams", "window_s": STREAM_WINDOW_S, "fps": 30.0, "seed": seed}
-    model = train(ds, get_layout("kinect_v1"), cfg, progress=False, info=info).model
+    ds = detection_windows(fit, seed)
+    model = _train_detector(ds, seed, 1, None, time_limit_s).model
     t0 = time.perf_counter()
     with torch_threads(1):
         traces = [trace(model, s, StreamConfig(hop_s=STREAM_CONFIG.hop_s)) for s in check]
@@ -534,10 +545,10 @@ def tune_stream_rule(
             "# MSRC-12: choosing the streaming decision rule (no held-out subject)",
             "",
             f"Model: trained on subjects {data['train_subjects']} (seed {seed}, "
-            f"{len(ds)} windows, {cfg.epochs} epochs at most); tuned on the {len(check)} "
+            f"{len(ds)} windows, {STREAM_RECIPE.epochs} epochs at most); tuned on the {len(check)} "
             f"streams of subjects {sorted(tuning)} ({result.report.minutes:.1f} min), "
             f"classified once ({trace_s:.0f} s), {result.tried} rules replayed "
-            f"({search_s:.0f} s). Load at the start {load_start}, at the end {_load()}.",
+            f"({search_s:.0f} s). Load at the start {load_start}, at the end {data['load_end']}.",
             "",
             "Search: coordinate ascent on event F1, among rules with at most "
             f"{STREAM_TARGETS['false_per_minute']:g} false events a minute where any, from the "
@@ -566,17 +577,9 @@ def tune_stream_rule(
 
 
 def _rule(cfg: dict[str, Any]) -> str:
-    keys = (
-        "smoothing",
-        "threshold",
-        "release",
-        "refractory_s",
-        "margin",
-        "rearm_drop",
-        "repeat_s",
-        "hop_s",
-    )
-    return ", ".join(f"{k} {cfg[k]}" for k in keys)
+    from hatp.recognition.tuning import DECISION_KNOBS
+
+    return ", ".join(f"{k} {cfg[k]}" for k in (*DECISION_KNOBS, "hop_s"))
 
 
 def run_stream_benchmark(

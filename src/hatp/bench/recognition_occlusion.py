@@ -146,14 +146,13 @@ def msrc12_occlusion(
         ModelError: The dataset is absent.
     """
     from hatp.bench.recognition import (
-        STREAM_BACKGROUND_EVERY_S,
-        STREAM_BACKGROUND_MARGIN_S,
         STREAM_CONFIG,
         STREAM_RECIPE,
         STREAM_WINDOW_S,
+        detection_windows,
     )
-    from hatp.recognition.data import MSRC12_CLASSES, load_msrc12, split_indices
-    from hatp.recognition.events import msrc12_streams, training_windows
+    from hatp.recognition.data import load_msrc12, split_indices
+    from hatp.recognition.events import msrc12_streams
     from hatp.recognition.layouts import KINECT_V1
     from hatp.recognition.train import RECIPES
 
@@ -162,15 +161,7 @@ def msrc12_occlusion(
     streams = msrc12_streams(root)
     fit_streams = [s for s in streams if s.subject not in held]
     test_streams = [s for s in streams if s.subject in held][:max_test_streams]
-    windows = training_windows(
-        fit_streams,
-        MSRC12_CLASSES,
-        STREAM_WINDOW_S,
-        KINECT_V1.name,
-        seed=seed,
-        background_every_s=STREAM_BACKGROUND_EVERY_S,
-        margin_s=STREAM_BACKGROUND_MARGIN_S,
-    )
+    windows = detection_windows(fit_streams, seed)
     runs: dict[str, Any] = {}
     for occlusion in (False, True):
         name = "occlusion" if occlusion else "plain"

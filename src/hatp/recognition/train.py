@@ -440,6 +440,19 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
 )
 
 
+def _for_run(
+    base: TrainConfig, seed: int, threads: int, epochs: int | None, time_limit_s: float | None
+) -> TrainConfig:
+    """``base`` with a command's seed and threads, and its epochs and time limit where given."""
+    return replace(
+        base,
+        seed=seed,
+        threads=threads,
+        epochs=epochs or base.epochs,
+        time_limit_s=time_limit_s if time_limit_s is not None else base.time_limit_s,
+    )
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A dataset trained on and tested, as ``hatp train`` reports it."""
@@ -520,13 +533,7 @@ def run_experiment(
         ds = retarget_dataset(ds, init.layout)
     lay = init.layout if init is not None else get_layout(layout or ds.layout)
     base = config or (FINE_TUNE if init is not None else RECIPES.get(name, TrainConfig()))
-    cfg = replace(
-        base,
-        seed=seed,
-        threads=threads,
-        epochs=epochs or base.epochs,
-        time_limit_s=time_limit_s if time_limit_s is not None else base.time_limit_s,
-    )
+    cfg = _for_run(base, seed, threads, epochs, time_limit_s)
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(Issue("the split leaves no test sequences", field="split"))
@@ -806,13 +813,7 @@ def run_stream_experiment(
     fps = _frame_rate(fit)
     layout = target or get_layout(found.layout)
     base = config or (FINE_TUNE if init is not None else STREAM_TRAIN)
-    cfg = replace(
-        base,
-        seed=seed,
-        threads=threads,
-        epochs=epochs or base.epochs,
-        time_limit_s=time_limit_s if time_limit_s is not None else base.time_limit_s,
-    )
+    cfg = _for_run(base, seed, threads, epochs, time_limit_s)
     frames = (init.preprocess if init is not None else cfg.preprocess).length
 
     def windows(

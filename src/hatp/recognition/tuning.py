@@ -23,6 +23,7 @@ from hatp.recognition.events import (
     EventReport,
     LabelledStream,
     MatchRule,
+    labelled,
     match_events,
     score,
 )
@@ -280,7 +281,6 @@ def report_tuning(
     import json
     from dataclasses import asdict
 
-    from hatp.recognition.events import labelled
     from hatp.recognition.model import GestureModel, torch_threads
 
     gm = GestureModel.load(model)
