@@ -7,15 +7,24 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from hatp.cli import app
 from hatp.errors import ModelError
-from hatp.recognition.events import LabelledStream, stream_actions
+from hatp.recognition.events import Action, LabelledStream, stream_actions
 from hatp.recognition.model import DRAPING_MODEL, GestureModel
 from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
-from hatp.recognition.tuning import DEFAULT_GRID, flags, replay, report, trace, tune
+from hatp.recognition.tuning import (
+    DEFAULT_GRID,
+    WindowTrace,
+    flags,
+    replay,
+    report,
+    trace,
+    tune,
+)
 
 runner = CliRunner()
 STREAM = Path(__file__).resolve().parents[1] / "examples/draping/skeletons/synthetic_stream.npz"
@@ -147,3 +156,30 @@ def test_tune_without_streams_is_one_line() -> None:
     assert result.exit_code == 2
     assert "--tune: give --streams" in result.output
     assert "Traceback" not in result.output
+
+
+def test_a_false_event_budget_gives_up_f1_for_no_false_event() -> None:
+    # Gesture "a" performed at 1 s and 5 s; a spurious 0.6 at 3 s, the second performance only
+    # 0.45. Threshold 0.4 catches both with one false event (F1 0.8); above 0.6 only the first,
+    # with none (F1 0.67).
+    times = np.arange(1.0, 6.0)
+    probs = np.array(
+        [[0.9, 0.05, 0.05], [0, 0, 1], [0.6, 0.2, 0.2], [0, 0, 1], [0.45, 0.15, 0.4]],
+        dtype=np.float32,
+    )
+    window_trace = WindowTrace(
+        times,
+        probs,
+        np.zeros(len(times), dtype=bool),
+        (Action.point("a", 1.0), Action.point("a", 5.0)),
+        60.0,
+    )
+    classes = ("a", "b", "unknown")
+    start = StreamConfig(smoothing=1, refractory_s=0.3)
+    grid = {"threshold": (0.4, 0.5, 0.6, 0.7, 0.8)}
+    free = tune([window_trace], classes, start, grid)
+    assert free.config.threshold == 0.4 and free.report.overall.f1 == pytest.approx(0.8)
+    assert free.report.false_per_minute == 1.0
+    strict = tune([window_trace], classes, start, grid, max_false_per_minute=0.0)
+    assert strict.config.threshold == 0.7 and strict.report.false_per_minute == 0.0
+    assert strict.report.overall.f1 == pytest.approx(2 / 3)
