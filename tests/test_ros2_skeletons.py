@@ -62,12 +62,14 @@ def publish(
     recording: Recording,
     noisy: bool = False,
     read: Callable[[], int] | None = None,
+    speed: float = SPEED,
 ) -> int:
     """Publish ``recording`` on TOPIC as the Azure Kinect driver would (once a subscriber is
     there), SPEED times faster; ``noisy``: with malformed markers and a second, farther body;
     ``read``: how many arrays the receiver has read (then at most half its queue is in flight:
     on a loaded machine a starved receiver's queue would overflow, and the test is about what
-    it recognises, not about the machine). Returns the malformed markers sent."""
+    it recognises, not about the machine); ``speed``: how much faster than recorded. Returns the
+    malformed markers sent."""
     # Reliable, 100 deep like the subscription: a sample not acknowledged yet stays to be resent.
     marker_array = import_interface("visualization_msgs/msg/MarkerArray")
     pub = ros.node.create_publisher(marker_array, TOPIC, 100)
@@ -88,7 +90,7 @@ def publish(
         pub.publish(rclpy_array(rows, EPOCH + t))
         if read is not None:
             assert until(lambda k=k: k + 1 - read() <= 50, 30), "the receiver stopped reading"
-        ahead = start + t / SPEED - time.monotonic()
+        ahead = start + t / speed - time.monotonic()
         if ahead > 0:
             time.sleep(ahead)
     return malformed
@@ -177,7 +179,13 @@ def test_a_marker_stream_drives_a_replan_through_the_recogniser_node() -> None:
         # The central node plans once the recogniser beats.
         assert until(lambda: any(" plan " in f" {e} " for e in events), 60), "".join(events)
         with RosNode("hatp_test_tracker") as ros:
-            malformed = publish(ros, k4abt_recording(FIRST_GESTURE_FRAMES), noisy=True)
+            # At the recorded rate, as a driver publishes: the node is another process, so
+            # there is no read count to pace on, and at twice the rate a node starved by the
+            # rest of the suite fell more than its queue behind (2 gestures from 166 arrays
+            # read, and once no command in 20 s, in clean-clone runs of the suite).
+            malformed = publish(
+                ros, k4abt_recording(FIRST_GESTURE_FRAMES), noisy=True, speed=1.0
+            )
 
         def replanned() -> bool:
             command = next(
@@ -188,7 +196,7 @@ def test_a_marker_stream_drives_a_replan_through_the_recogniser_node() -> None:
                 e.split()[1:2] == ["plan"] for e in events[command + 1 :]
             )
 
-        assert until(replanned, 20), "".join(events) + "".join(report)
+        assert until(replanned, 30), "".join(events) + "".join(report)
     finally:
         stop_process(recogniser)
         stop_process(central)
