@@ -35,7 +35,7 @@ def test_generated_instances_are_deterministic_and_shaped_like_the_cell() -> Non
     drape = [t for t in a.tasks if t.name.startswith("drape")]
     assert all(t.modes == (Mode.HUMAN,) for t in drape)
     transport = a.tasks[a.index["transport(ply1)"]]
-    assert set(transport.modes) == set(Mode)
+    assert set(transport.modes) == {Mode.HUMAN, Mode.ROBOT, Mode.BOTH}
     # plies are laid in order
     assert (a.index["inspect(ply1)"], a.index["drape(ply2)"]) in a.precedence
     layered = layered_instance(50, width=5, seed=1)

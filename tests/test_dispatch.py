@@ -35,7 +35,7 @@ def test_at_the_start_only_tasks_without_predecessors_start_one_per_agent(
 ) -> None:
     plan = planner.plan()
     preds = precedence(cell, planner.problem(), cell.init, ())
-    ready = dispatchable(plan, preds, {}, [], robot_paused=False)
+    ready = dispatchable(plan, preds, {}, [], paused=())
     assert ready and all(not preds[e.task] for e in ready)
     agents = [a for e in ready for a in e.agents]
     assert len(agents) == len(set(agents))
@@ -47,14 +47,14 @@ def test_at_the_start_only_tasks_without_predecessors_start_one_per_agent(
 def test_a_paused_robot_lane_and_busy_agents_hold_their_tasks(cell: Cell, planner: Planner) -> None:
     plan = planner.plan()
     preds = precedence(cell, planner.problem(), cell.init, ())
-    ready = dispatchable(plan, preds, {}, [], robot_paused=True)
+    ready = dispatchable(plan, preds, {}, [], paused=(Agent.ROBOT,))
     assert all(Agent.ROBOT not in e.agents for e in ready)
-    first = dispatchable(plan, preds, {}, [], robot_paused=False)[0]
+    first = dispatchable(plan, preds, {}, [], paused=())[0]
     busy = {first.task: _active(plan, first.task)}
-    after = dispatchable(plan, preds, busy, [], robot_paused=False)
+    after = dispatchable(plan, preds, busy, [], paused=())
     assert first.task not in {e.task for e in after}
     assert all(not set(e.agents) & set(first.agents) for e in after)
-    assert dispatchable(None, preds, {}, [], robot_paused=False) == []
+    assert dispatchable(None, preds, {}, [], paused=()) == []
 
 
 def test_a_task_waits_for_a_running_task_that_makes_what_it_needs(

@@ -177,7 +177,7 @@ def test_file_size_limit_is_the_documented_one() -> None:
 
 
 PLAN_CASES = {
-    "agents-nested": "tasks[0].agents: agents must be a list of 'human' and/or 'robot'",
+    "agents-nested": "tasks[0].agents: agents must be a list of agent names (human, robot, ...)",
     "solve-time-word": "solve_time: must be a finite number of seconds, got 'fast'",
     "huge-time": "invalid number: more than 4300 digits",
     "huge-float-time": "start and end must be finite numbers",

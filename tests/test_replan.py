@@ -198,9 +198,13 @@ def test_a_snapshot_survives_its_json_form_and_a_bad_one_is_named(cell: Cell) ->
         80.5,
     )
     assert ExecutionSnapshot.from_dict(json.loads(json.dumps(snapshot.to_dict()))) == snapshot
-    bad = snapshot.to_dict() | {"running": {"draping(ply1)": {"mode": "alien", "end": 1.0}}}
-    with pytest.raises(ValueError, match=r"snapshot.running.draping\(ply1\).mode: 'alien'"):
+    bad = snapshot.to_dict() | {"running": {"draping(ply1)": {"mode": "Alien!", "end": 1.0}}}
+    with pytest.raises(ValueError, match=r"snapshot.running.draping\(ply1\).mode: 'Alien!'"):
         ExecutionSnapshot.from_dict(bad)
+    # A well-formed name the cell's crew lacks is the planner's to refuse, by its field.
+    alien = snapshot.to_dict() | {"running": {"draping(ply1)": {"mode": "alien", "end": 1.0}}}
+    with pytest.raises(PlanningError, match=r"running.draping\(ply1\).mode: unknown agent 'alien'"):
+        Planner(cell, ExactSolver()).replan(ExecutionSnapshot.from_dict(alien))
     with pytest.raises(ValueError, match="unknown field"):
         ExecutionSnapshot.from_dict(snapshot.to_dict() | {"clock": 3})
 

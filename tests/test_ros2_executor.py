@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from hatp.common import DEFAULT_CREW
 from hatp.errors import ModelError
 from hatp.execution.config import RunOptions
 from hatp.execution.events import Event, EventKind
@@ -83,7 +84,7 @@ def robot(speed: float, *args: str) -> Iterator[Robot]:
 def lanes(events: list[Event]) -> dict[Agent, list[tuple[str, str | None]]]:
     """Per lane, what its tasks did, in order."""
     mode: dict[str, Mode] = {}
-    out: dict[Agent, list[tuple[str, str | None]]] = {a: [] for a in Agent}
+    out: dict[Agent, list[tuple[str, str | None]]] = {a: [] for a in DEFAULT_CREW}
     kinds = (EventKind.DISPATCH, EventKind.TASK_DONE, EventKind.TASK_FAILED, EventKind.INTERRUPTED)
     for e in events:
         if e.kind not in kinds or e.task is None:

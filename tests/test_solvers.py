@@ -16,6 +16,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hatp.bench.instances import draping_instance, layered_instance
+from hatp.common import DEFAULT_CREW
 from hatp.errors import PlanningError
 from hatp.model.cell import load_cell
 from hatp.planning.dag import PlanDAG
@@ -31,7 +32,7 @@ from hatp.planning.problem import (
     make_problem,
 )
 from hatp.planning.replan import Planner
-from hatp.planning.solvers._core import compile_problem
+from hatp.planning.solvers._core import MODES, compile_problem
 from hatp.planning.solvers.auto import GAP_TARGET
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.enumerate import EnumerateSolver
@@ -102,7 +103,7 @@ def problems(draw: st.DrawFn, max_tasks: int = 7, max_leaves: int = 20_000) -> S
     arcs = {(i, j) for i in range(n) for j in range(i + 1, n) if draw(st.floats(0, 1)) < density}
     trans: dict[tuple[Agent, int, int], float] = {}
     for _ in range(draw(st.integers(0, 3 * n))):
-        agent = draw(st.sampled_from(list(Agent)))
+        agent = draw(st.sampled_from(list(DEFAULT_CREW)))
         i = draw(st.integers(INITIAL, n - 1))
         j = draw(st.integers(0, n - 1))
         if i != j:
@@ -165,7 +166,7 @@ def check_plan(problem: SchedulingProblem, plan: Plan, eps: float = 1e-9) -> Non
             assert entry.start >= problem.agent_ready.get(agent, 0.0) - eps
         for p in problem.predecessors[k]:
             assert by_name[problem.tasks[p].name].end <= entry.start + eps, "precedence"
-    for agent in Agent:
+    for agent in DEFAULT_CREW:
         lane = [t for t in plan.tasks if agent in t.mode.agents]  # plan order = lane order
         for a, b in itertools.pairwise(lane):
             assert a.end <= b.start + eps, f"{agent} overlaps {a.task} and {b.task}"
@@ -179,7 +180,7 @@ def reference_effort(problem: SchedulingProblem, entries: Sequence[PlannedTask])
     """Eq. (1) of a schedule whose entries are in lane order: human and joint task efforts minus
     robot task efforts, plus every transition of either agent (a transition is always a cost)."""
     effort = 0.0
-    for agent in Agent:
+    for agent in DEFAULT_CREW:
         prev = INITIAL
         for t in entries:
             if agent in t.mode.agents:
@@ -330,7 +331,7 @@ def test_enumerate_refuses_large_instances() -> None:
 
 
 def test_enumerate_stops_at_the_time_limit() -> None:
-    tasks = [TaskNode(f"t{k}", tuple(ModeOption(m, 1.0 + k, 1.0) for m in Mode)) for k in range(9)]
+    tasks = [TaskNode(f"t{k}", tuple(ModeOption(m, 1.0 + k, 1.0) for m in MODES)) for k in range(9)]
     problem = make_problem(tasks)
     t0 = time.perf_counter()
     plan = EnumerateSolver().solve(problem, SolveOptions(time_limit=0.2))
@@ -431,7 +432,7 @@ def walk_problems(draw: st.DrawFn) -> SchedulingProblem:
     base = draw(problems())
     n = len(base)
     targets = draw(st.sets(st.integers(0, n - 1), max_size=n))
-    agent = draw(st.sampled_from(list(Agent)))
+    agent = draw(st.sampled_from(list(DEFAULT_CREW)))
     walk = draw(st.sampled_from((0.5, 2.0, -1.0)))
     first = INITIAL if draw(st.booleans()) else 0
     transitions = dict(base.transitions)

@@ -184,6 +184,51 @@ def test_a_replay_draws_stops_and_interrupted_attempts_as_the_run_gantt_does() -
         server.stop()
 
 
+def test_a_cell_of_its_own_crew_gets_a_lane_per_agent_and_a_stop_on_every_robot() -> None:
+    from hatp.colours import mode_colour
+
+    cell = load_cell(ROOT / "examples" / "draping-two-robots")
+    plan = {"replan": False, "reason": "first plan", "planning_ms": 1.0, "status": "optimal"}
+    team = "operator+ur10"
+    tasks = [["transport(ply1)", "kuka", 0, 20], ["transport(ply5)", team, 0, 23]]
+    events = [
+        Event(0.0, EventKind.PLAN, None, {**plan, "tasks": tasks}),
+        Event(0.0, EventKind.DISPATCH, "transport(ply1)", {"mode": "kuka", "from_step": 0}),
+        Event(0.0, EventKind.DISPATCH, "transport(ply5)", {"mode": team, "from_step": 0}),
+        Event(5.0, EventKind.STOP, None, {"reason": "operator"}),
+        Event(9.0, EventKind.RESUME, None),
+        Event(20.0, EventKind.TASK_DONE, "transport(ply1)", {"mode": "kuka"}),
+        Event(23.0, EventKind.TASK_DONE, "transport(ply5)", {"mode": team}),
+    ]
+    hub = DashboardHub("draping-two-robots", cell.gestures, None, cell.crew, cell.modes)
+    for e in events:
+        hub.push(e)
+    server = start_server(hub, "127.0.0.1", 0)
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=FLAGS)
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.goto(server.command_url)
+            page.wait_for_selector("svg#gantt rect.executed")
+            labels = page.locator("svg#gantt text.lane-label").evaluate_all(
+                "nodes => nodes.map((n) => n.textContent)"
+            )
+            lanes = [t.split(" · ")[0] for t in labels if " · " in t]
+            assert lanes == ["operator", "operator", "ur10", "ur10", "kuka", "kuka"], labels
+            # one stop, shaded on each robot's lane
+            assert page.locator("svg#gantt rect.stop-span").count() == 2
+            # the team's bar on both its lanes, in the colour the PNG Gantt gives it
+            bars = page.locator('svg#gantt rect.executed[data-task="transport(ply5)"]')
+            assert bars.count() == 2
+            fill = bars.first.evaluate("r => getComputedStyle(r).fill")
+            assert fill == _rgb(mode_colour(Mode(team), cell.crew))
+            rows = page.locator("#lanes tr.lane td:first-child").all_inner_texts()
+            assert rows == ["operator", "ur10", "kuka"]
+            browser.close()
+    finally:
+        server.stop()
+
+
 def _rgb(colour: str) -> str:
     """``#rrggbb`` as a browser's computed style writes it."""
     r, g, b = (int(colour[k : k + 2], 16) for k in (1, 3, 5))

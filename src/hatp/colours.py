@@ -7,18 +7,47 @@ shape in a colour no agent has, with a legend label.
 
 from __future__ import annotations
 
+import zlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
-from hatp.planning.problem import Mode
+from hatp.common import DEFAULT_CREW, AgentKind, Crew, Mode
 
 MODE_COLOURS: dict[Mode, str] = {
     Mode.HUMAN: "#4c78a8",
     Mode.ROBOT: "#f58518",
     Mode.BOTH: "#54a24b",
 }
-"""The bar colour of each mode (blue human, orange robot, green both)."""
+"""The bar colour of each mode of the default crew (blue human, orange robot, green both)."""
+
+HUMAN_SHADES = ("#4c78a8", "#9ecae9", "#2f4b7c", "#6b9bd1")
+"""Bars of one human alone in other crews: blues, the crew's first human first."""
+ROBOT_SHADES = ("#f58518", "#ffbf79", "#b35806", "#e3a857")
+"""Bars of one robot alone: oranges, the crew's first robot first."""
+TEAM_SHADES = ("#54a24b", "#b279a2", "#88d27a", "#d6a5c9", "#9d755d", "#2e7d32")
+"""Bars of teams: greens and purples; a human with a robot by the robot's place in the crew."""
+
+
+def mode_colour(mode: Mode, crew: Crew = DEFAULT_CREW) -> str:
+    """The bar colour of ``mode`` in ``crew``: the default crew's own; else one agent alone in
+    a shade of its kind (blue human, orange robot) by its place among that kind, and a team in
+    a green or purple (the same in every picture and run of the cell)."""
+    if mode in MODE_COLOURS and crew == DEFAULT_CREW:
+        return MODE_COLOURS[mode]
+    agents = mode.agents
+    known = all(a in crew for a in agents)
+    if known and mode.solo:
+        (agent,) = agents
+        kind = crew.kind(agent)
+        same = [a for a in crew if crew.kind(a) is kind]
+        shades = HUMAN_SHADES if kind is AgentKind.HUMAN else ROBOT_SHADES
+        return shades[same.index(agent) % len(shades)]
+    robots = [a for a in agents if known and crew.kind(a) is AgentKind.ROBOT]
+    if known and len(robots) == 1 and crew.human(mode):
+        return TEAM_SHADES[crew.robots.index(robots[0]) % len(TEAM_SHADES)]
+    return TEAM_SHADES[zlib.crc32(mode.value.encode()) % len(TEAM_SHADES)]
 
 
 class Mark(StrEnum):
@@ -103,11 +132,17 @@ NOW_COLOUR = "#c62828"
 """The dashboard's line at the current time."""
 
 
-def scheme_json() -> dict[str, Any]:
-    """The scheme as the dashboard reads it: ``modes`` (mode -> colour), ``marks`` (mark ->
-    label, colour, symbol, row, hatch, in legend order) and ``now``."""
+def scheme_json(crew: Crew = DEFAULT_CREW, modes: Iterable[Mode] = ()) -> dict[str, Any]:
+    """The scheme as the dashboard reads it: ``modes`` (mode -> colour: the default crew's
+    three, or each agent of ``crew`` alone and each of ``modes``), ``marks`` (mark -> label,
+    colour, symbol, row, hatch, in legend order) and ``now``."""
+    if crew == DEFAULT_CREW:
+        colours = {mode.value: colour for mode, colour in MODE_COLOURS.items()}
+    else:
+        teams = dict.fromkeys([*(Mode([a]) for a in crew), *modes])
+        colours = {m.value: mode_colour(m, crew) for m in sorted(teams, key=crew.team_order)}
     return {
-        "modes": {mode.value: colour for mode, colour in MODE_COLOURS.items()},
+        "modes": colours,
         "marks": {
             mark.value: {
                 "label": s.label,

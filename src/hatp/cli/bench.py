@@ -54,6 +54,10 @@ def transport(
     bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh, ros2)
 
 
+PLANNING_PARTS = ("table3", "crews", "scaling", "hrc_alb", "otto", "peers")
+"""The parts of ``hatp bench planning``, in the order they run."""
+
+
 def planning(
     cell: Annotated[Path, typer.Option(help="The draping cell for Table III.")] = Path(
         "examples/draping"
@@ -65,14 +69,31 @@ def planning(
         bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")
     ] = True,
     threads: ThreadsOpt = DEFAULT_THREADS,
+    only: Annotated[
+        str,
+        typer.Option(
+            help="Comma-separated parts to run (default: all): "
+            + ", ".join(PLANNING_PARTS)
+            + "; planning.md then holds those parts only."
+        ),
+    ] = "",
 ) -> None:
-    """Table III, solver scaling, hrc_alb and Otto instances, peer planners."""
+    """Table III, cells with several robots or operators, solver scaling, hrc_alb and Otto
+    instances, peer planners."""
     from hatp.bench import planning_scaling
     from hatp.bench.common import write_results
+    from hatp.bench.crews import crews_benchmark
     from hatp.bench.table3 import table3
+    from hatp.errors import Issue, ModelError
     from hatp.model.cell import load_cell
     from hatp.planning.objective import ObjectiveKind
 
+    chosen = [p.strip() for p in only.split(",") if p.strip()] or list(PLANNING_PARTS)
+    unknown = [p for p in chosen if p not in PLANNING_PARTS]
+    if unknown:
+        raise ModelError(
+            Issue(f"unknown part {unknown[0]!r} ({', '.join(PLANNING_PARTS)})", field="--only")
+        )
     loaded = load_cell(cell)
     parts: list[str] = []
     with _progress(console) as progress:
@@ -82,6 +103,8 @@ def planning(
             (ObjectiveKind.EFFORT, "planning_table3"),
             (ObjectiveKind.LEXICOGRAPHIC, "planning_table3_lexicographic"),
         ):
+            if "table3" not in chosen:
+                break
             task = progress.add_task(f"Table III ({objective.value})", total=trials)
             data, md = table3(
                 loaded,
@@ -93,15 +116,27 @@ def planning(
             )
             write_results(out, name, data, md)
             parts.append(md)
+        if "crews" in chosen:
+            crew_trials = 2 if quick else 10
+            task = progress.add_task("several robots or operators", total=3 * crew_trials)
+            data, md = crews_benchmark(
+                trials=crew_trials,
+                repeats=1 if quick else 3,
+                progress=partial(progress.advance, task),
+            )
+            write_results(out, "planning_crews", data, md)
+            parts.append(md)
         for name, fn in (
             ("planning_scaling", planning_scaling.scaling_benchmark),
             ("planning_hrc_alb", planning_scaling.hrc_alb_benchmark),
             ("planning_otto", planning_scaling.otto_benchmark),
         ):
+            if name.removeprefix("planning_") not in chosen:
+                continue
             data, md = fn(quick=quick, progress=progress, threads=threads)
             write_results(out, name, data, md)
             parts.append(md)
-    if peers:
+    if peers and "peers" in chosen:
         from hatp.bench.peers import peers_benchmark
 
         data, md = peers_benchmark(loaded, quick=quick)

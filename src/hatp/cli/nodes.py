@@ -538,7 +538,7 @@ def run_sim_cell_node(console: Console, cell_dir: Path, options: SimCellOptions)
         realtime=True,
         speed=options.speed,
     ).config(cell)
-    sim = simulated_cell(config)
+    sim = simulated_cell(config, cell.crew)
 
     async def main(bus: Bus, stop: asyncio.Event) -> int:
         return await run_sim_cell(cell, sim, bus, keys, stop)
@@ -1285,7 +1285,9 @@ def run_up(
                 from hatp.web.hub import DashboardHub
                 from hatp.web.serve import command_sender, start_server
 
-                hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
+                hub = DashboardHub(
+                    keys.cell, cell.gestures, command_sender(bus, keys), cell.crew, cell.modes
+                )
                 server = start_server(hub, port=options.dashboard)
                 console.print(f"dashboard: {server.command_url}", highlight=False)
                 listeners.append(hub.push)
@@ -1311,7 +1313,7 @@ def run_up(
                     logs = ", ".join(f"{c.role}: {c.describe()}" for c in children)
                     raise ModelError(Issue(f"{exc} ({logs})", field="hatp up")) from None
 
-            result = showing(console, live, log, run)
+            result = showing(console, live, log, run, cell.crew.agents)
         except BaseException:
             if server is not None:
                 server.stop()
@@ -1323,7 +1325,7 @@ def run_up(
                 console.print(f"{child.role}: {child.describe()}", highlight=False)
     served = result.planned_by.count("planner node")
     console.print(f"plans: {len(result.planned_by)}, served by the planner node: {served}")
-    summary(console, result, gantt)
+    summary(console, result, gantt, cell.crew)
     if server is not None:
         wait_for_ctrl_c(console, server)
     return result

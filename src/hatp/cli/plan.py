@@ -125,6 +125,7 @@ def plan(
             [("plan", result)],
             output(gantt),
             title=f"{loaded.name}: {objective.value}, {result.status.value}",
+            crew=loaded.crew,
         )
         console.print(f"Gantt chart written to {gantt}")
 

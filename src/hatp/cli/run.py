@@ -150,7 +150,8 @@ def run(
             console,
             cell,
             options,
-            report=lambda r: summary(console, r, gantt),
+            # the dashboard loads the cell itself; its crew names the Gantt's lanes
+            report=lambda r: summary(console, r, gantt, load_cell(cell).crew),
             allowed_hosts=allow_host or [],
         )
     else:
@@ -182,14 +183,19 @@ def run(
                             f"not available: {', '.join(names)}", highlight=False
                         ),
                     ),
+                    loaded.crew.agents,
                 )
             except RosUnavailable as exc:
                 raise ModelError(Issue(str(exc), field="--ros2")) from None
         else:
             result = showing(
-                console, live, log, lambda listener: run_cell(loaded, config, listener)
+                console,
+                live,
+                log,
+                lambda listener: run_cell(loaded, config, listener),
+                loaded.crew.agents,
             )
-        summary(console, result, gantt)
+        summary(console, result, gantt, loaded.crew)
     if not result.reached_goal:
         raise typer.Exit(1)
 

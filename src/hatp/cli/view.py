@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from rich.console import Console, Group
@@ -13,10 +13,11 @@ from rich.panel import Panel
 from rich.table import Table
 
 from hatp.cli.common import output
+from hatp.common import Crew
 from hatp.execution.central import RunResult
 from hatp.execution.eventlog import format_event
 from hatp.execution.events import Event, EventKind
-from hatp.planning.problem import Agent
+from hatp.planning.problem import Agent, Mode
 
 _STYLE = {
     EventKind.PLAN: "bold cyan",
@@ -32,9 +33,10 @@ _STYLE = {
 
 
 class LiveView:
-    """The two lanes, current actions, recent events and replans."""
+    """The lanes (one per agent of ``agents``), current actions, recent events and replans."""
 
-    def __init__(self) -> None:
+    def __init__(self, agents: Sequence[Agent] = (Agent.HUMAN, Agent.ROBOT)) -> None:
+        self.agents = tuple(agents)
         self.current: dict[Agent, str] = {}
         self.recent: deque[Event] = deque(maxlen=14)
         self.replans: list[float] = []
@@ -44,13 +46,11 @@ class LiveView:
         """Take one event into the view."""
         self.time = event.time
         if event.kind is EventKind.DISPATCH and event.task:
-            for a in Agent:
-                if a.value in event.data.get("mode", "") or event.data.get("mode") == "both":
-                    self.current[a] = event.task
+            for a in Mode(str(event.data.get("mode", "robot"))).agents:
+                self.current[a] = event.task
         elif event.kind in (EventKind.TASK_DONE, EventKind.INTERRUPTED, EventKind.TASK_FAILED):
-            for a in Agent:
-                if self.current.get(a) == event.task:
-                    self.current.pop(a)
+            for a in [a for a, task in self.current.items() if task == event.task]:
+                self.current.pop(a)
         if event.kind is EventKind.PLAN:
             self.replans.append(float(event.data.get("planning_ms", 0.0)))
         if event.kind not in (EventKind.STEP, EventKind.SENSOR):
@@ -61,7 +61,7 @@ class LiveView:
         lanes = Table(title=f"t = {self.time:.1f} s", title_justify="left", expand=True)
         lanes.add_column("lane")
         lanes.add_column("current action")
-        for a in Agent:
+        for a in [*self.agents, *sorted(set(self.current) - set(self.agents))]:
             lanes.add_row(a.value, self.current.get(a, "-"))
         log = "\n".join(
             f"[{_STYLE.get(e.kind, '')}]{e.describe()}[/]" if e.kind in _STYLE else e.describe()
@@ -81,7 +81,11 @@ def event_lines(console: Console) -> Callable[[Event], None]:
 
 
 def showing(
-    console: Console, live: bool, log: bool, run: Callable[[Callable[[Event], None]], RunResult]
+    console: Console,
+    live: bool,
+    log: bool,
+    run: Callable[[Callable[[Event], None]], RunResult],
+    agents: Sequence[Agent] = (Agent.HUMAN, Agent.ROBOT),
 ) -> RunResult:
     """``run(listener)`` shown as asked: every event as a line with ``log`` or off a terminal
     (a pipe, a CI log), else the live view on a terminal with ``live``, else nothing until the
@@ -90,7 +94,7 @@ def showing(
         return run(event_lines(console))
     if not live:
         return run(lambda _event: None)
-    view = LiveView()
+    view = LiveView(agents)
     with Live(view.render(), console=console, refresh_per_second=8, transient=False) as screen:
 
         def listener(event: Event) -> None:
@@ -100,8 +104,11 @@ def showing(
         return run(listener)
 
 
-def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
-    """Print the end-of-run summary and draw planned against executed."""
+def summary(
+    console: Console, result: RunResult, gantt: Path | None, crew: Crew | None = None
+) -> None:
+    """Print the end-of-run summary and draw planned against executed (one lane per agent of
+    ``crew``, the cell's)."""
     t = Table(title="Summary", title_justify="left")
     t.add_column("figure")
     t.add_column("value", justify="right")
@@ -138,5 +145,6 @@ def summary(console: Console, result: RunResult, gantt: Path | None) -> None:
             output(gantt),
             title="first plan against execution",
             run=("executed", run_chart(result.events)),
+            crew=crew,
         )
         console.print(f"Gantt chart (planned against executed): {gantt}")

@@ -182,6 +182,8 @@ class CentralNode:
         self.partial: dict[str, int] = {}
         self.running: dict[str, Active] = {}
         self.last_task: dict[Agent, str] = {}
+        self._last_human: str | None = None
+        """The task a human finished last (what "the ply I worked on" binds to)."""
         self.requests: list[Request] = []
         self.inserted: dict[str, ActionRef] = {}
         self.robot_paused = False
@@ -256,7 +258,7 @@ class CentralNode:
                     EventKind.NODE_SILENT, None, node=silence.node, silent_s=silence.silent_for
                 )
                 if not self.robot_paused:
-                    await self._interrupt(Agent.ROBOT)
+                    await self._interrupt_robots()
                     self.robot_paused = True
                     self._watchdog.holding = True
                     self.emit(
@@ -459,7 +461,8 @@ class CentralNode:
     # --- dispatch -----------------------------------------------------------------------------
 
     def _dispatchable(self) -> list[PlannedTask]:
-        return dispatchable(self.plan, self.preds, self.running, self.done, self.robot_paused)
+        paused = self.cell.crew.robots if self.robot_paused else ()
+        return dispatchable(self.plan, self.preds, self.running, self.done, paused)
 
     def _dispatch(self) -> None:
         for e in self._dispatchable():
@@ -488,7 +491,9 @@ class CentralNode:
             task = self.cell.tasks.get(act.name)
             costs = task.costs if task is not None else task_action(self.cell, act.name).costs
             cost = dict(costs).get(act.mode)
-            if cost is not None and Agent.HUMAN in act.mode.agents:
+            if self.cell.crew.human(act.mode):
+                self._last_human = act.name
+            if cost is not None and self.cell.crew.human(act.mode):
                 self.human_effort += cost.effort
             self.emit(EventKind.TASK_DONE, act.name, mode=act.mode.value)
             return
@@ -568,7 +573,7 @@ class CentralNode:
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="ignore")
             return
         if spec.kind is CommandKind.DONE:
-            humans = [a for a in self.running.values() if Agent.HUMAN in a.mode.agents]
+            humans = [a for a in self.running.values() if self.cell.crew.human(a.mode)]
             finished = [
                 a.name for a in humans if a.handle is not None and self.executor.finish(a.handle)
             ]
@@ -576,7 +581,7 @@ class CentralNode:
             return
         if spec.kind is CommandKind.STOP:
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="stop")
-            if await self._interrupt(Agent.ROBOT):
+            if await self._interrupt_robots():
                 self._last_interrupt = self.now()
             self.robot_paused = True
             self.emit(EventKind.STOP, None, reason="operator")
@@ -628,7 +633,7 @@ class CentralNode:
                     reason=f"robot interrupted {self.now() - last:.1f} s ago "
                     f"(interval {self.interrupt_interval:g} s)",
                 )
-            elif await self._interrupt(Agent.ROBOT):
+            elif await self._interrupt_robots():
                 self._last_interrupt = self.now()
         try:
             self._replan(requested=Request(ref, spec.mode), reason=f"{cmd.gesture}: {name}")
@@ -677,15 +682,16 @@ class CentralNode:
         return BindingContext(
             state=self.state,
             running=list(self.running),
-            human_running=[a.name for a in self.running.values() if Agent.HUMAN in a.mode.agents],
-            last_human=self.last_task.get(Agent.HUMAN),
+            human_running=[a.name for a in self.running.values() if self.cell.crew.human(a.mode)],
+            last_human=self._last_human,
             done=list(self.done),
             planned=[t for t in planned if t not in done and t not in self.running],
         )
 
-    async def _interrupt(self, agent: Agent) -> int:
-        """Stop ``agent``'s running tasks (their done steps are kept): how many."""
-        targets = [a for a in self.running.values() if agent in a.mode.agents]
+    async def _interrupt_robots(self) -> int:
+        """Stop every running task a robot takes part in (their done steps are kept): how
+        many."""
+        targets = [a for a in self.running.values() if self.cell.crew.robotic(a.mode)]
         for act in targets:
             if act.handle is not None:
                 await self.executor.cancel(act.handle)

@@ -91,9 +91,10 @@ def dispatchable(
     preds: Mapping[str, set[str]],
     running: Mapping[str, Active],
     done: Collection[str],
-    robot_paused: bool,
+    paused: Collection[Agent],
 ) -> list[PlannedTask]:
-    """The tasks of ``plan`` that may start now, at most one per agent."""
+    """The tasks of ``plan`` that may start now, at most one per agent; none of a ``paused``
+    agent (the robots while the robot lanes stand stopped)."""
     if plan is None:
         return []
     busy = {a for act in running.values() for a in act.mode.agents}
@@ -104,7 +105,7 @@ def dispatchable(
             (e.task for e in plan.lane(agent) if e.task not in done and e.task not in running),
             None,
         )
-        for agent in Agent
+        for agent in plan.agents
     }
     out = []
     for e in plan.tasks:
@@ -112,7 +113,7 @@ def dispatchable(
             continue
         if busy & set(e.agents):
             continue
-        if Agent.ROBOT in e.agents and robot_paused:
+        if paused and any(a in paused for a in e.agents):
             continue
         if any(lane_next[a] != e.task for a in e.agents):
             continue

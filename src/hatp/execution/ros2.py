@@ -683,7 +683,7 @@ def open_ros2_run(
         config = replace(config, deadlines={**config.deadlines, live.role: live.deadline})
     ros = RosNode(node_name)
     try:
-        executor = Ros2Executor(bindings, cell, simulated_cell(config), ros)
+        executor = Ros2Executor(bindings, cell, simulated_cell(config, cell.crew), ros)
         absent = executor.wait_for_servers(bindings.connect_timeout)
     except BaseException:
         ros.close()

@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from hatp.common import DEFAULT_CREW, Crew
 from hatp.execution.central import DEFAULT_MAX_REPLANS, CentralNode, RunResult
 from hatp.execution.clock import run_simulated
 from hatp.execution.commands import (
@@ -119,7 +120,7 @@ async def run_node(
     if config.plan is not None:
         planner.check(config.plan)
     if executor is None:
-        executor = simulated_cell(config)
+        executor = simulated_cell(config, cell.crew)
     journal, point = (
         open_journal(config.journal, cell.path.resolve().name, config.resume)
         if config.journal is not None
@@ -181,9 +182,9 @@ async def run_node(
             journal.close()
 
 
-def simulated_cell(config: RunConfig) -> SimulatedCell:
-    """The simulated cell of ``config``: its faults, the scenario's scripted faults, its seed
-    and, on the wall clock, its speed."""
+def simulated_cell(config: RunConfig, crew: Crew = DEFAULT_CREW) -> SimulatedCell:
+    """The simulated cell of ``config`` with ``crew``'s agents: its faults, the scenario's
+    scripted faults, its seed and, on the wall clock, its speed."""
     faults = Faults(
         config.faults.grasp,
         config.faults.detect,
@@ -192,7 +193,7 @@ def simulated_cell(config: RunConfig) -> SimulatedCell:
         config.faults.spread,
         config.faults.scripted + config.scenario.faults,
     )
-    return SimulatedCell(faults, config.seed, config.speed if config.realtime else 1.0)
+    return SimulatedCell(faults, config.seed, config.speed if config.realtime else 1.0, crew)
 
 
 def run_cell(

@@ -8,6 +8,7 @@ import math
 import random
 from dataclasses import dataclass, field
 
+from hatp.common import DEFAULT_CREW, Crew
 from hatp.errors import Issue, ModelError
 from hatp.execution.executor import (
     ExecutionRequest,
@@ -16,7 +17,6 @@ from hatp.execution.executor import (
     Executor,
     SensorEvent,
 )
-from hatp.planning.problem import Agent
 
 DEFAULT_SPREAD = 0.1
 """Coefficient of variation of a duration when neither the run nor the cell gives one."""
@@ -107,11 +107,14 @@ class SimulatedCell(Executor):
         faults: What goes wrong and how often.
         seed: Seed of every random draw.
         speed: Real-time factor when running on a real clock (2.0: twice as fast).
+        crew: The cell's agents: who is slow (a human alone) and whose actions an operator can
+            end (a team with a human).
     """
 
     faults: Faults = field(default_factory=Faults)
     seed: int = 0
     speed: float = 1.0
+    crew: Crew = DEFAULT_CREW
     _rng: random.Random = field(init=False)
     _runs: dict[int, _Run] = field(init=False, default_factory=dict)
     _next: int = field(init=False, default=1)
@@ -129,7 +132,7 @@ class SimulatedCell(Executor):
         if spread > 0 and d > 0:
             sigma = math.sqrt(math.log1p(spread**2))
             d *= math.exp(self._rng.gauss(-sigma * sigma / 2, sigma))
-        if Agent.HUMAN in request.mode.agents and request.mode.agents == (Agent.HUMAN,):
+        if request.mode.solo and self.crew.human(request.mode):
             d *= self.faults.human_slow
         return d
 
@@ -203,7 +206,7 @@ class SimulatedCell(Executor):
     def finish(self, handle: int) -> bool:
         """End a human action now (the operator's DrapeNext)."""
         run = self._runs.get(handle)
-        if run is None or run.outcome is not None or Agent.HUMAN not in run.request.mode.agents:
+        if run is None or run.outcome is not None or not self.crew.human(run.request.mode):
             return False
         if run.task is not None:
             run.task.cancel()

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from hatp.common import Mode
+from hatp.common import DEFAULT_CREW, Agent, AgentKind, Crew, Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.domain import Domain, Parameter
 from hatp.model.refs import ActionRef, parse_ref
@@ -124,6 +124,8 @@ class ActionLibrary:
         path: ``actions.yaml``.
         primitives: By name.
         composites: By name.
+        crew: The cell's agents (the ``agents:`` section; default: the paper's ``human`` and
+            ``robot``).
         broken: Actions whose entry has an error (a composite also when one of its steps'
             primitives has): a cell does not ground tasks of them, so one mistake in
             ``actions.yaml`` is one error, not one more per task that uses the action.
@@ -134,6 +136,7 @@ class ActionLibrary:
     primitives: Mapping[str, PrimitiveSpec]
     composites: Mapping[str, CompositeSpec]
     broken: frozenset[str] = frozenset()
+    crew: Crew = DEFAULT_CREW
 
     def parameters(self, action: str) -> tuple[Parameter, ...]:
         """Parameters of a primitive or composite; KeyError when unknown."""
@@ -151,8 +154,6 @@ class ActionLibrary:
             return self.primitives[action].costs
         return self.composites[action].costs
 
-
-_MODE_NAMES = {m.value: m for m in Mode}
 
 MAX_DURATION_S = 1e6
 """Longest duration of an action or task, seconds (11.6 days): beyond it, a typo."""
@@ -194,20 +195,70 @@ def quantity(raw: Any, kind: str) -> float | str:
     return value
 
 
+def team_names(crew: Crew) -> str:
+    """What may name a mode in ``crew``, for messages."""
+    if crew == DEFAULT_CREW:
+        return "human, robot, both"
+    return ", ".join(crew.agents) + ", or a team like " + "+".join(crew.agents[:2])
+
+
+def mode_of(crew: Crew | None, name: object) -> Mode | None:
+    """The mode ``name`` gives in ``crew`` (an agent or a team ``a+b``); None when it is none.
+    With no crew (its section has an error, already reported) any well-formed name is taken."""
+    if not isinstance(name, str):
+        return None
+    try:
+        return Mode(name) if crew is None else crew.team(name)
+    except ValueError:
+        return None
+
+
+def read_crew(raw: Any, r: IssueCollector, container: Any) -> Crew | None:
+    """The ``agents:`` section (``name: human|robot``, in lane order); default: the paper's.
+    None when the section has an error (reported): the crew is then not known, and names
+    that may be right are not reported again as unknown."""
+    if raw is None:
+        return DEFAULT_CREW
+    kinds: dict[str, str] = {}
+    if not isinstance(raw, dict) or not raw:
+        r.error("expected a mapping of agent name -> human or robot", container, "agents", "agents")
+        return None
+    before = len(r.issues)
+    for name, kind in raw.items():
+        f = f"agents.{name}"
+        try:
+            Agent(name)
+        except ValueError as exc:
+            r.error(str(exc), raw, name, f)
+            continue
+        if kind not in tuple(AgentKind):
+            r.error(f"agent kind must be human or robot, got {kind!r:.40}", raw, name, f)
+            continue
+        kinds[name] = kind
+    return Crew.of(**kinds) if len(r.issues) == before else None
+
+
 class _Reader(IssueCollector):
     """Reads one file, collecting every issue."""
 
+    def __init__(self, path: Path, crew: Crew | None = DEFAULT_CREW) -> None:
+        super().__init__(path)
+        self.crew = crew
+        """None while the ``agents:`` section is in error."""
+
+    def names(self) -> str:
+        return "agents and teams" if self.crew is None else team_names(self.crew)
+
     def modes(self, raw: Any, container: Any, key: str, fieldname: str) -> list[Mode] | None:
+        names = self.names()
         if not isinstance(raw, list) or not raw:
-            self.error("expected a list of agents (human, robot, both)", container, key, fieldname)
+            self.error(f"expected a list of agents ({names})", container, key, fieldname)
             return None
         out: list[Mode] = []
         for k, name in enumerate(raw):
-            mode = _MODE_NAMES.get(str(name))
+            mode = mode_of(self.crew, name)
             if mode is None:
-                self.error(
-                    f"unknown agent {name!r} (human, robot, both)", raw, k, f"{fieldname}[{k}]"
-                )
+                self.error(f"unknown agent {name!r} ({names})", raw, k, f"{fieldname}[{k}]")
             elif mode in out:
                 self.error(f"agent {name!r} listed twice", raw, k, f"{fieldname}[{k}]")
             else:
@@ -237,10 +288,11 @@ class _Reader(IssueCollector):
                     self.error(f"missing {what}", node, None, f"{fieldname}.{what}")
             elif isinstance(raw, dict):
                 for agent, v in raw.items():
-                    mode = _MODE_NAMES.get(agent)
+                    mode = mode_of(self.crew, agent)
                     f = f"{fieldname}.{what}.{agent}"
                     if mode is None:
-                        self.error(f"unknown agent {agent!r} (human, robot, both)", raw, agent, f)
+                        names = self.names()
+                        self.error(f"unknown agent {agent!r} ({names})", raw, agent, f)
                     elif mode not in modes:
                         if agents_ok:
                             self.error(
@@ -366,8 +418,9 @@ def read_actions(path: Path, domain: Domain) -> tuple[ActionLibrary | None, list
     r = _Reader(path)
     if not isinstance(data, YDict):
         return None, [Issue("expected a mapping with primitives and composites", path, 1)]
-    for key in sorted(set(data) - {"primitives", "composites", "units"}):
-        r.error(f"unknown section {key!r} (primitives, composites, units)", data, key, key)
+    for key in sorted(set(data) - {"agents", "primitives", "composites", "units"}):
+        r.error(f"unknown section {key!r} (agents, primitives, composites, units)", data, key, key)
+    r.crew = read_crew(data.get("agents"), r, data)
 
     prims_raw = data.get("primitives") or YDict()
     primitives: dict[str, PrimitiveSpec] = {}
@@ -442,6 +495,15 @@ def read_actions(path: Path, domain: Domain) -> tuple[ActionLibrary | None, list
             )
         )
 
+    # With the agents section in error, the crew is every agent the primitives name (the
+    # cell fails on that error anyway; this only keeps the rest from echoing it).
+    crew = r.crew or Crew.of(
+        **dict.fromkeys(
+            (a.value for p in primitives.values() for m in p.costs for a in m.agents), "robot"
+        )
+        or {"robot": "robot"}
+    )
+    r.crew = crew
     comps_raw = data.get("composites") or YDict()
     composites: dict[str, CompositeSpec] = {}
     if not isinstance(comps_raw, dict):
@@ -475,7 +537,8 @@ def read_actions(path: Path, domain: Domain) -> tuple[ActionLibrary | None, list
                 st = r.step(s, steps_raw, k, f"{f}.steps[{k}]")
                 if st is not None:
                     steps.append(st)
-        modes = [m for m in Mode]
+        # every team the steps' primitives allow (a composite can do no other), in crew order
+        modes = sorted({m for p in primitives.values() for m in p.costs}, key=crew.team_order)
         for st in steps:
             if st.ref.action in primitives:
                 modes = [m for m in modes if m in primitives[st.ref.action].costs]
@@ -525,7 +588,7 @@ def read_actions(path: Path, domain: Domain) -> tuple[ActionLibrary | None, list
             tuple(r.recoveries(node.get("recovery"), node, "recovery", f"{f}.recovery")),
             line_of(comps_raw, name),
         )
-    lib = ActionLibrary(domain, path, primitives, composites)
+    lib = ActionLibrary(domain, path, primitives, composites, crew=crew)
     _check_refs(lib, r)
     return replace(lib, broken=_broken(lib, r.issues)), r.issues
 

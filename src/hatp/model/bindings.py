@@ -56,8 +56,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from hatp.common import Mode
+from hatp.common import DEFAULT_CREW, Mode
 from hatp.errors import Issue, ModelError
+from hatp.model.actions import mode_of, team_names
 from hatp.model.cell import Cell
 from hatp.model.conditions import Atom
 from hatp.model.refs import parse_ref, task_name
@@ -471,20 +472,30 @@ def _binding(r: _Reader, cell: Cell, key: str, node: Any, where: str) -> RosBind
             f"{where}.{template_key}",
         )
         goal = {}
-    agents: tuple[Mode, ...] = DEFAULT_AGENTS
+    crew = cell.crew
+    # unless it says: every mode a robot takes part in (the default crew's robot and both)
+    agents: tuple[Mode, ...] = (
+        DEFAULT_AGENTS
+        if crew == DEFAULT_CREW
+        else tuple(
+            sorted(
+                {m for p in cell.library.primitives.values() for m in p.costs if crew.robotic(m)},
+                key=crew.team_order,
+            )
+        )
+    )
     raw_agents = node.get("agents")
     if raw_agents is not None:
-        mode_names = {m.value: m for m in Mode}
         if (
             not isinstance(raw_agents, list)
             or not raw_agents
-            or any(str(a) not in mode_names for a in raw_agents)
+            or any(mode_of(crew, a) is None for a in raw_agents)
         ):
             r.error(
-                "agents: expected a list of robot, human, both", node, "agents", f"{where}.agents"
+                f"agents: expected a list of {team_names(crew)}", node, "agents", f"{where}.agents"
             )
         else:
-            agents = tuple(mode_names[str(a)] for a in raw_agents)
+            agents = tuple(m for a in raw_agents if (m := mode_of(crew, a)) is not None)
     params = node.get("params", {})
     if not isinstance(params, dict):
         r.error("params: expected a mapping", node, "params", f"{where}.params")

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from hatp.common import Agent, Mode
+from hatp.common import DEFAULT_CREW, Agent, Crew, Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.actions import (
     ActionLibrary,
@@ -148,6 +148,18 @@ class Cell:
     def name(self) -> str:
         """The process name."""
         return self.process.name
+
+    @property
+    def crew(self) -> Crew:
+        """The cell's agents (its action library's ``agents:``)."""
+        return self.library.crew
+
+    @property
+    def modes(self) -> tuple[Mode, ...]:
+        """Every agent alone and every team an action allows, in the crew's order."""
+        teams = {Mode([a]) for a in self.crew}
+        teams |= {m for p in self.library.primitives.values() for m in p.costs}
+        return tuple(sorted(teams, key=self.crew.team_order))
 
     def ground(self, ref: ActionRef) -> GroundAction:
         """Ground a primitive or composite on objects (cached).
@@ -432,11 +444,21 @@ def load_cell(path: Path | str) -> Cell:
         library, found = _own_actions(process)
         domain = library.domain
         issues += found
+    elif process is not None and process.crew is not None:
+        issues.append(
+            Issue(
+                "a cell with actions.yaml declares its agents there, not in process.yaml",
+                process.path,
+                process.crew_line,
+                "agents",
+            )
+        )
     gestures: Mapping[str, GestureCommand] = {}
     if (root / "gestures.yaml").is_file():
         known = None if library is None else set(library.primitives) | set(library.composites)
         try:
-            gestures = load_gestures(root / "gestures.yaml", known)
+            crew = DEFAULT_CREW if library is None else library.crew
+            gestures = load_gestures(root / "gestures.yaml", known, crew)
         except ModelError as exc:
             issues += exc.issues
     if domain is None or library is None or process is None:
@@ -468,6 +490,7 @@ def _own_actions(process: Process) -> tuple[ActionLibrary, list[Issue]]:
             issues.append(Issue(f"{why} precedence alone", ppath, line, section))
     primitives: dict[str, PrimitiveSpec] = {}
     broken: set[str] = set()
+    crew = process.crew or DEFAULT_CREW
     for t in process.tasks:
         if t.name in process.flawed:
             continue
@@ -493,10 +516,23 @@ def _own_actions(process: Process) -> tuple[ActionLibrary, list[Issue]]:
             )
             broken.add(t.name)
             continue
+        strangers = [m for m in modes if any(a not in crew for a in m.agents)]
+        if strangers:
+            issues.append(
+                Issue(
+                    f"task {t.name}: unknown agent in {strangers[0].value!r} "
+                    f"(agents: {', '.join(crew)})",
+                    ppath,
+                    t.line,
+                    f"tasks.{t.name}",
+                )
+            )
+            broken.add(t.name)
+            continue
         costs = {m: Cost(t.durations[m], t.efforts[m]) for m in modes}
         primitives[t.name] = PrimitiveSpec(t.name, (), costs, (), ExecutorBinding("sim"), t.line)
     domain = scheduling_domain(process.name, ppath, {n: p.line for n, p in primitives.items()})
-    return ActionLibrary(domain, ppath, primitives, {}, frozenset(broken)), issues
+    return ActionLibrary(domain, ppath, primitives, {}, frozenset(broken), crew), issues
 
 
 def _check_cell(
@@ -612,8 +648,22 @@ def _check_cell(
     except nx.NetworkXNoCycle:
         pass
 
+    strangers: set[Agent] = set()
     for key in process.transitions:
         agent, src, dst = key
+        if agent not in library.crew:
+            if agent in strangers:
+                continue  # one mistake, one error: not one per transition of that agent
+            strangers.add(agent)
+            issues.append(
+                Issue(
+                    f"unknown agent {agent.value!r} (agents: {', '.join(library.crew)})",
+                    ppath,
+                    process.transition_lines.get(key),
+                    f"transitions.{agent.value}",
+                )
+            )
+            continue
         for tn in (src, dst):
             if tn is not None and tn not in known_names and report_unknown:
                 issues.append(
@@ -635,7 +685,7 @@ def _check_cell(
         conj(*goal_parts),
         tasks,
         tuple(precedence),
-        dict(process.transitions),
+        {k: w for k, w in process.transitions.items() if k[0] in library.crew},
     )
     return cell, issues
 

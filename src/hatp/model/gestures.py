@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
-from hatp.common import Mode
+from hatp.common import DEFAULT_CREW, Crew, Mode
 from hatp.errors import Issue, ModelError
 from hatp.model.yamlio import YDict, line_of, load_yaml
 
@@ -59,11 +59,13 @@ class GestureCommand:
     stop_robot: bool = False
 
 
-def load_gestures(path: Path, known_actions: set[str] | None) -> Mapping[str, GestureCommand]:
+def load_gestures(
+    path: Path, known_actions: set[str] | None, crew: Crew = DEFAULT_CREW
+) -> Mapping[str, GestureCommand]:
     """Read ``gestures.yaml``: ``gestures: {Label: {command: request, action: ..., bind: ...}}``.
 
     ``known_actions`` None (the action library could not be read) skips the check that each
-    requested action exists.
+    requested action exists; a ``mode`` names an agent or team of ``crew``.
 
     Raises:
         ModelError: unknown commands, actions, bindings or modes; every issue found.
@@ -111,7 +113,7 @@ def load_gestures(path: Path, known_actions: set[str] | None) -> Mapping[str, Ge
             continue
         try:
             bind = Binding(spec.get("bind", "current"))
-            mode = Mode(spec["mode"]) if spec.get("mode") is not None else None
+            mode = crew.team(str(spec["mode"])) if spec.get("mode") is not None else None
         except ValueError as exc:
             issues.append(Issue(str(exc), path, line, f))
             continue

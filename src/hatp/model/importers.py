@@ -108,8 +108,8 @@ def write_cell(table: TaskTable, out: Path) -> Path:
         lines += [f"  - [{json.dumps(a)}, {json.dumps(b)}]" for a, b in arcs]
     if table.transitions:
         lines.append("transitions:")
-        for agent in Agent:
-            entries = [(s, d, e) for (a, s, d), e in table.transitions.items() if a is agent]
+        for agent in dict.fromkeys(a for a, _, _ in table.transitions):
+            entries = [(s, d, e) for (a, s, d), e in table.transitions.items() if a == agent]
             if entries:
                 lines.append(f"  {agent.value}:")
                 lines += [
@@ -167,7 +167,8 @@ def import_hrc_alb(path: Path) -> TaskTable:
     )
 
 
-_MODES = tuple(Mode)
+_MODES = (Mode.HUMAN, Mode.ROBOT, Mode.BOTH)
+"""The generic CSV's columns: the default crew's modes."""
 _PRED_SPLIT = re.compile(r"[\s,;]+")
 
 

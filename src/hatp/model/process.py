@@ -15,13 +15,22 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hatp.common import Agent, Mode
+from hatp.common import DEFAULT_CREW, Agent, Crew, Mode
 from hatp.errors import Issue, ModelError
-from hatp.model.actions import quantity
+from hatp.model.actions import quantity, read_crew
 from hatp.model.refs import ActionRef, is_name, parse_ref, task_name
 from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
 
-_MODES = {m.value: m for m in Mode}
+
+def _mode(name: object) -> Mode | None:
+    """A mode by name (an agent, ``both``, or a team ``a+b``); the cell checks it against its
+    crew and the action."""
+    try:
+        return Mode(name) if isinstance(name, str) else None
+    except ValueError:
+        return None
+
+
 _NAME_RULE = "a letter, then letters, digits, '-' or '_'"
 MAX_EXPANDED = 100_000
 """Most entries one ``foreach`` may expand to (the product of its types' object counts times its
@@ -83,6 +92,9 @@ class Process:
             named elsewhere may then be that one, so "unknown task" is not reported.
         flawed: Tasks whose entry (or an override of it) has an error, already reported: the
             cell does not ground them, which would only say the same again.
+        crew: The ``agents:`` section (a cell without PDDL declares its crew here; a cell with
+            ``actions.yaml`` declares it there), None when absent.
+        crew_line: Where that section is.
     """
 
     name: str
@@ -99,6 +111,8 @@ class Process:
     )
     tasks_complete: bool = True
     flawed: frozenset[str] = frozenset()
+    crew: Crew | None = None
+    crew_line: int | None = None
 
 
 def _expand(
@@ -166,7 +180,9 @@ def _expand(
 
 def _substitute(entry: Any, binding: Mapping[str, str]) -> Any:
     if isinstance(entry, str):
-        ref = parse_ref(entry)
+        # Only a string with a variable is rewritten: a literal (``from: start``) stays as
+        # written, not normalised into the task ``start()``.
+        ref = parse_ref(entry) if "?" in entry else None
         return str(ref.bind(dict(binding))) if ref else entry
     if isinstance(entry, dict):
         out = YDict({k: _substitute(v, binding) for k, v in entry.items()})
@@ -215,14 +231,15 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
     lines: dict[str, int | None] = {}
     if "agents" in item:
         raw = item["agents"]
-        if (
-            not isinstance(raw, list)
-            or not raw
-            or any(not isinstance(a, str) or a not in _MODES for a in raw)
-        ):
-            r.error("agents must be a list of human, robot, both", item, "agents", f"{f}.agents")
+        if not isinstance(raw, list) or not raw or any(_mode(a) is None for a in raw):
+            r.error(
+                "agents must be a list of agents or teams (human, robot, both, a+b)",
+                item,
+                "agents",
+                f"{f}.agents",
+            )
         else:
-            modes = tuple(_MODES[a] for a in raw)
+            modes = tuple(m for a in raw if (m := _mode(a)) is not None)
             lines["agents"] = line_of(item, "agents")
     per: list[dict[Mode, float]] = []
     for what in ("duration", "effort"):
@@ -230,12 +247,13 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
         raw = item.get(what)
         if isinstance(raw, dict):
             for agent, v in raw.items():
-                if agent not in _MODES:
+                mode = _mode(agent)
+                if mode is None:
                     r.error(f"unknown agent {agent!r}", raw, agent, f"{f}.{what}.{agent}")
                     continue
                 x = _number(v, r, raw, agent, f"{f}.{what}.{agent}", what)
                 if x is not None:
-                    vals[_MODES[agent]] = x
+                    vals[mode] = x
                     lines[f"{what}.{agent}"] = line_of(raw, agent)
         elif raw is not None:
             r.error("expected a mapping agent -> number", item, what, f"{f}.{what}")
@@ -286,6 +304,7 @@ def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
         "precedence",
         "transitions",
         "description",
+        "agents",
     }
     for key in sorted(set(data) - allowed):
         r.error(f"unknown section {key!r} ({', '.join(sorted(allowed))})", data, key, key)
@@ -449,10 +468,11 @@ def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
         raw_tr = {}
     for agent_name, entries in raw_tr.items():
         f0 = f"transitions.{agent_name}"
-        if agent_name not in {a.value for a in Agent}:
-            r.error(f"unknown agent {agent_name!r} (human, robot)", raw_tr, agent_name, f0)
+        try:
+            agent = Agent(agent_name)
+        except ValueError as exc:
+            r.error(str(exc), raw_tr, agent_name, f0)
             continue
-        agent = Agent(agent_name)
         for item, line, f in _expand(entries, "transitions", objects, r, f0, raw_tr):
             if not isinstance(item, dict) or not {"from", "to", "effort"} <= set(item):
                 r.issues.append(Issue("expected {from, to, effort}", path, line, f))
@@ -484,5 +504,7 @@ def read_process(path: Path) -> tuple[Process | None, list[Issue]]:
         transition_lines,
         complete,
         frozenset(flawed),
+        (read_crew(data["agents"], r, data) or DEFAULT_CREW) if "agents" in data else None,
+        line_of(data, "agents") if "agents" in data else None,
     )
     return process, r.issues

@@ -69,7 +69,7 @@ async def run_central(
     subs: list[Any] = []
     if wait_for:
         await wait_for_nodes(bus, keys, set(wait_for), wait_timeout)
-    executor = BusExecutor(bus, keys) if remote_cell else None
+    executor = BusExecutor(bus, keys, crew=cell.crew) if remote_cell else None
     deadline = plan_deadline if plan_deadline is not None else 2 * config.time_limit + 2.0
 
     services: list[BusPlanService] = []

@@ -36,7 +36,6 @@ from typing import Any, TextIO
 from hatp.execution.sim import Faults, ScriptedFault
 from hatp.model.bindings import primitive_ids
 from hatp.model.cell import Cell
-from hatp.planning.problem import Mode
 from hatp.transport.ros2 import RosNode, import_interface
 
 ACTION_TYPE = "test_msgs/action/NestedMessage"
@@ -296,9 +295,9 @@ def _counts(names: tuple[str, ...]) -> dict[str, int]:
 
 
 def _robot_bindings(cell: Cell) -> set[str]:
-    """The executor binding names of the primitives the robot may do."""
+    """The executor binding names of the primitives a robot may do."""
     return {
         p.executor.name
         for p in cell.library.primitives.values()
-        if any(m in (Mode.ROBOT, Mode.BOTH) for m in p.costs)
+        if any(cell.crew.robotic(m) for m in p.costs)
     }

@@ -56,7 +56,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
-from hatp.common import Agent, Mode
+from hatp.common import DEFAULT_CREW, Mode
 from hatp.errors import Issue, ModelError
 from hatp.execution.central import CentralNode, RunResult
 from hatp.execution.commands import OperatorCommand
@@ -80,6 +80,7 @@ ROLE = "central"
 
 SOURCE = "ros2-service"
 """The source (rate limit) of commands sent through the Trigger services."""
+
 
 class RunSetup(Protocol):
     """A run's executor as a factory sets it up (:class:`~hatp.execution.ros2.Ros2Run`)."""
@@ -141,14 +142,15 @@ class Lanes:
     """What each agent's lane is doing, followed from the central node's events.
 
     Attributes:
-        tasks: Agent (``human``, ``robot``) -> the task it is doing (None: idle).
+        tasks: Agent (``human``, ``robot``, or the cell's own) -> the task it is doing (None:
+            idle), one entry per agent of the crew.
         robot_paused: The robot lane is stopped (an operator's stop, a silent node).
         running: A run is going on.
         time: Cell time of the last change.
     """
 
     tasks: dict[str, str | None] = dataclasses.field(
-        default_factory=lambda: {a.value: None for a in Agent}
+        default_factory=lambda: {a.value: None for a in DEFAULT_CREW}
     )
     robot_paused: bool = False
     running: bool = False
@@ -282,7 +284,7 @@ class RosCentral:
             )
             for label in self.cell.gestures:
                 self._service(f"{root}/gesture/{ros_name(label)}", self._sender(label))
-            self.lanes = Lanes()
+            self.lanes = Lanes({a.value: None for a in self.cell.crew})
             self._lanes = self.ros.node.create_publisher(
                 self._string, f"{root}/lanes", LATCHED.profile()
             )
@@ -497,4 +499,3 @@ async def _halt(run: _Run) -> None:
         run.setup.close()
     if node is not None:
         node.emit(EventKind.SAFE_STOP, reason="stopped (~/stop)")
-

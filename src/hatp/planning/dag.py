@@ -263,7 +263,8 @@ class PlanDAG:
             elif last_task and last_task.get(agent) == a:
                 trans[(agent, INITIAL, index[b])] = w
         ready = {
-            a: max([now] + [end for _, (m, end) in running.items() if a in m.agents]) for a in Agent
+            a: max([now] + [end for _, (m, end) in running.items() if a in m.agents])
+            for a in cell.crew
         }
         return SchedulingProblem(
             tuple(nodes),
@@ -272,4 +273,5 @@ class PlanDAG:
             ready,
             now,
             name or cell.name,
+            cell.crew,
         )

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from hatp.model.cell import Cell
 from hatp.model.conditions import And, Cond, Const, Lit, Or
-from hatp.planning.problem import Mode, SchedulingProblem
+from hatp.planning.problem import SchedulingProblem
 
 
 def _cond(c: Cond) -> str:
@@ -50,16 +50,19 @@ def task_level_pddl(problem: SchedulingProblem, *, temporal: bool) -> tuple[str,
     """The scheduling problem as PDDL at the task level: one action per task and mode.
 
     ``temporal=True`` gives durative actions that hold their agents (``free-human``,
-    ``free-robot``) for the task's duration, so a temporal planner minimises the makespan with
-    both agents in parallel. ``temporal=False`` gives classical actions with
-    ``:action-costs`` equal to the operator's effort (human and joint efforts; robot work costs
-    0), for a sequential planner.
+    ``free-robot``: one ``free-<agent>`` per agent of the problem's crew) for the task's
+    duration, so a temporal planner minimises the makespan with the agents in parallel.
+    ``temporal=False`` gives classical actions with ``:action-costs`` equal to the operators'
+    effort (a team with a human in it; robot-only work costs 0), for a sequential planner. An
+    action is named ``<task>--<mode>`` (``transport_ply1--both``, ``transport_ply1--operator_ur10``
+    for the team ``operator+ur10``).
 
     Returns:
         ``(domain, problem)`` texts.
     """
     names = [_sym(t.name) for t in problem.tasks]
-    preds = ["(free-human)", "(free-robot)"]
+    free = [f"(free-{a.value})" for a in problem.crew]
+    preds = list(free)
     preds += [f"(pending-{n})" for n in names] + [f"(done-{n})" for n in names]
     actions = []
     for k, task in enumerate(problem.tasks):
@@ -67,7 +70,7 @@ def task_level_pddl(problem: SchedulingProblem, *, temporal: bool) -> tuple[str,
         before = [f"(done-{names[p]})" for p in problem.predecessors[k]]
         for opt in task.options:
             agents = [f"(free-{a.value})" for a in opt.mode.agents]
-            act = f"{n}--{opt.mode.value}"
+            act = f"{n}--{_sym(opt.mode.value)}"
             if temporal:
                 cond = " ".join(
                     [f"(at start (pending-{n}))"]
@@ -86,7 +89,7 @@ def task_level_pddl(problem: SchedulingProblem, *, temporal: bool) -> tuple[str,
                     f"    :condition (and {cond})\n    :effect (and {eff}))"
                 )
             else:
-                cost = max(0.0, opt.effort) if opt.mode is not Mode.ROBOT else 0.0
+                cost = max(0.0, opt.effort) if problem.crew.human(opt.mode) else 0.0
                 pre = " ".join([f"(pending-{n})", *before])
                 actions.append(
                     f"  (:action {act}\n    :parameters ()\n    :precondition (and {pre})\n"
@@ -99,7 +102,7 @@ def task_level_pddl(problem: SchedulingProblem, *, temporal: bool) -> tuple[str,
         f"(define (domain {_sym(problem.name)}-tasks)\n  (:requirements {reqs})\n"
         f"  (:predicates {' '.join(preds)})\n{funcs}" + "\n".join(actions) + ")\n"
     )
-    init = ["(free-human)", "(free-robot)"] + [f"(pending-{n})" for n in names]
+    init = free + [f"(pending-{n})" for n in names]
     if not temporal:
         init.append("(= (total-cost) 0)")
     goal = " ".join(f"(done-{n})" for n in names)

@@ -6,14 +6,16 @@ The colours and shapes are :mod:`hatp.colours`'s, the dashboard's too.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from hatp.colours import MARK_STYLES, MODE_COLOURS, Mark, Row, Symbol
+from hatp.colours import MARK_STYLES, Mark, Row, Symbol, mode_colour
+from hatp.common import DEFAULT_CREW, Crew
 from hatp.planning.plan import Plan
-from hatp.planning.problem import Agent, Mode
+from hatp.planning.problem import Mode
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -89,15 +91,18 @@ def gantt_figure(
     title: str = "",
     label_tasks: bool = True,
     run: tuple[str, RunChart] | None = None,
+    crew: Crew | None = None,
 ) -> Figure:
     """The chart of ``plans`` (and of ``run``) as a matplotlib figure (no pyplot state).
 
     Args:
-        plans: ``(label, plan)`` pairs; each gets a human and a robot lane.
+        plans: ``(label, plan)`` pairs; each gets one lane per agent.
         title: Figure title.
         label_tasks: Write task names on the bars.
-        run: ``(label, chart)`` of a run, drawn below the plans: its human and robot lanes,
-            then the operator and planner rows.
+        run: ``(label, chart)`` of a run, drawn below the plans: its lanes, then the operator
+            and planner rows; a stop is shaded on every robot's lane.
+        crew: The cell's agents: their lanes in declared order, even a lane with no task
+            (default: the paper's human and robot); an agent outside it gets a lane after them.
 
     Returns:
         The figure; every mark kind is one scatter collection whose label is the mark's value,
@@ -107,6 +112,11 @@ def gantt_figure(
     from matplotlib.legend_handler import HandlerTuple
     from matplotlib.patches import Patch
 
+    # One lane per agent: the crew's in its order, else each that works, by name
+    crew = crew or DEFAULT_CREW
+    working = {a for _, plan in plans for a in plan.agents}
+    working |= {a for attempt in (run[1].attempts if run else ()) for a in attempt.mode.agents}
+    agents = [*crew.agents, *sorted(working - set(crew.agents))]
     # A planned task is drawn as an attempt that went as planned.
     rows: list[tuple[str, Sequence[Attempt]]] = [
         (
@@ -114,11 +124,11 @@ def gantt_figure(
             [Attempt(t.task, t.mode, t.start, t.end) for t in plan.lane(agent)],
         )
         for label, plan in plans
-        for agent in Agent
+        for agent in agents
     ]
     if run is not None:
         label, chart = run
-        for agent in Agent:
+        for agent in agents:
             lane = [a for a in chart.attempts if agent in a.mode.agents]
             rows.append((f"{label} {agent.value}", lane))
         rows += [(Row.OPERATOR.value, []), (Row.PLANNER.value, [])]
@@ -129,14 +139,13 @@ def gantt_figure(
     for name, bars in rows:
         for bar in bars:
             modes.add(bar.mode)
-            _draw_bar(ax, y_of[name], bar, label_tasks)
+            _draw_bar(ax, y_of[name], bar, label_tasks, crew)
     drawn: list[Mark] = []
     if run is not None:
         label, chart = run
-        robot_y = y_of[f"{label} {Agent.ROBOT.value}"]
-        for start, end in chart.stops:
+        for (start, end), robot in itertools.product(chart.stops, crew.robots):
             ax.barh(
-                robot_y,
+                y_of[f"{label} {robot.value}"],
                 end - start,
                 left=start,
                 height=0.9,
@@ -152,7 +161,7 @@ def gantt_figure(
     ax.set_title(title)
     ax.grid(axis="x", alpha=0.3)
     entries: list[tuple[Any, str]] = [
-        (Patch(color=c), m.value) for m, c in MODE_COLOURS.items() if m in modes
+        (Patch(color=mode_colour(m, crew)), m.value) for m in sorted(modes, key=crew.team_order)
     ]
     for mark in drawn:
         s = MARK_STYLES[mark]
@@ -195,8 +204,8 @@ def _symbol(mark: Mark) -> Line2D:
     )
 
 
-def _draw_bar(ax: Axes, y: float, bar: Attempt, label_tasks: bool) -> None:
-    colour = MODE_COLOURS[bar.mode]
+def _draw_bar(ax: Axes, y: float, bar: Attempt, label_tasks: bool, crew: Crew) -> None:
+    colour = mode_colour(bar.mode, crew)
     style = MARK_STYLES[bar.outcome] if bar.outcome is not None else None
     ax.barh(
         y,
@@ -283,17 +292,19 @@ def draw_gantt(
     title: str = "",
     label_tasks: bool = True,
     run: tuple[str, RunChart] | None = None,
+    crew: Crew | None = None,
 ) -> Path:
     """Draw plans (and a run) as lanes (see :func:`gantt_figure`); writes PNG or SVG.
 
     Args:
-        plans: ``(label, plan)`` pairs; each gets a human and a robot lane.
+        plans: ``(label, plan)`` pairs; each gets one lane per agent.
         path: Output file; the suffix picks the format; its folder is created.
         title: Figure title.
         label_tasks: Write task names on the bars.
         run: ``(label, chart)`` of a run, drawn below the plans.
+        crew: The cell's agents (see :func:`gantt_figure`).
     """
-    fig = gantt_figure(plans, title, label_tasks, run)
+    fig = gantt_figure(plans, title, label_tasks, run, crew)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)

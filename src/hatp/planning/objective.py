@@ -7,6 +7,13 @@ agent spends between two tasks: the operator's walk back to the table, the robot
 a cost for every agent and always adds. Subtracting the robot's transitions, as reading Eq. (1)
 with transitions inside the robot's weights would, rewards the planner for making the robot move
 needlessly. Makespan is the end of the last task, human and robot working in parallel.
+
+With agents as data (a :class:`~hatp.common.Crew` of any number of humans and robots), Eq. (1)
+generalises by the kind of the team that does a task: one human alone counts as human effort,
+any other team with a human in it (two operators, an operator with a robot) as joint effort, a
+team of robots only as robot effort (subtracted); every agent's transitions add, a human's to
+the human effort, a robot's to ``robot_transitions``. On the default crew this is the paper's
+equation unchanged.
 """
 
 from __future__ import annotations
@@ -16,7 +23,8 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import TYPE_CHECKING
 
-from hatp.planning.problem import INITIAL, Agent, Mode, SchedulingProblem
+from hatp.common import AgentKind
+from hatp.planning.problem import INITIAL, SchedulingProblem
 
 if TYPE_CHECKING:
     from hatp.planning.plan import PlannedTask
@@ -40,14 +48,14 @@ class CostTerms:
     """The cost terms of a schedule.
 
     Attributes:
-        human_effort: Efforts of human-mode tasks plus the human's transitions (the operator's
-            exertion, all of it a cost).
-        robot_effort: Efforts of robot-mode tasks (the robot's transitions are not in it: they
-            are a cost, not a relief; see ``robot_transitions``).
-        joint_effort: Efforts of joint (both) tasks.
+        human_effort: Efforts of tasks done by one human alone plus every human's transitions
+            (the operators' exertion, all of it a cost).
+        robot_effort: Efforts of tasks done by robots only (the robots' transitions are not in
+            it: they are a cost, not a relief; see ``robot_transitions``).
+        joint_effort: Efforts of tasks done by a team with a human in it (both).
         makespan: End of the last task, seconds (relative to time 0, not to the plan start).
-        human_time: Seconds the human is busy (human and joint tasks).
-        robot_transitions: The robot's transition efforts, added to the effort.
+        human_time: Seconds the humans are busy, summed over humans (human and joint tasks).
+        robot_transitions: The robots' transition efforts, added to the effort.
     """
 
     human_effort: float
@@ -117,28 +125,32 @@ def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> Co
     """
     ordered = sorted(entries, key=lambda e: (e.start, e.end))
     index, tasks, transitions = problem.index, problem.tasks, problem.transitions
+    kinds = problem.crew.kinds
     human = robot = joint = 0.0
     trans_h = trans_r = 0.0
-    last_h = last_r = INITIAL
+    last = dict.fromkeys(kinds, INITIAL)
     makespan = problem.start
     human_time = 0.0
     for e in ordered:
         k = index[e.task]
         mode = e.mode
         effort = tasks[k].option(mode).effort
-        if mode is Mode.HUMAN:
-            human += effort
-        elif mode is Mode.ROBOT:
+        team = mode.agents
+        humans = sum(kinds[a] is AgentKind.HUMAN for a in team)
+        if not humans:
             robot += effort
+        elif len(team) == 1:
+            human += effort
         else:
             joint += effort
-        if mode is not Mode.ROBOT:
-            trans_h += transitions.get((Agent.HUMAN, last_h, k), 0.0)
-            last_h = k
-            human_time += e.end - e.start
-        if mode is not Mode.HUMAN:
-            trans_r += transitions.get((Agent.ROBOT, last_r, k), 0.0)
-            last_r = k
+        for a in team:
+            w = transitions.get((a, last[a], k), 0.0)
+            if kinds[a] is AgentKind.HUMAN:
+                trans_h += w
+            else:
+                trans_r += w
+            last[a] = k
+        human_time += humans * (e.end - e.start)
         if e.end > makespan:
             makespan = e.end
     return CostTerms(

@@ -21,7 +21,7 @@ from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus
 from hatp.planning.problem import SchedulingProblem
 from hatp.planning.solvers._core import (
-    MODES,
+    Compiled,
     close,
     compile_problem,
     evaluate,
@@ -29,7 +29,7 @@ from hatp.planning.solvers._core import (
     objective_key,
     tol,
 )
-from hatp.planning.solvers.base import SolveOptions
+from hatp.planning.solvers.base import SolveOptions, Solver
 from hatp.planning.solvers.exact import ExactSolver, _Best, _OutOfTime, _Search
 
 
@@ -56,12 +56,18 @@ def pareto_front(problem: SchedulingProblem, options: SolveOptions | None = None
     seeds = []
     for objective in (lex, Objective(ObjectiveKind.MAKESPAN)):
         left = max(0.0, deadline - time.perf_counter())
-        plan = ExactSolver().solve(
-            problem, replace(options, objective=objective, time_limit=left / 2)
-        )
+        # the exact search is two-lane; a larger crew's ends come from CP-SAT, and its front
+        # between them is not searched (reported partial)
+        if c.two_lane:
+            engine: Solver = ExactSolver()
+        else:
+            from hatp.planning.solvers.cpsat import CpSatSolver  # deferred: loads OR-Tools
+
+            engine = CpSatSolver()
+        plan = engine.solve(problem, replace(options, objective=objective, time_limit=left / 2))
         seeds.append((plan, plan.status is ProofStatus.OPTIMAL))
-    candidates: list[tuple[list[int], list[int]]] = [_order_of(problem, p) for p, _ in seeds]
-    proven = all(ok for _, ok in seeds)
+    candidates: list[tuple[list[int], list[int]]] = [_order_of(c, p) for p, _ in seeds]
+    proven = c.two_lane and all(ok for _, ok in seeds)
     points = [evaluate(c, *cand) for cand in candidates]
     if proven and c.n:
         search = _Search(c, lex, deadline)
@@ -84,10 +90,10 @@ def pareto_front(problem: SchedulingProblem, options: SolveOptions | None = None
     return plans
 
 
-def _order_of(problem: SchedulingProblem, plan: Plan) -> tuple[list[int], list[int]]:
+def _order_of(c: Compiled, plan: Plan) -> tuple[list[int], list[int]]:
     """A plan's decoding order and mode codes (plan order is start order)."""
-    code = {m: i for i, m in enumerate(MODES)}
-    return [problem.index[t.task] for t in plan.tasks], [code[t.mode] for t in plan.tasks]
+    code = {m: i for i, m in enumerate(c.modes)}
+    return [c.problem.index[t.task] for t in plan.tasks], [code[t.mode] for t in plan.tasks]
 
 
 def _non_dominated(

@@ -1,4 +1,4 @@
-"""Plans: a two-lane schedule (human and robot), its cost terms and the solver's proof status.
+"""Plans: a schedule with one lane per agent, its cost terms and the solver's proof status.
 
 The JSON format (version 1), read and written by hatp::
 
@@ -12,8 +12,9 @@ The JSON format (version 1), read and written by hatp::
     }
 
 ``tasks`` is the only required key: a hand-written plan may give just that. ``mode`` may be left
-out when ``agents`` is given (``["human", "robot"]`` = both). A sequential plan is the special case
-where no two tasks overlap.
+out when ``agents`` is given (``["human", "robot"]`` = both; a cell declaring agents ``operator``
+and ``ur10`` writes ``"mode": "operator+ur10", "agents": ["operator", "ur10"]``). A sequential
+plan is the special case where no two tasks overlap.
 """
 
 from __future__ import annotations
@@ -123,6 +124,11 @@ class Plan:
         """End of the last task (the plan's start when empty)."""
         return max((t.end for t in self.tasks), default=0.0)
 
+    @property
+    def agents(self) -> tuple[Agent, ...]:
+        """The agents the plan's tasks occupy, sorted by name."""
+        return tuple(sorted({a for t in self.tasks for a in t.agents}))
+
     def lane(self, agent: Agent) -> list[PlannedTask]:
         """The tasks ``agent`` takes part in, by start time."""
         return [t for t in self.tasks if agent in t.agents]
@@ -146,7 +152,7 @@ class Plan:
         g = nx.DiGraph()
         for t in self.tasks:
             g.add_node(t.task, mode=t.mode.value, start=t.start, end=t.end)
-        for agent in Agent:
+        for agent in self.agents:
             lane = self.lane(agent)
             for a, b in itertools.pairwise(lane):
                 g.add_edge(a.task, b.task, agent=agent.value)
@@ -308,23 +314,18 @@ def _is_time(x: object) -> bool:
         return False
 
 
-_MODE_OF_AGENTS = {
-    frozenset({"human"}): Mode.HUMAN,
-    frozenset({"robot"}): Mode.ROBOT,
-    frozenset({"human", "robot"}): Mode.BOTH,
-}
-
-
 def _parse_mode(raw: dict[str, Any], source: str, where: str, issues: list[Issue]) -> Mode | None:
     by_agents: Mode | None = None
     if "agents" in raw:
         agents = raw["agents"]
-        if isinstance(agents, list) and all(isinstance(a, str) for a in agents):
-            by_agents = _MODE_OF_AGENTS.get(frozenset(agents))
-        if by_agents is None:
+        try:
+            if not isinstance(agents, list) or not all(isinstance(a, str) for a in agents):
+                raise ValueError
+            by_agents = Mode(agents)
+        except ValueError:
             issues.append(
                 Issue(
-                    f"agents must be a list of 'human' and/or 'robot', got {agents!r:.80}",
+                    f"agents must be a list of agent names (human, robot, ...), got {agents!r:.80}",
                     source,
                     None,
                     f"{where}.agents",
@@ -336,13 +337,20 @@ def _parse_mode(raw: dict[str, Any], source: str, where: str, issues: list[Issue
             issues.append(Issue("give 'mode' or 'agents' (human, robot)", source, None, where))
         return by_agents
     try:
+        if not isinstance(raw["mode"], str):
+            raise ValueError
         mode = Mode(raw["mode"])
-    except (ValueError, TypeError):
+    except ValueError:
         issues.append(
-            Issue(f"unknown mode {raw['mode']!r:.80} (human, robot, both)", source, None, where)
+            Issue(
+                f"unknown mode {raw['mode']!r:.80} (human, robot, both, or agents joined by '+')",
+                source,
+                None,
+                where,
+            )
         )
         return None
-    if by_agents is not None and by_agents is not mode:
+    if by_agents is not None and by_agents != mode:
         issues.append(
             Issue(
                 f"mode {mode.value!r} contradicts agents {raw['agents']!r}",
@@ -366,7 +374,7 @@ def decode(
     optimum over (order, modes) is the optimum over all schedules. ``order`` may cover a subset
     of tasks when it is closed under predecessors.
     """
-    fh, fr = problem.ready_time(Agent.HUMAN), problem.ready_time(Agent.ROBOT)
+    free = {a: problem.ready_time(a) for a in problem.crew}
     t0 = problem.start
     tasks, preds = problem.tasks, problem.predecessors
     end: dict[int, float] = {}
@@ -375,20 +383,17 @@ def decode(
         task = tasks[k]
         duration = task.option(mode).duration
         start = task.release if task.release > t0 else t0
-        human, robot = mode is not Mode.ROBOT, mode is not Mode.HUMAN
-        if human and fh > start:
-            start = fh
-        if robot and fr > start:
-            start = fr
+        team = mode.agents
+        for a in team:
+            if free[a] > start:
+                start = free[a]
         for p in preds[k]:
             if end[p] > start:
                 start = end[p]
         finish = start + duration
         end[k] = finish
-        if human:
-            fh = finish
-        if robot:
-            fr = finish
+        for a in team:
+            free[a] = finish
         out.append(PlannedTask(task.name, mode, start, finish))
     return out
 

@@ -17,6 +17,7 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 # re-exported: Agent and Mode lived here before hatp.common
+from hatp.common import DEFAULT_CREW, Crew
 from hatp.common import Agent as Agent
 from hatp.common import Mode as Mode
 
@@ -96,6 +97,8 @@ class SchedulingProblem:
         agent_ready: Time (seconds) at which each agent becomes free; missing agents: ``start``.
         start: Time the plan starts (the current time when replanning).
         name: A label for reports.
+        crew: The cell's agents and their kinds (default: the paper's ``human`` and ``robot``);
+            every option's team and every transition's agent is one of them.
     """
 
     tasks: tuple[TaskNode, ...]
@@ -104,6 +107,7 @@ class SchedulingProblem:
     agent_ready: Mapping[Agent, float] = field(default_factory=dict)
     start: float = 0.0
     name: str = "problem"
+    crew: Crew = DEFAULT_CREW
 
     def __post_init__(self) -> None:
         names = [t.name for t in self.tasks]
@@ -115,8 +119,16 @@ class SchedulingProblem:
             if not (0 <= i < n and 0 <= j < n) or i == j:
                 raise ValueError(f"bad precedence arc ({i}, {j}) for {n} tasks")
         for agent, i, j in self.transitions:
-            if not (INITIAL <= i < n and 0 <= j < n):
+            if not (INITIAL <= i < n and 0 <= j < n) or agent not in self.crew:
                 raise ValueError(f"bad transition key ({agent}, {i}, {j})")
+        for t in self.tasks:
+            for o in t.options:
+                for a in o.mode.agents:
+                    if a not in self.crew:
+                        raise ValueError(
+                            f"task {t.name!r}: mode {o.mode.value!r} names {a!r}, not in "
+                            f"the crew ({', '.join(self.crew)})"
+                        )
         if not self._acyclic():
             cycle = self.find_cycle()
             raise ValueError("precedence cycle: " + " -> ".join(self.tasks[k].name for k in cycle))

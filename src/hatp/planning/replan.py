@@ -18,6 +18,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 
+from hatp.common import Agent, Crew
 from hatp.errors import PlanningError
 from hatp.model.cell import Cell, GroundAction
 from hatp.model.cell import residual as residual_of
@@ -66,6 +67,27 @@ class _Setup:
     @property
     def tasks(self) -> list[str]:
         return [t.name for t in self.problem.tasks]
+
+
+def _stranger(snapshot: ExecutionSnapshot, crew: Crew) -> str | None:
+    """What in ``snapshot`` names an agent the cell does not have (a snapshot from another
+    cell, or made up), or None."""
+    named: list[tuple[str, Sequence[Agent]]] = [
+        (f"running.{task}.mode", r.mode.agents) for task, r in snapshot.running.items()
+    ]
+    named += [(f"last_task.{a}", (a,)) for a in snapshot.last_task]
+    named += [
+        (f"requested[{k}].mode", r.mode.agents)
+        for k, r in enumerate(snapshot.requested)
+        if r.mode is not None
+    ]
+    if snapshot.failed is not None and snapshot.failed.mode is not None:
+        named.append(("failed.mode", snapshot.failed.mode.agents))
+    for where, agents in named:
+        for a in agents:
+            if a not in crew:
+                return f"snapshot.{where}: unknown agent {a.value!r} (agents: {', '.join(crew)})"
+    return None
 
 
 class Planner:
@@ -134,6 +156,9 @@ class Planner:
     def _build(self, snapshot: ExecutionSnapshot | None) -> _Setup:
         if snapshot is None:
             return _Setup(self.dag.problem(), self.cell.init, {})
+        stranger = _stranger(snapshot, self.cell.crew)
+        if stranger is not None:
+            raise PlanningError(stranger)
         running = dict(snapshot.running)
         done_set = set(snapshot.done)
         modes: dict[str, list[Mode]] = {}

@@ -204,15 +204,24 @@ def _atom(value: object, where: str) -> tuple[str, ...]:
 
 
 def _agent(value: object, where: str) -> Agent:
-    if not isinstance(value, str) or value not in set(Agent):
-        raise ValueError(f"{where}: {value!r} is not one of {', '.join(Agent)}")
-    return Agent(value)
+    # the crew is the cell's: the planner checks the names against it
+    try:
+        if not isinstance(value, str):
+            raise ValueError
+        return Agent(value)
+    except ValueError:
+        raise ValueError(f"{where}: {value!r:.80} is not an agent name") from None
 
 
 def _some_mode(value: object, where: str) -> Mode:
-    if not isinstance(value, str) or value not in set(Mode):
-        raise ValueError(f"{where}: {value!r} is not one of {', '.join(Mode)}")
-    return Mode(value)
+    try:
+        if not isinstance(value, str):
+            raise ValueError
+        return Mode(value)
+    except ValueError:
+        raise ValueError(
+            f"{where}: {value!r:.80} is not a mode (human, robot, both, or agents joined by '+')"
+        ) from None
 
 
 def _ref(value: object, where: str) -> ActionRef:

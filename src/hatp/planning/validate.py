@@ -24,7 +24,6 @@ from hatp.model.conditions import Atom, atom_str, literals, unmet
 from hatp.model.refs import parse_ref
 from hatp.model.state import WorldState
 from hatp.planning.plan import Plan, PlannedTask
-from hatp.planning.problem import Agent
 
 EPS = 1e-6
 """Tolerance on times (seconds)."""
@@ -192,7 +191,7 @@ def validate_plan(
                 )
             )
 
-    for agent in Agent:
+    for agent in plan.agents:
         lane = plan.lane(agent)
         for x, y in itertools.pairwise(lane):
             if y.start < x.end - EPS:

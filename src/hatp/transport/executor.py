@@ -20,6 +20,7 @@ from collections.abc import Coroutine
 from dataclasses import dataclass
 from typing import Any
 
+from hatp.common import DEFAULT_CREW, Crew
 from hatp.execution.executor import (
     ExecutionRequest,
     ExecutionResult,
@@ -31,7 +32,6 @@ from hatp.model.actions import ExecutorBinding
 from hatp.model.cell import Cell
 from hatp.model.conditions import atom_str
 from hatp.model.refs import parse_ref
-from hatp.planning.problem import Agent, Mode
 from hatp.transport.bus import Bus, Subscription, on_loop
 from hatp.transport.keys import CellKeys
 from hatp.transport.messages import (
@@ -65,9 +65,13 @@ class BusExecutor(Executor):
         bus: The cell bus.
         keys: The cell's keys.
         run: This run's id (default: a fresh random one).
+        crew: The cell's agents (whose actions an operator can end: a team with a human).
     """
 
-    def __init__(self, bus: Bus, keys: CellKeys, run: str | None = None) -> None:
+    def __init__(
+        self, bus: Bus, keys: CellKeys, run: str | None = None, crew: Crew = DEFAULT_CREW
+    ) -> None:
+        self.crew = crew
         self.bus = bus
         self.keys = keys
         self.run = run or uuid.uuid4().hex[:12]
@@ -158,11 +162,7 @@ class BusExecutor(Executor):
     def finish(self, handle: int) -> bool:
         """Tell the cell node that the operator finished the human action of ``handle``."""
         pending = self._pending.get(handle)
-        if (
-            pending is None
-            or pending.outcome.done()
-            or Agent.HUMAN not in pending.request.mode.agents
-        ):
+        if pending is None or pending.outcome.done() or not self.crew.human(pending.request.mode):
             return False
         self.bus.publish(self.keys.exec_control, ExecControl(self.run, handle, FINISH))
         return True
@@ -215,7 +215,7 @@ class ExecutorService:
         return ExecutionRequest(
             message.task,
             self.cell.ground_primitive(ref),
-            Mode(message.mode),
+            self.cell.crew.team(message.mode),  # a team of this cell's agents, or refused
             ExecutorBinding(message.binding, dict(message.params)),
             message.nominal,
             message.spread,

@@ -220,7 +220,8 @@ def create_app(hub: DashboardHub, token: str, allowed_hosts: Iterable[str] = ())
             "cell": hub.cell,
             "live": hub.live,
             "buttons": [asdict(b) for b in hub.buttons],
-            "scheme": scheme_json(),
+            "agents": [{"name": a.value, "kind": hub.crew.kind(a).value} for a in hub.crew],
+            "scheme": scheme_json(hub.crew, hub.modes),
         }
 
     @app.get("/api/events")

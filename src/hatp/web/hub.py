@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import asyncio
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from hatp.common import DEFAULT_CREW, Crew, Mode
 from hatp.execution.events import Event
 from hatp.execution.timeline import mark_of
 from hatp.model.gestures import CommandKind, GestureCommand
@@ -46,6 +47,8 @@ class DashboardHub:
         gestures: The cell's gestures (``cell.gestures``): the buttons.
         send: Sends an operator command (a gesture label) the same way a recognised gesture
             goes; ``None`` for a replay, where commands are refused.
+        crew: The cell's agents: the page's lanes, in this order.
+        modes: The cell's agents alone and teams (``cell.modes``): their colours.
     """
 
     def __init__(
@@ -53,8 +56,12 @@ class DashboardHub:
         cell: str,
         gestures: Mapping[str, GestureCommand],
         send: Callable[[str], None] | None = None,
+        crew: Crew = DEFAULT_CREW,
+        modes: Sequence[Mode] = (),
     ) -> None:
         self.cell = cell
+        self.crew = crew
+        self.modes = tuple(modes)
         self.buttons = [
             Button(g.gesture, g.kind.value, g.action or "")
             for g in gestures.values()

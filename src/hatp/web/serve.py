@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from rich.console import Console
 
+from hatp.common import DEFAULT_CREW, Crew, Mode
 from hatp.execution.central import RunResult
 from hatp.execution.events import Event
 from hatp.execution.journal import read_journal
@@ -146,7 +147,9 @@ def run_with_dashboard(
     config = options.config(cell)
     keys = CellKeys(check_chunk(cell.path.name))
     with InProcBus() as bus:
-        hub = DashboardHub(keys.cell, cell.gestures, command_sender(bus, keys))
+        hub = DashboardHub(
+            keys.cell, cell.gestures, command_sender(bus, keys), cell.crew, cell.modes
+        )
         follow_bus(hub, bus, keys)
         server = start_server(hub, host, port, allowed_hosts)
         _announce(console, server, live=True)
@@ -165,13 +168,20 @@ def run_with_dashboard(
     return result
 
 
-def replay_hub(journal: Path, cell: str, gestures: Mapping[str, GestureCommand]) -> DashboardHub:
-    """A hub holding every event of ``journal`` (a replay: it takes no commands).
+def replay_hub(
+    journal: Path,
+    cell: str,
+    gestures: Mapping[str, GestureCommand],
+    crew: Crew = DEFAULT_CREW,
+    modes: Sequence[Mode] = (),
+) -> DashboardHub:
+    """A hub holding every event of ``journal`` (a replay: it takes no commands), with the
+    lanes of ``crew``.
 
     Raises:
         ModelError: no such journal, or not one (as ``hatp journal show`` says).
     """
-    hub = DashboardHub(cell, gestures)
+    hub = DashboardHub(cell, gestures, None, crew, modes)
     for event in read_journal(journal):
         hub.push(event)
     return hub
@@ -200,8 +210,11 @@ def serve(
     name = cell.path.name if cell is not None else (journal.stem if journal else "cell")
     keys = CellKeys(check_chunk(name))
     gestures = cell.gestures if cell is not None else {}
+    # without a cell: the default crew's lanes, and any other agent's where its events show it
+    crew = cell.crew if cell is not None else DEFAULT_CREW
+    modes = cell.modes if cell is not None else ()
     if journal is not None:
-        hub = replay_hub(journal, keys.cell, gestures)
+        hub = replay_hub(journal, keys.cell, gestures, crew, modes)
         server = start_server(hub, host, port, allowed_hosts)
         _announce(console, server, live=False)
         wait_for_ctrl_c(console, server)
@@ -216,7 +229,7 @@ def serve(
         listen, endpoints = (tls_endpoint(listen[0]),), tuple(tls_endpoint(e) for e in endpoints)
     bus = ZenohBus(ZenohConfig(listen, endpoints, credentials=creds, tls=tls_files, keys=keys))
     try:
-        hub = DashboardHub(keys.cell, gestures, command_sender(bus, keys))
+        hub = DashboardHub(keys.cell, gestures, command_sender(bus, keys), crew, modes)
         follow_bus(hub, bus, keys)
         server = start_server(hub, host, port, allowed_hosts)
         _announce(console, server, live=True)

@@ -9,6 +9,13 @@ this module's arithmetic.
 Effort is kept *signed* here: a human or joint task adds its effort, a robot task subtracts it,
 and every transition (either agent's) adds its effort, which turns Eq. (1) into a plain sum over
 the chosen options and lane successions.
+
+Lanes are the crew's agents in declared order. The hand-tuned two-lane searches (``exact``, the
+greedy and enumeration fast paths) read lane 0 and lane 1 through ``ready_h``/``trans_h`` and
+``ready_r``/``trans_r`` and an option's two lane flags (names from the paper's cell: on the
+default crew lane 0 is the human, lane 1 the robot); they serve every crew of at most two agents,
+whatever their names and kinds. A larger crew is compiled with per-lane tables (``ready``,
+``trans``, ``lanes_of``) that the general paths read.
 """
 
 from __future__ import annotations
@@ -24,12 +31,12 @@ from hatp.planning.plan import Plan, ProofStatus, decode
 from hatp.planning.problem import INITIAL, Agent, Mode, SchedulingProblem
 
 MODES: tuple[Mode, Mode, Mode] = (Mode.HUMAN, Mode.ROBOT, Mode.BOTH)
-"""Mode of each mode code (0 human, 1 robot, 2 both)."""
-
-_CODE = {m: c for c, m in enumerate(MODES)}
+"""Mode of each mode code of the default crew (0 human, 1 robot, 2 both); any crew's codes are
+its compiled problem's :attr:`Compiled.modes`."""
 
 Option = tuple[int, float, float, bool, bool]
-"""``(mode code, duration, signed effort, uses the human, uses the robot)``."""
+"""``(mode code, duration, signed effort, uses lane 0, uses lane 1)``; the lane flags are False
+for a crew of more than two agents (see :attr:`Compiled.lanes_of`)."""
 
 REL_TOL = 1e-9
 """Relative tolerance under which two objective values count as equal (float sums differ in
@@ -59,6 +66,12 @@ class Compiled:
         min_dur: Shortest duration of each task over its options.
         tail: Longest path of shortest durations from each task's start to the end of the DAG.
         topo: A topological order.
+        agents: The lanes: the crew's agents in declared order.
+        modes: Mode of each mode code. For a crew of at most two agents: lane 0 alone, lane 1
+            alone, both (the default crew's human, robot, both).
+        lanes_of: The lanes each mode code occupies.
+        ready: When each lane's agent is free.
+        trans: ``trans[lane][i + 1][j]``, as ``trans_h``, for every lane.
     """
 
     problem: SchedulingProblem
@@ -78,6 +91,16 @@ class Compiled:
     min_dur: tuple[float, ...]
     tail: tuple[float, ...]
     topo: tuple[int, ...]
+    agents: tuple[Agent, ...]
+    modes: tuple[Mode, ...]
+    lanes_of: tuple[tuple[int, ...], ...]
+    ready: tuple[float, ...]
+    trans: tuple[tuple[dict[int, float], ...], ...]
+
+    @property
+    def two_lane(self) -> bool:
+        """Whether the crew has at most two agents (the two-lane searches apply)."""
+        return len(self.agents) <= 2
 
 
 def compile_problem(problem: SchedulingProblem, objective: Objective | None = None) -> Compiled:
@@ -90,20 +113,37 @@ def compile_problem(problem: SchedulingProblem, objective: Objective | None = No
             nothing compared under that objective depends on them.
     """
     n = len(problem.tasks)
+    agents = problem.crew.agents
+    lane = {a: i for i, a in enumerate(agents)}
+    if len(agents) <= 2:
+        # lane 0 alone, lane 1 alone, both: the codes the two-lane searches are written for
+        modes: list[Mode] = [Mode([a]) for a in agents] + (
+            [Mode(agents)] if len(agents) == 2 else []
+        )
+    else:
+        modes = sorted(
+            {o.mode for t in problem.tasks for o in t.options}, key=problem.crew.team_order
+        )
+    code = {m: c for c, m in enumerate(modes)}
+    lanes_of = tuple(tuple(sorted(lane[a] for a in m.agents)) for m in modes)
+    two = len(agents) <= 2
     options: list[tuple[Option, ...]] = []
     for t in problem.tasks:
         opts = []
         for o in t.options:
             mode = o.mode
-            human, robot = mode is not Mode.ROBOT, mode is not Mode.HUMAN
-            opts.append((_CODE[mode], o.duration, o.effort if human else -o.effort, human, robot))
+            m = code[mode]
+            first, second = (0 in lanes_of[m], 1 in lanes_of[m]) if two else (False, False)
+            sign = 1.0 if problem.crew.human(mode) else -1.0
+            opts.append((m, o.duration, sign * o.effort, first, second))
         options.append(tuple(opts))
-    trans_h: list[dict[int, float]] = [{} for _ in range(n + 1)]
-    trans_r: list[dict[int, float]] = [{} for _ in range(n + 1)]
+    trans: list[list[dict[int, float]]] = [
+        [{} for _ in range(n + 1)] for _ in range(max(2, len(agents)))
+    ]
     timed_only = objective is not None and not uses_effort(objective)
     for (agent, i, j), w in () if timed_only else problem.transitions.items():
         if w:
-            (trans_h if agent is Agent.HUMAN else trans_r)[i + 1][j] = w
+            trans[lane[agent]][i + 1][j] = w
     pred_mask = [0] * n
     succ_mask = [0] * n
     for i, j in problem.precedence:
@@ -112,6 +152,8 @@ def compile_problem(problem: SchedulingProblem, objective: Objective | None = No
     topo = _topological(n, problem.predecessors, problem.successors)
     min_dur, tail = _paths(problem, topo, options)
     assert INITIAL == -1  # the ``i + 1`` indexing above relies on it
+    ready = tuple(problem.ready_time(a) for a in agents)
+    padded = (*ready, problem.start)  # a one-agent crew's lane 1 is never used
     return Compiled(
         problem=problem,
         n=n,
@@ -121,15 +163,20 @@ def compile_problem(problem: SchedulingProblem, objective: Objective | None = No
         succs=problem.successors,
         options=tuple(options),
         release=tuple(max(problem.start, t.release) for t in problem.tasks),
-        ready_h=problem.ready_time(Agent.HUMAN),
-        ready_r=problem.ready_time(Agent.ROBOT),
-        trans_h=tuple(trans_h),
-        trans_r=tuple(trans_r),
-        has_trans_h=any(trans_h),
-        has_trans_r=any(trans_r),
+        ready_h=padded[0],
+        ready_r=padded[1],
+        trans_h=tuple(trans[0]),
+        trans_r=tuple(trans[1]),
+        has_trans_h=any(trans[0]),
+        has_trans_r=any(trans[1]),
         min_dur=min_dur,
         tail=tail,
         topo=topo,
+        agents=agents,
+        modes=tuple(modes),
+        lanes_of=lanes_of,
+        ready=ready,
+        trans=tuple(tuple(t) for t in trans[: len(agents)]),
     )
 
 
@@ -175,29 +222,25 @@ def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[f
     The time arithmetic is the same as :func:`~hatp.planning.plan.decode` (maxima and one
     addition per task), so the makespan is bit-identical to the decoded schedule's.
     """
-    fh, fr = c.ready_h, c.ready_r
-    lh = lr = INITIAL
+    free = list(c.ready)
+    last = [INITIAL] * len(free)
     end = [0.0] * c.n
     effort = 0.0
     makespan = c.problem.start
     for k, m in zip(order, modes, strict=True):
         opt = next(o for o in c.options[k] if o[0] == m)
-        _, dur, eff, uh, ur = opt
+        dur, eff = opt[1], opt[2]
         start = c.release[k]
-        if uh:
-            start = max(start, fh)
-            eff += c.trans_h[lh + 1].get(k, 0.0)
-        if ur:
-            start = max(start, fr)
-            eff += c.trans_r[lr + 1].get(k, 0.0)
+        lanes = c.lanes_of[m]
+        for lane in lanes:
+            start = max(start, free[lane])
+            eff += c.trans[lane][last[lane] + 1].get(k, 0.0)
         for p in c.preds[k]:
             start = max(start, end[p])
         fin = start + dur
         end[k] = fin
-        if uh:
-            fh, lh = fin, k
-        if ur:
-            fr, lr = fin, k
+        for lane in lanes:
+            free[lane], last[lane] = fin, k
         effort += eff
         makespan = max(makespan, fin)
     return effort, makespan
@@ -256,7 +299,7 @@ def make_plan(
 
     For an optimal plan the bound is its own cost as computed from the decoded schedule.
     """
-    entries = decode(c.problem, order, [MODES[m] for m in modes])
+    entries = decode(c.problem, order, [c.modes[m] for m in modes])
     terms = cost_terms(c.problem, entries)
     if status is ProofStatus.OPTIMAL:
         bound = objective.value(terms)

@@ -46,10 +46,18 @@ from typing import ClassVar
 from hatp.planning.objective import ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, plans_equal_cost
 from hatp.planning.problem import SchedulingProblem
-from hatp.planning.solvers._core import Compiled, better, check_weights, close, compile_problem
+from hatp.planning.solvers._core import (
+    Compiled,
+    better,
+    check_weights,
+    close,
+    compile_problem,
+    make_plan,
+)
 from hatp.planning.solvers.base import SolveOptions, Solver
 from hatp.planning.solvers.cpsat import CpSatSolver
 from hatp.planning.solvers.exact import solve_compiled
+from hatp.planning.solvers.greedy import greedy_schedule
 
 IDEAL_LIMIT = 20_000
 """Up to this many order ideals the exact search gets :data:`EXACT_SHARE` of the budget."""
@@ -126,6 +134,8 @@ class AutoSolver(Solver):
             return budget - (time.perf_counter() - t0)
 
         c = compile_problem(problem, objective)
+        if not c.two_lane:
+            return self._lanes(c, problem, options)
         ideals: int | None = None
         if c.n <= SMALL_TASKS:
             plan = solve_compiled(c, objective, t0 + EXACT_SHARE * budget)
@@ -170,6 +180,19 @@ class AutoSolver(Solver):
         lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
         status = ProofStatus.OPTIMAL if met and not lex else ProofStatus.FEASIBLE
         return replace(best, status=status, bound=min(bound, cost), info=info)
+
+    @staticmethod
+    def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions) -> Plan:
+        """A crew of more than two agents: CP-SAT, warm-started from the priority rules (the
+        exact search is two-lane)."""
+        _, order, modes, rule = greedy_schedule(c, options.objective)
+        hint = make_plan(c, order, modes, options.objective, ProofStatus.HEURISTIC, None)
+        workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
+        plan = CpSatSolver(hint=hint).solve(
+            problem,
+            replace(options, time_limit=(1 - _RESERVE) * options.time_limit, threads=workers),
+        )
+        return replace(plan, info={**plan.info, "auto": ["greedy", "cpsat"], "rule": rule})
 
 
 def _pick(best: Plan, plan: Plan, chosen: list[str], name: str) -> tuple[Plan, list[str]]:

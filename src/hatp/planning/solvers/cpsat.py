@@ -41,7 +41,7 @@ from ortools.sat.python import cp_model
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, decode
 from hatp.planning.problem import Agent, SchedulingProblem
-from hatp.planning.solvers._core import MODES, Compiled, compile_problem, make_plan
+from hatp.planning.solvers._core import Compiled, compile_problem, make_plan
 from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.greedy import greedy_schedule
 
@@ -85,38 +85,35 @@ def _build(c: Compiled, objective: Objective) -> _Model:
     p = c.problem
     n = c.n
     times = [o[1] for opts in c.options for o in opts]
-    times += [*c.release, c.ready_h, c.ready_r, p.start]
+    times += [*c.release, *c.ready, p.start]
     ts, t_exact = _scale(times)
     efforts = [o[2] for opts in c.options for o in opts]
-    efforts += [w for row in (*c.trans_h, *c.trans_r) for w in row.values()]
+    efforts += [w for lane in c.trans for row in lane for w in row.values()]
     es, e_exact = _scale(efforts)
 
     def t(x: float) -> int:
         return round(x * ts)
 
-    horizon = t(max((*c.release, c.ready_h, c.ready_r, p.start))) + sum(
+    horizon = t(max((*c.release, *c.ready, p.start))) + sum(
         t(max(o[1] for o in opts)) for opts in c.options
     )
     m = cp_model.CpModel()
     start = [m.new_int_var(t(c.release[k]), horizon, f"s{k}") for k in range(n)]
     end = [m.new_int_var(t(c.release[k]), horizon, f"e{k}") for k in range(n)]
     lits: list[dict[int, cp_model.IntVar]] = []
-    lane: dict[Agent, list[tuple[int, int, cp_model.IntVar, Any]]] = {a: [] for a in Agent}
+    lane: dict[Agent, list[tuple[int, int, cp_model.IntVar, Any]]] = {a: [] for a in c.agents}
     effort_terms: list[Any] = []
     for k in range(n):
         mine: dict[int, cp_model.IntVar] = {}
-        for code, dur, eff, uh, ur in c.options[k]:
-            lit = m.new_bool_var(f"x{k}_{MODES[code].value}")
+        for code, dur, eff, _, _ in c.options[k]:
+            lit = m.new_bool_var(f"x{k}_{c.modes[code].value}")
             mine[code] = lit
             d = t(dur)
             iv = m.new_optional_fixed_size_interval_var(start[k], d, lit, f"i{k}_{code}")
             m.add(end[k] == start[k] + d).only_enforce_if(lit)
-            if uh:
-                lane[Agent.HUMAN].append((k, d, lit, iv))
-                m.add(start[k] >= t(c.ready_h)).only_enforce_if(lit)
-            if ur:
-                lane[Agent.ROBOT].append((k, d, lit, iv))
-                m.add(start[k] >= t(c.ready_r)).only_enforce_if(lit)
+            for i in c.lanes_of[code]:
+                lane[c.agents[i]].append((k, d, lit, iv))
+                m.add(start[k] >= t(c.ready[i])).only_enforce_if(lit)
             effort_terms.append(round(eff * es) * lit)
         m.add_exactly_one(mine.values())
         lits.append(mine)
@@ -136,9 +133,9 @@ def _build(c: Compiled, objective: Objective) -> _Model:
     makespan = m.new_int_var(t(p.start), horizon, "makespan")
     m.add_max_equality(makespan, [*end, t(p.start)])
     # redundant: each lane's work fits between its ready time and the makespan; this gives the
-    # LP relaxation the two-lane load bound (an agent that may stay idle counts from the start)
-    for agent, ready in ((Agent.HUMAN, c.ready_h), (Agent.ROBOT, c.ready_r)):
-        forced = any(all(agent in MODES[o[0]].agents for o in opts) for opts in c.options)
+    # LP relaxation the lanes' load bound (an agent that may stay idle counts from the start)
+    for agent, ready in zip(c.agents, c.ready, strict=True):
+        forced = any(all(agent in c.modes[o[0]].agents for o in opts) for opts in c.options)
         work = [d * lit for _, d, lit, _ in lane[agent] if d]
         if work:
             m.add(sum(work) <= makespan - t(ready if forced else p.start))
@@ -152,7 +149,7 @@ def _build(c: Compiled, objective: Objective) -> _Model:
         rank = [m.new_int_var(0, n - 1, f"rank{k}") for k in range(n)]
         for i, j in p.precedence:
             m.add(rank[j] >= rank[i] + 1)
-    for agent, trans in ((Agent.HUMAN, c.trans_h), (Agent.ROBOT, c.trans_r)):
+    for agent, trans in zip(c.agents, c.trans, strict=True):
         if not uses_effort or not any(trans):
             continue
         if n > CIRCUIT_MAX_TASKS:
@@ -186,7 +183,7 @@ def _circuit(
             ancestors[k] |= ancestors[p] | 1 << p
     present: list[cp_model.IntVar | None] = []
     for k in range(n):
-        inside = [lit for code, lit in lits[k].items() if agent in MODES[code].agents]
+        inside = [lit for code, lit in lits[k].items() if agent in c.modes[code].agents]
         if not inside:
             present.append(None)
             continue
@@ -266,7 +263,7 @@ def decode_order(
 ) -> list[tuple[int, int, int, int]]:
     """``(task, mode code, scaled start, scaled end)`` of decoding ``order`` with ``modes``."""
     c = mdl.compiled
-    entries = decode(c.problem, order, [MODES[m] for m in modes])
+    entries = decode(c.problem, order, [c.modes[m] for m in modes])
     ts = mdl.time_scale
     return [
         (k, m, round(e.start * ts), round(e.end * ts))
@@ -410,14 +407,15 @@ class CpSatSolver(Solver):
         """Order and mode codes of ``self.hint``; None when it is not a plan of this problem."""
         if self.hint is None:
             return None
-        code = {mode: i for i, mode in enumerate(MODES)}
+        code = {mode: i for i, mode in enumerate(c.modes)}
         order, modes = [], []
         for t in self.hint.tasks:
             k = c.problem.index.get(t.task)
-            if k is None or all(o[0] != code[t.mode] for o in c.options[k]):
+            m = code.get(t.mode)
+            if k is None or m is None or all(o[0] != m for o in c.options[k]):
                 return None
             order.append(k)
-            modes.append(code[t.mode])
+            modes.append(m)
         if sorted(order) != list(range(c.n)):
             return None
         position = {k: i for i, k in enumerate(order)}

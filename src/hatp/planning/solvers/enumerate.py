@@ -63,7 +63,9 @@ class EnumerateSolver(Solver):
         leaves = 0
         complete = True
 
-        def dfs(done: int, fh: float, fr: float, lh: int, lr: int, eff: float, mk: float) -> bool:
+        def dfs(
+            done: int, free: tuple[float, ...], last: tuple[int, ...], eff: float, mk: float
+        ) -> bool:
             """Extend the prefix; False once the clock has run out."""
             nonlocal best_key, best, leaves, complete
             if done == full:
@@ -81,24 +83,20 @@ class EnumerateSolver(Solver):
                 base = c.release[k]
                 for p in c.preds[k]:
                     base = max(base, end[p])
-                for m, dur, e, uh, ur in c.options[k]:
+                for m, dur, e, _, _ in c.options[k]:
                     start = base
-                    if uh:
-                        start = max(start, fh)
-                        e += c.trans_h[lh + 1].get(k, 0.0)
-                    if ur:
-                        start = max(start, fr)
-                        e += c.trans_r[lr + 1].get(k, 0.0)
+                    lanes = c.lanes_of[m]
+                    for lane in lanes:
+                        start = max(start, free[lane])
+                        e += c.trans[lane][last[lane] + 1].get(k, 0.0)
                     fin = start + dur
                     end[k] = fin
                     order.append(k)
                     modes.append(m)
                     going = dfs(
                         done | 1 << k,
-                        fin if uh else fh,
-                        fin if ur else fr,
-                        k if uh else lh,
-                        k if ur else lr,
+                        tuple(fin if i in lanes else f for i, f in enumerate(free)),
+                        tuple(k if i in lanes else x for i, x in enumerate(last)),
                         eff + e,
                         max(mk, fin),
                     )
@@ -108,7 +106,7 @@ class EnumerateSolver(Solver):
                         return False
             return True
 
-        dfs(0, c.ready_h, c.ready_r, INITIAL, INITIAL, 0.0, problem.start)
+        dfs(0, c.ready, (INITIAL,) * len(c.ready), 0.0, problem.start)
         status = ProofStatus.OPTIMAL if complete else ProofStatus.HEURISTIC
         return make_plan(
             c, *best, objective, status, None, {"leaves": leaves, "complete": complete}

@@ -65,6 +65,7 @@ from dataclasses import dataclass
 from operator import le
 from typing import Any, ClassVar
 
+from hatp.errors import PlanningError
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus
 from hatp.planning.problem import INITIAL, SchedulingProblem
@@ -1115,19 +1116,30 @@ class ExactSolver(Solver):
 
     Status OPTIMAL when the search finishes within ``options.time_limit``, else FEASIBLE with the
     best plan found and the proven lower bound. ``info`` reports the states expanded.
+
+    Supports crews of at most two agents (any names and kinds): its states and bounds are
+    written for two lanes. ``auto`` plans a larger crew with CP-SAT.
     """
 
     name: ClassVar[str] = "exact"
+    MAX_AGENTS: ClassVar[int] = 2
+    """The largest crew the search supports."""
 
     def solve(self, problem: SchedulingProblem, options: SolveOptions) -> Plan:
         """Plan optimally.
 
         Raises:
-            PlanningError: a weighted objective with a negative weight.
+            PlanningError: a weighted objective with a negative weight, or a crew of more than
+                two agents.
         """
         check_weights(options.objective)
         deadline = time.perf_counter() + options.time_limit
         c = compile_problem(problem, options.objective)
+        if not c.two_lane:
+            raise PlanningError(
+                f"'exact' plans crews of at most {self.MAX_AGENTS} agents; {problem.name!r} has "
+                f"{len(c.agents)} ({', '.join(c.agents)}): use 'auto' or 'cpsat'"
+            )
         return solve_compiled(c, options.objective, deadline)
 
 

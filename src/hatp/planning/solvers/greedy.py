@@ -53,7 +53,12 @@ def _rules(objective: Objective) -> list[str]:
 def _generate(
     c: Compiled, rule: int, objective: Objective
 ) -> tuple[list[int], list[int], float, float]:
-    """One serial schedule generation pass: ``(order, modes, signed effort, makespan)``."""
+    """One serial schedule generation pass: ``(order, modes, signed effort, makespan)``.
+
+    Two lanes inline (the hot loop of large instances); a larger crew by :func:`_generate_lanes`.
+    """
+    if not c.two_lane:
+        return _generate_lanes(c, rule, objective)
     q = c.tail
     we, wm = objective.effort_weight, objective.makespan_weight
     indeg = [len(p) for p in c.preds]
@@ -113,6 +118,65 @@ def _generate(
             fh, lh = fin, k
         if ur:
             fr, lr = fin, k
+        del base[k]
+        for j in c.succs[k]:
+            indeg[j] -= 1
+            if indeg[j] == 0:
+                base[j] = max(c.release[j], *(end[p] for p in c.preds[j]))
+    return order, modes, effort, mk
+
+
+def _key(
+    rule: int, s: float, f: float, e: float, qk: float, we: float, wm: float, mk: float
+) -> tuple[float, ...]:
+    """The priority of a candidate (smaller first), as :func:`_generate` computes it inline."""
+    if rule == _FINISH:
+        return (f, -qk, e)
+    if rule == _START:
+        return (s, -qk, f, e)
+    if rule == _TAIL:
+        return (-qk, f, e)
+    if rule == _EFFORT:
+        return (e, s, -qk, f)
+    if rule == _EFFORT_TAIL:
+        return (e, -qk, f)
+    return (we * e + wm * (f - mk if f > mk else 0.0), s, -qk)
+
+
+def _generate_lanes(
+    c: Compiled, rule: int, objective: Objective
+) -> tuple[list[int], list[int], float, float]:
+    """:func:`_generate` for any number of lanes."""
+    we, wm = objective.effort_weight, objective.makespan_weight
+    indeg = [len(p) for p in c.preds]
+    base = {k: c.release[k] for k in range(c.n) if indeg[k] == 0}
+    free, last = list(c.ready), [INITIAL] * len(c.ready)
+    efforts = uses_effort(objective)
+    mk, effort = c.problem.start, 0.0
+    order: list[int] = []
+    modes: list[int] = []
+    end = [0.0] * c.n
+    for _ in range(c.n):
+        best: tuple[float, ...] | None = None
+        pick = (0, 0, 0.0, 0.0)
+        for k, b in base.items():
+            for m, dur, e, _, _ in c.options[k]:
+                s = b
+                for lane in c.lanes_of[m]:
+                    s = max(s, free[lane])
+                    if efforts:
+                        e += c.trans[lane][last[lane] + 1].get(k, 0.0)
+                key = _key(rule, s, s + dur, e, c.tail[k], we, wm, mk)
+                if best is None or key < best:
+                    best, pick = key, (k, m, s + dur, e)
+        k, m, fin, e = pick
+        order.append(k)
+        modes.append(m)
+        end[k] = fin
+        effort += e
+        mk = max(mk, fin)
+        for lane in c.lanes_of[m]:
+            free[lane], last[lane] = fin, k
         del base[k]
         for j in c.succs[k]:
             indeg[j] -= 1

@@ -2,7 +2,9 @@
 "use strict";
 
 const SVG_NS = "http://www.w3.org/2000/svg";
-const LANES = ["human", "robot"];
+// The cell's agents (GET /api/info), in lane order; an agent only its events show joins at the end.
+let LANES = ["human", "robot"];
+let ROBOTS = ["robot"];
 // The token came in the URL printed at start and is now a cookie the script cannot read (sent
 // with every request of the page): out of the address bar, history and bookmarks it goes.
 if (new URLSearchParams(location.search).has("token")) history.replaceState(null, "", "/");
@@ -11,8 +13,16 @@ let live = false;
 let shown = null; // null: every event; a number: the replay's position
 let pending = false;
 
+// A mode's agents: "both" is the default crew's pair, any other team is joined by "+".
 function agentsOf(mode) {
-  return mode === "both" ? LANES : LANES.filter((a) => a === mode);
+  const agents = mode === "both" ? ["human", "robot"] : String(mode).split("+");
+  for (const a of agents) if (!LANES.includes(a)) LANES.push(a);
+  return agents;
+}
+
+// A bar's colour from the scheme (set as an attribute: a team's name is no CSS identifier).
+function fillOf(mode) {
+  return scheme.modes[mode] || "#9e9e9e";
 }
 
 // Folds the events the way hatp.execution.timeline.run_chart does for the run Gantt; which
@@ -37,6 +47,7 @@ function fold(list) {
         const now = new Set();
         for (const [task, mode, start, end] of d.tasks) {
           m.planned[task] = { mode, start, end };
+          agentsOf(mode); // a lane for each of its agents
           now.add(task);
         }
         for (const task of Object.keys(m.planned)) {
@@ -158,7 +169,8 @@ function setupScheme(info) {
     return svg;
   };
   for (const mode of Object.keys(scheme.modes)) {
-    item(mode, icon(el("rect", { x: 1, y: 2, width: 28, height: 12, class: `executed ${mode}` })),
+    item(mode, icon(el("rect", { x: 1, y: 2, width: 28, height: 12, fill: fillOf(mode),
+                                 class: `executed ${mode}` })),
          mode);
   }
   item("planned", icon(el("rect", { x: 1, y: 2, width: 28, height: 12, class: "planned robot" })),
@@ -218,16 +230,19 @@ function drawGantt(m) {
     svg.append(el("text", { x: 5, y: y + 16, class: "lane-label" }, name));
   }
   for (const [start, end] of [...m.stops, ...(m.stoppedAt === null ? [] : [[m.stoppedAt, m.time]])]) {
-    const r = el("rect", { x: x(start), y: rows.robot.executed, width: Math.max(1, x(end) - x(start)),
-                           height: rowH, class: "stop-span" });
-    r.append(el("title", {}, `robot stopped ${start.toFixed(1)}–${end.toFixed(1)} s`));
-    svg.append(r);
+    for (const robot of ROBOTS.filter((a) => rows[a])) {
+      const r = el("rect", { x: x(start), y: rows[robot].executed,
+                             width: Math.max(1, x(end) - x(start)), height: rowH,
+                             class: "stop-span" });
+      r.append(el("title", {}, `${robot} stopped ${start.toFixed(1)}–${end.toFixed(1)} s`));
+      svg.append(r);
+    }
   }
   const bar = (task, mode, start, end, kind, extra) => {
-    for (const lane of agentsOf(mode)) {
+    for (const lane of agentsOf(mode).filter((a) => rows[a])) {
       const y = rows[lane][kind] + 2;
       const w = Math.max(1, x(end) - x(start));
-      const r = el("rect", { x: x(start), y, width: w, height: rowH - 4,
+      const r = el("rect", { x: x(start), y, width: w, height: rowH - 4, fill: fillOf(mode),
                               class: `${kind} ${mode} ${extra || ""}`, "data-task": task });
       r.append(el("title", {}, `${task} (${mode}${extra ? ", " + extra : ""}) ` +
                                `${start.toFixed(1)}–${end.toFixed(1)} s`));
@@ -246,7 +261,8 @@ function drawGantt(m) {
   for (const s of Object.values(m.open)) bar(s.task, s.mode, s.start, m.time, "executed", "running");
   const up = {};
   for (const mk of m.marks) {
-    const places = mk.mode ? agentsOf(mk.mode).map((lane) => rows[lane].executed + 2)
+    const places = mk.mode ? agentsOf(mk.mode).filter((a) => rows[a])
+                                           .map((lane) => rows[lane].executed + 2)
                            : [rowY[mk.row] + rowH / 2];
     for (const cy of places) {
       const g = symbol(mk.kind, x(mk.time), cy, mk.mode ? 11 : 13);
@@ -284,7 +300,7 @@ function render() {
     const tr = lanes.insertRow();
     tr.className = "lane";
     tr.insertCell().textContent = a;
-    tr.insertCell().textContent = m.lanes[a] || (a === "robot" && m.paused ? "stopped" : "-");
+    tr.insertCell().textContent = m.lanes[a] || (ROBOTS.includes(a) && m.paused ? "stopped" : "-");
   }
   document.getElementById("state").replaceChildren(
     ...m.state.map((atom) => {
@@ -386,6 +402,8 @@ async function main() {
   const badge = document.getElementById("mode");
   badge.textContent = live ? "live" : "replay";
   badge.className = `badge ${live ? "live" : "replay"}`;
+  LANES = info.agents.map((a) => a.name);
+  ROBOTS = info.agents.filter((a) => a.kind === "robot").map((a) => a.name);
   setupScheme(info);
   setupButtons(info);
   if (!live) setupReplay();
