@@ -367,3 +367,84 @@ def test_a_bad_agents_section_is_one_error_at_its_line(
     assert result.exit_code == 2 and "Traceback" not in result.output
     lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
     assert any(message in ln and "actions.yaml:" in ln for ln in lines), result.stderr
+
+
+def test_a_stop_naming_one_robot_halts_it_alone_until_its_resume(
+    tmp_path: Path, two_robots: Cell
+) -> None:
+    from hatp.execution.events import EventKind
+    from hatp.execution.timeline import run_chart
+
+    scenario = tmp_path / "scenario.yaml"
+    scenario.write_text(
+        "commands:\n  - {gesture: StopKuka, at: 1.0}\n  - {gesture: ResumeKuka, at: 150.0}\n"
+    )
+    result = run_cell(two_robots, RunOptions(commands=scenario).config(two_robots))
+    assert result.reached_goal, result.stop_reason
+    stops = [e for e in result.events if e.kind is EventKind.STOP]
+    resumes = [e for e in result.events if e.kind is EventKind.RESUME]
+    assert [e.data.get("agents") for e in stops] == [["kuka"]]
+    assert [(e.time, e.data.get("agents")) for e in resumes] == [(150.0, ["kuka"])]
+    dispatches = [e for e in result.events if e.kind is EventKind.DISPATCH]
+    kuka = Agent("kuka")
+    # no kuka work while it stands stopped; the operator and the ur10 work on meanwhile
+    assert not [
+        e for e in dispatches if 1.0 <= e.time < 150.0 and kuka in Mode(e.data["mode"]).agents
+    ]
+    during = {a for e in dispatches if 1.0 <= e.time < 150.0 for a in Mode(e.data["mode"]).agents}
+    assert {Agent("operator"), Agent("ur10")} <= during
+    # the Gantt shades the kuka's lane alone
+    assert run_chart(result.events).stops == ((1.0, 150.0, (kuka,)),)
+
+
+def test_a_stop_naming_the_operator_is_refused_at_its_line(tmp_path: Path) -> None:
+    cell = _cell_copy(tmp_path, TWO_ROBOTS)
+    gestures = cell / "gestures.yaml"
+    gestures.write_text(
+        gestures.read_text().replace(
+            "    command: stop\n    mode: kuka", "    command: stop\n    mode: operator"
+        )
+    )
+    with pytest.raises(
+        ModelError, match=r"gestures.yaml:\d+: gestures.StopKuka.mode: a stop names robots"
+    ):
+        load_cell(cell)
+
+
+def test_a_cell_node_over_the_bus_runs_a_crew_as_the_cell_in_process(two_robots: Cell) -> None:
+    import asyncio
+    from dataclasses import replace
+
+    from hatp.execution.clock import run_simulated
+    from hatp.execution.runner import simulated_cell
+    from hatp.nodes.central import run_central
+    from hatp.nodes.sim_cell import run_sim_cell
+    from hatp.transport.inproc import InProcBus
+    from hatp.transport.keys import CellKeys
+
+    # one CP-SAT worker: the same plans in both runs
+    config = replace(
+        RunOptions(commands=TWO_ROBOTS / "scenario.yaml").config(two_robots), threads=1
+    )
+    reference = run_cell(two_robots, config)
+
+    async def main() -> object:
+        bus, keys, stop = InProcBus(), CellKeys("two"), asyncio.Event()
+        sim = simulated_cell(config, two_robots.crew)
+        node = asyncio.ensure_future(run_sim_cell(two_robots, sim, bus, keys, stop))
+        result = await run_central(
+            two_robots, config, bus, keys, remote_cell=True, wait_for=["cell"]
+        )
+        stop.set()
+        await node
+        return result
+
+    result = run_simulated(main())
+    events = result.events  # type: ignore[attr-defined]
+    assert reference.reached_goal and result.reached_goal  # type: ignore[attr-defined]
+    # every team's requests crossed the bus as ExecRequest messages and came back the same
+    assert [(e.kind, e.task, e.data.get("mode"), round(e.time, 6)) for e in events] == [
+        (e.kind, e.task, e.data.get("mode"), round(e.time, 6)) for e in reference.events
+    ]
+    modes = {e.data["mode"] for e in events if e.kind.value == "dispatch"}
+    assert {"kuka", "ur10", "operator", "operator+ur10"} <= modes

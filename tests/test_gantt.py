@@ -125,7 +125,7 @@ def test_a_stop_is_a_mark_on_the_operator_row_and_a_span_on_the_robot_lane() -> 
     ]
     chart = run_chart(events)
     # The stop still on at the end, and the attempt still running, close at the last event.
-    assert chart.stops == ((5.0, 20.0), (25.0, 30.0))
+    assert chart.stops == ((5.0, 20.0, ()), (25.0, 30.0, ()))
     assert [(a.start, a.end, a.outcome) for a in chart.attempts] == [
         (0.0, 5.0, Mark.INTERRUPTED),
         (20.0, 30.0, None),

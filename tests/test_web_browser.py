@@ -184,7 +184,7 @@ def test_a_replay_draws_stops_and_interrupted_attempts_as_the_run_gantt_does() -
         server.stop()
 
 
-def test_a_cell_of_its_own_crew_gets_a_lane_per_agent_and_a_stop_on_every_robot() -> None:
+def test_a_cell_of_its_own_crew_gets_a_lane_per_agent_and_stops_on_the_robots_named() -> None:
     from hatp.colours import mode_colour
 
     cell = load_cell(ROOT / "examples" / "draping-two-robots")
@@ -197,6 +197,8 @@ def test_a_cell_of_its_own_crew_gets_a_lane_per_agent_and_a_stop_on_every_robot(
         Event(0.0, EventKind.DISPATCH, "transport(ply5)", {"mode": team, "from_step": 0}),
         Event(5.0, EventKind.STOP, None, {"reason": "operator"}),
         Event(9.0, EventKind.RESUME, None),
+        Event(12.0, EventKind.STOP, None, {"reason": "operator", "agents": ["kuka"]}),
+        Event(15.0, EventKind.RESUME, None, {"agents": ["kuka"]}),
         Event(20.0, EventKind.TASK_DONE, "transport(ply1)", {"mode": "kuka"}),
         Event(23.0, EventKind.TASK_DONE, "transport(ply5)", {"mode": team}),
     ]
@@ -215,8 +217,11 @@ def test_a_cell_of_its_own_crew_gets_a_lane_per_agent_and_a_stop_on_every_robot(
             )
             lanes = [t.split(" · ")[0] for t in labels if " · " in t]
             assert lanes == ["operator", "operator", "ur10", "ur10", "kuka", "kuka"], labels
-            # one stop, shaded on each robot's lane
-            assert page.locator("svg#gantt rect.stop-span").count() == 2
+            # a stop of every robot shaded on each robot's lane, one of the kuka on its own
+            spans = page.locator("svg#gantt rect.stop-span")
+            assert spans.count() == 3
+            titles = spans.evaluate_all("rs => rs.map((r) => r.textContent)")
+            assert sorted(t.split(" stopped")[0] for t in titles) == ["kuka", "kuka", "ur10"]
             # the team's bar on both its lanes, in the colour the PNG Gantt gives it
             bars = page.locator('svg#gantt rect.executed[data-task="transport(ply5)"]')
             assert bars.count() == 2

@@ -33,3 +33,13 @@ gestures:
     bind: last
   unknown:
     command: ignore
+  # Not gestures of the shipped model: commands for the dashboard's buttons, a script or ROS 2
+  # (`hatp node ros2` serves one Trigger per gesture): stop or resume the kuka alone.
+  StopKuka:
+    meaning: "Stop the kuka only (the operator and the ur10 go on)"
+    command: stop
+    mode: kuka
+  ResumeKuka:
+    meaning: "Let the kuka go on"
+    command: resume
+    mode: kuka

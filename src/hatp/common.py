@@ -18,7 +18,7 @@ import re
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from enum import StrEnum
-from functools import cached_property, lru_cache
+from functools import cached_property
 from typing import ClassVar, TypeVar
 
 NAME = re.compile(r"[a-z][a-z0-9_-]{0,39}\Z")
@@ -105,7 +105,7 @@ class Mode(str):
         ValueError: an agent name is invalid or a team lists an agent twice or is empty.
     """
 
-    __slots__ = ()
+    _agents: tuple[Agent, ...]
 
     HUMAN: ClassVar[Mode]
     """The operator alone; occupies the human lane."""
@@ -125,7 +125,14 @@ class Mode(str):
         if not agents or len(set(agents)) != len(agents):
             raise ValueError(f"bad team {value!r:.80}: each agent once, at least one")
         name = BOTH if agents == [Agent.HUMAN, Agent.ROBOT] else JOINT.join(agents)
-        return _interned(_MODES, name, lambda: super(Mode, cls).__new__(cls, name))
+
+        def make() -> Mode:
+            mode = super(Mode, cls).__new__(cls, name)
+            # kept on the object: the solvers' decoders ask every task's mode for its agents
+            mode._agents = tuple(agents)
+            return mode
+
+        return _interned(_MODES, name, make)
 
     @property
     def value(self) -> str:
@@ -135,7 +142,7 @@ class Mode(str):
     @property
     def agents(self) -> tuple[Agent, ...]:
         """The agents this mode occupies, sorted by name."""
-        return _members(self.value)
+        return self._agents
 
     @property
     def solo(self) -> bool:
@@ -144,14 +151,6 @@ class Mode(str):
 
     def __repr__(self) -> str:
         return repr(self.value)
-
-
-@lru_cache(maxsize=4096)
-def _members(name: str) -> tuple[Agent, ...]:
-    # cached: the solvers' decoders ask every task's mode for its agents
-    if name == BOTH:
-        return (Agent.HUMAN, Agent.ROBOT)
-    return tuple(Agent(a) for a in name.split(JOINT))
 
 
 Mode.HUMAN = Mode("human")
@@ -203,9 +202,21 @@ class Crew:
         """The kind of ``agent``; KeyError when it is not in the crew."""
         return self.kinds[agent]
 
+    @cached_property
+    def humans(self) -> frozenset[Agent]:
+        """The humans."""
+        return frozenset(a for a, k in self.kinds.items() if k is AgentKind.HUMAN)
+
+    @cached_property
+    def pair_modes(self) -> tuple[Mode, ...]:
+        """For a crew of at most two agents: each alone, then both together (the two-lane
+        searches' mode codes; the default crew's human, robot, both)."""
+        alone = tuple(Mode([a]) for a in self.kinds)
+        return alone + ((Mode(self.kinds),) if len(alone) == 2 else ())
+
     def human(self, mode: Mode) -> bool:
         """Whether ``mode``'s team has a human in it: Eq. 1 adds its effort, else subtracts."""
-        return any(self.kinds[a] is AgentKind.HUMAN for a in mode.agents)
+        return not self.humans.isdisjoint(mode.agents)
 
     def team_order(self, mode: Mode) -> tuple[int, tuple[int, ...]]:
         """Sort key of teams: single agents first in crew order, then larger teams (the
@@ -215,9 +226,9 @@ class Crew:
 
     def robotic(self, mode: Mode) -> bool:
         """Whether ``mode``'s team has a robot in it (what an operator's stop halts)."""
-        return any(self.kinds[a] is AgentKind.ROBOT for a in mode.agents)
+        return any(a in self.robots for a in mode.agents)
 
-    @property
+    @cached_property
     def robots(self) -> tuple[Agent, ...]:
         """The robots, in declaration order."""
         return tuple(a for a, k in self.kinds.items() if k is AgentKind.ROBOT)

@@ -186,7 +186,8 @@ class CentralNode:
         """The task a human finished last (what "the ply I worked on" binds to)."""
         self.requests: list[Request] = []
         self.inserted: dict[str, ActionRef] = {}
-        self.robot_paused = False
+        self.paused: set[Agent] = set()
+        """The robots standing stopped (an operator's stop, a silent node)."""
         # The plan being executed.
         self.plan: Plan | None = None
         self.first_plan: Plan | None = None
@@ -246,7 +247,7 @@ class CentralNode:
         if self._watchdog.beat(node, asyncio.get_running_loop().time()):
             self.emit(EventKind.NODE_ALIVE, None, node=node)
             if self._watchdog.release():
-                self.robot_paused = False
+                self.paused.clear()
                 self.emit(EventKind.RESUME, None, reason=f"{node} is back")
                 self._wake.set()
 
@@ -257,9 +258,10 @@ class CentralNode:
                 self.emit(
                     EventKind.NODE_SILENT, None, node=silence.node, silent_s=silence.silent_for
                 )
-                if not self.robot_paused:
-                    await self._interrupt_robots()
-                    self.robot_paused = True
+                if not self.paused:
+                    robots = set(self.cell.crew.robots)
+                    await self._interrupt_robots(robots)
+                    self.paused |= robots
                     self._watchdog.holding = True
                     self.emit(
                         EventKind.STOP,
@@ -307,7 +309,7 @@ class CentralNode:
                         + "; ".join(str(u) for u in self.state.unmet(self.cell.goal))
                     )
                 self._dispatch()
-                if not self.running and not self._dispatchable() and not self.robot_paused:
+                if not self.running and not self._dispatchable() and not self.paused:
                     self._replan(reason="no task can start")
                     self._dispatch()
                     if not self.running:
@@ -461,8 +463,7 @@ class CentralNode:
     # --- dispatch -----------------------------------------------------------------------------
 
     def _dispatchable(self) -> list[PlannedTask]:
-        paused = self.cell.crew.robots if self.robot_paused else ()
-        return dispatchable(self.plan, self.preds, self.running, self.done, paused)
+        return dispatchable(self.plan, self.preds, self.running, self.done, self.paused)
 
     def _dispatch(self) -> None:
         for e in self._dispatchable():
@@ -580,16 +581,18 @@ class CentralNode:
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="done", ended=finished)
             return
         if spec.kind is CommandKind.STOP:
+            robots = self._robots_of(spec.mode)
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="stop")
-            if await self._interrupt_robots():
+            if await self._interrupt_robots(robots):
                 self._last_interrupt = self.now()
-            self.robot_paused = True
-            self.emit(EventKind.STOP, None, reason="operator")
+            self.paused |= robots
+            self.emit(EventKind.STOP, None, reason="operator", **self._named(robots))
             return
         if spec.kind is CommandKind.RESUME:
+            robots = self._robots_of(spec.mode)
             self.emit(EventKind.COMMAND, None, gesture=cmd.gesture, command="resume")
-            self.robot_paused = False
-            self.emit(EventKind.RESUME, None)
+            self.paused -= robots
+            self.emit(EventKind.RESUME, None, **self._named(robots))
             return
         assert spec.action is not None
         ref = bind(self.cell, spec.action, spec.bind, self._binding_context())
@@ -633,7 +636,7 @@ class CentralNode:
                     reason=f"robot interrupted {self.now() - last:.1f} s ago "
                     f"(interval {self.interrupt_interval:g} s)",
                 )
-            elif await self._interrupt_robots():
+            elif await self._interrupt_robots(set(self.cell.crew.robots)):
                 self._last_interrupt = self.now()
         try:
             self._replan(requested=Request(ref, spec.mode), reason=f"{cmd.gesture}: {name}")
@@ -688,10 +691,21 @@ class CentralNode:
             planned=[t for t in planned if t not in done and t not in self.running],
         )
 
-    async def _interrupt_robots(self) -> int:
-        """Stop every running task a robot takes part in (their done steps are kept): how
-        many."""
-        targets = [a for a in self.running.values() if self.cell.crew.robotic(a.mode)]
+    def _robots_of(self, mode: Mode | None) -> set[Agent]:
+        """The robots a stop or resume names (its mode's), every robot without one."""
+        robots = self.cell.crew.robots
+        return set(robots) if mode is None else {a for a in mode.agents if a in robots}
+
+    def _named(self, robots: set[Agent]) -> dict[str, Any]:
+        """``agents=[...]`` for a stop or resume of some robots only (none for all of them)."""
+        if robots == set(self.cell.crew.robots):
+            return {}
+        return {"agents": [a.value for a in self.cell.crew.robots if a in robots]}
+
+    async def _interrupt_robots(self, robots: set[Agent]) -> int:
+        """Stop every running task one of ``robots`` takes part in (their done steps are kept):
+        how many."""
+        targets = [a for a in self.running.values() if robots.intersection(a.mode.agents)]
         for act in targets:
             if act.handle is not None:
                 await self.executor.cancel(act.handle)

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 from hatp.colours import MARK_STYLES, Mark, Row
 from hatp.execution.events import Event, EventKind
 from hatp.planning.gantt import Attempt, Marker, RunChart
-from hatp.planning.problem import Mode
+from hatp.planning.problem import Agent, Mode
 
 _MARKS = {
     EventKind.FAILURE: Mark.FAILURE,
@@ -41,6 +41,12 @@ def _note(event: Event) -> str:
     return str(event.data.get("reason", ""))
 
 
+def _robots(event: Event) -> tuple[Agent, ...]:
+    """The robots a stop or resume names (``agents``), () for every robot."""
+    names = event.data.get("agents") or ()
+    return tuple(Agent(a) for a in names if isinstance(a, str))
+
+
 def run_chart(events: Sequence[Event]) -> RunChart:
     """Fold a run's events (in order) into its attempts, marks and robot stops.
 
@@ -52,8 +58,9 @@ def run_chart(events: Sequence[Event]) -> RunChart:
     open_: dict[str, tuple[Mode, float]] = {}
     attempts: list[Attempt] = []
     markers: list[Marker] = []
-    stops: list[tuple[float, float]] = []
-    stopped: float | None = None
+    stops: list[tuple[float, float, tuple[Agent, ...]]] = []
+    # since when each stop stands: keyed by the robots it names (() for every robot)
+    stopped: dict[tuple[Agent, ...], float] = {}
     end = max((e.time for e in events), default=0.0)
     for e in events:
         mark = mark_of(e)
@@ -68,12 +75,13 @@ def run_chart(events: Sequence[Event]) -> RunChart:
                 mode, start = open_.pop(e.task)
                 attempts.append(Attempt(e.task, mode, start, e.time, mark))
         elif e.kind is EventKind.STOP:
-            stopped = e.time if stopped is None else stopped
-        elif e.kind is EventKind.RESUME and stopped is not None:
-            stops.append((stopped, e.time))
-            stopped = None
+            stopped.setdefault(_robots(e), e.time)
+        elif e.kind is EventKind.RESUME:
+            # a resume of every robot ends every stop; one naming robots, theirs
+            named = _robots(e)
+            for key in [k for k in stopped if not named or k == named]:
+                stops.append((stopped.pop(key), e.time, key))
     attempts += [Attempt(task, mode, start, end) for task, (mode, start) in open_.items()]
-    if stopped is not None:
-        stops.append((stopped, end))
+    stops += [(since, end, key) for key, since in stopped.items()]
     attempts.sort(key=lambda a: a.start)
     return RunChart(tuple(attempts), tuple(markers), tuple(stops))

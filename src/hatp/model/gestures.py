@@ -47,7 +47,8 @@ class GestureCommand:
         kind: What to do.
         action: For requests: the action to do.
         bind: For requests: where its arguments come from.
-        mode: For requests: who should do it (None: the planner chooses).
+        mode: For requests: who should do it (None: the planner chooses). For ``stop`` and
+            ``resume``: whose robots (``kuka``; None: every robot of the crew).
         stop_robot: Also pause the robot's current operation (the Inspection gesture).
     """
 
@@ -117,6 +118,19 @@ def load_gestures(
         except ValueError as exc:
             issues.append(Issue(str(exc), path, line, f))
             continue
+        if kind in (CommandKind.STOP, CommandKind.RESUME) and mode is not None:
+            humans = [a for a in mode.agents if a not in crew.robots]
+            if humans:
+                issues.append(
+                    Issue(
+                        f"a {kind.value} names robots; {humans[0]!r} is not one "
+                        f"(robots: {', '.join(crew.robots) or 'none'})",
+                        path,
+                        line_of(spec, "mode"),
+                        f"{f}.mode",
+                    )
+                )
+                continue
         stop = spec.get("stop_robot", False)
         if not isinstance(stop, bool):
             issues.append(Issue("stop_robot must be true or false", path, line, f"{f}.stop_robot"))

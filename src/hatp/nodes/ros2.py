@@ -144,7 +144,7 @@ class Lanes:
     Attributes:
         tasks: Agent (``human``, ``robot``, or the cell's own) -> the task it is doing (None:
             idle), one entry per agent of the crew.
-        robot_paused: The robot lane is stopped (an operator's stop, a silent node).
+        robot_paused: A robot lane is stopped (an operator's stop, a silent node).
         running: A run is going on.
         time: Cell time of the last change.
     """
@@ -155,6 +155,7 @@ class Lanes:
     robot_paused: bool = False
     running: bool = False
     time: float = 0.0
+    _stops: set[str] = dataclasses.field(default_factory=set, repr=False)
 
     def update(self, event: Event) -> bool:
         """Follow ``event``; whether the lanes changed."""
@@ -170,10 +171,17 @@ class Lanes:
                 if task == event.task:
                     self.tasks[lane] = None
         elif kind is EventKind.STOP or kind is EventKind.RESUME:
-            self.robot_paused = kind is EventKind.STOP
+            # a stop names its robots ("agents") or stands for all of them (""), as run_chart
+            key = "+".join(str(a) for a in event.data.get("agents") or ())
+            if kind is EventKind.STOP:
+                self._stops.add(key)
+            else:
+                self._stops = {k for k in self._stops if key and k != key}
+            self.robot_paused = bool(self._stops)
         elif kind is EventKind.GOAL or kind is EventKind.SAFE_STOP:
             self.tasks = {a: None for a in self.tasks}
             self.running = self.robot_paused = False
+            self._stops = set()
         changed = self.to_json() != before
         if changed:
             self.time = event.time

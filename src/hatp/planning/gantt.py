@@ -6,14 +6,13 @@ The colours and shapes are :mod:`hatp.colours`'s, the dashboard's too.
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hatp.colours import MARK_STYLES, Mark, Row, Symbol, mode_colour
-from hatp.common import DEFAULT_CREW, Crew
+from hatp.common import DEFAULT_CREW, Agent, Crew
 from hatp.planning.plan import Plan
 from hatp.planning.problem import Mode
 
@@ -78,12 +77,13 @@ class RunChart:
         attempts: Every attempt, in start order.
         markers: Every mark, in time order (an attempt that failed or was interrupted has one
             at its end).
-        stops: ``(start, end)`` of each time the robot lane stood stopped.
+        stops: ``(start, end, robots)`` of each time robots stood stopped: the robots a stop
+            named, () for every robot of the crew.
     """
 
     attempts: tuple[Attempt, ...]
     markers: tuple[Marker, ...]
-    stops: tuple[tuple[float, float], ...] = ()
+    stops: tuple[tuple[float, float, tuple[Agent, ...]], ...] = ()
 
 
 def gantt_figure(
@@ -143,7 +143,13 @@ def gantt_figure(
     drawn: list[Mark] = []
     if run is not None:
         label, chart = run
-        for (start, end), robot in itertools.product(chart.stops, crew.robots):
+        spans = [
+            (s, e, robot)
+            for s, e, named in chart.stops
+            for robot in named or crew.robots
+            if f"{label} {robot.value}" in y_of
+        ]
+        for start, end, robot in spans:
             ax.barh(
                 y_of[f"{label} {robot.value}"],
                 end - start,

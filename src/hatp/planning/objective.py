@@ -126,6 +126,10 @@ def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> Co
     ordered = sorted(entries, key=lambda e: (e.start, e.end))
     index, tasks, transitions = problem.index, problem.tasks, problem.transitions
     kinds = problem.crew.kinds
+    # per mode once: how many humans its team has
+    humans_in = {
+        m: len(problem.crew.humans.intersection(m.agents)) for m in {e.mode for e in ordered}
+    }
     human = robot = joint = 0.0
     trans_h = trans_r = 0.0
     last = dict.fromkeys(kinds, INITIAL)
@@ -136,7 +140,7 @@ def cost_terms(problem: SchedulingProblem, entries: Iterable[PlannedTask]) -> Co
         mode = e.mode
         effort = tasks[k].option(mode).effort
         team = mode.agents
-        humans = sum(kinds[a] is AgentKind.HUMAN for a in team)
+        humans = humans_in[mode]
         if not humans:
             robot += effort
         elif len(team) == 1:

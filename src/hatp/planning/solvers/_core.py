@@ -117,24 +117,28 @@ def compile_problem(problem: SchedulingProblem, objective: Objective | None = No
     lane = {a: i for i, a in enumerate(agents)}
     if len(agents) <= 2:
         # lane 0 alone, lane 1 alone, both: the codes the two-lane searches are written for
-        modes: list[Mode] = [Mode([a]) for a in agents] + (
-            [Mode(agents)] if len(agents) == 2 else []
-        )
+        modes: list[Mode] = list(problem.crew.pair_modes)
     else:
         modes = sorted(
             {o.mode for t in problem.tasks for o in t.options}, key=problem.crew.team_order
         )
-    code = {m: c for c, m in enumerate(modes)}
     lanes_of = tuple(tuple(sorted(lane[a] for a in m.agents)) for m in modes)
     two = len(agents) <= 2
+    # per mode once: its code, the sign of its effort in Eq. 1 and its two lane flags
+    of = {
+        m: (
+            c,
+            1.0 if problem.crew.human(m) else -1.0,
+            two and 0 in lanes_of[c],
+            two and 1 in lanes_of[c],
+        )
+        for c, m in enumerate(modes)
+    }
     options: list[tuple[Option, ...]] = []
     for t in problem.tasks:
         opts = []
         for o in t.options:
-            mode = o.mode
-            m = code[mode]
-            first, second = (0 in lanes_of[m], 1 in lanes_of[m]) if two else (False, False)
-            sign = 1.0 if problem.crew.human(mode) else -1.0
+            m, sign, first, second = of[o.mode]
             opts.append((m, o.duration, sign * o.effort, first, second))
         options.append(tuple(opts))
     trans: list[list[dict[int, float]]] = [

@@ -30,7 +30,7 @@ function fillOf(mode) {
 function fold(list) {
   const m = { time: 0, planned: {}, executed: [], open: {}, lanes: {}, state: [], plans: [],
               done: new Set(), outcome: null, paused: false, marks: [], stops: [],
-              stoppedAt: null };
+              stoppedAt: {} };
   for (const e of list) {
     m.time = Math.max(m.time, e.time);
     const d = e.data || {};
@@ -75,15 +75,23 @@ function fold(list) {
       case "sensor":
         if (d.state) m.state = d.state;
         break;
-      case "stop":
+      // A stop names its robots (d.agents) or stands for every robot (key ""), as run_chart.
+      case "stop": {
+        const key = (d.agents || []).join("+");
+        if (!(key in m.stoppedAt)) m.stoppedAt[key] = e.time;
         m.paused = true;
-        if (m.stoppedAt === null) m.stoppedAt = e.time;
         break;
-      case "resume":
-        m.paused = false;
-        if (m.stoppedAt !== null) m.stops.push([m.stoppedAt, e.time]);
-        m.stoppedAt = null;
+      }
+      case "resume": {
+        const named = (d.agents || []).join("+");
+        for (const key of Object.keys(m.stoppedAt)) {
+          if (named && key !== named) continue;
+          m.stops.push([m.stoppedAt[key], e.time, key]);
+          delete m.stoppedAt[key];
+        }
+        m.paused = Object.keys(m.stoppedAt).length > 0;
         break;
+      }
       case "goal": m.outcome = { ok: true, text: "goal reached" }; break;
       case "safe-stop": m.outcome = { ok: false, text: "safe stop: " + d.reason }; break;
     }
@@ -229,8 +237,9 @@ function drawGantt(m) {
                             class: "row-line" }));
     svg.append(el("text", { x: 5, y: y + 16, class: "lane-label" }, name));
   }
-  for (const [start, end] of [...m.stops, ...(m.stoppedAt === null ? [] : [[m.stoppedAt, m.time]])]) {
-    for (const robot of ROBOTS.filter((a) => rows[a])) {
+  const open = Object.entries(m.stoppedAt).map(([key, since]) => [since, m.time, key]);
+  for (const [start, end, key] of [...m.stops, ...open]) {
+    for (const robot of (key ? key.split("+") : ROBOTS).filter((a) => rows[a])) {
       const r = el("rect", { x: x(start), y: rows[robot].executed,
                              width: Math.max(1, x(end) - x(start)), height: rowH,
                              class: "stop-span" });
@@ -278,7 +287,7 @@ function drawGantt(m) {
   }
   svg.append(el("line", { x1: x(m.time), x2: x(m.time), y1: top - 8, y2: bottom, class: "now" }));
   const present = new Set(m.marks.map((mk) => mk.kind));
-  if (m.stops.length || m.stoppedAt !== null) present.add("stop");
+  if (m.stops.length || Object.keys(m.stoppedAt).length) present.add("stop");
   document.querySelectorAll("#legend .legend-item").forEach((item) => {
     item.classList.toggle("absent", item.dataset.kind in scheme.marks &&
                                     !present.has(item.dataset.kind));
@@ -291,7 +300,9 @@ function render() {
   const m = fold(list);
   document.getElementById("clock").textContent = `t = ${m.time.toFixed(1)} s`;
   const out = document.getElementById("outcome");
-  out.textContent = m.outcome ? m.outcome.text : m.paused ? "robot lane stopped" : "";
+  const named = Object.keys(m.stoppedAt).filter((key) => key).join(", ");
+  out.textContent = m.outcome ? m.outcome.text
+    : "" in m.stoppedAt ? "robot lane stopped" : named ? `${named} stopped` : "";
   out.className = m.outcome ? (m.outcome.ok ? "goal" : "stop") : "";
   drawGantt(m);
   const lanes = document.getElementById("lanes");
@@ -300,7 +311,9 @@ function render() {
     const tr = lanes.insertRow();
     tr.className = "lane";
     tr.insertCell().textContent = a;
-    tr.insertCell().textContent = m.lanes[a] || (ROBOTS.includes(a) && m.paused ? "stopped" : "-");
+    const stopped = ROBOTS.includes(a) &&
+      Object.keys(m.stoppedAt).some((key) => !key || key.split("+").includes(a));
+    tr.insertCell().textContent = m.lanes[a] || (stopped ? "stopped" : "-");
   }
   document.getElementById("state").replaceChildren(
     ...m.state.map((atom) => {
