@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from hatp.common import BOTH, DEFAULT_CREW, Agent, AgentKind, Crew, Mode
-from hatp.errors import ModelError, PlanningError
+from hatp.errors import ModelError
 from hatp.execution.config import RunOptions
 from hatp.execution.dispatch import dispatchable, precedence
 from hatp.execution.runner import run_cell
@@ -177,7 +177,7 @@ def _key(plan: Plan) -> Sequence[float]:
     return plan.objective.key(plan.terms)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(crew_problems(), st.sampled_from(OBJECTIVES))
 def test_every_solver_plans_any_crew_and_the_proven_ones_match_enumeration(
     problem: SchedulingProblem, objective: Objective
@@ -187,12 +187,10 @@ def test_every_solver_plans_any_crew_and_the_proven_ones_match_enumeration(
     assert reference.status is ProofStatus.OPTIMAL
     check_schedule(problem, reference)
     for name in ("cpsat", "auto", "greedy", "exact"):
-        if name == "exact" and len(problem.crew) > 2:
-            with pytest.raises(PlanningError, match="at most 2 agents"):
-                get_solver(name).solve(problem, options)
-            continue
         plan = get_solver(name).solve(problem, options)
         check_schedule(problem, plan)
+        # the exact search proves any crew (two lanes by its own search, more by lanes.py)
+        assert name != "exact" or plan.status is ProofStatus.OPTIMAL
         if plan.status is ProofStatus.OPTIMAL:
             assert all(
                 math.isclose(x, y, abs_tol=1e-6)
@@ -448,3 +446,24 @@ def test_a_cell_node_over_the_bus_runs_a_crew_as_the_cell_in_process(two_robots:
     ]
     modes = {e.data["mode"] for e in events if e.kind.value == "dispatch"}
     assert {"kuka", "ur10", "operator", "operator+ur10"} <= modes
+
+
+@pytest.mark.parametrize("objective", OBJECTIVES, ids=lambda o: o.kind.value)
+def test_interchangeable_tasks_are_searched_once_and_the_optimum_stays(
+    objective: Objective,
+) -> None:
+    # five identical screws after one plate, three agents: the general exact search takes the
+    # screws in one order only (5! fewer decodings) and must still find enumeration's optimum
+    crew = Crew.of(left="human", right="human", arm="robot")
+    screw = (ModeOption(Mode("arm"), 5.0, 0.2), ModeOption(Mode("left"), 9.0, 0.5))
+    screw += (ModeOption(Mode("right"), 9.0, 0.5),)
+    plate = (ModeOption(Mode("left+right"), 7.0, 0.5), ModeOption(Mode("arm+left"), 8.0, 0.4))
+    tasks = (TaskNode("plate", plate), *(TaskNode(f"s{k}", screw) for k in range(5)))
+    problem = SchedulingProblem(tasks, tuple((0, k) for k in range(1, 6)), crew=crew)
+    options = SolveOptions(objective, time_limit=30.0)
+    reference = get_solver("enumerate").solve(problem, SolveOptions(objective, 60.0, max_tasks=6))
+    plan = get_solver("exact").solve(problem, options)
+    assert plan.status is ProofStatus.OPTIMAL and reference.status is ProofStatus.OPTIMAL
+    assert math.isclose(_key(plan)[0], _key(reference)[0], abs_tol=1e-9)
+    assert math.isclose(_key(plan)[1], _key(reference)[1], abs_tol=1e-9)
+    assert plan.info["generated"] < reference.info["leaves"]

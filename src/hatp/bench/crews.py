@@ -10,6 +10,7 @@ robots (``examples/draping-two-robots``), two operators with one robot
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,12 +29,13 @@ def crews_benchmark(
     solver: str = "auto",
     trials: int = 10,
     repeats: int = 3,
-    objective: ObjectiveKind = ObjectiveKind.LEXICOGRAPHIC,
+    objectives: Sequence[ObjectiveKind] = (ObjectiveKind.EFFORT, ObjectiveKind.LEXICOGRAPHIC),
     progress: Callable[[], None] | None = None,
 ) -> tuple[dict[str, Any], str]:
-    """Run the protocol on each cell; returns the JSON-ready data and a markdown table."""
+    """Run the protocol on each cell for each objective (Eq. 1 effort, the paper's; and
+    lexicographic, hatp's default); returns the JSON-ready data and a markdown table."""
     rows: list[dict[str, Any]] = []
-    for path in cells:
+    for path, objective in itertools.product(cells, objectives):
         cell = load_cell(Path(path))
         data, _ = table3(cell, solver, trials, repeats, objective, progress=progress)
         s = data["summary"]
@@ -41,6 +43,7 @@ def crews_benchmark(
         rows.append(
             {
                 "cell": Path(path).name,
+                "objective": objective.value,
                 "agents": {a.value: crew.kind(a).value for a in crew},
                 "tasks": len(cell.tasks),
                 "first_plan_ms": s["first_plan_ms"],
@@ -57,7 +60,6 @@ def crews_benchmark(
             "trials": trials,
             "repeats": repeats,
             "solver": solver,
-            "objective": objective.value,
             "what": "Table III protocol per cell (hatp.bench.table3): *_ms planning + "
             "validation, *_solve_ms the solver alone; median [min, max] over trials; a trial "
             "is proven when its first plan and every replan are",
@@ -69,12 +71,22 @@ def crews_benchmark(
         return f"{t['median']:.2f} [{t['min']:.2f}, {t['max']:.2f}]"
 
     table = markdown_table(
-        ["cell", "agents", "tasks", "first plan (ms)", "replan (ms)", "valid", "proven"],
+        [
+            "cell",
+            "agents",
+            "tasks",
+            "objective",
+            "first plan (ms)",
+            "replan (ms)",
+            "valid",
+            "proven",
+        ],
         [
             [
                 r["cell"],
                 ", ".join(f"{a} ({k})" for a, k in r["agents"].items()),
                 r["tasks"],
+                r["objective"],
                 span(r["first_plan_ms"]),
                 span(r["replan_ms"]),
                 r["valid"],
@@ -85,6 +97,6 @@ def crews_benchmark(
     )
     md = (
         f"## Cells with several robots or operators (Table III protocol, {trials} trials, "
-        f"solver {solver}, objective {objective.value})\n\n{table}\n"
+        f"solver {solver})\n\n{table}\n"
     )
     return out, md

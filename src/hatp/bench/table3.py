@@ -32,8 +32,11 @@ POINTS = (0.25, 0.5, 0.75)
 """Where replans happen, as shares of the tasks finished."""
 
 
-def _requests(cell: Cell, plan: Plan, done: list[str]) -> list[Request]:
-    out = []
+def _requests(cell: Cell, plan: Plan, done: list[str]) -> list[Request | None]:
+    """The operator's requests at a replan point: a picture of the last inspected ply and
+    the last pending inspection (the draping cell's); a cell without inspections replans
+    without a request (None), as after a failure."""
+    out: list[Request | None] = []
     inspected = [t for t in done if t.startswith("inspection(")]
     if inspected:
         out.append(Request(ActionRef("take-picture", (inspected[-1][len("inspection(") : -1],))))
@@ -42,7 +45,8 @@ def _requests(cell: Cell, plan: Plan, done: list[str]) -> list[Request]:
     ]
     if pending:
         out.append(Request(ActionRef("inspection", (pending[-1][len("inspection(") : -1],))))
-    return out
+    has_inspections = any(t.startswith("inspection(") for t in cell.tasks)
+    return out if out or has_inspections else [None]
 
 
 def table3(
@@ -87,7 +91,8 @@ def table3(
                     state = state.apply(a.add, a.delete)
                 now = max(e.end for e in plan.tasks[:k])
                 for req in _requests(varied, plan, done):
-                    snapshot = ExecutionSnapshot(state, tuple(done), requested=(req,), now=now)
+                    asked = () if req is None else (req,)
+                    snapshot = ExecutionSnapshot(state, tuple(done), requested=asked, now=now)
                     samples: list[float] = []
                     solve_samples: list[float] = []
                     for _ in range(repeats):
@@ -131,7 +136,8 @@ def table3(
             "tasks": len(cell.tasks),
             "variation": f"durations and efforts x U[{1 - SPREAD:.1f}, {1 + SPREAD:.1f}] per task",
             "replan_points": list(POINTS),
-            "requests": "take-picture(last inspected ply), inspection(last pending ply)",
+            "requests": "take-picture(last inspected ply), inspection(last pending ply); "
+            "none in a cell without inspections",
             "solver": solver,
             "objective": objective.value,
             "timing": f"median of {repeats} runs per plan; *_ms: planning + validation (what the "

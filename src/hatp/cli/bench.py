@@ -118,7 +118,7 @@ def planning(
             parts.append(md)
         if "crews" in chosen:
             crew_trials = 2 if quick else 10
-            task = progress.add_task("several robots or operators", total=3 * crew_trials)
+            task = progress.add_task("several robots or operators", total=6 * crew_trials)
             data, md = crews_benchmark(
                 trials=crew_trials,
                 repeats=1 if quick else 3,

@@ -135,7 +135,10 @@ def _pareto(problem: SchedulingProblem, options: SolveOptions) -> None:
 
     front = pareto_front(problem, options)
     proven = all(p.info.get("pareto") == "proven" for p in front)
-    kind = "proven front" if proven else f"partial front (budget {options.time_limit:g} s)"
+    # the front between the two ends is searched for two agents only
+    crew = len(problem.crew) > 2
+    why = f"{len(problem.crew)} agents" if crew else f"budget {options.time_limit:g} s"
+    kind = "proven front" if proven else f"partial front ({why})"
     t = Table(title=f"Pareto front of effort against makespan: {kind}, {len(front)} plans")
     for col in ("#", "effort (Eq. 1)", "makespan (s)", "human effort", "human time (s)"):
         t.add_column(col, justify="right")
@@ -151,9 +154,15 @@ def _pareto(problem: SchedulingProblem, options: SolveOptions) -> None:
     console.print(t)
     if proven:
         console.print("proven front: every Pareto-optimal trade-off, none listed is dominated")
+    elif crew:
+        console.print(
+            f"[yellow]partial front ({why})[/yellow]: the front between the two ends is searched "
+            "for crews of two agents only; the least-effort and the shortest plans are listed, "
+            "but plans between them are not searched"
+        )
     else:
         console.print(
-            f"[yellow]partial front (budget {options.time_limit:g} s)[/yellow]: the budget ran "
+            f"[yellow]partial front ({why})[/yellow]: the budget ran "
             "out before the front was proven; each point is a valid plan, none dominates another "
             "listed, but a plan not found may dominate some (raise --time-limit)"
         )

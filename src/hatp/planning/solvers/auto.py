@@ -58,6 +58,7 @@ from hatp.planning.solvers.base import SolveOptions, Solver
 from hatp.planning.solvers.cpsat import CpSatSolver
 from hatp.planning.solvers.exact import solve_compiled
 from hatp.planning.solvers.greedy import greedy_schedule
+from hatp.planning.solvers.lanes import solve_lanes
 
 IDEAL_LIMIT = 20_000
 """Up to this many order ideals the exact search gets :data:`EXACT_SHARE` of the budget."""
@@ -183,16 +184,43 @@ class AutoSolver(Solver):
 
     @staticmethod
     def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions) -> Plan:
-        """A crew of more than two agents: CP-SAT, warm-started from the priority rules (the
-        exact search is two-lane)."""
-        _, order, modes, rule = greedy_schedule(c, options.objective)
-        hint = make_plan(c, order, modes, options.objective, ProofStatus.HEURISTIC, None)
-        workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
-        plan = CpSatSolver(hint=hint).solve(
-            problem,
-            replace(options, time_limit=(1 - _RESERVE) * options.time_limit, threads=workers),
+        """A crew of more than two agents. For the effort objective the exact search of
+        :mod:`.lanes` first (time-free, it proves the example cells in milliseconds), for
+        :data:`EXACT_SHARE` of the budget, then CP-SAT warm-started from its plan. For the
+        timed objectives CP-SAT first (on the example cells it proves them 3-30x sooner than
+        the general exact search, which has fewer bounds than the two-lane one), then, when
+        it has not proven its plan (times off its 1 ms grid make its model inexact: a replan
+        mid-run), the exact search from CP-SAT's plan for the rest of the budget."""
+        t0 = time.perf_counter()
+        objective = options.objective
+        chosen: list[str] = []
+        time_free = objective.kind is ObjectiveKind.EFFORT or (
+            objective.kind is ObjectiveKind.WEIGHTED and objective.makespan_weight == 0.0
         )
-        return replace(plan, info={**plan.info, "auto": ["greedy", "cpsat"], "rule": rule})
+        if time_free:
+            plan = solve_lanes(c, objective, t0 + EXACT_SHARE * options.time_limit)
+            if plan.status is ProofStatus.OPTIMAL:
+                return replace(plan, info={**plan.info, "auto": ["exact"]})
+            hint, chosen = plan, ["exact"]
+        else:
+            _, order, modes, rule = greedy_schedule(c, objective)
+            hint = make_plan(c, order, modes, objective, ProofStatus.HEURISTIC, None)
+            hint, chosen = replace(hint, info={"rule": rule}), ["greedy"]
+        workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
+        share = 1.0 if time_free else 1 - EXACT_SHARE
+        left = share * (1 - _RESERVE) * options.time_limit - (time.perf_counter() - t0)
+        plan = CpSatSolver(hint=hint, lower_bound=hint.bound).solve(
+            problem, replace(options, time_limit=max(0.01, left), threads=workers)
+        )
+        best, chosen = _pick(hint, plan, chosen, "cpsat")
+        if not time_free and best.status is not ProofStatus.OPTIMAL:
+            code = {m: i for i, m in enumerate(c.modes)}
+            order = [c.problem.index[t.task] for t in best.tasks]
+            start = (order, [code[t.mode] for t in best.tasks])
+            deadline = t0 + (1 - _RESERVE) * options.time_limit
+            proof = solve_lanes(c, objective, deadline, start)
+            best, chosen = _pick(best, proof, chosen, "exact")
+        return replace(best, info={**best.info, "auto": chosen})
 
 
 def _pick(best: Plan, plan: Plan, chosen: list[str], name: str) -> tuple[Plan, list[str]]:

@@ -65,7 +65,6 @@ from dataclasses import dataclass
 from operator import le
 from typing import Any, ClassVar
 
-from hatp.errors import PlanningError
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus
 from hatp.planning.problem import INITIAL, SchedulingProblem
@@ -1117,29 +1116,25 @@ class ExactSolver(Solver):
     Status OPTIMAL when the search finishes within ``options.time_limit``, else FEASIBLE with the
     best plan found and the proven lower bound. ``info`` reports the states expanded.
 
-    Supports crews of at most two agents (any names and kinds): its states and bounds are
-    written for two lanes. ``auto`` plans a larger crew with CP-SAT.
+    Its states and bounds are written for two lanes (any two agents, whatever their names and
+    kinds); a larger crew is searched by the general form, :mod:`.lanes`.
     """
 
     name: ClassVar[str] = "exact"
-    MAX_AGENTS: ClassVar[int] = 2
-    """The largest crew the search supports."""
 
     def solve(self, problem: SchedulingProblem, options: SolveOptions) -> Plan:
         """Plan optimally.
 
         Raises:
-            PlanningError: a weighted objective with a negative weight, or a crew of more than
-                two agents.
+            PlanningError: a weighted objective with a negative weight.
         """
         check_weights(options.objective)
         deadline = time.perf_counter() + options.time_limit
         c = compile_problem(problem, options.objective)
         if not c.two_lane:
-            raise PlanningError(
-                f"'exact' plans crews of at most {self.MAX_AGENTS} agents; {problem.name!r} has "
-                f"{len(c.agents)} ({', '.join(c.agents)}): use 'auto' or 'cpsat'"
-            )
+            from hatp.planning.solvers.lanes import solve_lanes  # the general form
+
+            return solve_lanes(c, options.objective, deadline)
         return solve_compiled(c, options.objective, deadline)
 
 
