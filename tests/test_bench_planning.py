@@ -98,3 +98,30 @@ def test_missing_data_is_reported(tmp_path: Path) -> None:
     for fn in (bench.hrc_alb_benchmark, bench.otto_benchmark):
         data, markdown = fn(quick=True, root=tmp_path)
         assert "not found" in data["skipped"] and "Skipped" in markdown
+
+
+def test_the_crews_benchmark_plans_every_cell_proven() -> None:
+    from hatp.bench.crews import CELLS, crews_benchmark
+    from hatp.planning.objective import ObjectiveKind
+
+    root = Path(__file__).resolve().parents[1]
+    data, markdown = crews_benchmark(
+        [root / c for c in CELLS], trials=1, repeats=1, objectives=(ObjectiveKind.EFFORT,)
+    )
+    rows = data["cells"]
+    assert [r["cell"] for r in rows] == [Path(c).name for c in CELLS]
+    assert all(r["valid"] == "1/1" and r["proven_optimal"] == "1/1" for r in rows)
+    # a cell without inspections still replans (without a request)
+    assert all(r["replans_per_trial"][0] > 0 for r in rows)
+    assert rows[1]["agents"] == {"operator": "human", "ur10": "robot", "kuka": "robot"}
+    assert "draping-two-robots" in markdown
+
+
+def test_bench_planning_only_refuses_an_unknown_part_in_one_line() -> None:
+    from typer.testing import CliRunner
+
+    from hatp.cli import app
+
+    result = CliRunner().invoke(app, ["bench", "planning", "--only", "table3,crew"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "unknown part 'crew'" in result.stderr

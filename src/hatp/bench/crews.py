@@ -97,6 +97,10 @@ def crews_benchmark(
     )
     md = (
         f"## Cells with several robots or operators (Table III protocol, {trials} trials, "
-        f"solver {solver})\n\n{table}\n"
+        f"solver {solver})\n\nCommand: `OMP_NUM_THREADS=1 hatp bench planning --only crews` "
+        "(first plan and replans as the central node waits for them: planning + validation; "
+        "median [min, max] over trials). Times of the varied trials are off CP-SAT's 1 ms grid, "
+        "so a timed objective's CP-SAT plan is proven by the exact search after it.\n\n"
+        f"{table}\n"
     )
     return out, md

@@ -56,6 +56,16 @@ def transport(
 
 PLANNING_PARTS = ("table3", "crews", "scaling", "hrc_alb", "otto", "peers")
 """The parts of ``hatp bench planning``, in the order they run."""
+PLANNING_RESULTS = (
+    "planning_table3",
+    "planning_table3_lexicographic",
+    "planning_crews",
+    "planning_scaling",
+    "planning_hrc_alb",
+    "planning_otto",
+    "planning_peers",
+)
+"""Their results files (``.json``, ``.md``), in the order ``planning.md`` gathers them."""
 
 
 def planning(
@@ -74,7 +84,7 @@ def planning(
         typer.Option(
             help="Comma-separated parts to run (default: all): "
             + ", ".join(PLANNING_PARTS)
-            + "; planning.md then holds those parts only."
+            + "; planning.md gathers every part's results in the folder."
         ),
     ] = "",
 ) -> None:
@@ -142,7 +152,9 @@ def planning(
         data, md = peers_benchmark(loaded, quick=quick)
         write_results(out, "planning_peers", data, md)
         parts.append(md)
-    (out / "planning.md").write_text("\n\n".join(parts))
+    # planning.md: every part's results in the folder, those of earlier runs of other parts too
+    files = [out / f"{name}.md" for name in PLANNING_RESULTS]
+    (out / "planning.md").write_text("\n\n".join(f.read_text() for f in files if f.is_file()))
     console.print(f"results in {out}/ (planning_*.json, planning.md)")
     console.print("\n\n".join(parts), markup=False, highlight=False)
 
