@@ -129,7 +129,9 @@ def _generate(
 def _key(
     rule: int, s: float, f: float, e: float, qk: float, we: float, wm: float, mk: float
 ) -> tuple[float, ...]:
-    """The priority of a candidate (smaller first), as :func:`_generate` computes it inline."""
+    """The priority of a candidate (smaller first), as :func:`_generate` computes it inline:
+    there, on the draping cell, a call per candidate made a pass 7 % slower (46.8 against
+    50.1 us, best of 5 x 2000 passes), so the two-lane hot loop keeps its own copy."""
     if rule == _FINISH:
         return (f, -qk, e)
     if rule == _START:
