@@ -125,3 +125,28 @@ def test_bench_planning_only_refuses_an_unknown_part_in_one_line() -> None:
     result = CliRunner().invoke(app, ["bench", "planning", "--only", "table3,crew"])
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "unknown part 'crew'" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--sizes", "20,30"], "--sizes: expected sizes among 20, 50, 100"),
+        (["--time-limit", "50=fast"], "--time-limit: expected SIZE=SECONDS"),
+        (["--time-limit", "50=0"], "--time-limit: expected SIZE=SECONDS"),
+    ],
+)
+def test_bench_planning_hrc_options_are_checked_in_one_line(args: list[str], message: str) -> None:
+    from typer.testing import CliRunner
+
+    from hatp.cli import app
+
+    result = CliRunner().invoke(app, ["bench", "planning", "--only", "hrc_alb", *args])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert message in result.stderr
+
+
+def test_a_size_without_files_is_said_not_run(tmp_path: Path) -> None:
+    (tmp_path / "hrc_alb" / "instances").mkdir(parents=True)
+    data, markdown = bench.hrc_alb_benchmark(root=tmp_path, sizes=(100,))
+    assert data["config"]["missing_sizes"] == [100] and data["runs"] == []
+    assert "No instances of size n=100" in markdown and "not run" in markdown

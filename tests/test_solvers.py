@@ -34,7 +34,7 @@ from hatp.planning.problem import (
 from hatp.planning.replan import Planner
 from hatp.planning.solvers._core import MODES, compile_problem
 from hatp.planning.solvers.auto import GAP_TARGET
-from hatp.planning.solvers.base import SolveOptions
+from hatp.planning.solvers.base import Progress, SolveOptions
 from hatp.planning.solvers.enumerate import EnumerateSolver
 from hatp.planning.solvers.exact import ExactSolver, solve_compiled
 from hatp.planning.solvers.greedy import GreedySolver
@@ -570,3 +570,15 @@ def test_a_cell_with_costly_robot_transitions_does_not_seek_them(draping_copy: P
     exact = plans["exact"].terms
     assert plain.terms is not None and exact is not None
     assert exact.effort >= plain.terms.effort - 1e-9
+
+
+def test_the_exact_search_tells_its_progress_as_it_finds_better_plans() -> None:
+    told: list[Progress] = []
+    problem = layered_instance(24, seed=4)
+    options = SolveOptions(Objective(ObjectiveKind.MAKESPAN), 20.0, progress=told.append)
+    plan = ExactSolver().solve(problem, options)
+    assert told, "no progress told"
+    values = [p.best for p in told]
+    assert values == sorted(values, reverse=True) and len(set(values)) == len(values)
+    assert all(p.bound <= p.best + 1e-9 and p.phase == "makespan" for p in told)
+    assert plan.cost is not None and told[-1].best == pytest.approx(plan.cost)

@@ -340,6 +340,8 @@ def hrc_alb_benchmark(
         limits = dict.fromkeys(limits, 0.5)
     objectives = [Objective(ObjectiveKind.MAKESPAN), Objective(ObjectiveKind.LEXICOGRAPHIC)]
     files = {n: hrc_alb_files(n, root)[: max_instances or (None if n == 20 else 10)] for n in sizes}
+    # a size asked for whose files are not there is said so, not left out in silence
+    missing = [n for n, f in files.items() if not f]
     total = sum(len(f) for f in files.values()) * len(objectives) * len(solvers)
     ticker = _Ticker(progress, "HRC line balancing", total)
     runs: list[dict[str, Any]] = []
@@ -368,6 +370,7 @@ def hrc_alb_benchmark(
             "quick": quick,
             "max_instances": max_instances,
             "threads": threads,
+            "missing_sizes": missing,
         },
         "summary": summary,
         "runs": runs,
@@ -379,6 +382,13 @@ def hrc_alb_benchmark(
         "joint mode, 0 for the robot).",
         "",
     ]
+    if missing:
+        md += [
+            "No instances of size "
+            + ", ".join(f"n={n}" for n in missing)
+            + f" in {folder}: not run.",
+            "",
+        ]
     md.append(
         markdown_table(
             [

@@ -54,6 +54,35 @@ def transport(
     bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh, ros2)
 
 
+def _hrc_sizes(sizes: str, limits: list[str]) -> tuple[tuple[int, ...], dict[int, float]]:
+    """``--sizes`` and ``--time-limit SIZE=SECONDS`` read, or one line naming the option."""
+    from hatp.errors import Issue, ModelError
+
+    try:
+        size_list = tuple(int(s) for s in sizes.split(",") if s.strip())
+        if not size_list or any(s not in (20, 50, 100) for s in size_list):
+            raise ValueError
+    except ValueError:
+        raise ModelError(
+            Issue(f"expected sizes among 20, 50, 100, got {sizes!r:.60}", field="--sizes")
+        ) from None
+    out: dict[int, float] = {}
+    for item in limits:
+        size, _, seconds = item.partition("=")
+        try:
+            out[int(size)] = float(seconds)
+            if not 0 < out[int(size)] <= 3600:
+                raise ValueError
+        except ValueError:
+            raise ModelError(
+                Issue(
+                    f"expected SIZE=SECONDS (0 < SECONDS <= 3600), got {item!r:.60}",
+                    field="--time-limit",
+                )
+            ) from None
+    return size_list, out
+
+
 PLANNING_PARTS = ("table3", "crews", "scaling", "hrc_alb", "otto", "peers")
 """The parts of ``hatp bench planning``, in the order they run."""
 PLANNING_RESULTS = (
@@ -79,6 +108,23 @@ def planning(
         bool, typer.Option(help="Also run unified-planning peers ([peers] extra).")
     ] = True,
     threads: ThreadsOpt = DEFAULT_THREADS,
+    sizes: Annotated[
+        str, typer.Option(help="hrc_alb instance sizes, comma-separated (20, 50, 100).")
+    ] = "20,50",
+    time_limit: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--time-limit",
+            help="hrc_alb budget per solve as SIZE=SECONDS (repeatable; default 20=1, 50=10, "
+            "100=10).",
+        ),
+    ] = None,
+    instances: Annotated[
+        int | None,
+        typer.Option(
+            min=1, help="hrc_alb task sets per size (default: all 100 of n=20, 10 above)."
+        ),
+    ] = None,
     only: Annotated[
         str,
         typer.Option(
@@ -104,6 +150,7 @@ def planning(
         raise ModelError(
             Issue(f"unknown part {unknown[0]!r} ({', '.join(PLANNING_PARTS)})", field="--only")
         )
+    size_list, limits = _hrc_sizes(sizes, time_limit or [])
     loaded = load_cell(cell)
     parts: list[str] = []
     with _progress(console) as progress:
@@ -143,7 +190,17 @@ def planning(
         ):
             if name.removeprefix("planning_") not in chosen:
                 continue
-            data, md = fn(quick=quick, progress=progress, threads=threads)
+            if fn is planning_scaling.hrc_alb_benchmark:
+                data, md = planning_scaling.hrc_alb_benchmark(
+                    quick=quick,
+                    progress=progress,
+                    sizes=size_list,
+                    max_instances=instances,
+                    time_limits=limits,
+                    threads=threads,
+                )
+            else:
+                data, md = fn(quick=quick, progress=progress, threads=threads)
             write_results(out, name, data, md)
             parts.append(md)
     if peers and "peers" in chosen:

@@ -139,7 +139,9 @@ class AutoSolver(Solver):
             return self._lanes(c, problem, options)
         ideals: int | None = None
         if c.n <= SMALL_TASKS:
-            plan = solve_compiled(c, objective, t0 + EXACT_SHARE * budget)
+            plan = solve_compiled(
+                c, objective, t0 + EXACT_SHARE * budget, progress=options.progress
+            )
         else:
             large = c.n > COUNT_MAX_TASKS
             ideals = None if large else count_ideals(c, IDEAL_LIMIT)
@@ -150,6 +152,7 @@ class AutoSolver(Solver):
                 objective,
                 time.perf_counter() + share * left(),
                 GAP_TARGET if large else 0.0,
+                options.progress,
             )
         counted = {} if ideals is None else {"ideals": ideals}
         info = {**plan.info, "auto": ["exact"], **counted}

@@ -81,7 +81,7 @@ from hatp.planning.solvers._core import (
     uses_effort,
     with_options,
 )
-from hatp.planning.solvers.base import SolveOptions, Solver
+from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.greedy import greedy_schedule
 
 _CHECK_EVERY = 16
@@ -163,12 +163,21 @@ class _Search:
     """One solve: the static tables, the per-ideal cache and the two searches."""
 
     def __init__(
-        self, c: Compiled, objective: Objective, deadline: float, gap: float = 0.0
+        self,
+        c: Compiled,
+        objective: Objective,
+        deadline: float,
+        gap: float = 0.0,
+        progress: ProgressCallback | None = None,
     ) -> None:
         self.c = c
         self.objective = objective
         self.deadline = deadline
         self.gap = gap
+        self.progress = progress
+        """Told of each better plan (best, bound, gap): the anytime display."""
+        self._t0 = time.perf_counter()
+        self._reported: float | None = None
         """Relative gap at which the search stops with the incumbent (0: prove optimality)."""
         self.greedy_options: tuple[tuple[Option, ...], ...] | None = None
         """The options the priority rules last ran on (they need not run twice on them)."""
@@ -307,6 +316,19 @@ class _Search:
         if self.objective.kind is ObjectiveKind.LEXICOGRAPHIC:
             return (sum(self.ceff), -_INF)  # a makespan bound holds only at the optimal effort
         return (self.root_value(), 0.0)
+
+    def report(self, best: _Best) -> None:
+        """Tell :attr:`progress` of ``best`` when it is better than the last told (the bound:
+        :meth:`root_value`, the effort's for the lexicographic objective)."""
+        if self.progress is None:
+            return
+        value = best.key[0]
+        if self._reported is not None and not value < self._reported - tol(value, self._reported):
+            return
+        self._reported = value
+        bound = min(self.root_value(), value)
+        elapsed = time.perf_counter() - self._t0
+        self.progress(Progress(self.objective.kind.value, value, bound, elapsed))
 
     def root_value(self) -> float:
         """Lower bound on the objective value of every plan (of the current options)."""
@@ -927,7 +949,10 @@ class _Search:
         order, modes = _path(entry)
         eff, mk = evaluate(self.c, order, modes)
         found = objective_key(self.objective, eff, mk)
-        return _Best(found, order, modes) if better(found, best.key) else best
+        if not better(found, best.key):
+            return best
+        self.report(_Best(found, order, modes))
+        return _Best(found, order, modes)
 
     def _best_first(
         self,
@@ -1135,10 +1160,16 @@ class ExactSolver(Solver):
             from hatp.planning.solvers.lanes import solve_lanes  # the general form
 
             return solve_lanes(c, options.objective, deadline)
-        return solve_compiled(c, options.objective, deadline)
+        return solve_compiled(c, options.objective, deadline, progress=options.progress)
 
 
-def solve_compiled(c: Compiled, objective: Objective, deadline: float, gap: float = 0.0) -> Plan:
+def solve_compiled(
+    c: Compiled,
+    objective: Objective,
+    deadline: float,
+    gap: float = 0.0,
+    progress: ProgressCallback | None = None,
+) -> Plan:
     """The exact search on an already compiled problem (the weights checked).
 
     Args:
@@ -1148,8 +1179,9 @@ def solve_compiled(c: Compiled, objective: Objective, deadline: float, gap: floa
         gap: Stop as soon as the plan is proven within this relative gap of the optimum
             (``info["stop"] == "gap"``); for the lexicographic objective, once the effort is
             proven optimal and the makespan is within the gap of its bound. 0: prove.
+        progress: Told of each better plan (:class:`~.base.Progress`).
     """
-    search = _Search(c, objective, deadline, gap)
+    search = _Search(c, objective, deadline, gap, progress)
     stop = search.root_key()
     lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
     if lex:
@@ -1160,6 +1192,7 @@ def solve_compiled(c: Compiled, objective: Objective, deadline: float, gap: floa
     search.greedy_options = c.options
     status, bound = ProofStatus.OPTIMAL, -_INF
     best = _Best(key, order, modes)
+    search.report(best)
     info: dict[str, Any] = {}
     try:
         best = _solve(search, best)
@@ -1240,6 +1273,7 @@ def _timed(search: _Search, best: _Best) -> _Best:
         search.greedy_options = search.c.options
         if better(key, best.key):
             best = _Best(key, order, modes)
+            search.report(best)
         if search.reduce(best.key):
             return best
     if search.close_enough(
@@ -1258,6 +1292,7 @@ def _timed(search: _Search, best: _Best) -> _Best:
             return best
         try:
             best = search.timed_search(best, width)
+            search.report(best)
         except _OutOfTime:
             # a beam drops states, so only the root bound holds
             raise _OutOfTime(search.root_value(), best) from None
