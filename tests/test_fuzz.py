@@ -299,24 +299,28 @@ def _mutate(doc: Any, path: list[int], value: Any) -> Any:
     return [*doc[:k], _mutate(doc[k], path[1:], value), *doc[k + 1 :]]
 
 
+TWO_ROBOTS = EXAMPLES / "draping-two-robots"
 _DOCUMENTS = {
-    name: yaml.safe_load((DRAPING / name).read_text())
+    (cell.name, name): yaml.safe_load((cell / name).read_text())
+    for cell in (DRAPING, TWO_ROBOTS)
     for name in ("process.yaml", "actions.yaml", "gestures.yaml")
 }
 
 
-@FUZZ
+@settings(FUZZ, max_examples=40)
 @given(
     which=st.sampled_from(sorted(_DOCUMENTS)),
     path=st.lists(st.integers(0, 50), max_size=6),
     value=VALUES,
 )
 def test_mutated_cell_loads_or_is_a_model_error(
-    tmp_path_factory: pytest.TempPathFactory, which: str, path: list[int], value: Any
+    tmp_path_factory: pytest.TempPathFactory, which: tuple[str, str], path: list[int], value: Any
 ) -> None:
+    # the paper's cell and one with a crew of its own (its agents: section mutated too)
     doc = _mutate(_DOCUMENTS[which], path, value)
-    cell = cell_with(tmp_path_factory.mktemp("c"))
-    (cell / which).write_text(yaml.safe_dump(doc, allow_unicode=True))
+    cell = tmp_path_factory.mktemp("c") / "cell"
+    shutil.copytree(EXAMPLES / which[0], cell, ignore=shutil.ignore_patterns("skeletons"))
+    (cell / which[1]).write_text(yaml.safe_dump(doc, allow_unicode=True))
     try:
         loaded = load_cell(cell)
     except ModelError as exc:
