@@ -220,6 +220,17 @@ def with_options(c: Compiled, options: Sequence[tuple[Option, ...]]) -> Compiled
     return replace(c, options=tuple(options), min_dur=min_dur, tail=tail)
 
 
+def within_effort(c: Compiled, effort: float) -> Compiled:
+    """``c`` with only the options that can be part of a plan of signed effort ``effort`` or
+    less: an option costing more than its task's cheapest by over the slack of ``effort``
+    against the cheapest options of all tasks cannot (transitions only add)."""
+    cheap = [min(o[2] for o in opts) for opts in c.options]
+    slack = effort - sum(cheap) + 1e-9 * max(1.0, abs(effort))
+    return with_options(
+        c, [tuple(o for o in opts if o[2] - cheap[k] <= slack) for k, opts in enumerate(c.options)]
+    )
+
+
 def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[float, float]:
     """Signed effort and makespan of decoding ``order`` with mode codes ``modes``.
 

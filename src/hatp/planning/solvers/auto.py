@@ -43,7 +43,7 @@ import time
 from dataclasses import replace
 from typing import ClassVar
 
-from hatp.planning.objective import ObjectiveKind
+from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, plans_equal_cost
 from hatp.planning.problem import SchedulingProblem
 from hatp.planning.solvers._core import (
@@ -187,24 +187,36 @@ class AutoSolver(Solver):
 
     @staticmethod
     def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions) -> Plan:
-        """A crew of more than two agents. For the effort objective the exact search of
-        :mod:`.lanes` first (time-free, it proves the example cells in milliseconds), for
-        :data:`EXACT_SHARE` of the budget, then CP-SAT warm-started from its plan. For the
-        timed objectives CP-SAT first (on the example cells it proves them 3-30x sooner than
-        the general exact search, which has fewer bounds than the two-lane one), then, when
-        it has not proven its plan (times off its 1 ms grid make its model inexact: a replan
-        mid-run), the exact search from CP-SAT's plan for the rest of the budget."""
+        """A crew of more than two agents.
+
+        The effort objective: the time-free exact search of :mod:`.lanes` (it proves the
+        example cells in milliseconds) for :data:`EXACT_SHARE` of the budget, then CP-SAT
+        warm-started from its plan. The lexicographic objective: the effort optimum by that
+        search, then CP-SAT minimises the makespan among plans of that effort (138 against 171
+        ms on the two-robot draping cell). The makespan and weighted objectives: CP-SAT (on
+        the example cells it proves them 3-30x sooner than the general exact search, which
+        has fewer bounds than the two-lane one). After CP-SAT, when it has not proven its plan
+        (times off its 1 ms grid make its model inexact: a replan mid-run), the exact search
+        from CP-SAT's plan for the rest of the budget."""
         t0 = time.perf_counter()
         objective = options.objective
         chosen: list[str] = []
         time_free = objective.kind is ObjectiveKind.EFFORT or (
             objective.kind is ObjectiveKind.WEIGHTED and objective.makespan_weight == 0.0
         )
-        if time_free:
-            plan = solve_lanes(c, objective, t0 + EXACT_SHARE * options.time_limit)
-            if plan.status is ProofStatus.OPTIMAL:
+        lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
+        effort_optimum: float | None = None
+        if time_free or lex:
+            # the effort (the lexicographic objective's first part) by the time-free search
+            first = Objective(ObjectiveKind.EFFORT) if lex else objective
+            plan = solve_lanes(c, first, t0 + EXACT_SHARE * options.time_limit)
+            if plan.status is ProofStatus.OPTIMAL and not lex:
                 return replace(plan, info={**plan.info, "auto": ["exact"]})
-            hint, chosen = plan, ["exact"]
+            if lex and plan.status is ProofStatus.OPTIMAL and plan.terms is not None:
+                effort_optimum = plan.terms.effort
+            # under the lexicographic objective this plan proves nothing yet: a hint only
+            hint = replace(plan, objective=objective, status=ProofStatus.HEURISTIC, bound=None)
+            hint, chosen = (hint if lex else plan), ["exact"]
         else:
             _, order, modes, rule = greedy_schedule(c, objective)
             hint = make_plan(c, order, modes, objective, ProofStatus.HEURISTIC, None)
@@ -212,7 +224,8 @@ class AutoSolver(Solver):
         workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
         share = 1.0 if time_free else 1 - EXACT_SHARE
         left = share * (1 - _RESERVE) * options.time_limit - (time.perf_counter() - t0)
-        plan = CpSatSolver(hint=hint, lower_bound=hint.bound).solve(
+        lower = None if lex else hint.bound
+        plan = CpSatSolver(hint=hint, lower_bound=lower, effort_optimum=effort_optimum).solve(
             problem, replace(options, time_limit=max(0.01, left), threads=workers)
         )
         best, chosen = _pick(hint, plan, chosen, "cpsat")
@@ -221,7 +234,7 @@ class AutoSolver(Solver):
             order = [c.problem.index[t.task] for t in best.tasks]
             start = (order, [code[t.mode] for t in best.tasks])
             deadline = t0 + (1 - _RESERVE) * options.time_limit
-            proof = solve_lanes(c, objective, deadline, start)
+            proof = solve_lanes(c, objective, deadline, start, effort_optimum)
             best, chosen = _pick(best, proof, chosen, "exact")
         return replace(best, info={**best.info, "auto": chosen})
 

@@ -45,7 +45,7 @@ from hatp.planning.solvers._core import (
     make_plan,
     objective_key,
     uses_effort,
-    with_options,
+    within_effort,
 )
 from hatp.planning.solvers.greedy import greedy_schedule
 
@@ -100,9 +100,12 @@ def solve_lanes(
     objective: Objective,
     deadline: float,
     start: tuple[Sequence[int], Sequence[int]] | None = None,
+    effort_optimum: float | None = None,
 ) -> Plan:
     """The exact search for any crew (see the module docstring); ``start``: an (order, mode
-    codes) pair to begin from when it beats the priority rules (another solver's plan).
+    codes) pair to begin from when it beats the priority rules (another solver's plan);
+    ``effort_optimum``: for the lexicographic objective, the effort optimum when it is already
+    proven (its first phase is then skipped).
 
     The lexicographic objective is searched in two phases, as :mod:`.exact` does: the effort
     optimum first, with the time-free search, then the makespan among plans of that effort,
@@ -117,24 +120,17 @@ def solve_lanes(
     stats = [0, 0]
     try:
         if objective.kind is ObjectiveKind.LEXICOGRAPHIC:
-            effort = Objective(ObjectiveKind.EFFORT)
-            _, eo, em = _search(c, effort, deadline, ((key[0], 0.0), best[1], best[2]), stats)
-            e_star, mk = evaluate(c, eo, em)
-            first: _Best = ((e_star, mk), eo, em)
-            if better(first[0], best[0]):
-                best = first
-            # only options that fit within the effort optimum's slack over the cheapest plan
-            # can be in a plan of that effort (transitions only add)
-            slack = e_star - sum(min(o[2] for o in opts) for opts in c.options)
-            slack += 1e-9 * max(1.0, abs(e_star))
-            cheap = [min(o[2] for o in opts) for opts in c.options]
-            c = with_options(
-                c,
-                [
-                    tuple(o for o in opts if o[2] - cheap[k] <= slack)
-                    for k, opts in enumerate(c.options)
-                ],
-            )
+            if effort_optimum is None:
+                effort = Objective(ObjectiveKind.EFFORT)
+                incumbent: _Best = ((best[0][0], 0.0), best[1], best[2])
+                _, eo, em = _search(c, effort, deadline, incumbent, stats)
+                e_star, mk = evaluate(c, eo, em)
+                first: _Best = ((e_star, mk), eo, em)
+                if better(first[0], best[0]):
+                    best = first
+            else:
+                e_star = effort_optimum
+            c = within_effort(c, e_star)
         best = _search(c, objective, deadline, best, stats)
     except _OutOfTime as out:
         return _plan(c, objective, best, ProofStatus.FEASIBLE, out.bound, stats, rule)
