@@ -71,20 +71,30 @@ class Client:
         with self.lock:
             return [e.kind for e in self.events]
 
-    def call(self, srv: Any, name: str, request: Any, timeout: float = 15.0) -> Any:
+    def call(self, srv: Any, name: str, request: Any, timeout: float = 15.0, tries: int = 1) -> Any:
+        """Call ``name``; ``tries`` > 1 sends the request again when no answer came (for an
+        idempotent request only): a request sent as the service is discovered, before both
+        sides of the service are matched, can be lost (a known Fast DDS race; it lost the
+        first call to a node just started once in a full suite)."""
         client = self.bus.ros.node.create_client(srv, name)
+        future = None
         try:
             assert client.wait_for_service(timeout_sec=timeout), f"no service {name}"
-            done = threading.Event()
-            future = client.call_async(request)
-            future.add_done_callback(lambda _f: done.set())
-            assert done.wait(timeout), f"{name} did not answer"
-            return future.result()
+            for _ in range(tries):
+                done = threading.Event()
+                future = client.call_async(request)
+                future.add_done_callback(lambda _f, done=done: done.set())
+                if done.wait(timeout / tries):
+                    return future.result()
+                future.cancel()
+            raise AssertionError(f"{name} did not answer")
         finally:
+            if future is not None and not future.done():
+                future.cancel()
             self.bus.ros.node.destroy_client(client)
 
-    def trig(self, name: str) -> tuple[bool, str]:
-        reply = self.call(self.trigger, name, self.trigger.Request())
+    def trig(self, name: str, tries: int = 1) -> tuple[bool, str]:
+        reply = self.call(self.trigger, name, self.trigger.Request(), tries=tries)
         return reply.success, reply.message
 
     def close(self) -> None:
@@ -116,7 +126,8 @@ def test_lifecycle_services_topics_and_parameters(client: Client, tmp_path: Path
     beats = HeartbeatThread(client.bus, KEYS, "recogniser", 0.1)
     beats.__enter__()
     try:
-        assert client.trig("/hatp/draping/gesture/Detection") == (
+        # the node's first call, just after it started: idempotent, so sent again if lost
+        assert client.trig("/hatp/draping/gesture/Detection", tries=3) == (
             False,
             "no run is going on (call ~/start)",
         )
