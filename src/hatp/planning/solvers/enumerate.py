@@ -63,20 +63,67 @@ class EnumerateSolver(Solver):
         leaves = 0
         complete = True
 
-        def dfs(
-            done: int, free: tuple[float, ...], last: tuple[int, ...], eff: float, mk: float
-        ) -> bool:
-            """Extend the prefix; False once the clock has run out."""
+        def leaf(eff: float, mk: float) -> bool:
+            """A complete decoding; False once the clock has run out."""
             nonlocal best_key, best, leaves, complete
+            leaves += 1
+            key = objective_key(objective, eff, mk)
+            if best_key is None or better(key, best_key):
+                best_key, best = key, (order.copy(), modes.copy())
+            if leaves % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
+                complete = False
+                return False
+            return True
+
+        # Two lanes with their state in arguments: the general form below, which sets and
+        # restores lists of lanes, made this enumeration 25 % slower (draping_instance(2),
+        # 25 920 leaves: 117-146 ms against 153-163, best of 7, alternate runs).
+        def dfs2(done: int, fh: float, fr: float, lh: int, lr: int, eff: float, mk: float) -> bool:
+            """Extend the prefix (two lanes); False once the clock has run out."""
             if done == full:
-                leaves += 1
-                key = objective_key(objective, eff, mk)
-                if best_key is None or better(key, best_key):
-                    best_key, best = key, (order.copy(), modes.copy())
-                if leaves % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
-                    complete = False
-                    return False
-                return True
+                return leaf(eff, mk)
+            for k in range(n):
+                if done >> k & 1 or c.pred_mask[k] & ~done:
+                    continue
+                base = c.release[k]
+                for p in c.preds[k]:
+                    base = max(base, end[p])
+                for m, dur, e, uh, ur in c.options[k]:
+                    start = base
+                    if uh:
+                        start = max(start, fh)
+                        e += c.trans_h[lh + 1].get(k, 0.0)
+                    if ur:
+                        start = max(start, fr)
+                        e += c.trans_r[lr + 1].get(k, 0.0)
+                    fin = start + dur
+                    end[k] = fin
+                    order.append(k)
+                    modes.append(m)
+                    going = dfs2(
+                        done | 1 << k,
+                        fin if uh else fh,
+                        fin if ur else fr,
+                        k if uh else lh,
+                        k if ur else lr,
+                        eff + e,
+                        max(mk, fin),
+                    )
+                    order.pop()
+                    modes.pop()
+                    if not going:
+                        return False
+            return True
+
+        # any number of lanes: each lane's free time and last task, set for a child and put
+        # back after it
+        free = list(c.ready)
+        last = [INITIAL] * len(free)
+
+        def dfs(done: int, eff: float, mk: float) -> bool:
+            """Extend the prefix (any crew); False once the clock has run out."""
+            if done == full:
+                return leaf(eff, mk)
             for k in range(n):
                 if done >> k & 1 or c.pred_mask[k] & ~done:
                     continue
@@ -91,22 +138,24 @@ class EnumerateSolver(Solver):
                         e += c.trans[lane][last[lane] + 1].get(k, 0.0)
                     fin = start + dur
                     end[k] = fin
+                    saved = [(free[lane], last[lane]) for lane in lanes]
+                    for lane in lanes:
+                        free[lane], last[lane] = fin, k
                     order.append(k)
                     modes.append(m)
-                    going = dfs(
-                        done | 1 << k,
-                        tuple(fin if i in lanes else f for i, f in enumerate(free)),
-                        tuple(k if i in lanes else x for i, x in enumerate(last)),
-                        eff + e,
-                        max(mk, fin),
-                    )
+                    going = dfs(done | 1 << k, eff + e, max(mk, fin))
                     order.pop()
                     modes.pop()
+                    for lane, (f, x) in zip(lanes, saved, strict=True):
+                        free[lane], last[lane] = f, x
                     if not going:
                         return False
             return True
 
-        dfs(0, c.ready, (INITIAL,) * len(c.ready), 0.0, problem.start)
+        if c.two_lane:
+            dfs2(0, c.ready_h, c.ready_r, INITIAL, INITIAL, 0.0, problem.start)
+        else:
+            dfs(0, 0.0, problem.start)
         status = ProofStatus.OPTIMAL if complete else ProofStatus.HEURISTIC
         return make_plan(
             c, *best, objective, status, None, {"leaves": leaves, "complete": complete}
