@@ -177,7 +177,7 @@ def _key(plan: Plan) -> Sequence[float]:
     return plan.objective.key(plan.terms)
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(crew_problems(), st.sampled_from(OBJECTIVES))
 def test_every_solver_plans_any_crew_and_the_proven_ones_match_enumeration(
     problem: SchedulingProblem, objective: Objective

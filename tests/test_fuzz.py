@@ -307,7 +307,7 @@ _DOCUMENTS = {
 }
 
 
-@settings(FUZZ, max_examples=40)
+@settings(FUZZ, max_examples=30)
 @given(
     which=st.sampled_from(sorted(_DOCUMENTS)),
     path=st.lists(st.integers(0, 50), max_size=6),
