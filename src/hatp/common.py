@@ -221,8 +221,13 @@ class Crew:
     def team_order(self, mode: Mode) -> tuple[int, tuple[int, ...]]:
         """Sort key of teams: single agents first in crew order, then larger teams (the
         default crew: human, robot, both)."""
-        index = {a: k for k, a in enumerate(self.kinds)}
+        index = self._index
         return (len(mode.agents), tuple(sorted(index.get(a, len(index)) for a in mode.agents)))
+
+    @cached_property
+    def _index(self) -> dict[Agent, int]:
+        """Each agent's place in the crew."""
+        return {a: k for k, a in enumerate(self.kinds)}
 
     def robotic(self, mode: Mode) -> bool:
         """Whether ``mode``'s team has a robot in it (what an operator's stop halts)."""

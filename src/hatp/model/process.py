@@ -17,19 +17,9 @@ from typing import Any
 
 from hatp.common import DEFAULT_CREW, Agent, Crew, Mode
 from hatp.errors import Issue, ModelError
-from hatp.model.actions import quantity, read_crew
+from hatp.model.actions import mode_of, quantity, read_crew
 from hatp.model.refs import ActionRef, is_name, parse_ref, task_name
 from hatp.model.yamlio import IssueCollector, YDict, line_of, load_yaml
-
-
-def _mode(name: object) -> Mode | None:
-    """A mode by name (an agent, ``both``, or a team ``a+b``); the cell checks it against its
-    crew and the action."""
-    try:
-        return Mode(name) if isinstance(name, str) else None
-    except ValueError:
-        return None
-
 
 _NAME_RULE = "a letter, then letters, digits, '-' or '_'"
 MAX_EXPANDED = 100_000
@@ -231,7 +221,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
     lines: dict[str, int | None] = {}
     if "agents" in item:
         raw = item["agents"]
-        if not isinstance(raw, list) or not raw or any(_mode(a) is None for a in raw):
+        if not isinstance(raw, list) or not raw or any(mode_of(None, a) is None for a in raw):
             r.error(
                 "agents must be a list of agents or teams (human, robot, both, a+b)",
                 item,
@@ -239,7 +229,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
                 f"{f}.agents",
             )
         else:
-            modes = tuple(m for a in raw if (m := _mode(a)) is not None)
+            modes = tuple(m for a in raw if (m := mode_of(None, a)) is not None)
             lines["agents"] = line_of(item, "agents")
     per: list[dict[Mode, float]] = []
     for what in ("duration", "effort"):
@@ -247,7 +237,7 @@ def _task(item: Any, line: int | None, f: str, r: IssueCollector) -> TaskSpec | 
         raw = item.get(what)
         if isinstance(raw, dict):
             for agent, v in raw.items():
-                mode = _mode(agent)
+                mode = mode_of(None, agent)
                 if mode is None:
                     r.error(f"unknown agent {agent!r}", raw, agent, f"{f}.{what}.{agent}")
                     continue
