@@ -313,9 +313,18 @@ def test_a_robot_stop_halts_every_robot_and_leaves_the_operator_working(two_robo
     plan = planner.plan()
     preds = precedence(two_robots, planner.problem(), two_robots.init, ())
     free = dispatchable(plan, preds, {}, [], paused=())
-    assert {a for e in free for a in e.agents} >= {Agent("ur10"), Agent("kuka")}
+    # Which robot starts first depends on which of several optima the solver returns (CP-SAT
+    # runs a portfolio), so the checks hold for whichever robots have a task ready.
+    ready = {a for e in free for a in e.agents} & set(two_robots.crew.robots)
+    assert ready, free
     stopped = dispatchable(plan, preds, {}, [], paused=two_robots.crew.robots)
     assert all(not two_robots.crew.robotic(e.mode) for e in stopped)
+    human_ready = {e.task for e in free if not two_robots.crew.robotic(e.mode)}
+    assert {e.task for e in stopped} == human_ready
+    for robot in ready:
+        # one robot stopped: its tasks wait, every other agent's ready task stays ready
+        one = dispatchable(plan, preds, {}, [], paused=(robot,))
+        assert {e.task for e in one} == {e.task for e in free if robot not in e.agents}
 
 
 def test_the_gantt_has_one_lane_per_agent_in_crew_order(two_robots: Cell) -> None:
