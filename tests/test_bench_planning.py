@@ -9,6 +9,7 @@ import pytest
 
 from hatp.bench import planning_scaling as bench
 from hatp.bench.instances import (
+    derive_hrc_alb,
     draping_instance,
     hrc_alb_files,
     layered_instance,
@@ -150,3 +151,78 @@ def test_a_size_without_files_is_said_not_run(tmp_path: Path) -> None:
     data, markdown = bench.hrc_alb_benchmark(root=tmp_path, sizes=(100,))
     assert data["config"]["missing_sizes"] == [100] and data["runs"] == []
     assert "No instances of size n=100" in markdown and "not run" in markdown
+
+
+def _otto_graph(path: Path, times: list[int], arcs: list[tuple[int, int]]) -> Path:
+    """A small Otto ``.alb`` file (tasks numbered from 1)."""
+    lines = ["<number of tasks>", str(len(times)), "", "<task times>"]
+    lines += [f"{k + 1} {t}" for k, t in enumerate(times)]
+    lines += ["", "<precedence relations>"] + [f"{a},{b}" for a, b in arcs] + ["", "<end>"]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_derived_hrc_alb_files_follow_the_published_rules(tmp_path: Path) -> None:
+    times = [10 + 7 * k for k in range(20)]
+    arcs = [(1, 2), (1, 3), (2, 4), (3, 4), (4, 5), (6, 7)]
+    graph = _otto_graph(tmp_path / "instance_n=20_141.alb", times, arcs)
+    files = derive_hrc_alb(graph, tmp_path / "a")
+    assert [f.name for f in files] == [
+        "instance_n=20_141_RF0.2_derived-s0.csv",
+        "instance_n=20_141_RF0.4_derived-s0.csv",
+    ]
+    otto = load_otto(graph)
+    sets = []
+    for f, rf in zip(files, (0.2, 0.4), strict=True):
+        problem = load_hrc_alb(f)  # the published files' reader
+        assert problem.precedence == otto.precedence
+        robot, joint = set(), set()
+        for t, h in zip(problem.tasks, times, strict=True):
+            assert t.option(Mode.HUMAN).duration == h
+            if Mode.ROBOT in t.modes:
+                robot.add(t.name)
+                assert t.option(Mode.ROBOT).duration == 2 * h
+            if Mode.BOTH in t.modes:
+                joint.add(t.name)
+                assert t.option(Mode.BOTH).duration == int(0.7 * h)
+        assert len(robot) == len(joint) == round(rf * 20)
+        sets.append((robot, joint))
+    # the RF 0.2 sets are subsets of the RF 0.4 ones, as in the published files
+    assert sets[0][0] <= sets[1][0] and sets[0][1] <= sets[1][1]
+    # deterministic in the seed
+    again = derive_hrc_alb(graph, tmp_path / "b")
+    assert [f.read_text() for f in again] == [f.read_text() for f in files]
+    other = derive_hrc_alb(graph, tmp_path / "c", seed=1)
+    assert [f.read_text() for f in other] != [f.read_text() for f in files]
+
+
+def test_a_size_without_published_files_is_derived_from_its_otto_graphs(tmp_path: Path) -> None:
+    (tmp_path / "hrc_alb" / "instances").mkdir(parents=True)
+    (tmp_path / "hrc_alb" / "human_only_salbp2_reference.csv").write_text(
+        "hrc_instance,otto_base_instance,stations_m\n"
+        "instance_n=20_7_RF0.2_R0_S5,instance_n=20_7,5\n"
+        "instance_n=20_3_RF0.2_R0_S5,instance_n=20_3,5\n"
+        "instance_n=50_9_RF0.2_R0_S13,instance_n=50_9,13\n"
+    )
+    for base in (3, 7):
+        _otto_graph(
+            tmp_path / "salbp_otto2013" / "small_n=20" / f"instance_n=20_{base}.alb",
+            [5 + base + k for k in range(20)],
+            [(k, k + 1) for k in range(1, 20, 2)],
+        )
+    data, markdown = bench.hrc_alb_benchmark(
+        root=tmp_path, sizes=(20,), max_instances=3, time_limits={20: 0.2}, solvers=("greedy",)
+    )
+    assert data["config"]["derived_sizes"] == [20] and data["config"]["missing_sizes"] == []
+    # base ids in numeric order, both RF values of each
+    assert sorted({r["instance"] for r in data["runs"]}) == [
+        "instance_n=20_3_RF0.2_derived-s0",
+        "instance_n=20_3_RF0.4_derived-s0",
+        "instance_n=20_7_RF0.2_derived-s0",
+    ]
+    assert all(r["valid"] for r in data["runs"]) and len(data["runs"]) == 6
+    assert "derived from the Otto n=20 graphs" in markdown and "not the published ones" in markdown
+    # a size with base ids but no graphs is still said not run
+    data, markdown = bench.hrc_alb_benchmark(root=tmp_path, sizes=(50,), solvers=("greedy",))
+    assert data["config"]["missing_sizes"] == [50] and "not run" in markdown

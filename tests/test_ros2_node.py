@@ -4,6 +4,7 @@ heartbeats on /hatp/draping/ topics; a malformed command is logged and dropped."
 
 from __future__ import annotations
 
+import gc
 import json
 import subprocess
 import sys
@@ -290,10 +291,14 @@ def test_with_bindings_the_node_drives_the_fake_robot_to_the_goal(
 
 def test_option_errors_are_one_line_before_any_ros() -> None:
     draping = str(EXAMPLES / "draping")
+    # Earlier tests' rclpy tasks that failed on a client destroyed while the executor spun print
+    # "exception was never retrieved" when collected; collected during the command below, that
+    # line lands in its captured output (seen once in a full suite). Collect them before each.
     for args, words in [
         (["node", "ros2", draping, "--watch", "cell"], "expected NODE=SECONDS"),
         (["node", "ros2", draping, "--bindings", "nope.yaml"], "nope.yaml: cannot read"),
     ]:
+        gc.collect()
         result = CliRunner().invoke(app, args)
         assert result.exit_code == 2, (args, result.output)
         assert words in result.output, result.output

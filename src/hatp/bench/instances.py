@@ -245,6 +245,90 @@ def hrc_alb_files(n: int, root: Path | str | None = None) -> list[Path]:
     return out
 
 
+HRC_ALB_RF = (0.2, 0.4)
+"""The robot/collaboration flexibilities of the HRC set: the share of tasks that may be
+automated and, separately, the share that may be done collaboratively."""
+
+
+def hrc_alb_base_ids(n: int, root: Path | str | None = None) -> list[str]:
+    """The Otto base graph ids of the HRC set's size-``n`` instances, from the reference table
+    (``human_only_salbp2_reference.csv``, which lists all 1500 published instances, also the
+    sizes whose files are not here); empty when the table is not there."""
+    table = shared_dir(root) / "hrc_alb" / "human_only_salbp2_reference.csv"
+    if not table.is_file():
+        return []
+    with table.open(newline="") as fh:
+        names = {row["otto_base_instance"] for row in csv.DictReader(fh)}
+    ids = [m.group(1) for m in map(re.compile(rf"instance_n={n}_(\d+)$").match, names) if m]
+    return sorted(ids, key=int)
+
+
+def derive_hrc_alb(otto: Path | str, out: Path | str, seed: int = 0) -> list[Path]:
+    """HRC-set-like CSV files from an Otto graph, for a size whose published files are missing.
+
+    The published rules, verified on all 1000 published files of n=20 and n=50 (``SOURCE.md`` of
+    the set): human times and arcs are the Otto graph's; robot time is twice the human time,
+    collaborative time ``floor(0.7 * t)``; ``RF * n`` tasks allow the robot and, drawn
+    independently, ``RF * n`` allow collaboration; the RF 0.2 sets are subsets of the RF 0.4
+    ones. Which tasks those are is drawn here with ``seed`` (the published draws are not
+    known), so these are instances of the same kind, not the published ones. One file per RF,
+    named like the published files with ``derived-s<seed>`` in place of the station counts.
+    """
+    src = Path(otto)
+    problem = load_otto(src)
+    n = len(problem.tasks)
+    m = re.search(r"_(\d+)$", src.stem)
+    base = m.group(1) if m else src.stem
+    rng = random.Random(f"hrc-alb-derived-{seed}-{base}")
+    robot_order = rng.sample(range(n), n)
+    joint_order = rng.sample(range(n), n)
+    preds: dict[int, list[str]] = {k: [] for k in range(n)}
+    for a, b in problem.precedence:
+        preds[b].append(problem.tasks[a].name)
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    for rf in HRC_ALB_RF:
+        k = round(rf * n)
+        robot, joint = set(robot_order[:k]), set(joint_order[:k])
+        name = f"instance_n={n}_{base}_RF{rf}_derived-s{seed}"
+        path = folder / f"{name}.csv"
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(
+                [
+                    "File name",
+                    "Number of stations",
+                    "Number of robots",
+                    "Number of tasks",
+                    "RD",
+                    "RF",
+                    "West ratio",
+                    "Graph structure",
+                    "Desired OS",
+                    "Order strength",
+                    "Times distribution",
+                ]
+            )
+            w.writerow([name, "", "", n, "", rf, "", "", "", "", ""])
+            w.writerow(
+                ["Task id", "Human time", "Robot time", "Collaboration time", "Predecessors"]
+            )
+            for idx, task in enumerate(problem.tasks):
+                t = int(task.options[0].duration)
+                w.writerow(
+                    [
+                        task.name,
+                        t,
+                        2 * t if idx in robot else -1,
+                        math.floor(0.7 * t) if idx in joint else -1,
+                        ", ".join(preds[idx]),
+                    ]
+                )
+        files.append(path)
+    return files
+
+
 def load_otto(path: Path | str, with_joint: bool = True) -> SchedulingProblem:
     """One Otto et al. (2013) ``.alb`` graph as a one-human-one-robot problem.
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 import statistics
+import tempfile
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import replace
@@ -23,7 +24,9 @@ from rich.progress import Progress, TaskID
 
 from hatp.bench.common import markdown_table, summarize
 from hatp.bench.instances import (
+    derive_hrc_alb,
     draping_instance,
+    hrc_alb_base_ids,
     hrc_alb_files,
     layered_instance,
     load_hrc_alb,
@@ -338,10 +341,77 @@ def hrc_alb_benchmark(
     limits = {20: 1.0, 50: 10.0, 100: 10.0} | (time_limits or {})
     if quick:
         limits = dict.fromkeys(limits, 0.5)
+    cap = {n: max_instances or (None if n == 20 else 10) for n in sizes}
+    files = {n: hrc_alb_files(n, root)[: cap[n]] for n in sizes}
+    with tempfile.TemporaryDirectory(prefix="hatp-hrc-alb-") as tmp:
+        # a size whose published files are not here is derived from its Otto graphs when they
+        # are (said so in the report), else said "not run", never left out in silence
+        derived = {n: _derived_hrc_alb(n, root, Path(tmp), cap[n]) for n in sizes if not files[n]}
+        files |= {n: f for n, f in derived.items() if f}
+        missing = [n for n, f in files.items() if not f]
+        data, md = _hrc_alb_runs(files, limits, solvers, threads, progress)
+    data["config"] = {
+        "sizes": list(sizes),
+        "time_limits_s": limits,
+        "quick": quick,
+        "max_instances": max_instances,
+        "threads": threads,
+        "missing_sizes": missing,
+        "derived_sizes": [n for n, f in derived.items() if f],
+    }
+    head = [
+        "# Planning: HRC line-balancing instances (one human + one robot)",
+        "",
+        "Effort = the human's busy seconds (human time in human mode, collaborative time in "
+        "joint mode, 0 for the robot).",
+        "",
+    ]
+    if missing:
+        head += [
+            "No instances of size "
+            + ", ".join(f"n={n}" for n in missing)
+            + f" in {folder}: not run.",
+            "",
+        ]
+    for n, f in derived.items():
+        if f:
+            head += [
+                f"n={n}: the published files are not in {folder}, so {len(f)} task sets were "
+                f"derived from the Otto n={n} graphs of the published base ids with the "
+                "published rules, their robot and collaborative task sets drawn with seed 0 "
+                "(`hatp.bench.instances.derive_hrc_alb`): instances of the same kind, not the "
+                "published ones.",
+                "",
+            ]
+    return data, "\n".join(head + md)
+
+
+def _derived_hrc_alb(n: int, root: Path | str | None, out: Path, cap: int | None) -> list[Path]:
+    """Derived task sets of size ``n`` (both RF values of each base graph in id order, so the
+    first ``cap`` are as many task sets as the published files' order gives), or none when the
+    base ids or the Otto graphs are not there."""
+    graphs = {p.stem: p for p in otto_files(n, root)}
+    out_files: list[Path] = []
+    for base in hrc_alb_base_ids(n, root):
+        graph = graphs.get(f"instance_n={n}_{base}")
+        if graph is None:
+            return []
+        out_files += derive_hrc_alb(graph, out)
+        if cap is not None and len(out_files) >= cap:
+            break
+    return out_files[:cap]
+
+
+def _hrc_alb_runs(
+    files: dict[int, list[Path]],
+    limits: dict[int, float],
+    solvers: Sequence[str],
+    threads: int | None,
+    progress: Progress | None,
+) -> tuple[dict[str, Any], list[str]]:
+    """Plan every file for both objectives with every solver: the data (summary, runs) and the
+    report's table."""
     objectives = [Objective(ObjectiveKind.MAKESPAN), Objective(ObjectiveKind.LEXICOGRAPHIC)]
-    files = {n: hrc_alb_files(n, root)[: max_instances or (None if n == 20 else 10)] for n in sizes}
-    # a size asked for whose files are not there is said so, not left out in silence
-    missing = [n for n, f in files.items() if not f]
     total = sum(len(f) for f in files.values()) * len(objectives) * len(solvers)
     ticker = _Ticker(progress, "HRC line balancing", total)
     runs: list[dict[str, Any]] = []
@@ -363,33 +433,7 @@ def hrc_alb_benchmark(
     summary = _summarise(runs, ("n", "objective", "solver"))
     for row in summary:
         row["time_limit_s"] = limits[row["n"]]
-    data = {
-        "config": {
-            "sizes": list(sizes),
-            "time_limits_s": limits,
-            "quick": quick,
-            "max_instances": max_instances,
-            "threads": threads,
-            "missing_sizes": missing,
-        },
-        "summary": summary,
-        "runs": runs,
-    }
     md = [
-        "# Planning: HRC line-balancing instances (one human + one robot)",
-        "",
-        "Effort = the human's busy seconds (human time in human mode, collaborative time in "
-        "joint mode, 0 for the robot).",
-        "",
-    ]
-    if missing:
-        md += [
-            "No instances of size "
-            + ", ".join(f"n={n}" for n in missing)
-            + f" in {folder}: not run.",
-            "",
-        ]
-    md.append(
         markdown_table(
             [
                 "n",
@@ -423,8 +467,8 @@ def hrc_alb_benchmark(
                 for r in summary
             ],
         )
-    )
-    return data, "\n".join(md)
+    ]
+    return {"summary": summary, "runs": runs}, md
 
 
 def _skipped(title: str, reason: str) -> tuple[dict[str, Any], str]:
