@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 import time
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -35,6 +36,7 @@ from hatp.planning.replan import Planner
 from hatp.planning.solvers._core import MODES, compile_problem
 from hatp.planning.solvers.auto import GAP_TARGET
 from hatp.planning.solvers.base import Progress, SolveOptions
+from hatp.planning.solvers.cpsat import CpSatSolver
 from hatp.planning.solvers.enumerate import EnumerateSolver
 from hatp.planning.solvers.exact import ExactSolver, solve_compiled
 from hatp.planning.solvers.greedy import GreedySolver
@@ -489,6 +491,60 @@ def test_auto_answers_large_instances_once_within_the_gap_target() -> None:
         assert plan.gap is not None and plan.gap <= GAP_TARGET, kind
         assert plan.bound is not None and plan.cost is not None
         assert plan.bound <= plan.cost + 1e-6
+
+
+def _portfolio_threads() -> list[str]:
+    return [t.name for t in threading.enumerate() if t.name == "hatp-auto-cpsat"]
+
+
+def test_auto_runs_cpsat_beside_the_exact_search() -> None:
+    # 60 tasks: neither method proves it in a second and a half
+    problem = layered_instance(60, seed=0)
+    options = SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=1.5)
+    plan = get_solver("auto").solve(problem, options)
+    check_plan(problem, plan)
+    assert plan.info["cpsat"] in ("feasible", "optimal"), plan.info  # CP-SAT ran and answered
+    assert not _portfolio_threads()  # and its thread is gone
+    assert plan.bound is not None and plan.cost is not None and plan.bound <= plan.cost + 1e-6
+
+
+def test_auto_does_not_start_cpsat_when_the_exact_search_proves_first() -> None:
+    problem = layered_instance(40, seed=1)  # proven by the exact search in a fraction of 0.5 s
+    plan = get_solver("auto").solve(
+        problem, SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=10.0)
+    )
+    check_plan(problem, plan)
+    assert plan.status is ProofStatus.OPTIMAL and plan.info["auto"] == ["exact"]
+    assert plan.info["cpsat"] == "not started" and not _portfolio_threads()
+
+
+def test_a_cancelled_exact_search_returns_its_best_plan_at_once() -> None:
+    problem = layered_instance(60, seed=0)
+    objective = Objective(ObjectiveKind.MAKESPAN)
+    cancel = threading.Event()
+    threading.Timer(0.3, cancel.set).start()
+    t0 = time.perf_counter()
+    plan = solve_compiled(compile_problem(problem, objective), objective, t0 + 60.0, cancel=cancel)
+    # cancelled, not run to its 60 s deadline (a proof takes far longer on this instance)
+    assert time.perf_counter() - t0 < 10.0
+    check_plan(problem, plan)
+    assert plan.status is ProofStatus.FEASIBLE and plan.info["stop"] == "time"
+
+
+def test_cpsat_stopped_from_another_thread_returns_its_best_plan() -> None:
+    problem = layered_instance(60, seed=0)
+    solver = CpSatSolver()
+    plans: list[Plan] = []
+    options = SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=60.0)
+    worker = threading.Thread(target=lambda: plans.append(solver.solve(problem, options)))
+    worker.start()
+    time.sleep(0.5)
+    while worker.is_alive():  # a stop landing before the solve began is lost: repeat it
+        solver.stop()
+        worker.join(0.05)
+    [plan] = plans
+    check_plan(problem, plan)
+    assert plan.status is not ProofStatus.OPTIMAL and plan.info["wall_time"] < 10.0
 
 
 @st.composite

@@ -302,6 +302,10 @@ def _enumerate_series(
 # --- HRC line balancing ---------------------------------------------------------------------------
 
 
+_DEFAULT_TASK_SETS = {50: 10, 100: 20}
+"""Task sets per size by default (all of the other sizes)."""
+
+
 def hrc_alb_benchmark(
     quick: bool = False,
     progress: Progress | None = None,
@@ -326,7 +330,7 @@ def hrc_alb_benchmark(
         root: The shared benchmark folder (:func:`~hatp.bench.instances.shared_dir`).
         sizes: Instance sizes (20, 50, 100).
         max_instances: At most this many task sets per size (default all 100 for n=20 and the
-            first 10 for larger sizes, whose 10 s budgets add up; quick 2).
+            first 10 of n=50 and 20 of n=100, whose 10 s budgets add up; quick 2).
         time_limits: Budget per solve by size (default 1 s for n=20, 10 s for n=50 and 100).
         solvers: The solvers to run.
         threads: Solver worker threads (None: each solver's default).
@@ -341,7 +345,7 @@ def hrc_alb_benchmark(
     limits = {20: 1.0, 50: 10.0, 100: 10.0} | (time_limits or {})
     if quick:
         limits = dict.fromkeys(limits, 0.5)
-    cap = {n: max_instances or (None if n == 20 else 10) for n in sizes}
+    cap = {n: max_instances or _DEFAULT_TASK_SETS.get(n) for n in sizes}
     files = {n: hrc_alb_files(n, root)[: cap[n]] for n in sizes}
     with tempfile.TemporaryDirectory(prefix="hatp-hrc-alb-") as tmp:
         # a size whose published files are not here is derived from its Otto graphs when they

@@ -122,7 +122,8 @@ def planning(
     instances: Annotated[
         int | None,
         typer.Option(
-            min=1, help="hrc_alb task sets per size (default: all 100 of n=20, 10 above)."
+            min=1,
+            help="hrc_alb task sets per size (default: all 100 of n=20, 10 of n=50, 20 of n=100).",
         ),
     ] = None,
     only: Annotated[

@@ -4,31 +4,36 @@ The problem is compiled once and every phase works on it:
 
 1. Up to :data:`SMALL_TASKS` tasks the exact search runs first, on its own, with
    :data:`EXACT_SHARE` of the budget (it seeds itself with the priority rules of :mod:`.greedy`
-   and often proves at the root bound), so a cell-sized plan or replan costs one search.
-2. Otherwise the exact search (priority rules, root bound, beam dives, exhaustive search) gets
-   :data:`EXACT_SHARE` of the budget when the DAG has few order ideals (counted up to
-   :data:`IDEAL_LIMIT`, on up to :data:`COUNT_MAX_TASKS` tasks), else
-   :data:`EXACT_PROBE_SHARE`: its root bound often proves the greedy plan optimal in
-   milliseconds even on hundreds of tasks.
-3. CP-SAT gets what is left, warm-started from the best plan so far and bounded below by the
-   exact search's bound, with ``options.threads`` workers (``--threads``; when not given,
-   :data:`CPSAT_WORKERS` within the machine's cores). Measured on the hrc_alb n=20 task sets
-   (makespan, 1 s, 2 cores): one CP-SAT worker runs only its LP-based tree search, which
-   proves well but finds good plans slowly; the second worker adds CP-SAT's LNS
-   neighbourhoods, whose plans close the gap. With one worker and an exact share of 0.5, 88 of
-   100 were proven; with two workers and 0.3, all 100. More than two workers on two cores, or
-   one thread interleaving several (``interleave_search``, which also once reported a
-   non-optimal plan OPTIMAL within a short limit), did worse.
-
-A proof ends the solve. **Anytime rule** on large instances (more than
-:data:`COUNT_MAX_TASKS` tasks, where a proof is out of reach): the solve also ends as soon as
-the plan is proven within :data:`GAP_TARGET` of the optimum, i.e. right after the priority rules
-when their plan is that close to the root bound (for the lexicographic objective: the effort
-proven optimal and the makespan that close to its bound). The plan then comes back FEASIBLE
-with its bound and gap, in tens of milliseconds on 500 tasks instead of at the end of the
-budget (on the 100-ply draping cell, makespan, 5 s of CP-SAT only took the gap from 0.49% to
-0.47%). A larger gap lets the phases go on as above. Below that size the budget is spent on a
-proof.
+   and often proves at the root bound), so a cell-sized plan or replan costs one search; CP-SAT
+   then gets what is left, warm-started from the best plan so far and bounded below by the
+   exact search's bound.
+2. Up to :data:`PORTFOLIO_MAX_TASKS` tasks, a **portfolio**: the exact search in the caller's
+   thread and CP-SAT in a thread of its own (OR-Tools releases the GIL while it solves), both
+   for the whole budget; the first proof stops the other. CP-SAT starts after
+   :data:`PORTFOLIO_DELAY` of the budget, so what the exact search proves at once costs no
+   CP-SAT model. CP-SAT has :data:`PORTFOLIO_WORKERS` worker unless ``options.threads`` says
+   otherwise: with the exact search that fills two cores. The two methods prove different
+   instances: on 20 hrc_alb-like n=100 task sets (makespan, 10 s, this 2-core machine) the
+   exact search alone proved 8, CP-SAT alone 2, and the earlier split (the exact search for
+   :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT) 6; the portfolio proves 9, with a mean
+   gap of 0.23 % on the rest against 0.34 %. Tried and not kept there: two CP-SAT workers
+   (three threads on two cores slow the exact search: 9 and 8 of 20 in two runs), and
+   warm-starting CP-SAT from the exact search's plan at its start (8 of 20).
+3. Above that, where a proof is out of reach, the exact search (priority rules, root bound,
+   beam dives) gets :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT the rest as in 1, with
+   :data:`CPSAT_WORKERS` workers within the machine's cores when ``options.threads`` is not
+   given. Measured on the hrc_alb n=20 task sets (makespan, 1 s, 2 cores): one CP-SAT worker
+   runs only its LP-based tree search, which proves well but finds good plans slowly; the
+   second worker adds CP-SAT's LNS neighbourhoods, whose plans close the gap. With one worker
+   and an exact share of 0.5, 88 of 100 were proven; with two workers and 0.3, all 100. More
+   than two workers on two cores, or one thread interleaving several (``interleave_search``,
+   which also once reported a non-optimal plan OPTIMAL within a short limit), did worse.
+   **Anytime rule** here: the solve also ends as soon as the plan is proven within
+   :data:`GAP_TARGET` of the optimum, i.e. right after the priority rules when their plan is
+   that close to the root bound (for the lexicographic objective: the effort proven optimal and
+   the makespan that close to its bound). The plan then comes back FEASIBLE with its bound and
+   gap, in tens of milliseconds on 500 tasks instead of at the end of the budget (on the
+   100-ply draping cell, makespan, 5 s of CP-SAT only took the gap from 0.49% to 0.47%).
 
 The best plan is returned with the best bound either search proved (both are valid lower bounds;
 when the bound meets the cost the plan is OPTIMAL, except for the lexicographic objective, whose
@@ -39,6 +44,7 @@ less the few milliseconds of model building, which are kept back from CP-SAT's s
 from __future__ import annotations
 
 import os
+import threading
 import time
 from dataclasses import replace
 from typing import ClassVar
@@ -60,58 +66,43 @@ from hatp.planning.solvers.exact import solve_compiled
 from hatp.planning.solvers.greedy import greedy_schedule
 from hatp.planning.solvers.lanes import solve_lanes
 
-IDEAL_LIMIT = 20_000
-"""Up to this many order ideals the exact search gets :data:`EXACT_SHARE` of the budget."""
+PORTFOLIO_MAX_TASKS = 100
+"""Up to this many tasks (and above :data:`SMALL_TASKS`) the exact search and CP-SAT run at
+once; above it the anytime rule applies."""
 
-COUNT_MAX_TASKS = 100
-"""Above this many tasks the ideals are not counted (there are almost always too many), and the
-anytime rule applies."""
+PORTFOLIO_DELAY = 0.05
+"""Share of the budget the exact search runs alone in the portfolio before CP-SAT starts."""
+
+PORTFOLIO_WORKERS = 1
+"""CP-SAT workers in the portfolio when ``options.threads`` is not given (the exact search is
+the other thread)."""
 
 EXACT_SHARE = 0.3
-"""Share of the budget the exact search gets before CP-SAT takes over, on few ideals (0.5 left
+"""Share of the budget the exact search gets before CP-SAT takes over, up to
+:data:`SMALL_TASKS` tasks and for the time-free searches of crews of more than two (0.5 left
 CP-SAT too little of a 1 s budget on the hard hrc_alb n=20 sets; cell-sized plans are proven by
 the exact search within milliseconds, far below either share)."""
 
 EXACT_PROBE_SHARE = 0.15
-"""Share it gets on many ideals: enough for a proof at the root (common for the effort
-objective, whose bound is often tight) and for a lower bound to hand over."""
+"""Share it gets above :data:`PORTFOLIO_MAX_TASKS` tasks: enough for a proof at the root (common
+for the effort objective, whose bound is often tight) or the anytime rule, and for a lower bound
+to hand over."""
 
 _RESERVE = 0.05
 """Share of the budget kept back for building the CP-SAT model and decoding."""
 
 SMALL_TASKS = 30
 """Up to this many tasks the exact search runs first, on its own, so a cell-sized replan costs
-one search and no ideal counting."""
+one search and no second thread."""
 
 GAP_TARGET = 0.01
-"""Relative gap at which the anytime rule ends a solve of more than :data:`COUNT_MAX_TASKS`
+"""Relative gap at which the anytime rule ends a solve of more than :data:`PORTFOLIO_MAX_TASKS`
 tasks."""
 
 
 CPSAT_WORKERS = 2
 """CP-SAT workers of the last phase when ``options.threads`` is not given, within the machine's
 cores."""
-
-
-def count_ideals(c: Compiled, limit: int) -> int:
-    """Number of order ideals of the DAG (sets closed under predecessors); counting stops
-    above ``limit`` (returns ``limit + 1``), after ``O(limit * width)`` work."""
-    layer: dict[int, tuple[int, ...]] = {0: tuple(k for k in range(c.n) if not c.pred_mask[k])}
-    total = 1
-    for _ in range(c.n):
-        nxt: dict[int, tuple[int, ...]] = {}
-        for s, ready in layer.items():
-            for k in ready:
-                s2 = s | 1 << k
-                if s2 in nxt:
-                    continue
-                opened = [j for j in c.succs[k] if not c.pred_mask[j] & ~s2]
-                nxt[s2] = tuple(j for j in ready if j != k) + tuple(opened)
-        total += len(nxt)
-        if total > limit:
-            return limit + 1
-        layer = nxt
-    return total
 
 
 class AutoSolver(Solver):
@@ -137,25 +128,21 @@ class AutoSolver(Solver):
         c = compile_problem(problem, objective)
         if not c.two_lane:
             return self._lanes(c, problem, options)
-        ideals: int | None = None
         if c.n <= SMALL_TASKS:
             plan = solve_compiled(
                 c, objective, t0 + EXACT_SHARE * budget, progress=options.progress
             )
+        elif c.n <= PORTFOLIO_MAX_TASKS:
+            return self._portfolio(c, problem, options, t0)
         else:
-            large = c.n > COUNT_MAX_TASKS
-            ideals = None if large else count_ideals(c, IDEAL_LIMIT)
-            few = ideals is not None and ideals <= IDEAL_LIMIT
-            share = EXACT_SHARE if few else EXACT_PROBE_SHARE
             plan = solve_compiled(
                 c,
                 objective,
-                time.perf_counter() + share * left(),
-                GAP_TARGET if large else 0.0,
+                time.perf_counter() + EXACT_PROBE_SHARE * left(),
+                GAP_TARGET,
                 options.progress,
             )
-        counted = {} if ideals is None else {"ideals": ideals}
-        info = {**plan.info, "auto": ["exact"], **counted}
+        info = {**plan.info, "auto": ["exact"]}
         if plan.status is ProofStatus.OPTIMAL or plan.info.get("stop") == "gap":
             return replace(plan, info=info)
         best, chosen = plan, ["exact"]
@@ -172,18 +159,61 @@ class AutoSolver(Solver):
             best, chosen = _pick(best, plan, chosen, "cpsat")
             if plan.bound is not None and plan.status is ProofStatus.FEASIBLE:
                 bounds.append(plan.bound)
-        info = {**best.info, "auto": chosen, **counted}
-        if not bounds:
-            return replace(best, info=info)
-        bound = max(bounds)
-        cost = best.cost
-        assert cost is not None
-        # one search's plan meeting the other's bound is a proof, except for the lexicographic
-        # objective, whose bound is on the effort alone
-        met = close(bound, cost) or bound > cost
-        lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
-        status = ProofStatus.OPTIMAL if met and not lex else ProofStatus.FEASIBLE
-        return replace(best, status=status, bound=min(bound, cost), info=info)
+        return _combined(best, chosen, bounds, objective)
+
+    @staticmethod
+    def _portfolio(
+        c: Compiled, problem: SchedulingProblem, options: SolveOptions, t0: float
+    ) -> Plan:
+        """The exact search in this thread and CP-SAT in one of its own, at once, for the whole
+        budget; the first proof stops the other (see the module's notes)."""
+        objective = options.objective
+        end = t0 + (1 - _RESERVE) * options.time_limit
+        workers = options.threads or PORTFOLIO_WORKERS
+        cancel = threading.Event()
+        cp = CpSatSolver()
+        answer: list[Plan] = []
+        failure: list[BaseException] = []
+
+        def run_cpsat() -> None:
+            if cancel.wait(PORTFOLIO_DELAY * options.time_limit):
+                return  # the exact search finished first: no CP-SAT model at all
+            try:
+                left = max(0.01, end - time.perf_counter())
+                plan = cp.solve(problem, replace(options, time_limit=left, threads=workers))
+            except BaseException as exc:  # re-raised in the caller's thread
+                failure.append(exc)
+                cancel.set()
+                return
+            answer.append(plan)
+            if plan.status is ProofStatus.OPTIMAL:
+                cancel.set()
+
+        thread = threading.Thread(target=run_cpsat, name="hatp-auto-cpsat", daemon=True)
+        thread.start()
+        try:
+            plan = solve_compiled(c, objective, end, 0.0, options.progress, cancel)
+        finally:
+            cancel.set()
+            # a stop that lands before CP-SAT's solve has begun is lost: repeat it until done
+            while thread.is_alive():
+                cp.stop()
+                thread.join(0.02)
+        if failure:
+            raise failure[0]
+        # what CP-SAT said, whichever plan is returned
+        said = {"cpsat": answer[0].status.value if answer else "not started"}
+        if plan.status is ProofStatus.OPTIMAL or not answer:
+            return replace(plan, info={**plan.info, "auto": ["exact"], **said})
+        other = answer[0]
+        if other.status is ProofStatus.OPTIMAL:
+            return replace(other, info={**other.info, "auto": ["exact", "cpsat"], **said})
+        best, chosen = _pick(plan, other, ["exact"], "cpsat")
+        bounds = [] if plan.bound is None else [plan.bound]
+        if other.bound is not None and other.status is ProofStatus.FEASIBLE:
+            bounds.append(other.bound)  # a HEURISTIC plan (inexact model) proves nothing
+        combined = _combined(best, chosen, bounds, objective)
+        return replace(combined, info={**combined.info, **said})
 
     @staticmethod
     def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions) -> Plan:
@@ -237,6 +267,22 @@ class AutoSolver(Solver):
             proof = solve_lanes(c, objective, deadline, start, effort_optimum)
             best, chosen = _pick(best, proof, chosen, "exact")
         return replace(best, info={**best.info, "auto": chosen})
+
+
+def _combined(best: Plan, chosen: list[str], bounds: list[float], objective: Objective) -> Plan:
+    """The best plan with the best of the methods' lower bounds: a plan meeting another
+    method's bound is proven, except under the lexicographic objective, whose bounds are on the
+    effort alone."""
+    info = {**best.info, "auto": chosen}
+    if not bounds:
+        return replace(best, info=info)
+    bound = max(bounds)
+    cost = best.cost
+    assert cost is not None
+    met = close(bound, cost) or bound > cost
+    lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
+    status = ProofStatus.OPTIMAL if met and not lex else ProofStatus.FEASIBLE
+    return replace(best, status=status, bound=min(bound, cost), info=info)
 
 
 def _pick(best: Plan, plan: Plan, chosen: list[str], name: str) -> tuple[Plan, list[str]]:

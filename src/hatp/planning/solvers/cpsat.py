@@ -31,6 +31,7 @@ and never worse than the model's.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -317,6 +318,17 @@ class CpSatSolver(Solver):
         self.hint = hint
         self.lower_bound = lower_bound
         self.effort_optimum = effort_optimum
+        self._stopped = threading.Event()
+        self._lock = threading.Lock()
+        self._running: cp_model.CpSolver | None = None
+
+    def stop(self) -> None:
+        """End a solve running in another thread now: it returns its best plan so far (the
+        portfolio of :mod:`.auto`, once the exact search has proven the optimum)."""
+        with self._lock:
+            self._stopped.set()
+            if self._running is not None:
+                self._running.stop_search()
 
     def solve(self, problem: SchedulingProblem, options: SolveOptions) -> Plan:
         """Build the model, solve it within ``options.time_limit`` and decode the answer.
@@ -401,8 +413,8 @@ class CpSatSolver(Solver):
         # integer model: its bound rounds up to the scaled grid, minus rounding of the weights
         return make_plan(c, order, modes, objective, st, bound - 1e-9 * max(1.0, abs(bound)), info)
 
-    @staticmethod
     def _run(
+        self,
         mdl: _Model,
         expr: Any,
         options: SolveOptions,
@@ -418,10 +430,19 @@ class CpSatSolver(Solver):
         params.max_time_in_seconds = max(0.01, deadline - time.perf_counter())
         params.num_workers = max(1, options.threads or 1)
         params.random_seed = options.seed
-        if options.progress is None:
-            return solver, solver.solve(mdl.model)
-        reporter = _Reporter(options.progress, phase, unit)
-        return solver, solver.solve(mdl.model, reporter)
+        with self._lock:
+            if self._stopped.is_set():
+                # stopped between phases: this one returns at once with its hint
+                params.max_time_in_seconds = 0.0
+            self._running = solver
+        try:
+            if options.progress is None:
+                return solver, solver.solve(mdl.model)
+            reporter = _Reporter(options.progress, phase, unit)
+            return solver, solver.solve(mdl.model, reporter)
+        finally:
+            with self._lock:
+                self._running = None
 
     def _hint_order(self, c: Compiled) -> tuple[list[int], list[int]] | None:
         """Order and mode codes of ``self.hint``; None when it is not a plan of this problem."""

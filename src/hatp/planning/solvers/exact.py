@@ -59,6 +59,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -169,10 +170,13 @@ class _Search:
         deadline: float,
         gap: float = 0.0,
         progress: ProgressCallback | None = None,
+        cancel: threading.Event | None = None,
     ) -> None:
         self.c = c
         self.objective = objective
         self.deadline = deadline
+        self.cancel = cancel
+        """Set by another thread to end the search as if its deadline had passed."""
         self.gap = gap
         self.progress = progress
         """Told of each better plan (best, bound, gap): the anytime display."""
@@ -623,8 +627,14 @@ class _Search:
 
     def _tick(self, layer_bound: float) -> None:
         self.expanded += 1
-        if self.expanded % _CHECK_EVERY == 0 and time.perf_counter() > self.deadline:
+        if self.expanded % _CHECK_EVERY == 0 and self.out_of_time():
             raise _OutOfTime(layer_bound)
+
+    def out_of_time(self) -> bool:
+        """The deadline passed or the search was cancelled."""
+        return time.perf_counter() > self.deadline or (
+            self.cancel is not None and self.cancel.is_set()
+        )
 
     def effort_search(self, ub: float) -> tuple[list[int], list[int]] | None:
         """Minimise the signed effort, times ignored.
@@ -913,7 +923,7 @@ class _Search:
             for (s, lh, lr), entries in layer.items():
                 for entry in entries:
                     self.expanded += 1
-                    if not self.expanded % _CHECK_EVERY and time.perf_counter() > self.deadline:
+                    if not self.expanded % _CHECK_EVERY and self.out_of_time():
                         raise _OutOfTime(min(bound, best.key[0]))
                     for key, new in children(entry, s, lh, lr):
                         insert(nxt, key, new)
@@ -995,7 +1005,7 @@ class _Search:
                 self.dropped = True
                 break
             self.expanded += 1
-            if not self.expanded % _CHECK_EVERY and time.perf_counter() > self.deadline:
+            if not self.expanded % _CHECK_EVERY and self.out_of_time():
                 # the plans completed so far go with the bound
                 raise _OutOfTime(min(prio, best.key[0]) if not lex else best.key[0], best)
             s = key[0]
@@ -1169,6 +1179,7 @@ def solve_compiled(
     deadline: float,
     gap: float = 0.0,
     progress: ProgressCallback | None = None,
+    cancel: threading.Event | None = None,
 ) -> Plan:
     """The exact search on an already compiled problem (the weights checked).
 
@@ -1180,8 +1191,10 @@ def solve_compiled(
             (``info["stop"] == "gap"``); for the lexicographic objective, once the effort is
             proven optimal and the makespan is within the gap of its bound. 0: prove.
         progress: Told of each better plan (:class:`~.base.Progress`).
+        cancel: Set by another thread to stop the search early, as at its deadline (the
+            portfolio of :mod:`.auto`: the other method proved the optimum).
     """
-    search = _Search(c, objective, deadline, gap, progress)
+    search = _Search(c, objective, deadline, gap, progress, cancel)
     stop = search.root_key()
     lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
     if lex:
