@@ -10,6 +10,7 @@ import math
 import threading
 import time
 from collections.abc import Iterable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -504,6 +505,10 @@ def test_auto_runs_cpsat_beside_the_exact_search() -> None:
     plan = get_solver("auto").solve(problem, options)
     check_plan(problem, plan)
     assert plan.info["cpsat"] in ("feasible", "optimal"), plan.info  # CP-SAT ran and answered
+    # the exact search is one of the threads asked for
+    assert plan.info["cpsat_workers"] == 1
+    three = get_solver("auto").solve(problem, replace(options, time_limit=0.5, threads=3))
+    assert three.info["cpsat_workers"] == 2
     assert not _portfolio_threads()  # and its thread is gone
     assert plan.bound is not None and plan.cost is not None and plan.bound <= plan.cost + 1e-6
 

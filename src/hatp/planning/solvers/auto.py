@@ -11,8 +11,8 @@ The problem is compiled once and every phase works on it:
    thread and CP-SAT in a thread of its own (OR-Tools releases the GIL while it solves), both
    for the whole budget; the first proof stops the other. CP-SAT starts after
    :data:`PORTFOLIO_DELAY` of the budget, so what the exact search proves at once costs no
-   CP-SAT model. CP-SAT has :data:`PORTFOLIO_WORKERS` worker unless ``options.threads`` says
-   otherwise: with the exact search that fills two cores. The two methods prove different
+   CP-SAT model. CP-SAT has :data:`PORTFOLIO_WORKERS` worker, or ``options.threads - 1``: the
+   exact search is the other thread, and the two fill two cores. The two methods prove different
    instances: on 20 hrc_alb-like n=100 task sets (makespan, 10 s, this 2-core machine) the
    exact search alone proved 8, CP-SAT alone 2, and the earlier split (the exact search for
    :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT) 6; the portfolio proves 9, with a mean
@@ -75,7 +75,7 @@ PORTFOLIO_DELAY = 0.05
 
 PORTFOLIO_WORKERS = 1
 """CP-SAT workers in the portfolio when ``options.threads`` is not given (the exact search is
-the other thread)."""
+the other thread; ``threads`` counts both)."""
 
 EXACT_SHARE = 0.3
 """Share of the budget the exact search gets before CP-SAT takes over, up to
@@ -169,7 +169,8 @@ class AutoSolver(Solver):
         budget; the first proof stops the other (see the module's notes)."""
         objective = options.objective
         end = t0 + (1 - _RESERVE) * options.time_limit
-        workers = options.threads or PORTFOLIO_WORKERS
+        # the exact search is one of the threads asked for
+        workers = max(1, options.threads - 1) if options.threads else PORTFOLIO_WORKERS
         cancel = threading.Event()
         cp = CpSatSolver()
         answer: list[Plan] = []
@@ -202,7 +203,10 @@ class AutoSolver(Solver):
         if failure:
             raise failure[0]
         # what CP-SAT said, whichever plan is returned
-        said = {"cpsat": answer[0].status.value if answer else "not started"}
+        said = {
+            "cpsat": answer[0].status.value if answer else "not started",
+            "cpsat_workers": workers,
+        }
         if plan.status is ProofStatus.OPTIMAL or not answer:
             return replace(plan, info={**plan.info, "auto": ["exact"], **said})
         other = answer[0]
