@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import threading
 import time
 from collections.abc import Iterable, Sequence
@@ -505,12 +506,32 @@ def test_auto_runs_cpsat_beside_the_exact_search() -> None:
     plan = get_solver("auto").solve(problem, options)
     check_plan(problem, plan)
     assert plan.info["cpsat"] in ("feasible", "optimal"), plan.info  # CP-SAT ran and answered
-    # the exact search is one of the threads asked for
-    assert plan.info["cpsat_workers"] == 1
-    three = get_solver("auto").solve(problem, replace(options, time_limit=0.5, threads=3))
-    assert three.info["cpsat_workers"] == 2
+    # CP-SAT's workers as asked (2 by default), the exact search beside them
+    assert plan.info["cpsat_workers"] == min(2, os.cpu_count() or 1)
+    one = get_solver("auto").solve(problem, replace(options, time_limit=0.5, threads=1))
+    assert one.info["cpsat_workers"] == 1
     assert not _portfolio_threads()  # and its thread is gone
     assert plan.bound is not None and plan.cost is not None and plan.bound <= plan.cost + 1e-6
+
+
+def test_the_portfolio_shows_one_progress_for_both_methods() -> None:
+    from hatp.planning.solvers.auto import _Merged
+
+    told: list[Progress] = []
+    merged = _Merged(told.append, time.perf_counter())
+    merged(Progress("makespan", 404.0, 363.0, 0.1))  # the exact search
+    merged(Progress("makespan", 410.0, 365.0, 0.2))  # CP-SAT: a worse plan, a better bound
+    merged(Progress("makespan", 400.0, 363.0, 0.3))  # the exact search improves
+    merged(Progress("makespan", 402.0, 364.0, 0.4))  # nothing new
+    assert [(p.best, p.bound) for p in told] == [(404, 363), (404, 365), (400, 365)]
+    # end to end: best never rises, the bound never falls
+    told.clear()
+    options = SolveOptions(
+        objective=Objective(ObjectiveKind.MAKESPAN), time_limit=1.5, progress=told.append
+    )
+    plan = get_solver("auto").solve(layered_instance(60, seed=0), options)
+    assert told and plan.cost is not None and told[-1].best >= plan.cost - 1e-6
+    assert all(a.best >= b.best and a.bound <= b.bound for a, b in itertools.pairwise(told))
 
 
 def test_auto_does_not_start_cpsat_when_the_exact_search_proves_first() -> None:

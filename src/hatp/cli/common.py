@@ -59,9 +59,9 @@ ThreadsOpt = Annotated[
     int,
     typer.Option(
         min=1,
-        help="Solver threads at once (CP-SAT's workers; for auto, its CP-SAT phase's, or the "
-        "exact search plus N-1 CP-SAT workers from 31 to 100 tasks). The default is what "
-        "proved fastest on a 2-core machine.",
+        help="Solver worker threads (CP-SAT's workers; auto's CP-SAT phase, beside which its "
+        "exact search runs from 31 to 100 tasks). The default is what proved fastest on a "
+        "2-core machine.",
     ),
 ]
 

@@ -11,14 +11,15 @@ The problem is compiled once and every phase works on it:
    thread and CP-SAT in a thread of its own (OR-Tools releases the GIL while it solves), both
    for the whole budget; the first proof stops the other. CP-SAT starts after
    :data:`PORTFOLIO_DELAY` of the budget, so what the exact search proves at once costs no
-   CP-SAT model. CP-SAT has :data:`PORTFOLIO_WORKERS` worker, or ``options.threads - 1``: the
-   exact search is the other thread, and the two fill two cores. The two methods prove different
-   instances: on 20 hrc_alb-like n=100 task sets (makespan, 10 s, this 2-core machine) the
-   exact search alone proved 8, CP-SAT alone 2, and the earlier split (the exact search for
-   :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT) 6; the portfolio proves 9, with a mean
-   gap of 0.23 % on the rest against 0.34 %. Tried and not kept there: two CP-SAT workers
-   (three threads on two cores slow the exact search: 9 and 8 of 20 in two runs), and
-   warm-starting CP-SAT from the exact search's plan at its start (8 of 20).
+   CP-SAT model. CP-SAT has ``options.threads`` workers (:data:`CPSAT_WORKERS` when not
+   given) and the exact search runs beside them: three threads on two cores, measured better
+   than two. On 20 hrc_alb-like n=100 task sets (makespan, 10 s, this 2-core machine) the
+   exact search alone proved 8, CP-SAT alone 2 (1 worker) and 5 (2 workers), and the split
+   this replaces (the exact search for :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT) 6;
+   the portfolio proved 9 with 2 CP-SAT workers and 9 with 1. On the 10 hrc_alb n=50 task sets
+   it proved 9 with 2 workers but 6 with 1: CP-SAT's second worker (its LNS) is what proves
+   there. Warm-starting CP-SAT from the exact search's plan at its start did not help (8 of 20
+   at n=100).
 3. Above that, where a proof is out of reach, the exact search (priority rules, root bound,
    beam dives) gets :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT the rest as in 1, with
    :data:`CPSAT_WORKERS` workers within the machine's cores when ``options.threads`` is not
@@ -43,6 +44,7 @@ less the few milliseconds of model building, which are kept back from CP-SAT's s
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 import time
@@ -60,7 +62,7 @@ from hatp.planning.solvers._core import (
     compile_problem,
     make_plan,
 )
-from hatp.planning.solvers.base import SolveOptions, Solver
+from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.cpsat import CpSatSolver
 from hatp.planning.solvers.exact import solve_compiled
 from hatp.planning.solvers.greedy import greedy_schedule
@@ -72,10 +74,6 @@ once; above it the anytime rule applies."""
 
 PORTFOLIO_DELAY = 0.05
 """Share of the budget the exact search runs alone in the portfolio before CP-SAT starts."""
-
-PORTFOLIO_WORKERS = 1
-"""CP-SAT workers in the portfolio when ``options.threads`` is not given (the exact search is
-the other thread; ``threads`` counts both)."""
 
 EXACT_SHARE = 0.3
 """Share of the budget the exact search gets before CP-SAT takes over, up to
@@ -169,9 +167,12 @@ class AutoSolver(Solver):
         budget; the first proof stops the other (see the module's notes)."""
         objective = options.objective
         end = t0 + (1 - _RESERVE) * options.time_limit
-        # the exact search is one of the threads asked for
-        workers = max(1, options.threads - 1) if options.threads else PORTFOLIO_WORKERS
+        # CP-SAT's workers as asked, the exact search beside them (see the module's notes)
+        workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
         cancel = threading.Event()
+        if options.progress is not None:
+            # one display for both methods: the best plan and the best bound of either
+            options = replace(options, progress=_Merged(options.progress, t0))
         cp = CpSatSolver()
         answer: list[Plan] = []
         failure: list[BaseException] = []
@@ -271,6 +272,26 @@ class AutoSolver(Solver):
             proof = solve_lanes(c, objective, deadline, start, effort_optimum)
             best, chosen = _pick(best, proof, chosen, "exact")
         return replace(best, info={**best.info, "auto": chosen})
+
+
+class _Merged:
+    """Progress of two searches running at once, told on as one: per phase, the least best
+    value and the greatest bound either has reported, when one of them improves."""
+
+    def __init__(self, report: ProgressCallback, t0: float) -> None:
+        self.report = report
+        self.t0 = t0
+        self.lock = threading.Lock()
+        self.seen: dict[str, tuple[float, float]] = {}
+
+    def __call__(self, p: Progress) -> None:
+        with self.lock:
+            best, bound = self.seen.get(p.phase, (math.inf, -math.inf))
+            if not (p.best < best or p.bound > bound):
+                return
+            best, bound = min(best, p.best), max(bound, p.bound)
+            self.seen[p.phase] = (best, bound)
+            self.report(Progress(p.phase, best, bound, time.perf_counter() - self.t0))
 
 
 def _combined(best: Plan, chosen: list[str], bounds: list[float], objective: Objective) -> Plan:

@@ -59,12 +59,11 @@ class SolveOptions:
         time_limit: Wall-clock budget in seconds; a solver answers within it (best plan so far).
         seed: For randomised parts (CP-SAT workers, tie breaking).
         max_tasks: Size above which an exhaustive solver refuses (``None``: its own default).
-        threads: Threads a solver that parallelises runs at once: CP-SAT's workers, and for
-            ``auto`` its CP-SAT phase's, or in its portfolio (31-100 tasks) the exact search's
-            thread plus ``threads - 1`` CP-SAT workers (at least one); None: the solver's own
-            default (``cpsat`` 1, deterministic; ``auto``
-            :data:`~hatp.planning.solvers.auto.CPSAT_WORKERS`, 2 in its portfolio). The
-            command line passes :data:`DEFAULT_THREADS`.
+        threads: Worker threads for solvers that parallelise (CP-SAT's workers, ``auto``'s
+            CP-SAT phase; from 31 to 100 tasks ``auto``'s exact search runs beside them);
+            None: the solver's own default (``cpsat`` 1, deterministic; ``auto``
+            :data:`~hatp.planning.solvers.auto.CPSAT_WORKERS`). The command line passes
+            :data:`DEFAULT_THREADS`.
         progress: Called with each improvement of a long search, for an anytime display;
             None: silent.
     """
