@@ -535,9 +535,11 @@ def test_the_portfolio_shows_one_progress_for_both_methods() -> None:
 
 
 def test_auto_does_not_start_cpsat_when_the_exact_search_proves_first() -> None:
-    problem = layered_instance(40, seed=1)  # proven by the exact search in a fraction of 0.5 s
+    # proven by the exact search in about 0.3 s, long before CP-SAT's start at 5 % of 60 s (the
+    # solve ends at the proof, not at the budget)
+    problem = layered_instance(40, seed=1)
     plan = get_solver("auto").solve(
-        problem, SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=10.0)
+        problem, SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=60.0)
     )
     check_plan(problem, plan)
     assert plan.status is ProofStatus.OPTIMAL and plan.info["auto"] == ["exact"]
