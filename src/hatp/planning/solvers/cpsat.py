@@ -324,7 +324,8 @@ class CpSatSolver(Solver):
 
     def stop(self) -> None:
         """End a solve running in another thread now: it returns its best plan so far (the
-        portfolio of :mod:`.auto`, once the exact search has proven the optimum)."""
+        portfolio of :mod:`.auto`, once the exact search has proven the optimum). The solver
+        stays stopped: a later solve, or phase, returns at once with its hint."""
         with self._lock:
             self._stopped.set()
             if self._running is not None:
