@@ -315,7 +315,7 @@ def derive_hrc_alb(otto: Path | str, out: Path | str, seed: int = 0) -> list[Pat
                 ["Task id", "Human time", "Robot time", "Collaboration time", "Predecessors"]
             )
             for idx, task in enumerate(problem.tasks):
-                t = int(task.options[0].duration)
+                t = int(task.option(Mode.HUMAN).duration)
                 w.writerow(
                     [
                         task.name,

@@ -148,7 +148,7 @@ class AutoSolver(Solver):
         remaining = left() - _RESERVE * budget
         if remaining > 0.01:
             lower = max(bounds, default=None)
-            workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
+            workers = _cpsat_workers(options)
             plan = CpSatSolver(hint=best, lower_bound=lower).solve(
                 problem, replace(options, time_limit=remaining, threads=workers)
             )
@@ -168,7 +168,7 @@ class AutoSolver(Solver):
         objective = options.objective
         end = t0 + (1 - _RESERVE) * options.time_limit
         # CP-SAT's workers as asked, the exact search beside them (see the module's notes)
-        workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
+        workers = _cpsat_workers(options)
         cancel = threading.Event()
         if options.progress is not None:
             # one display for both methods: the best plan and the best bound of either
@@ -256,7 +256,7 @@ class AutoSolver(Solver):
             _, order, modes, rule = greedy_schedule(c, objective)
             hint = make_plan(c, order, modes, objective, ProofStatus.HEURISTIC, None)
             hint, chosen = replace(hint, info={"rule": rule}), ["greedy"]
-        workers = options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
+        workers = _cpsat_workers(options)
         share = 1.0 if time_free else 1 - EXACT_SHARE
         left = share * (1 - _RESERVE) * options.time_limit - (time.perf_counter() - t0)
         lower = None if lex else hint.bound
@@ -292,6 +292,11 @@ class _Merged:
             best, bound = min(best, p.best), max(bound, p.bound)
             self.seen[p.phase] = (best, bound)
             self.report(Progress(p.phase, best, bound, time.perf_counter() - self.t0))
+
+
+def _cpsat_workers(options: SolveOptions) -> int:
+    """CP-SAT's workers: ``options.threads``, else :data:`CPSAT_WORKERS` within the cores."""
+    return options.threads or min(CPSAT_WORKERS, os.cpu_count() or 1)
 
 
 def _combined(best: Plan, chosen: list[str], bounds: list[float], objective: Objective) -> Plan:
