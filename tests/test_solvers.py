@@ -345,7 +345,8 @@ def test_enumerate_stops_at_the_time_limit() -> None:
 
 
 def test_exact_out_of_time_returns_a_feasible_plan_with_a_bound() -> None:
-    problem = layered_instance(60, width=12, density=0.2, seed=1)
+    # not proven in 2 s (seed 1 is now proven at once: its lanes' best split is met)
+    problem = layered_instance(60, width=12, density=0.2, seed=2)
     options = SolveOptions(objective=Objective(ObjectiveKind.MAKESPAN), time_limit=0.2)
     t0 = time.perf_counter()
     plan = ExactSolver().solve(problem, options)

@@ -19,7 +19,9 @@ The problem is compiled once and every phase works on it:
    the portfolio proved 9 with 2 CP-SAT workers and 9 with 1. On the 10 hrc_alb n=50 task sets
    it proved 9 with 2 workers but 6 with 1: CP-SAT's second worker (its LNS) is what proves
    there. Warm-starting CP-SAT from the exact search's plan at its start did not help (8 of 20
-   at n=100).
+   at n=100). Those figures predate the exact search's split bound and dive (:mod:`.exact`):
+   with them the exact search alone and the portfolio both prove 13 of the 20 n=100 sets (all
+   10 with RF 0.2, 3 of the 10 with RF 0.4) and the portfolio 10 of the 10 n=50 sets.
 3. Above that, where a proof is out of reach, the exact search (priority rules, root bound,
    beam dives) gets :data:`EXACT_PROBE_SHARE` of the budget, then CP-SAT the rest as in 1, with
    :data:`CPSAT_WORKERS` workers within the machine's cores when ``options.threads`` is not

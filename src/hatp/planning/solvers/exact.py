@@ -28,7 +28,14 @@ exhaustive timed search, and keeps only what can still matter:
   agent's free time plus the longest path of a task only it can do, the lanes' shared remaining
   work (for weights ``lam`` of the human lane, ``C >= lam (fh + H) + (1 - lam) (fr + R)`` with
   each task's cheapest ``lam h + (1 - lam) r``: the LP bound of the mode choice), and the static
-  release + path bound; with integral times bounds round up.
+  release + path bound; with integral times bounds round up. For the makespan objective with
+  integral times, the lanes' best integral split of the work (:mod:`._split`) is a bound of the
+  whole search: it ends the search when a plan meets it and bounds what is returned, but does
+  not rank the states (nearly all of them would tie at it).
+* **Split dive.** When that split is the root bound, the search first runs on the split's modes
+  alone (:func:`_dive`): it only orders tasks, and a plan that keeps the busy lane working
+  throughout meets the bound and is optimal. When it finds none, other splits of the same
+  bound, drawn at random, are tried, for up to :data:`_DIVE_SHARE` of the time left in all.
 * **Options.** An option whose best-case plan (every other task at its cheapest) cannot beat the
   incumbent is removed before the search, which often fixes the modes (e.g. for the
   lexicographic objective once the effort optimum is known).
@@ -82,6 +89,7 @@ from hatp.planning.solvers._core import (
     uses_effort,
     with_options,
 )
+from hatp.planning.solvers._split import Split, best_split
 from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.greedy import greedy_schedule
 
@@ -99,6 +107,30 @@ _BEAMS = (8, 64)
 _BEAM_MIN_TASKS = 30
 """Up to this many tasks the best-first search runs first, for up to :data:`_FIRST_EXPANSIONS`
 states: on a cell it proves before a dive would have ended, with no good incumbent."""
+
+_DIVE_SHARE = 0.6
+"""Share of the time left that :func:`_dive` may take."""
+
+_DIVE_FIRST = 0.5
+"""Share of the dive's time its first try (the least work's split) may take when that split
+leaves one lane more than :data:`_SPARE` of the bound to spare (else :data:`_DIVE_TRY`)."""
+
+_SPARE = 0.01
+"""Idle share of a lane above which a split counts as leaving it time to spare."""
+
+_DIVE_REPEATS = 3
+"""Draws in a row that give a split already tried, after which :func:`_dive` stops (there may
+be no other)."""
+
+_DIVE_TRY = 0.05
+"""Share of the dive's time one further try may take. On the 10 hrc_alb-like n=100 task sets
+whose robot has time to spare (RF 0.2, makespan, 10 s, ``auto``) the first split reached the
+bound on every one, in up to 2.1 s; on those whose lanes are both full (RF 0.4) it did on 3 of
+10, and splits drawn at random on 6 more, within 3 to 13 tries of 0.3 s (with a first try of
+3 s and further ones of 1.2 s: 1 more)."""
+
+_DIVE_UNBOUNDED = 2.0
+"""Seconds :func:`_dive` may take when the solve has no deadline."""
 
 _FIRST_EXPANSIONS = 1000
 """States the first best-first search may expand before the beam dives take over."""
@@ -171,6 +203,7 @@ class _Search:
         gap: float = 0.0,
         progress: ProgressCallback | None = None,
         cancel: threading.Event | None = None,
+        split: bool = True,
     ) -> None:
         self.c = c
         self.objective = objective
@@ -219,7 +252,26 @@ class _Search:
                 *(o[1] for opts in c.options for o in opts),
             )
         )
+        self.split: Split | None = None
+        """The best split of the lanes' work (makespan objective, integral times)."""
+        self.floor = -_INF
+        """The split's bound: it holds for every restriction of the options. It ends the
+        search and bounds the result, but the states are not ranked by it (it is the same
+        for nearly all of them, and the beams would lose their guide)."""
+        self.split_options: tuple[tuple[Option, ...], ...] = ()
+        """The split's option of each task, for :func:`_dive`."""
+        self.dive = ""
+        """What :func:`_dive` found: ``optimal``, ``better``, ``no better`` (empty: no dive)."""
+        self.dive_tries = 0
+        """The splits :func:`_dive` searched."""
         self.restrict(c.options)
+        if split and self.integral and objective.kind is ObjectiveKind.MAKESPAN and c.n:
+            self.split = best_split(c.options, (c.ready_h, c.ready_r), c.problem.start)
+            if self.split is not None:
+                self.floor = self.split.bound
+                self.split_options = tuple(
+                    (opts[j],) for opts, j in zip(c.options, self.split.choice, strict=True)
+                )
 
     def restrict(self, options: tuple[tuple[Option, ...], ...]) -> None:
         """Search over ``options`` only (a subset of each task's options): recompute the
@@ -339,7 +391,7 @@ class _Search:
         obj = self.objective
         effort = sum(self.ceff)
         if obj.kind is ObjectiveKind.MAKESPAN:
-            return self.static_lb
+            return max(self.static_lb, self.floor)
         if obj.kind is ObjectiveKind.WEIGHTED:
             return obj.effort_weight * effort + obj.makespan_weight * self.static_lb
         return effort
@@ -374,7 +426,7 @@ class _Search:
             after = c.tail[k] - c.min_dur[k]
             for o in c.options[k]:
                 eff = rem0 - self.ceff[k] + self.option_effort(k, o)
-                mk = max(self.static_lb, self.option_start(k, o) + o[1] + after)
+                mk = max(self.static_lb, self.floor, self.option_start(k, o) + o[1] + after)
                 if kind is ObjectiveKind.EFFORT:
                     key = (eff, 0.0)
                 elif kind is ObjectiveKind.MAKESPAN:
@@ -1013,6 +1065,8 @@ class _Search:
                 before = best
                 best = self._complete(entry, best)
                 if best is not before:
+                    if best.key[0] <= self.floor:
+                        break  # it meets the split's bound: optimal
                     set_cuts(best.key)
                 continue
             nrem = self.c.n - s.bit_count() - 1
@@ -1219,6 +1273,11 @@ def solve_compiled(
         "ideals": len(search.ideals),
         "greedy_rule": rule,
     }
+    if search.split is not None:
+        info["split_bound"] = search.split.bound
+    if search.dive:
+        info["dive"] = search.dive
+        info["dive_tries"] = search.dive_tries
     return make_plan(c, best.order, best.modes, objective, status, bound, info)
 
 
@@ -1300,6 +1359,11 @@ def _timed(search: _Search, best: _Best) -> _Best:
             raise _OutOfTime(max(out.bound, search.root_value()), out.best or best) from None
         if not search.dropped:
             return best
+    if search.split is not None and not search.dive and search.floor >= search.static_lb:
+        # what the first best-first search did not prove: the split's modes first
+        best = _dive(search, best)
+        if search.reduce(best.key):
+            return best
     for width in _BEAMS:
         if search.reduce(best.key):
             return best
@@ -1317,6 +1381,75 @@ def _timed(search: _Search, best: _Best) -> _Best:
         return search.timed_search(best)
     except _OutOfTime as out:
         raise _OutOfTime(max(out.bound, search.root_value()), out.best or best) from None
+
+
+def _dive(search: _Search, best: _Best) -> _Best:
+    """The timed search on the modes of the lanes' best split alone: a plan it finds that
+    reaches the split's bound is optimal.
+
+    With the modes fixed the search only orders tasks, and its lane-work bound is each lane's
+    exact load: a state in which the busy lane has waited ranks behind every one in which it
+    has not, so the beams find a plan that keeps that lane working throughout fast when there
+    is one. A split may have none while another of the same bound has (both lanes full: the
+    joint tasks and the precedence must fit exactly), so when a try fails, further splits of
+    that bound are drawn at random (seeded: the same tries every run), each further try getting
+    :data:`_DIVE_TRY` of the dive's time (the first :data:`_DIVE_FIRST`), until
+    :data:`_DIVE_SHARE` of the time left is used.
+    Returns the best plan found, ``best`` included, and records the outcome in
+    :attr:`_Search.dive` and the number of tries in :attr:`_Search.dive_tries`.
+    """
+    split = search.split
+    assert split is not None  # a dive is only made for a split
+    now = time.perf_counter()
+    left = search.deadline - now
+    end = min(
+        now + (_DIVE_SHARE * left if math.isfinite(left) else _DIVE_UNBOUNDED), search.deadline
+    )
+    # with a lane to spare the split is the only one of its bound, as a rule: it gets time
+    spare = split.bound - min(r + w for r, w in zip(split.ready, split.work, strict=True))
+    per_try = (_DIVE_FIRST if spare > _SPARE * split.bound else _DIVE_TRY) * (end - now)
+    fixed = search.split_options
+    search.dive = "no better"
+    tried: set[tuple[tuple[Option, ...], ...]] = set()
+    seed = repeats = 0
+    while not search.out_of_time() and repeats < _DIVE_REPEATS:
+        current = search.c.options
+        if fixed in tried:
+            repeats += 1  # drawn before: draw again
+        elif all(o in current[k] for k, (o,) in enumerate(fixed)):
+            tried.add(fixed)
+            repeats = 0
+            search.dive_tries += 1
+            sub = _Search(
+                with_options(search.c, fixed),
+                search.objective,
+                min(time.perf_counter() + per_try, end),
+                cancel=search.cancel,
+                split=False,
+            )
+            try:
+                found = _timed(sub, best)
+            except _OutOfTime as out:
+                found = out.best or best
+            search.expanded += sub.expanded
+            search.generated += sub.generated
+            if better(found.key, best.key):
+                best = found
+                search.report(best)
+                if best.key[0] <= split.bound:
+                    search.dive = "optimal"
+                    break
+                search.dive = "better"
+            per_try = _DIVE_TRY * (end - now)
+        if time.perf_counter() + per_try / 2 > end:
+            break  # too little time left for another try
+        c = search.c
+        seed += 1
+        drawn = best_split(c.options, (c.ready_h, c.ready_r), c.problem.start, seed=seed)
+        if drawn is None or drawn.bound > split.bound:
+            break  # no split of the bound is left among the options that can still win
+        fixed = tuple((opts[j],) for opts, j in zip(c.options, drawn.choice, strict=True))
+    return best
 
 
 def _keyed(c: Compiled, objective: Objective, order: list[int], modes: list[int]) -> _Best:
