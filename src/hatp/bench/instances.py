@@ -1,8 +1,9 @@
 """Benchmark instances: generated draping cells and layered DAGs, and published data sets.
 
 Generated instances are deterministic in their seed. The published sets are read in place from
-the shared data folder (never copied into the repository): ``HATP_SHARED`` when set, else
-``../shared/benchmarks`` next to the repository root.
+the shared data folder (never copied into the repository): ``$HATP_SHARED/benchmarks`` when
+``HATP_SHARED`` is set (the shared folder, as for the skeleton datasets of
+:mod:`hatp.recognition.data`), else ``../shared/benchmarks`` next to the repository root.
 
 Effort convention for the published sets, which only give times: a task's effort is the time the
 human spends on it, i.e. its human time in human mode, its collaborative time in joint mode and
@@ -26,13 +27,13 @@ _REPO_ROOT = Path(__file__).resolve().parents[3]
 
 
 def shared_dir(path: Path | str | None = None) -> Path:
-    """The shared benchmark folder: ``path``, else ``$HATP_SHARED``, else ``../shared/benchmarks``
-    relative to the repository root. It may not exist; callers check."""
+    """The shared benchmark folder: ``path``, else ``$HATP_SHARED/benchmarks``, else
+    ``../shared/benchmarks`` relative to the repository root. It may not exist; callers check."""
     if path is not None:
         return Path(path)
     env = os.environ.get("HATP_SHARED")
     if env:
-        return Path(env)
+        return Path(env) / "benchmarks"
     return _REPO_ROOT.parent / "shared" / "benchmarks"
 
 
