@@ -27,7 +27,8 @@ from hatp.planning.solvers._core import Option
 
 MAX_CELLS = 10_000_000
 """Largest table (tasks × lane 1's possible work + 1) the dynamic programme fills: one byte a
-cell for the choices (10 MB), a few milliseconds per million cells."""
+cell for the choices (10 MB). It takes about 15 ms per million cells on the development machine
+(the n=100 hrc_alb-like task sets: 0.7 to 4.9 million cells, 10 to 72 ms)."""
 
 
 @dataclass(frozen=True)
