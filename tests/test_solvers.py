@@ -645,7 +645,9 @@ def test_a_cell_with_costly_robot_transitions_does_not_seek_them(draping_copy: P
             )
         )
     problem = PlanDAG(load_cell(draping_copy)).problem()
-    effort = SolveOptions(Objective(ObjectiveKind.EFFORT))
+    # 2 s: CP-SAT takes about 9 s to prove this cell, and only its plan's validity and sign of
+    # effort are checked here
+    effort = SolveOptions(Objective(ObjectiveKind.EFFORT), time_limit=2.0)
     plans = {name: get_solver(name).solve(problem, effort) for name in ("exact", "cpsat", "greedy")}
     for name, plan in plans.items():
         check_plan(problem, plan)
