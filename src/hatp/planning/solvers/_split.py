@@ -47,6 +47,10 @@ class Split:
     work: tuple[int, int]
     ready: tuple[int, int]
 
+    def fixed(self, options: Sequence[tuple[Option, ...]]) -> tuple[tuple[Option, ...], ...]:
+        """Each task's option in this split, alone (``options``: those it was found on)."""
+        return tuple((opts[j],) for opts, j in zip(options, self.choice, strict=True))
+
 
 def best_split(
     options: Sequence[tuple[Option, ...]],

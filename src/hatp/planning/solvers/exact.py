@@ -254,10 +254,6 @@ class _Search:
         )
         self.split: Split | None = None
         """The best split of the lanes' work (makespan objective, integral times)."""
-        self.floor = -_INF
-        """The split's bound: it holds for every restriction of the options. It ends the
-        search and bounds the result, but the states are not ranked by it (it is the same
-        for nearly all of them, and the beams would lose their guide)."""
         self.split_options: tuple[tuple[Option, ...], ...] = ()
         """The split's option of each task, for :func:`_dive`."""
         self.dive = ""
@@ -268,10 +264,14 @@ class _Search:
         if split and self.integral and objective.kind is ObjectiveKind.MAKESPAN and c.n:
             self.split = best_split(c.options, (c.ready_h, c.ready_r), c.problem.start)
             if self.split is not None:
-                self.floor = self.split.bound
-                self.split_options = tuple(
-                    (opts[j],) for opts, j in zip(c.options, self.split.choice, strict=True)
-                )
+                self.split_options = self.split.fixed(c.options)
+
+    @property
+    def floor(self) -> float:
+        """The split's bound (-inf without one): it holds for every restriction of the options.
+        It ends the search and bounds the result, but the states are not ranked by it (it is
+        the same for nearly all of them, and the beams would lose their guide)."""
+        return -_INF if self.split is None else self.split.bound
 
     def restrict(self, options: tuple[tuple[Option, ...], ...]) -> None:
         """Search over ``options`` only (a subset of each task's options): recompute the
@@ -1448,7 +1448,7 @@ def _dive(search: _Search, best: _Best) -> _Best:
         drawn = best_split(c.options, (c.ready_h, c.ready_r), c.problem.start, seed=seed)
         if drawn is None or drawn.bound > split.bound:
             break  # no split of the bound is left among the options that can still win
-        fixed = tuple((opts[j],) for opts, j in zip(c.options, drawn.choice, strict=True))
+        fixed = drawn.fixed(c.options)
     return best
 
 
