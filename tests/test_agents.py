@@ -283,13 +283,16 @@ def two_robots() -> Cell:
 
 
 @pytest.mark.parametrize("example", [TWO_ROBOTS, TWO_OPERATORS])
-def test_an_example_with_three_agents_plans_proven_and_every_agent_works(example: Path) -> None:
+def test_an_example_with_three_agents_plans_proven_with_humans_and_robots(example: Path) -> None:
     cell = load_cell(example)
     assert len(cell.crew) == 3
     plan = Planner(cell, get_solver("auto"), SolveOptions(time_limit=20.0)).plan()
     assert plan.status is ProofStatus.OPTIMAL
     assert validate_plan(cell, plan) == []
-    assert set(plan.agents) == set(cell.crew), plan.agents
+    # not every agent: the two-robot cell's operator is its bottleneck (543 of the 586.5 s are
+    # work that needs the operator), so one robot is enough for its optimum
+    kinds = {cell.crew.kind(a) for a in plan.agents}
+    assert kinds == {AgentKind.HUMAN, AgentKind.ROBOT}, plan.agents
     # the same optimum as CP-SAT alone, and no plan of the priority rules is better
     cp = Planner(cell, get_solver("cpsat"), SolveOptions(time_limit=20.0)).plan()
     assert cp.cost is not None and plan.cost is not None

@@ -231,6 +231,16 @@ def within_effort(c: Compiled, effort: float) -> Compiled:
     )
 
 
+def transition_classes(trans: Sequence[dict[int, float]]) -> list[int]:
+    """Representative of each last task's class (index ``i + 1``; ``INITIAL`` included): two
+    last tasks of a lane are interchangeable when their transition rows agree."""
+    seen: dict[tuple[tuple[int, float], ...], int] = {}
+    return [
+        seen.setdefault(tuple(sorted(trans[i + 1].items())), i)
+        for i in range(INITIAL, len(trans) - 1)
+    ]
+
+
 def evaluate(c: Compiled, order: Sequence[int], modes: Sequence[int]) -> tuple[float, float]:
     """Signed effort and makespan of decoding ``order`` with mode codes ``modes``.
 

@@ -62,12 +62,10 @@ from hatp.planning.solvers._core import (
     check_weights,
     close,
     compile_problem,
-    make_plan,
 )
 from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.cpsat import CpSatSolver
 from hatp.planning.solvers.exact import solve_compiled
-from hatp.planning.solvers.greedy import greedy_schedule
 from hatp.planning.solvers.lanes import solve_lanes
 
 PORTFOLIO_MAX_TASKS = 100
@@ -79,7 +77,7 @@ PORTFOLIO_DELAY = 0.05
 
 EXACT_SHARE = 0.3
 """Share of the budget the exact search gets before CP-SAT takes over, up to
-:data:`SMALL_TASKS` tasks and for the time-free searches of crews of more than two (0.5 left
+:data:`SMALL_TASKS` tasks and for the searches of crews of more than two agents (0.5 left
 CP-SAT too little of a 1 s budget on the hard hrc_alb n=20 sets; cell-sized plans are proven by
 the exact search within milliseconds, far below either share)."""
 
@@ -224,56 +222,41 @@ class AutoSolver(Solver):
 
     @staticmethod
     def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions) -> Plan:
-        """A crew of more than two agents.
-
-        The effort objective: the time-free exact search of :mod:`.lanes` (it proves the
-        example cells in milliseconds) for :data:`EXACT_SHARE` of the budget, then CP-SAT
-        warm-started from its plan. The lexicographic objective: the effort optimum by that
-        search, then CP-SAT minimises the makespan among plans of that effort (138 against 171
-        ms on the two-robot draping cell). The makespan and weighted objectives: CP-SAT (on
-        the example cells it proves them 3-30x sooner than the general exact search, which
-        has fewer bounds than the two-lane one). After CP-SAT, when it has not proven its plan
-        (times off its 1 ms grid make its model inexact: a replan mid-run), the exact search
-        from CP-SAT's plan for the rest of the budget."""
+        """A crew of more than two agents: the exact search of :mod:`.lanes` for
+        :data:`EXACT_SHARE` of the budget (it proves the example cells' plans for every
+        objective in about 1 to 700 ms: ``hatp bench planning --only crews``), then CP-SAT
+        warm-started from its plan and bounded below by its bound, then, when CP-SAT has not
+        proven its plan either (times off its 1 ms grid make its model inexact: a varied or
+        mid-run cell), the exact search again from CP-SAT's plan for the rest of the budget."""
         t0 = time.perf_counter()
         objective = options.objective
-        chosen: list[str] = []
-        time_free = objective.kind is ObjectiveKind.EFFORT or (
-            objective.kind is ObjectiveKind.WEIGHTED and objective.makespan_weight == 0.0
-        )
         lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
-        effort_optimum: float | None = None
-        if time_free or lex:
-            # the effort (the lexicographic objective's first part) by the time-free search
-            first = Objective(ObjectiveKind.EFFORT) if lex else objective
-            plan = solve_lanes(c, first, t0 + EXACT_SHARE * options.time_limit)
-            if plan.status is ProofStatus.OPTIMAL and not lex:
-                return replace(plan, info={**plan.info, "auto": ["exact"]})
-            if lex and plan.status is ProofStatus.OPTIMAL and plan.terms is not None:
-                effort_optimum = plan.terms.effort
-            # under the lexicographic objective this plan proves nothing yet: a hint only
-            hint = replace(plan, objective=objective, status=ProofStatus.HEURISTIC, bound=None)
-            hint, chosen = (hint if lex else plan), ["exact"]
-        else:
-            _, order, modes, rule = greedy_schedule(c, objective)
-            hint = make_plan(c, order, modes, objective, ProofStatus.HEURISTIC, None)
-            hint, chosen = replace(hint, info={"rule": rule}), ["greedy"]
+        plan = solve_lanes(c, objective, t0 + EXACT_SHARE * options.time_limit)
+        if plan.status is ProofStatus.OPTIMAL:
+            return replace(plan, info={**plan.info, "auto": ["exact"]})
+        # the lexicographic bound covers the effort alone, and proves the effort optimum only
+        # once the search has got past its first phase
+        effort_optimum = plan.info.get("effort_optimum") if lex else None
+        lower = None if lex else plan.bound
         workers = _cpsat_workers(options)
-        share = 1.0 if time_free else 1 - EXACT_SHARE
-        left = share * (1 - _RESERVE) * options.time_limit - (time.perf_counter() - t0)
-        lower = None if lex else hint.bound
-        plan = CpSatSolver(hint=hint, lower_bound=lower, effort_optimum=effort_optimum).solve(
-            problem, replace(options, time_limit=max(0.01, left), threads=workers)
+        end = t0 + (1 - EXACT_SHARE) * (1 - _RESERVE) * options.time_limit
+        cp = CpSatSolver(hint=plan, lower_bound=lower, effort_optimum=effort_optimum).solve(
+            problem,
+            replace(options, time_limit=max(0.01, end - time.perf_counter()), threads=workers),
         )
-        best, chosen = _pick(hint, plan, chosen, "cpsat")
-        if not time_free and best.status is not ProofStatus.OPTIMAL:
-            code = {m: i for i, m in enumerate(c.modes)}
-            order = [c.problem.index[t.task] for t in best.tasks]
-            start = (order, [code[t.mode] for t in best.tasks])
-            deadline = t0 + (1 - _RESERVE) * options.time_limit
-            proof = solve_lanes(c, objective, deadline, start, effort_optimum)
-            best, chosen = _pick(best, proof, chosen, "exact")
-        return replace(best, info={**best.info, "auto": chosen})
+        best, chosen = _pick(plan, cp, ["exact"], "cpsat")
+        if best.status is ProofStatus.OPTIMAL:
+            return replace(best, info={**best.info, "auto": chosen})
+        code = {m: i for i, m in enumerate(c.modes)}
+        start = ([c.problem.index[t.task] for t in best.tasks], [code[t.mode] for t in best.tasks])
+        deadline = t0 + (1 - _RESERVE) * options.time_limit
+        proof = solve_lanes(c, objective, deadline, start, effort_optimum)
+        best, chosen = _pick(best, proof, chosen, "exact")
+        if best.status is ProofStatus.OPTIMAL:
+            return replace(best, info={**best.info, "auto": chosen})
+        # a HEURISTIC plan (CP-SAT's inexact model) proves nothing
+        proved = [p.bound for p in (plan, cp, proof) if p.status is ProofStatus.FEASIBLE]
+        return _combined(best, chosen, [b for b in proved if b is not None], objective)
 
 
 class _Merged:

@@ -86,6 +86,7 @@ from hatp.planning.solvers._core import (
     make_plan,
     objective_key,
     tol,
+    transition_classes,
     uses_effort,
     with_options,
 )
@@ -459,16 +460,6 @@ class _Search:
                 return False
             self.restrict(tuple(options))
 
-    @staticmethod
-    def _classes(trans: tuple[dict[int, float], ...]) -> list[int]:
-        """Representative of each last task's class (index ``i + 1``; ``INITIAL`` included):
-        two last tasks are interchangeable when their (live) transition rows agree."""
-        seen: dict[tuple[tuple[int, float], ...], int] = {}
-        return [
-            seen.setdefault(tuple(sorted(trans[i + 1].items())), i)
-            for i in range(INITIAL, len(trans) - 1)
-        ]
-
     def _incoming(
         self,
         trans: tuple[dict[int, float], ...],
@@ -557,7 +548,7 @@ class _Search:
                 if fixed:
                     live = tuple({j: w for j, w in row.items() if j not in fixed} for row in live)
                 use = any(live)
-                out += [live, use, self._classes(live) if use else [INITIAL] * (n + 1)]
+                out += [live, use, transition_classes(live) if use else [INITIAL] * (n + 1)]
             self.lanes = tuple(out)
         return self.lanes
 

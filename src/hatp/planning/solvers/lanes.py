@@ -1,36 +1,50 @@
-"""Proven-optimal planning for crews of any size: dynamic programming over order ideals.
+"""Proven-optimal planning for crews of any size: best-first search over order ideals.
 
 The exact search of :mod:`.exact` is written for two lanes (its bounds and state layout are the
 human's and the robot's). This is its general form for a crew of any number of agents, with
 the same foundations and fewer refinements:
 
 * **State.** After the tasks of an order ideal ``S`` (a bitmask) are decoded as
-  :func:`~hatp.planning.plan.decode` does, what the rest depends on is each lane's free time
-  and last task (for transitions), the end times of the frontier (tasks of ``S`` with a
-  successor outside it), the effort so far and the makespan so far.
-* **Dominance.** Among states with the same ``S`` and last tasks, one no greater in effort,
-  makespan, every free time and every frontier end leads to a plan at least as good from every
-  continuation (start times are maxima of those; efforts do not depend on times), so the other
-  is dropped. Without transitions the last tasks are left out of the key; under the makespan
-  objective, efforts and last tasks are.
+  :func:`~hatp.planning.plan.decode` does, what the rest depends on is each lane's free time,
+  the class of its last task (last tasks whose transition rows agree are one class), for each
+  task outside ``S`` with a predecessor in it the latest end of those predecessors (it starts
+  after all of them; from when its lanes can first take it on, as nothing earlier can delay
+  it), the effort so far and the makespan so far.
+* **Dominance.** Among states with the same ``S`` and last-task classes, one no greater in
+  effort, makespan, every free time and every such end leads to a plan at least as good from
+  every continuation (start times are maxima of those; efforts do not depend on times), so the
+  other is dropped: six screws one robot drives in any order leave one state. Without
+  transitions the classes are left out of the key; under the makespan objective, efforts and
+  classes are.
 * **Twins.** Interchangeable tasks (the same options, release, predecessors and successors,
   no transition) are appended in index order only: swapping two changes no time or effort.
-* **Bounds.** Against the incumbent (the priority rules of :mod:`.greedy`), a state is dropped
-  when its effort so far plus each remaining task's cheapest signed effort (transitions are
-  never negative) cannot beat it, or, where the makespan counts, when its makespan bound (the
-  makespan so far; a frontier end or a ready task's earliest start plus the longest remaining
-  path of shortest durations behind it) cannot.
+* **Bounds.** A state is dropped when its bound cannot beat the incumbent (the priority rules
+  of :mod:`.greedy`, or a plan given). Effort: the effort so far plus each remaining task's
+  cheapest signed effort (transitions are never negative). Makespan, where it counts: the
+  largest of the makespan so far, each lane's forced work, all the work shared out over the
+  lanes, each remaining task's head (its earliest start by precedence and lanes) plus its
+  longest path of shortest durations to the end, and per lane with more than one forced task
+  the one-lane bound of those tasks with their heads and tails (:func:`one_lane_bound`). The
+  parts are computed cheapest first and stop as soon as one cuts the state.
+* **Lexicographic.** The effort optimum first, with the time-free search; then the makespan
+  among plans of that effort, where every option that cannot be part of one is gone
+  (:func:`~._core.within_effort`) and the bound's effort is the optimum itself: without
+  transitions in it, it would stay below the incumbent's, and no state would ever be cut on
+  its makespan.
 
-The layers are searched breadth first (``|S| = 0, 1, ..., n``); every (order, modes) decoding is
-reachable, so the result equals :mod:`.enumerate`'s. Past the deadline the incumbent is
-returned with status FEASIBLE and the smallest bound of the states still open.
+States are expanded best first (least bound first, the first found among equals), until no
+open state can beat the incumbent. Every (order, modes) decoding is reachable, so the result equals
+:mod:`.enumerate`'s. Past the deadline the incumbent is returned with status FEASIBLE and the
+least bound still open.
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,12 +58,13 @@ from hatp.planning.solvers._core import (
     evaluate,
     make_plan,
     objective_key,
+    transition_classes,
     uses_effort,
     within_effort,
 )
 from hatp.planning.solvers.greedy import greedy_schedule
 
-_CHECK_EVERY = 256
+_CHECK_EVERY = 32
 """States expanded between two looks at the clock."""
 
 
@@ -63,14 +78,19 @@ class _State:
     """End of each task (only those of the frontier are read)."""
     effort: float
     makespan: float
-    order: tuple[int, ...]
-    modes: tuple[int, ...]
+    order: tuple[int, ...] = ()
+    modes: tuple[int, ...] = ()
+    rank: Key = (0.0, 0.0)
+    """The objective key of its bound."""
+    dropped: bool = False
+    """Dominated by a state found after it was queued."""
+    waits: tuple[float, ...] = ()
+    """For each task not done that has a predecessor done, the latest end of those
+    predecessors, from when the task's lanes are first free on (see :meth:`_Space.admit`)."""
 
-    def dominates(self, other: _State, frontier: list[int], efforts: bool, timed: bool) -> bool:
-        """No worse than ``other`` in everything the rest of the decoding depends on.
-
-        A frontier end counts from the earliest free lane on: nothing starts before that, so
-        an earlier end can delay nothing either."""
+    def dominates(self, other: _State, efforts: bool, timed: bool) -> bool:
+        """No worse than ``other`` (of the same ideal) in everything the rest of the decoding
+        depends on."""
         if efforts and self.effort > other.effort and not close(self.effort, other.effort):
             return False
         if not timed:
@@ -79,11 +99,12 @@ class _State:
             return False
         if any(a > b for a, b in zip(self.free, other.free, strict=True)):
             return False
-        mine, theirs = min(self.free), min(other.free)
-        return all(max(self.ends[k], mine) <= max(other.ends[k], theirs) for k in frontier)
+        return all(a <= b for a, b in zip(self.waits, other.waits, strict=True))
 
 
-_Best = tuple[tuple[float, float], tuple[int, ...], tuple[int, ...]]
+Key = tuple[float, float]
+
+_Best = tuple[Key, tuple[int, ...], tuple[int, ...]]
 """``(objective key, order, mode codes)`` of the incumbent."""
 
 
@@ -105,7 +126,8 @@ def solve_lanes(
     """The exact search for any crew (see the module docstring); ``start``: an (order, mode
     codes) pair to begin from when it beats the priority rules (another solver's plan);
     ``effort_optimum``: for the lexicographic objective, the effort optimum when it is already
-    proven (its first phase is then skipped).
+    proven (its first phase is then skipped). A plan cut short by the deadline after that
+    phase says the optimum in its ``info["effort_optimum"]``.
 
     The lexicographic objective is searched in two phases, as :mod:`.exact` does: the effort
     optimum first, with the time-free search, then the makespan among plans of that effort,
@@ -118,133 +140,250 @@ def solve_lanes(
         if better(given, key):
             best, rule = (given, tuple(start[0]), tuple(start[1])), "given"
     stats = [0, 0]
+    e_star = effort_optimum
     try:
         if objective.kind is ObjectiveKind.LEXICOGRAPHIC:
-            if effort_optimum is None:
+            if e_star is None:
                 effort = Objective(ObjectiveKind.EFFORT)
                 incumbent: _Best = ((best[0][0], 0.0), best[1], best[2])
-                _, eo, em = _search(c, effort, deadline, incumbent, stats)
+                _, eo, em = _search(_Space(c, effort, -math.inf), deadline, incumbent, stats)
                 e_star, mk = evaluate(c, eo, em)
                 first: _Best = ((e_star, mk), eo, em)
                 if better(first[0], best[0]):
                     best = first
-            else:
-                e_star = effort_optimum
+            # no plan is below the proven optimum: the bound's effort (without transitions)
+            # would stay below the incumbent's, and the makespans would never be compared
             c = within_effort(c, e_star)
-        best = _search(c, objective, deadline, best, stats)
+            best = _search(_Space(c, objective, e_star), deadline, best, stats)
+        else:
+            best = _search(_Space(c, objective, -math.inf), deadline, best, stats)
     except _OutOfTime as out:
-        return _plan(c, objective, best, ProofStatus.FEASIBLE, out.bound, stats, rule)
+        plan = _plan(c, objective, best, ProofStatus.FEASIBLE, out.bound, stats, rule)
+        if e_star is not None and objective.kind is ObjectiveKind.LEXICOGRAPHIC:
+            plan.info["effort_optimum"] = e_star
+        return plan
     return _plan(c, objective, best, ProofStatus.OPTIMAL, None, stats, rule)
 
 
-def _search(
-    c: Compiled, objective: Objective, deadline: float, best: _Best, stats: list[int]
-) -> _Best:
-    """Breadth first over the layers of order ideals; the best complete decoding.
+class _Space:
+    """What the search of one solve works with, computed once: bounds and children of states."""
+
+    def __init__(self, c: Compiled, objective: Objective, effort_optimum: float) -> None:
+        self.c = c
+        self.objective = objective
+        self.efforts = uses_effort(objective)
+        # lexicographic and weighted: the makespan counts, so times matter too
+        self.timed = objective.kind is not ObjectiveKind.EFFORT and not (
+            objective.kind is ObjectiveKind.WEIGHTED and objective.makespan_weight == 0.0
+        )
+        # only the lanes whose last task changes a transition effort need it in the state
+        self.tlanes = [i for i, lane in enumerate(c.trans) if self.efforts and any(lane)]
+        # per lane, each last task's class: what a state keeps of it (index ``k + 1``)
+        self.classes = [transition_classes(lane) for lane in c.trans]
+        self.cheapest = [min(o[2] for o in opts) for opts in c.options]
+        self.effort_optimum = effort_optimum
+        self.lanes = len(c.ready)
+        self.full = (1 << c.n) - 1
+        self.twins = _twins(c)
+        # per task: the shortest time it keeps lanes busy (duration x agents), the lanes
+        # every option of it uses, and its options' mode codes
+        self.work = [min(o[1] * len(c.lanes_of[o[0]]) for o in opts) for opts in c.options]
+        self.forced = [
+            set.intersection(*(set(c.lanes_of[o[0]]) for o in opts)) for opts in c.options
+        ]
+        self.modes = [[o[0] for o in opts] for opts in c.options]
+        # the lanes with more than one forced task, where the one-lane bound says more than
+        # the lane's load
+        self.busy = [lane for lane in range(self.lanes) if sum(lane in f for f in self.forced) > 1]
+        self.waits: dict[int, list[tuple[int, tuple[int, ...]]]] = {}
+
+    def root(self) -> _State:
+        c = self.c
+        s = _State(tuple(c.ready), (INITIAL,) * self.lanes, (0.0,) * c.n, 0.0, c.problem.start)
+        s.rank = self.bound(0, s)
+        return s
+
+    def bound(self, done: int, s: _State, beat: Key | None = None) -> Key:
+        """The objective key of a lower bound on every completion of ``s`` (see the module
+        docstring); with ``beat``, as soon as a part of it shows ``s`` cannot beat that key,
+        the bound so far (still a bound, and no better than ``beat``)."""
+        c = self.c
+        rest = [k for k in range(c.n) if not done >> k & 1]
+        effort = s.effort + sum(self.cheapest[k] for k in rest)
+        if math.isfinite(self.effort_optimum) and (
+            effort < self.effort_optimum or close(effort, self.effort_optimum)
+        ):
+            # exactly the optimum, not a rounding above it: the queue then orders the states
+            # that can reach it by their makespan bound alone
+            effort = self.effort_optimum
+        key = objective_key(self.objective, effort, s.makespan)
+        if not self.timed or (beat is not None and not better(key, beat)):
+            return key
+        # the lanes' work: what must go on each lane, and all of it shared out
+        load = list(s.free)
+        for k in rest:
+            for lane in self.forced[k]:
+                load[lane] += c.min_dur[k]
+        shared = (sum(s.free) + sum(self.work[k] for k in rest)) / self.lanes
+        mk = max(s.makespan, *load, shared)
+        # heads: each remaining task's earliest start, in topological order; a head plus the
+        # task's path to the end bounds the makespan (plain comparisons: this is the inner loop)
+        free = [max(s.free[lane] for lane in used) for used in c.lanes_of]
+        head = [0.0] * c.n
+        for k in c.topo:
+            if done >> k & 1:
+                continue
+            base = c.release[k]
+            for p in c.preds[k]:
+                at = s.ends[p] if done >> p & 1 else head[p] + c.min_dur[p]
+                if at > base:
+                    base = at
+            at = min([free[m] for m in self.modes[k]])
+            head[k] = at if at > base else base
+            if head[k] + c.tail[k] > mk:
+                mk = head[k] + c.tail[k]
+        key = objective_key(self.objective, effort, mk)
+        if beat is not None and not better(key, beat):
+            return key
+        for lane in self.busy:
+            jobs = [
+                (max(head[k], s.free[lane]), c.min_dur[k], c.tail[k] - c.min_dur[k])
+                for k in rest
+                if lane in self.forced[k]
+            ]
+            if len(jobs) > 1:
+                mk = max(mk, one_lane_bound(jobs))
+        return objective_key(self.objective, effort, mk)
+
+    def children(self, done: int, s: _State) -> Iterator[tuple[int, _State]]:
+        """``s`` with one more ready task in one of its options, and the ideal it reaches."""
+        c = self.c
+        for k in range(c.n):
+            if done >> k & 1 or (c.pred_mask[k] | self.twins[k]) & ~done:
+                continue
+            base = max([c.release[k], *(s.ends[p] for p in c.preds[k])])
+            for m, dur, eff, _, _ in c.options[k]:
+                used = c.lanes_of[m]
+                start = base
+                for lane in used:
+                    start = max(start, s.free[lane])
+                    if lane in self.tlanes:
+                        eff += c.trans[lane][s.last[lane] + 1].get(k, 0.0)
+                fin = start + dur
+                yield (
+                    done | 1 << k,
+                    _State(
+                        tuple(fin if i in used else f for i, f in enumerate(s.free)),
+                        tuple(
+                            self.classes[i][k + 1] if i in used else x for i, x in enumerate(s.last)
+                        ),
+                        (*s.ends[:k], fin, *s.ends[k + 1 :]),
+                        s.effort + eff,
+                        max(s.makespan, fin),
+                        (*s.order, k),
+                        (*s.modes, m),
+                    ),
+                )
+
+    def admit(self, groups: dict[Any, list[_State]], done: int, s: _State) -> bool:
+        """Keep ``s`` among the states of its ideal and last tasks unless one of them
+        dominates it; the ones it dominates are dropped (and marked, for the queue).
+
+        Of the ends of the tasks done, what the rest depends on is, for each task not done,
+        the latest end of its predecessors done (it starts after all of them): six screws
+        driven in any order by one robot leave one state. That end counts from when the task's
+        lanes can first take it on (the free lanes are compared on their own): an earlier end
+        can delay nothing.
+        """
+        c = self.c
+        waits = self.waits.get(done)
+        if waits is None:
+            waits = [
+                (k, tuple(p for p in c.preds[k] if done >> p & 1))
+                for k in range(c.n)
+                if not done >> k & 1 and c.pred_mask[k] & done
+            ]
+            self.waits[done] = waits
+        if self.timed:
+            free = [max(s.free[lane] for lane in used) for used in c.lanes_of]
+            s.waits = tuple(
+                max(min([free[m] for m in self.modes[k]]), *(s.ends[p] for p in ps))
+                for k, ps in waits
+            )
+        group = groups.setdefault((done, tuple(s.last[i] for i in self.tlanes)), [])
+        if any(o.dominates(s, self.efforts, self.timed) for o in group):
+            return False
+        kept = []
+        for o in group:
+            if s.dominates(o, self.efforts, self.timed):
+                o.dropped = True
+            else:
+                kept.append(o)
+        group[:] = [*kept, s]
+        return True
+
+
+def _search(space: _Space, deadline: float, best: _Best, stats: list[int]) -> _Best:
+    """Best first (the state of least bound next) until no open state can beat the incumbent;
+    the best complete decoding.
 
     Raises:
         _OutOfTime: past ``deadline``.
     """
-    efforts = uses_effort(objective)
-    # lexicographic and weighted: the makespan counts, so times matter too
-    timed = objective.kind is not ObjectiveKind.EFFORT and not (
-        objective.kind is ObjectiveKind.WEIGHTED and objective.makespan_weight == 0.0
-    )
-    # only the lanes whose last task changes a transition effort need it in the state
-    tlanes = [i for i, lane in enumerate(c.trans) if efforts and any(lane)]
-    cheapest = [min(o[2] for o in opts) for opts in c.options]
-    lanes = len(c.ready)
-    root = _State(tuple(c.ready), (INITIAL,) * lanes, (0.0,) * c.n, 0.0, c.problem.start, (), ())
-    layer: dict[tuple[int, tuple[int, ...]], list[_State]] = {(0, ()): [root]}
-    full = (1 << c.n) - 1
-    twins = _twins(c)
-
-    # per task: the shortest time it keeps lanes busy (duration x agents), the lanes every
-    # option of it uses, and its shortest duration
-    work = [min(o[1] * len(c.lanes_of[o[0]]) for o in opts) for opts in c.options]
-    forced = [set.intersection(*(set(c.lanes_of[o[0]]) for o in opts)) for opts in c.options]
-
-    def bound(done: int, s: _State) -> tuple[float, float]:
-        rest = [k for k in range(c.n) if not done >> k & 1]
-        effort = s.effort + sum(cheapest[k] for k in rest)
-        mk = s.makespan
-        if timed:
-            # the lanes' work: what must go on each lane, and all of it shared out
-            load = list(s.free)
-            for k in rest:
-                for lane in forced[k]:
-                    load[lane] += c.min_dur[k]
-            mk = max(mk, *load, (sum(s.free) + sum(work[k] for k in rest)) / lanes)
-            for k in rest:
-                if c.pred_mask[k] & ~done:
-                    continue  # not ready: the path behind a ready ancestor covers it
-                base = max([c.release[k], *(s.ends[p] for p in c.preds[k])])
-                first = min(
-                    max(base, *(s.free[lane] for lane in c.lanes_of[o[0]])) for o in c.options[k]
-                )
-                mk = max(mk, first + c.tail[k])
-        return effort, mk
-
-    for _ in range(c.n):
-        nxt: dict[tuple[int, tuple[int, ...]], list[_State]] = {}
-        for (done, _), states in layer.items():
-            for s in states:
-                stats[0] += 1
-                if stats[0] % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
-                    raise _OutOfTime(
-                        min(
-                            (
-                                objective_key(objective, *bound(d, x))[0]
-                                for (d, _), xs in layer.items()
-                                for x in xs
-                            ),
-                            default=math.inf,
-                        )
-                    )
-                for k in range(c.n):
-                    if done >> k & 1 or (c.pred_mask[k] | twins[k]) & ~done:
-                        continue
-                    base = max([c.release[k], *(s.ends[p] for p in c.preds[k])])
-                    d2 = done | 1 << k
-                    frontier = [j for j in range(c.n) if d2 >> j & 1 and c.succ_mask[j] & ~d2]
-                    for m, dur, eff, _, _ in c.options[k]:
-                        used = c.lanes_of[m]
-                        start = base
-                        for lane in used:
-                            start = max(start, s.free[lane])
-                            if lane in tlanes:
-                                eff += c.trans[lane][s.last[lane] + 1].get(k, 0.0)
-                        fin = start + dur
-                        last = tuple(k if i in used else x for i, x in enumerate(s.last))
-                        child = _State(
-                            tuple(fin if i in used else f for i, f in enumerate(s.free)),
-                            last,
-                            (*s.ends[:k], fin, *s.ends[k + 1 :]),
-                            s.effort + eff,
-                            max(s.makespan, fin),
-                            (*s.order, k),
-                            (*s.modes, m),
-                        )
-                        stats[1] += 1
-                        if d2 == full:
-                            ck = objective_key(objective, child.effort, child.makespan)
-                            if better(ck, best[0]):
-                                best = (ck, child.order, child.modes)
-                            continue
-                        # a state that cannot beat the incumbent goes (a tie is no better)
-                        if not better(objective_key(objective, *bound(d2, child)), best[0]):
-                            continue
-                        group = nxt.setdefault((d2, tuple(last[i] for i in tlanes)), [])
-                        if any(o.dominates(child, frontier, efforts, timed) for o in group):
-                            continue
-                        group[:] = [
-                            o for o in group if not child.dominates(o, frontier, efforts, timed)
-                        ]
-                        group.append(child)
-        layer = nxt
-        if not layer:
-            break
+    root = space.root()
+    queue: list[tuple[Key, int, int, _State]] = [(root.rank, 0, 0, root)]
+    groups: dict[Any, list[_State]] = {}
+    tick = itertools.count(1)
+    while queue:
+        rank, _, done, s = heapq.heappop(queue)
+        # a state that cannot beat the incumbent goes (a tie is no better); with rounding,
+        # one behind it in the queue still might, so the queue is emptied
+        if s.dropped or not better(rank, best[0]):
+            continue
+        stats[0] += 1
+        if stats[0] % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
+            raise _OutOfTime(rank[0])
+        for d2, child in space.children(done, s):
+            stats[1] += 1
+            if d2 == space.full:
+                key = objective_key(space.objective, child.effort, child.makespan)
+                if better(key, best[0]):
+                    best = (key, child.order, child.modes)
+                continue
+            # dominance first: a dominated child needs no bound, and a state that cannot beat
+            # the incumbent may still stand for the ones it dominates (they cannot either)
+            if not space.admit(groups, d2, child):
+                continue
+            child.rank = space.bound(d2, child, best[0])
+            if better(child.rank, best[0]):
+                heapq.heappush(queue, (child.rank, next(tick), d2, child))
     return best
+
+
+def one_lane_bound(jobs: list[tuple[float, float, float]]) -> float:
+    """A lower bound on the end of a plan in which one lane does all of ``jobs``, each
+    ``(head, duration, tail)``: not started before its head, and followed by at least its tail
+    of work elsewhere. It is the optimum of the preemptive relaxation, which Jackson's rule
+    reaches: at each moment the lane works on the released job of longest tail (Carlier 1982,
+    "The one-machine sequencing problem")."""
+    jobs = sorted(jobs)
+    waiting: list[tuple[float, float]] = []  # (-tail, duration left)
+    t, i, end = -math.inf, 0, -math.inf
+    while i < len(jobs) or waiting:
+        if not waiting:
+            t = max(t, jobs[i][0])
+        while i < len(jobs) and jobs[i][0] <= t:
+            heapq.heappush(waiting, (-jobs[i][2], jobs[i][1]))
+            i += 1
+        neg_tail, left = heapq.heappop(waiting)
+        arrival = jobs[i][0] if i < len(jobs) else math.inf
+        if t + left <= arrival:
+            t += left
+            end = max(end, t - neg_tail)
+        else:  # a job arrives first, maybe one of longer tail: the rest waits
+            heapq.heappush(waiting, (neg_tail, left - (arrival - t)))
+            t = arrival
+    return end
 
 
 def _twins(c: Compiled) -> list[int]:

@@ -1,0 +1,159 @@
+"""The exact search for crews of more than two agents (:mod:`hatp.planning.solvers.lanes`): its
+one-lane bound, its proofs against enumeration, and the state merges that keep it small."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hatp.bench.variation import vary
+from hatp.common import Agent, Crew, Mode
+from hatp.model.cell import load_cell
+from hatp.planning.objective import Objective, ObjectiveKind
+from hatp.planning.plan import ProofStatus
+from hatp.planning.problem import INITIAL, ModeOption, SchedulingProblem, TaskNode
+from hatp.planning.replan import Planner
+from hatp.planning.solvers._core import compile_problem
+from hatp.planning.solvers.base import SolveOptions
+from hatp.planning.solvers.lanes import one_lane_bound, solve_lanes
+from hatp.planning.solvers.registry import get_solver
+from tests.conftest import EXAMPLES
+from tests.test_agents import OBJECTIVES, check_schedule, crew_problems
+
+LEX = Objective(ObjectiveKind.LEXICOGRAPHIC)
+
+jobs_strategy = st.lists(
+    st.tuples(
+        st.sampled_from((0.0, 1.0, 2.5, 4.0)),
+        st.sampled_from((0.5, 1.0, 3.0)),
+        st.sampled_from((0.0, 0.0, 2.0, 5.0)),
+    ),
+    min_size=1,
+    max_size=6,
+)
+
+
+def _sequenced(jobs: list[tuple[float, float, float]]) -> float:
+    """The best end of ``jobs`` done one after another on one lane, by brute force."""
+    best = math.inf
+    for order in itertools.permutations(jobs):
+        t, end = -math.inf, -math.inf
+        for head, dur, tail in order:
+            t = max(t, head) + dur
+            end = max(end, t + tail)
+        best = min(best, end)
+    return best
+
+
+@settings(max_examples=200, deadline=None)
+@given(jobs_strategy)
+def test_the_one_lane_bound_is_below_every_sequence_and_above_each_job(
+    jobs: list[tuple[float, float, float]],
+) -> None:
+    value = one_lane_bound(jobs)
+    assert value <= _sequenced(jobs) + 1e-9
+    assert value >= max(h + d + t for h, d, t in jobs) - 1e-9
+    # the lane's whole work from the earliest head, and the least tail after it
+    assert (
+        value
+        >= min(h for h, _, _ in jobs)
+        + sum(d for _, d, _ in jobs)
+        + min(t for _, _, t in jobs)
+        - 1e-9
+    )
+
+
+def test_the_one_lane_bound_preempts_for_a_job_of_longer_tail() -> None:
+    # the first job starts at 0; the second, released at 1 with a tail of 5, interrupts it:
+    # 1-2 for the second (ends 7 with its tail), the first resumes 2-4
+    assert one_lane_bound([(0.0, 3.0, 0.0), (1.0, 1.0, 5.0)]) == 7.0
+    # a lane that idles until a head: the work counts from there
+    assert one_lane_bound([(10.0, 2.0, 0.0), (10.0, 3.0, 1.0)]) == 15.0
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(crew_problems(max_tasks=6), st.sampled_from(OBJECTIVES))
+def test_the_search_of_a_crew_proves_enumerations_optimum(
+    problem: SchedulingProblem, objective: Objective
+) -> None:
+    options = SolveOptions(objective, time_limit=60.0, max_tasks=6)
+    reference = get_solver("enumerate").solve(problem, options)
+    assert reference.status is ProofStatus.OPTIMAL
+    plan = solve_lanes(compile_problem(problem, objective), objective, time.perf_counter() + 60)
+    assert plan.status is ProofStatus.OPTIMAL
+    check_schedule(problem, plan)
+    assert plan.terms is not None and reference.terms is not None
+    for got, want in zip(objective.key(plan.terms), objective.key(reference.terms), strict=True):
+        assert math.isclose(got, want, abs_tol=1e-6)
+
+
+def test_tasks_done_in_any_order_before_a_common_successor_leave_one_state() -> None:
+    # A replan of the kitting cell (a varied trial, a quarter done): six screws, each cheapest
+    # for the arm, then a check and a cover. At the effort optimum the arm drives all six, and
+    # what the check waits for is the last screw alone; with a state per order of the screws,
+    # 1 961 states were expanded (4 s), against 68.
+    crew = Crew.of(left="human", right="human", arm="robot")
+    screws = (
+        (13.65, 0.58, 10.47, 0.79, 9.94, -0.45),
+        (15.58, 0.69, 14.75, 0.69, 11.61, -0.43),
+        (13.7, 0.8, 13.12, 0.77, 11.75, -0.41),
+        (14.34, 0.73, 11.97, 0.57, 12.61, -0.49),
+        (14.14, 0.81, 14.11, 0.82, 10.54, -0.56),
+        (12.71, 0.82, 14.97, 0.59, 9.4, -0.44),
+    )
+    tasks = [
+        TaskNode(
+            f"s{k}",
+            (
+                ModeOption(Mode("left"), lt, le),
+                ModeOption(Mode("right"), rt, re),
+                ModeOption(Mode("arm"), at, ae),
+            ),
+        )
+        for k, (lt, le, rt, re, at, ae) in enumerate(screws)
+    ]
+    tasks.append(
+        TaskNode(
+            "check",
+            (
+                ModeOption(Mode("left"), 7.12, 0.19),
+                ModeOption(Mode("right"), 6.3, 0.18),
+                ModeOption(Mode("arm"), 8.02, -0.1),
+            ),
+        )
+    )
+    tasks.append(
+        TaskNode(
+            "cover",
+            (
+                ModeOption(Mode("left"), 11.43, 0.72),
+                ModeOption(Mode("right"), 10.69, 0.52),
+                ModeOption(Mode("left+right"), 6.87, 0.59),
+            ),
+        )
+    )
+    # the arm's move from its home to its first screw
+    moves = {(Agent("arm"), INITIAL, k): 0.1 for k in range(6)}
+    arcs = (*((k, 6) for k in range(6)), (6, 7))
+    problem = SchedulingProblem(tuple(tasks), arcs, moves, crew=crew)
+    plan = solve_lanes(compile_problem(problem, LEX), LEX, time.perf_counter() + 30)
+    assert plan.status is ProofStatus.OPTIMAL
+    assert {t.mode for t in plan.tasks if t.task.startswith("s")} == {Mode("arm")}
+    assert plan.info["expanded"] < 200, plan.info
+
+
+def test_the_lexicographic_search_of_the_two_robot_cell_compares_makespans() -> None:
+    # Its operator's transitions keep the effort bound below the optimum: unless the bound's
+    # effort is raised to the proven optimum, no state is ever cut on its makespan bound
+    # (2 673 states on this trial, against about 350 now).
+    cell = vary(load_cell(EXAMPLES / "draping-two-robots"), 1)
+    c = compile_problem(Planner(cell, get_solver("auto")).problem(), LEX)
+    plan = solve_lanes(c, LEX, time.perf_counter() + 30)
+    cp = get_solver("cpsat").solve(c.problem, SolveOptions(LEX, 30.0))
+    assert plan.status is ProofStatus.OPTIMAL
+    assert plan.makespan <= cp.makespan + 1e-6
+    assert plan.info["expanded"] < 1000, plan.info
