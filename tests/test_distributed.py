@@ -321,6 +321,12 @@ def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     assert "executions served" in served and " 0 executions" not in served
     assert (tmp_path / "gantt.png").stat().st_size > 0
     assert node_exit_codes(done.stdout) == dict.fromkeys(NODES, 0), done.stdout
+    # Every plan came from the planner node: the first and the replans that the gestures'
+    # requests and the scenario's faults make.
+    counts = re.search(r"plans: (\d+), served by the planner node: (\d+)", done.stdout)
+    assert counts is not None, done.stdout
+    plans, served = int(counts.group(1)), int(counts.group(2))
+    assert plans > 1 and served == plans, done.stdout
 
 
 NODES = ("sim-cell", "planner", "recogniser", "pose")

@@ -11,7 +11,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import pytest
 
@@ -200,22 +199,6 @@ def test_the_planner_node_process_serves_every_plan_of_a_run_as_hatp_up_starts_i
     assert result.reached_goal and len(result.planning_ms) > 1
     assert int(served.group(1)) == len(result.planning_ms) == result.count(EventKind.PLAN)
     assert result.planned_by == ["planner node"] * len(result.planning_ms)
-
-
-@pytest.mark.slow
-def test_hatp_up_plans_every_plan_through_the_planner_node(tmp_path: Path) -> None:
-
-    pytest.importorskip("zenoh", reason="eclipse-zenoh is not installed (the [distributed] extra)")
-    cmd = [sys.executable, "-m", "hatp.cli", "up", str(EXAMPLES / "draping"), "--no-recogniser"]
-    cmd += ["--speed", "40", "--no-live"]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
-    assert done.returncode == 0, done.stdout + done.stderr
-    assert "goal reached" in done.stdout
-    counts = re.search(r"plans: (\d+), served by the planner node: (\d+)", done.stdout)
-    assert counts is not None, done.stdout
-    plans, served = int(counts.group(1)), int(counts.group(2))
-    # The scenario's requests and faults make replans: all of them came from the node.
-    assert plans > 1 and served == plans
 
 
 def test_a_planner_node_whose_heartbeats_stopped_is_not_asked_until_they_come_back(

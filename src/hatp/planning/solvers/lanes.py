@@ -9,7 +9,8 @@ the same foundations and fewer refinements:
   the class of its last task (last tasks whose transition rows agree are one class), for each
   task outside ``S`` with a predecessor in it the latest end of those predecessors (it starts
   after all of them; from when its lanes can first take it on, as nothing earlier can delay
-  it), the effort so far and the makespan so far.
+  it), the effort so far and the makespan so far. A lane's free time is raised to the earliest
+  start of any task it may still do (no start changes), so an idle robot's waiting merges.
 * **Dominance.** Among states with the same ``S`` and last-task classes, one no greater in
   effort, makespan, every free time and every such end leads to a plan at least as good from
   every continuation (start times are maxima of those; efforts do not depend on times), so the
@@ -195,7 +196,10 @@ class _Space:
         # the lanes with more than one forced task, where the one-lane bound says more than
         # the lane's load
         self.busy = [lane for lane in range(self.lanes) if sum(lane in f for f in self.forced) > 1]
-        self.waits: dict[int, list[tuple[int, tuple[int, ...]]]] = {}
+        self.usable = [
+            sorted({lane for o in opts for lane in c.lanes_of[o[0]]}) for opts in c.options
+        ]
+        self.ideals: dict[int, tuple[list[tuple[int, tuple[int, ...]]], list[int], list[int]]] = {}
 
     def root(self) -> _State:
         c = self.c
@@ -285,6 +289,20 @@ class _Space:
                     ),
                 )
 
+    def _ideal(self, done: int) -> tuple[list[tuple[int, tuple[int, ...]]], list[int], list[int]]:
+        """Of the ideal ``done``: each task not done with a predecessor done, with those
+        predecessors; the ready tasks; the lanes some task not yet ready may use."""
+        c = self.c
+        rest = [k for k in range(c.n) if not done >> k & 1]
+        waits = [
+            (k, tuple(p for p in c.preds[k] if done >> p & 1))
+            for k in rest
+            if c.pred_mask[k] & done
+        ]
+        ready = [k for k in rest if not c.pred_mask[k] & ~done]
+        later = sorted({lane for k in rest if c.pred_mask[k] & ~done for lane in self.usable[k]})
+        return waits, ready, later
+
     def admit(self, groups: dict[Any, list[_State]], done: int, s: _State) -> bool:
         """Keep ``s`` among the states of its ideal and last tasks unless one of them
         dominates it; the ones it dominates are dropped (and marked, for the queue).
@@ -296,15 +314,30 @@ class _Space:
         can delay nothing.
         """
         c = self.c
-        waits = self.waits.get(done)
-        if waits is None:
-            waits = [
-                (k, tuple(p for p in c.preds[k] if done >> p & 1))
-                for k in range(c.n)
-                if not done >> k & 1 and c.pred_mask[k] & done
-            ]
-            self.waits[done] = waits
+        ideal = self.ideals.get(done)
+        if ideal is None:
+            ideal = self._ideal(done)
+            self.ideals[done] = ideal
+        waits, ready, later_lanes = ideal
         if self.timed:
+            # A lane can take nothing on before the earliest start of a task it may do: a
+            # ready task's at its predecessors' latest end, a later one's not before a ready
+            # task's end. Its free time is raised to that (no start changes), which merges
+            # states that differ only in how long an idle robot has waited.
+            starts = [max([c.release[k], *(s.ends[p] for p in c.preds[k])]) for k in ready]
+            soonest = [math.inf] * self.lanes
+            for k, at in zip(ready, starts, strict=True):
+                for lane in self.usable[k]:
+                    if at < soonest[lane]:
+                        soonest[lane] = at
+            if later_lanes:
+                after = min([at + c.min_dur[k] for k, at in zip(ready, starts, strict=True)])
+                for lane in later_lanes:
+                    if after < soonest[lane]:
+                        soonest[lane] = after
+            s.free = tuple(
+                at if at < math.inf and at > f else f for f, at in zip(s.free, soonest, strict=True)
+            )
             free = [max(s.free[lane] for lane in used) for used in c.lanes_of]
             s.waits = tuple(
                 max(min([free[m] for m in self.modes[k]]), *(s.ends[p] for p in ps))
