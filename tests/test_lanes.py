@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import itertools
 import math
+import random
 import time
+from dataclasses import replace
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -17,7 +20,7 @@ from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import ProofStatus
 from hatp.planning.problem import INITIAL, ModeOption, SchedulingProblem, TaskNode
 from hatp.planning.replan import Planner
-from hatp.planning.solvers._core import compile_problem
+from hatp.planning.solvers._core import apart_first, compile_problem, evaluate, interchangeable
 from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.lanes import one_lane_bound, solve_lanes
 from hatp.planning.solvers.registry import get_solver
@@ -157,3 +160,118 @@ def test_the_lexicographic_search_of_the_two_robot_cell_compares_makespans() -> 
     assert plan.status is ProofStatus.OPTIMAL
     assert plan.makespan <= cp.makespan + 1e-6
     assert plan.info["expanded"] < 1000, plan.info
+
+
+# --- interchangeable agents ------------------------------------------------------------------
+
+
+def _robots_problem(seed: int, n: int = 12) -> SchedulingProblem:
+    """An operator and three identical robots: most tasks any robot may do, in one time."""
+    rng = random.Random(seed)
+    crew = Crew.of(op="human", r1="robot", r2="robot", r3="robot")
+    tasks = []
+    for k in range(n):
+        opts = []
+        if rng.random() < 0.7:
+            d = float(rng.randint(5, 20))
+            opts += [ModeOption(Mode(r), d, 0.5) for r in ("r1", "r2", "r3")]
+        if rng.random() < 0.6 or not opts:
+            opts.append(ModeOption(Mode("op"), float(rng.randint(4, 15)), 1.0))
+        tasks.append(TaskNode(f"t{k}", tuple(opts)))
+    arcs = tuple(sorted({(i, j) for i in range(n) for j in range(i + 1, n) if rng.random() < 0.1}))
+    return SchedulingProblem(tuple(tasks), arcs, crew=crew)
+
+
+def test_identical_robots_are_found_interchangeable_and_different_ones_not() -> None:
+    assert interchangeable(compile_problem(_robots_problem(0))) == ((1, 2, 3),)
+    two = compile_problem(
+        Planner(load_cell(EXAMPLES / "draping-two-robots"), get_solver("auto")).problem()
+    )
+    assert interchangeable(two) == ()  # the kuka is slower than the ur10
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 10_000))
+def test_relabelling_puts_the_first_agent_first_and_changes_no_time_or_effort(seed: int) -> None:
+    c = compile_problem(_robots_problem(seed, 8))
+    rng = random.Random(seed)
+    modes = [rng.choice(opts)[0] for opts in c.options]
+    order = list(c.topo)
+    canon = apart_first(c, interchangeable(c), modes)
+    assert evaluate(c, order, [canon[k] for k in order]) == evaluate(
+        c, order, [modes[k] for k in order]
+    )
+    for a, b in ((1, 2), (2, 3)):
+        first = next((m for m in canon if (a in c.lanes_of[m]) != (b in c.lanes_of[m])), None)
+        assert first is None or a in c.lanes_of[first]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3, 5, 6, 7])
+def test_cpsat_keeps_the_plan_whose_first_robot_task_is_the_first_robots(seed: int) -> None:
+    # the model breaks the robots' symmetry: of the plans that only swap robots, the one kept
+    # gives the first robot task (by index) to r1, and the optimum is that of enumeration's
+    # peers without the constraint (the exact search)
+    problem = _robots_problem(seed, 10)
+    objective = Objective(ObjectiveKind.MAKESPAN)
+    plan = get_solver("cpsat").solve(problem, SolveOptions(objective, 30.0, threads=1))
+    exact = solve_lanes(compile_problem(problem, objective), objective, time.perf_counter() + 60)
+    assert plan.status is ProofStatus.OPTIMAL and exact.status is ProofStatus.OPTIMAL
+    assert math.isclose(plan.makespan, exact.makespan)
+    by_task = {t.task: t.mode for t in plan.tasks}
+    robots = [by_task[t.name] for t in problem.tasks if by_task[t.name] != Mode("op")]
+    assert not robots or robots[0] == Mode("r1"), robots
+
+
+def test_swapped_states_of_identical_robots_merge() -> None:
+    # the two-robot cell with the kuka given the ur10's times: the robots are interchangeable,
+    # and states that only swap them are one; a kuka 1 ms slower splits them again
+    cell = load_cell(EXAMPLES / "draping-two-robots")
+    base = Planner(cell, get_solver("auto")).problem()
+    objective = Objective(ObjectiveKind.MAKESPAN)
+
+    def like_ur10(slower: float) -> SchedulingProblem:
+        tasks = []
+        for t in base.tasks:
+            by = {o.mode: o for o in t.options}
+            opts = []
+            for o in t.options:
+                if Agent("kuka") in o.mode.agents:
+                    names = sorted("ur10" if a.value == "kuka" else a.value for a in o.mode.agents)
+                    twin = by[Mode("+".join(names))]
+                    opts.append(ModeOption(o.mode, twin.duration + slower, twin.effort))
+                else:
+                    opts.append(o)
+            tasks.append(replace(t, options=tuple(opts)))
+        return replace(base, tasks=tuple(tasks))
+
+    twins = compile_problem(like_ur10(0.0), objective)
+    apart = compile_problem(like_ur10(0.001), objective)
+    assert interchangeable(twins) == ((1, 2),) and interchangeable(apart) == ()
+    merged = solve_lanes(twins, objective, time.perf_counter() + 60)
+    split = solve_lanes(apart, objective, time.perf_counter() + 60)
+    assert merged.status is ProofStatus.OPTIMAL and split.status is ProofStatus.OPTIMAL
+    assert merged.makespan <= split.makespan
+    assert merged.info["expanded"] < 0.8 * split.info["expanded"], (merged.info, split.info)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from(OBJECTIVES))
+def test_with_interchangeable_robots_both_symmetry_breaks_keep_the_optimum(
+    seed: int, objective: Objective
+) -> None:
+    # the search merges swapped states, CP-SAT's model keeps one of each set of swapped plans:
+    # either way the optimum is enumeration's, which swaps nothing
+    problem = _robots_problem(seed, 5)
+    reference = get_solver("enumerate").solve(problem, SolveOptions(objective, 60.0, max_tasks=6))
+    assert interchangeable(compile_problem(problem, objective)) == ((1, 2, 3),)
+    for plan in (
+        solve_lanes(compile_problem(problem, objective), objective, time.perf_counter() + 60),
+        get_solver("cpsat").solve(problem, SolveOptions(objective, 30.0, threads=1)),
+    ):
+        assert plan.status is ProofStatus.OPTIMAL
+        check_schedule(problem, plan)
+        assert plan.terms is not None and reference.terms is not None
+        for got, want in zip(
+            objective.key(plan.terms), objective.key(reference.terms), strict=True
+        ):
+            assert math.isclose(got, want, abs_tol=1e-6)

@@ -231,6 +231,61 @@ def within_effort(c: Compiled, effort: float) -> Compiled:
     )
 
 
+def interchangeable(c: Compiled) -> tuple[tuple[int, ...], ...]:
+    """The classes (two lanes or more, in lane order) of lanes whose agents are
+    interchangeable: of one kind, free at once, with the same transitions, and with every
+    option of every task matched, the one for the other, by an option of the same duration and
+    effort (two identical robots). Relabelling them in any plan gives a plan of the same
+    times and cost."""
+    crew = c.problem.crew
+    options = [{(c.lanes_of[o[0]], o[1], o[2]) for o in opts} for opts in c.options]
+
+    def swappable(a: int, b: int) -> bool:
+        if crew.kind(c.agents[a]) is not crew.kind(c.agents[b]):
+            return False
+        if c.ready[a] != c.ready[b] or c.trans[a] != c.trans[b]:
+            return False
+        swap = {a: b, b: a}
+        return all(
+            {(tuple(sorted(swap.get(x, x) for x in used)), d, e) for used, d, e in opts} == opts
+            for opts in options
+        )
+
+    # swaps compose, so a lane like one of a class's members is like all of them
+    classes: list[list[int]] = []
+    for lane in range(len(c.agents)):
+        for members in classes:
+            if swappable(members[0], lane):
+                members.append(lane)
+                break
+        else:
+            classes.append([lane])
+    return tuple(tuple(members) for members in classes if len(members) > 1)
+
+
+def relabelled(c: Compiled, relabel: dict[int, int], modes: Sequence[int]) -> list[int]:
+    """``modes`` (mode codes) with each lane ``x`` in them replaced by ``relabel[x]``."""
+    code = {lanes: m for m, lanes in enumerate(c.lanes_of)}
+    return [code[tuple(sorted(relabel.get(x, x) for x in c.lanes_of[m]))] for m in modes]
+
+
+def apart_first(c: Compiled, classes: Sequence[tuple[int, ...]], modes: Sequence[int]) -> list[int]:
+    """``modes`` (a mode code per task, in task order) with interchangeable agents relabelled
+    so that, of two consecutive agents ``a < b`` of a class of :func:`interchangeable`, the
+    first task that uses one of them without the other uses ``a``: the one plan of each set of
+    relabelled plans that CP-SAT's symmetry breaking keeps. Sorting a class's agents by their
+    task-use vectors (greatest first, in task order) is such a relabelling."""
+
+    def uses(lane: int) -> tuple[bool, ...]:
+        return tuple(lane in c.lanes_of[m] for m in modes)
+
+    relabel: dict[int, int] = {}
+    for members in classes:
+        ranked = sorted(members, key=uses, reverse=True)
+        relabel.update(zip(ranked, members, strict=True))
+    return relabelled(c, relabel, modes)
+
+
 def transition_classes(trans: Sequence[dict[int, float]]) -> list[int]:
     """Representative of each last task's class (index ``i + 1``; ``INITIAL`` included): two
     last tasks of a lane are interchangeable when their transition rows agree."""

@@ -38,6 +38,9 @@ The problem is compiled once and every phase works on it:
    gap, in tens of milliseconds on 500 tasks instead of at the end of the budget (on the
    100-ply draping cell, makespan, 5 s of CP-SAT only took the gap from 0.49% to 0.47%).
 
+A crew of more than two agents always gets the portfolio, with the general exact search of
+:mod:`.lanes` (see :meth:`AutoSolver._lanes`).
+
 The best plan is returned with the best bound either search proved (both are valid lower bounds;
 when the bound meets the cost the plan is OPTIMAL, except for the lexicographic objective, whose
 bounds only cover the effort). ``time_limit`` stays the hard cap: the answer comes within it,
@@ -50,6 +53,7 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from typing import ClassVar
 
@@ -77,7 +81,7 @@ PORTFOLIO_DELAY = 0.05
 
 EXACT_SHARE = 0.3
 """Share of the budget the exact search gets before CP-SAT takes over, up to
-:data:`SMALL_TASKS` tasks and for the searches of crews of more than two agents (0.5 left
+:data:`SMALL_TASKS` tasks (0.5 left
 CP-SAT too little of a 1 s budget on the hard hrc_alb n=20 sets; cell-sized plans are proven by
 the exact search within milliseconds, far below either share)."""
 
@@ -125,7 +129,7 @@ class AutoSolver(Solver):
 
         c = compile_problem(problem, objective)
         if not c.two_lane:
-            return self._lanes(c, problem, options)
+            return self._lanes(c, problem, options, t0)
         if c.n <= SMALL_TASKS:
             plan = solve_compiled(
                 c, objective, t0 + EXACT_SHARE * budget, progress=options.progress
@@ -161,10 +165,16 @@ class AutoSolver(Solver):
 
     @staticmethod
     def _portfolio(
-        c: Compiled, problem: SchedulingProblem, options: SolveOptions, t0: float
+        c: Compiled,
+        problem: SchedulingProblem,
+        options: SolveOptions,
+        t0: float,
+        exact: Callable[[float, threading.Event], Plan] | None = None,
     ) -> Plan:
         """The exact search in this thread and CP-SAT in one of its own, at once, for the whole
-        budget; the first proof stops the other (see the module's notes)."""
+        budget; the first proof stops the other (see the module's notes). ``exact``: the exact
+        search, called with its deadline and the event that stops it (default: the two-lane
+        search of :mod:`.exact`)."""
         objective = options.objective
         end = t0 + (1 - _RESERVE) * options.time_limit
         # CP-SAT's workers as asked, the exact search beside them (see the module's notes)
@@ -194,7 +204,10 @@ class AutoSolver(Solver):
         thread = threading.Thread(target=run_cpsat, name="hatp-auto-cpsat", daemon=True)
         thread.start()
         try:
-            plan = solve_compiled(c, objective, end, 0.0, options.progress, cancel)
+            if exact is None:
+                plan = solve_compiled(c, objective, end, 0.0, options.progress, cancel)
+            else:
+                plan = exact(end, cancel)
         finally:
             cancel.set()
             # a stop that lands before CP-SAT's solve has begun is lost: repeat it until done
@@ -221,42 +234,19 @@ class AutoSolver(Solver):
         return replace(combined, info={**combined.info, **said})
 
     @staticmethod
-    def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions) -> Plan:
-        """A crew of more than two agents: the exact search of :mod:`.lanes` for
-        :data:`EXACT_SHARE` of the budget (it proves the example cells' plans for every
-        objective in about 1 to 700 ms: ``hatp bench planning --only crews``), then CP-SAT
-        warm-started from its plan and bounded below by its bound, then, when CP-SAT has not
-        proven its plan either (times off its 1 ms grid make its model inexact: a varied or
-        mid-run cell), the exact search again from CP-SAT's plan for the rest of the budget."""
-        t0 = time.perf_counter()
+    def _lanes(c: Compiled, problem: SchedulingProblem, options: SolveOptions, t0: float) -> Plan:
+        """A crew of more than two agents: the portfolio, with the exact search of
+        :mod:`.lanes`. On the example cells that search proves every objective's plan before
+        CP-SAT would start (``hatp bench planning --only crews``); where their times are off
+        CP-SAT's 1 ms grid (a varied or mid-run cell), it is the only method that can prove.
+        CP-SAT proves first on crews of interchangeable robots with many tasks any of them may
+        do (tens of milliseconds, where the search needs seconds)."""
         objective = options.objective
-        lex = objective.kind is ObjectiveKind.LEXICOGRAPHIC
-        plan = solve_lanes(c, objective, t0 + EXACT_SHARE * options.time_limit)
-        if plan.status is ProofStatus.OPTIMAL:
-            return replace(plan, info={**plan.info, "auto": ["exact"]})
-        # the lexicographic bound covers the effort alone, and proves the effort optimum only
-        # once the search has got past its first phase
-        effort_optimum = plan.info.get("effort_optimum") if lex else None
-        lower = None if lex else plan.bound
-        workers = _cpsat_workers(options)
-        end = t0 + (1 - EXACT_SHARE) * (1 - _RESERVE) * options.time_limit
-        cp = CpSatSolver(hint=plan, lower_bound=lower, effort_optimum=effort_optimum).solve(
-            problem,
-            replace(options, time_limit=max(0.01, end - time.perf_counter()), threads=workers),
-        )
-        best, chosen = _pick(plan, cp, ["exact"], "cpsat")
-        if best.status is ProofStatus.OPTIMAL:
-            return replace(best, info={**best.info, "auto": chosen})
-        code = {m: i for i, m in enumerate(c.modes)}
-        start = ([c.problem.index[t.task] for t in best.tasks], [code[t.mode] for t in best.tasks])
-        deadline = t0 + (1 - _RESERVE) * options.time_limit
-        proof = solve_lanes(c, objective, deadline, start, effort_optimum)
-        best, chosen = _pick(best, proof, chosen, "exact")
-        if best.status is ProofStatus.OPTIMAL:
-            return replace(best, info={**best.info, "auto": chosen})
-        # a HEURISTIC plan (CP-SAT's inexact model) proves nothing
-        proved = [p.bound for p in (plan, cp, proof) if p.status is ProofStatus.FEASIBLE]
-        return _combined(best, chosen, [b for b in proved if b is not None], objective)
+
+        def exact(end: float, cancel: threading.Event) -> Plan:
+            return solve_lanes(c, objective, end, cancel=cancel)
+
+        return AutoSolver._portfolio(c, problem, options, t0, exact)
 
 
 class _Merged:

@@ -30,6 +30,7 @@ and never worse than the model's.
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
@@ -42,7 +43,14 @@ from ortools.sat.python import cp_model
 from hatp.planning.objective import Objective, ObjectiveKind
 from hatp.planning.plan import Plan, ProofStatus, decode
 from hatp.planning.problem import Agent, SchedulingProblem
-from hatp.planning.solvers._core import Compiled, compile_problem, make_plan, within_effort
+from hatp.planning.solvers._core import (
+    Compiled,
+    apart_first,
+    compile_problem,
+    interchangeable,
+    make_plan,
+    within_effort,
+)
 from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.greedy import greedy_schedule
 
@@ -79,6 +87,8 @@ class _Model:
     effort_scale: int
     exact: bool
     compiled: Compiled
+    interchangeable: tuple[tuple[int, ...], ...]
+    """The classes of interchangeable lanes whose symmetry the model breaks."""
 
 
 def _build(c: Compiled, objective: Objective) -> _Model:
@@ -133,6 +143,23 @@ def _build(c: Compiled, objective: Objective) -> _Model:
                 m.add(end[k2] <= start[k]).only_enforce_if(~before, lit, lit2)
     makespan = m.new_int_var(t(p.start), horizon, "makespan")
     m.add_max_equality(makespan, [*end, t(p.start)])
+    # symmetry: of two interchangeable agents a and b, the first task (by index) that one of
+    # them does without the other is a's (any plan swapped is as good; apart_first)
+    twins = interchangeable(c)
+    for a, b in (pair for members in twins for pair in itertools.pairwise(members)):
+        seen: Any = 0  # whether an earlier task used a without b
+        for k in range(n):
+            only_a = [lit for code, lit in lits[k].items() if _apart(c, code, a, b)]
+            only_b = [lit for code, lit in lits[k].items() if _apart(c, code, b, a)]
+            if only_b:
+                m.add(sum(only_b) <= seen)
+            if only_a:
+                now = m.new_bool_var(f"apart{a}_{b}_{k}")
+                m.add(now >= seen)
+                m.add(now <= seen + sum(only_a))
+                for lit in only_a:
+                    m.add_implication(lit, now)
+                seen = now
     # redundant: each lane's work fits between its ready time and the makespan; this gives the
     # LP relaxation the lanes' load bound (an agent that may stay idle counts from the start)
     for agent, ready in zip(c.agents, c.ready, strict=True):
@@ -161,9 +188,13 @@ def _build(c: Compiled, objective: Objective) -> _Model:
             w = trans[i + 1].get(j, 0.0)
             if w:
                 effort_terms.append(round(w * es) * lit)
-    return _Model(
-        m, start, end, lits, arcs, cp_model.LinearExpr.sum(effort_terms), makespan, ts, es, exact, c
-    )
+    effort = cp_model.LinearExpr.sum(effort_terms)
+    return _Model(m, start, end, lits, arcs, effort, makespan, ts, es, exact, c, twins)
+
+
+def _apart(c: Compiled, code: int, a: int, b: int) -> bool:
+    """Whether mode ``code`` uses lane ``a`` and not lane ``b``."""
+    return a in c.lanes_of[code] and b not in c.lanes_of[code]
 
 
 def _circuit(
@@ -353,6 +384,12 @@ class CpSatSolver(Solver):
             _, order, modes, _ = greedy_schedule(c, objective, rules_until)
             start = order, modes
         mdl = _build(c, objective)
+        if mdl.interchangeable:
+            # the hint as the plan of its swapped twins that the model keeps
+            order, modes = start
+            by_task = dict(zip(order, modes, strict=True))
+            canon = apart_first(c, mdl.interchangeable, [by_task[k] for k in range(c.n)])
+            start = order, [canon[k] for k in order]
         self._add_hint(mdl, *start)
         self._add_bound(mdl, objective)
         ts, es = mdl.time_scale, mdl.effort_scale

@@ -44,6 +44,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -57,8 +58,10 @@ from hatp.planning.solvers._core import (
     better,
     close,
     evaluate,
+    interchangeable,
     make_plan,
     objective_key,
+    relabelled,
     transition_classes,
     uses_effort,
     within_effort,
@@ -123,12 +126,14 @@ def solve_lanes(
     deadline: float,
     start: tuple[Sequence[int], Sequence[int]] | None = None,
     effort_optimum: float | None = None,
+    cancel: threading.Event | None = None,
 ) -> Plan:
     """The exact search for any crew (see the module docstring); ``start``: an (order, mode
     codes) pair to begin from when it beats the priority rules (another solver's plan);
     ``effort_optimum``: for the lexicographic objective, the effort optimum when it is already
     proven (its first phase is then skipped). A plan cut short by the deadline after that
-    phase says the optimum in its ``info["effort_optimum"]``.
+    phase says the optimum in its ``info["effort_optimum"]``. ``cancel``: set by another
+    thread to stop the search as at its deadline.
 
     The lexicographic objective is searched in two phases, as :mod:`.exact` does: the effort
     optimum first, with the time-free search, then the makespan among plans of that effort,
@@ -147,7 +152,9 @@ def solve_lanes(
             if e_star is None:
                 effort = Objective(ObjectiveKind.EFFORT)
                 incumbent: _Best = ((best[0][0], 0.0), best[1], best[2])
-                _, eo, em = _search(_Space(c, effort, -math.inf), deadline, incumbent, stats)
+                _, eo, em = _search(
+                    _Space(c, effort, -math.inf), deadline, incumbent, stats, cancel
+                )
                 e_star, mk = evaluate(c, eo, em)
                 first: _Best = ((e_star, mk), eo, em)
                 if better(first[0], best[0]):
@@ -155,9 +162,9 @@ def solve_lanes(
             # no plan is below the proven optimum: the bound's effort (without transitions)
             # would stay below the incumbent's, and the makespans would never be compared
             c = within_effort(c, e_star)
-            best = _search(_Space(c, objective, e_star), deadline, best, stats)
+            best = _search(_Space(c, objective, e_star), deadline, best, stats, cancel)
         else:
-            best = _search(_Space(c, objective, -math.inf), deadline, best, stats)
+            best = _search(_Space(c, objective, -math.inf), deadline, best, stats, cancel)
     except _OutOfTime as out:
         plan = _plan(c, objective, best, ProofStatus.FEASIBLE, out.bound, stats, rule)
         if e_star is not None and objective.kind is ObjectiveKind.LEXICOGRAPHIC:
@@ -186,6 +193,8 @@ class _Space:
         self.lanes = len(c.ready)
         self.full = (1 << c.n) - 1
         self.twins = _twins(c)
+        # the classes of interchangeable agents (lanes), and each lane set's mode code
+        self.alike = interchangeable(c)
         # per task: the shortest time it keeps lanes busy (duration x agents), the lanes
         # every option of it uses, and its options' mode codes
         self.work = [min(o[1] * len(c.lanes_of[o[0]]) for o in opts) for opts in c.options]
@@ -274,20 +283,34 @@ class _Space:
                     if lane in self.tlanes:
                         eff += c.trans[lane][s.last[lane] + 1].get(k, 0.0)
                 fin = start + dur
-                yield (
-                    done | 1 << k,
-                    _State(
-                        tuple(fin if i in used else f for i, f in enumerate(s.free)),
-                        tuple(
-                            self.classes[i][k + 1] if i in used else x for i, x in enumerate(s.last)
-                        ),
-                        (*s.ends[:k], fin, *s.ends[k + 1 :]),
-                        s.effort + eff,
-                        max(s.makespan, fin),
-                        (*s.order, k),
-                        (*s.modes, m),
-                    ),
+                child = _State(
+                    tuple(fin if i in used else f for i, f in enumerate(s.free)),
+                    tuple(self.classes[i][k + 1] if i in used else x for i, x in enumerate(s.last)),
+                    (*s.ends[:k], fin, *s.ends[k + 1 :]),
+                    s.effort + eff,
+                    max(s.makespan, fin),
+                    (*s.order, k),
+                    (*s.modes, m),
                 )
+                yield done | 1 << k, self.canonical(child) if self.alike else child
+
+    def canonical(self, s: _State) -> _State:
+        """``s`` with the agents of each class of interchangeable ones (two identical robots)
+        in order of their free times and last tasks, and its decoding relabelled to match:
+        swapped, a state leads to the same costs, so the two merge into one."""
+        relabel: dict[int, int] = {}
+        for members in self.alike:
+            ranked = sorted(members, key=lambda lane: (s.free[lane], s.last[lane]))
+            relabel.update(
+                (old, new) for old, new in zip(ranked, members, strict=True) if old != new
+            )
+        if not relabel:
+            return s
+        back = {new: old for old, new in relabel.items()}
+        s.free = tuple(s.free[back.get(i, i)] for i in range(self.lanes))
+        s.last = tuple(s.last[back.get(i, i)] for i in range(self.lanes))
+        s.modes = tuple(relabelled(self.c, relabel, s.modes))
+        return s
 
     def _ideal(self, done: int) -> tuple[list[tuple[int, tuple[int, ...]]], list[int], list[int]]:
         """Of the ideal ``done``: each task not done with a predecessor done, with those
@@ -356,7 +379,13 @@ class _Space:
         return True
 
 
-def _search(space: _Space, deadline: float, best: _Best, stats: list[int]) -> _Best:
+def _search(
+    space: _Space,
+    deadline: float,
+    best: _Best,
+    stats: list[int],
+    cancel: threading.Event | None = None,
+) -> _Best:
     """Best first (the state of least bound next) until no open state can beat the incumbent;
     the best complete decoding.
 
@@ -374,7 +403,9 @@ def _search(space: _Space, deadline: float, best: _Best, stats: list[int]) -> _B
         if s.dropped or not better(rank, best[0]):
             continue
         stats[0] += 1
-        if stats[0] % _CHECK_EVERY == 0 and time.perf_counter() > deadline:
+        if stats[0] % _CHECK_EVERY == 0 and (
+            time.perf_counter() > deadline or (cancel is not None and cancel.is_set())
+        ):
             raise _OutOfTime(rank[0])
         for d2, child in space.children(done, s):
             stats[1] += 1
