@@ -23,17 +23,26 @@ from hatp.planning.objective import ObjectiveKind
 CELLS = ("examples/draping", "examples/draping-two-robots", "examples/kitting-two-operators")
 """The cells compared, relative to the repository root."""
 
+OBJECTIVES = (
+    ObjectiveKind.EFFORT,
+    ObjectiveKind.LEXICOGRAPHIC,
+    ObjectiveKind.MAKESPAN,
+    ObjectiveKind.WEIGHTED,
+)
+"""Each cell's objectives: Eq. 1 effort (the paper's), lexicographic (hatp's default), the
+makespan, and effort + makespan (weights 1 and 1 per second)."""
+
 
 def crews_benchmark(
     cells: Sequence[Path | str] = CELLS,
     solver: str = "auto",
     trials: int = 10,
     repeats: int = 3,
-    objectives: Sequence[ObjectiveKind] = (ObjectiveKind.EFFORT, ObjectiveKind.LEXICOGRAPHIC),
+    objectives: Sequence[ObjectiveKind] = OBJECTIVES,
     progress: Callable[[], None] | None = None,
 ) -> tuple[dict[str, Any], str]:
-    """Run the protocol on each cell for each objective (Eq. 1 effort, the paper's; and
-    lexicographic, hatp's default); returns the JSON-ready data and a markdown table."""
+    """Run the protocol on each cell for each objective (:data:`OBJECTIVES`); returns the
+    JSON-ready data and a markdown table."""
     rows: list[dict[str, Any]] = []
     for path, objective in itertools.product(cells, objectives):
         cell = load_cell(Path(path))
@@ -100,7 +109,7 @@ def crews_benchmark(
         f"solver {solver})\n\nCommand: `OMP_NUM_THREADS=1 hatp bench planning --only crews` "
         "(first plan and replans as the central node waits for them: planning + validation; "
         "median [min, max] over trials). Times of the varied trials are off CP-SAT's 1 ms grid, "
-        "so a timed objective's CP-SAT plan is proven by the exact search after it.\n\n"
+        "so there the exact search (beside CP-SAT) is what proves a timed objective.\n\n"
         f"{table}\n"
     )
     return out, md

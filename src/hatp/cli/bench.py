@@ -139,7 +139,7 @@ def planning(
     instances, peer planners."""
     from hatp.bench import planning_scaling
     from hatp.bench.common import write_results
-    from hatp.bench.crews import crews_benchmark
+    from hatp.bench.crews import CELLS, OBJECTIVES, crews_benchmark
     from hatp.bench.table3 import table3
     from hatp.errors import Issue, ModelError
     from hatp.model.cell import load_cell
@@ -176,7 +176,8 @@ def planning(
             parts.append(md)
         if "crews" in chosen:
             crew_trials = 2 if quick else 10
-            task = progress.add_task("several robots or operators", total=6 * crew_trials)
+            parts_total = len(CELLS) * len(OBJECTIVES) * crew_trials
+            task = progress.add_task("several robots or operators", total=parts_total)
             data, md = crews_benchmark(
                 trials=crew_trials,
                 repeats=1 if quick else 3,
