@@ -17,7 +17,7 @@ from hatp.bench.variation import vary
 from hatp.common import Agent, Crew, Mode
 from hatp.model.cell import load_cell
 from hatp.planning.objective import Objective, ObjectiveKind
-from hatp.planning.plan import ProofStatus
+from hatp.planning.plan import Plan, ProofStatus
 from hatp.planning.problem import INITIAL, ModeOption, SchedulingProblem, TaskNode
 from hatp.planning.replan import Planner
 from hatp.planning.solvers._core import apart_first, compile_problem, evaluate, interchangeable
@@ -25,7 +25,7 @@ from hatp.planning.solvers.base import SolveOptions
 from hatp.planning.solvers.lanes import one_lane_bound, solve_lanes
 from hatp.planning.solvers.registry import get_solver
 from tests.conftest import EXAMPLES
-from tests.test_agents import OBJECTIVES, check_schedule, crew_problems
+from tests.test_agents import OBJECTIVES, _key, check_schedule, crew_problems
 
 LEX = Objective(ObjectiveKind.LEXICOGRAPHIC)
 
@@ -87,10 +87,15 @@ def test_the_search_of_a_crew_proves_enumerations_optimum(
     reference = get_solver("enumerate").solve(problem, options)
     assert reference.status is ProofStatus.OPTIMAL
     plan = solve_lanes(compile_problem(problem, objective), objective, time.perf_counter() + 60)
+    _assert_proven_optimum(problem, plan, reference)
+
+
+def _assert_proven_optimum(problem: SchedulingProblem, plan: Plan, reference: Plan) -> None:
+    """``plan`` is a valid schedule of ``problem``, proven, of ``reference``'s objective key."""
     assert plan.status is ProofStatus.OPTIMAL
     check_schedule(problem, plan)
     assert plan.terms is not None and reference.terms is not None
-    for got, want in zip(objective.key(plan.terms), objective.key(reference.terms), strict=True):
+    for got, want in zip(_key(plan), _key(reference), strict=True):
         assert math.isclose(got, want, abs_tol=1e-6)
 
 
@@ -268,10 +273,4 @@ def test_with_interchangeable_robots_both_symmetry_breaks_keep_the_optimum(
         solve_lanes(compile_problem(problem, objective), objective, time.perf_counter() + 60),
         get_solver("cpsat").solve(problem, SolveOptions(objective, 30.0, threads=1)),
     ):
-        assert plan.status is ProofStatus.OPTIMAL
-        check_schedule(problem, plan)
-        assert plan.terms is not None and reference.terms is not None
-        for got, want in zip(
-            objective.key(plan.terms), objective.key(reference.terms), strict=True
-        ):
-            assert math.isclose(got, want, abs_tol=1e-6)
+        _assert_proven_optimum(problem, plan, reference)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Any
 
 from hatp.errors import PlanningError
@@ -96,6 +97,11 @@ class Compiled:
     lanes_of: tuple[tuple[int, ...], ...]
     ready: tuple[float, ...]
     trans: tuple[tuple[dict[int, float], ...], ...]
+
+    @cached_property
+    def mode_code(self) -> dict[tuple[int, ...], int]:
+        """The mode code of each lane set that is a mode (see :attr:`lanes_of`)."""
+        return {lanes: m for m, lanes in enumerate(self.lanes_of)}
 
     @property
     def two_lane(self) -> bool:
@@ -265,8 +271,7 @@ def interchangeable(c: Compiled) -> tuple[tuple[int, ...], ...]:
 
 def relabelled(c: Compiled, relabel: dict[int, int], modes: Sequence[int]) -> list[int]:
     """``modes`` (mode codes) with each lane ``x`` in them replaced by ``relabel[x]``."""
-    code = {lanes: m for m, lanes in enumerate(c.lanes_of)}
-    return [code[tuple(sorted(relabel.get(x, x) for x in c.lanes_of[m]))] for m in modes]
+    return [c.mode_code[tuple(sorted(relabel.get(x, x) for x in c.lanes_of[m]))] for m in modes]
 
 
 def apart_first(c: Compiled, classes: Sequence[tuple[int, ...]], modes: Sequence[int]) -> list[int]:

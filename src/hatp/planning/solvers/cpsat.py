@@ -49,7 +49,6 @@ from hatp.planning.solvers._core import (
     compile_problem,
     interchangeable,
     make_plan,
-    within_effort,
 )
 from hatp.planning.solvers.base import Progress, ProgressCallback, SolveOptions, Solver
 from hatp.planning.solvers.greedy import greedy_schedule
@@ -333,22 +332,13 @@ class CpSatSolver(Solver):
             objective: on the effort), e.g. from the exact search. It is added as a constraint,
             so a solution that reaches it is proven optimal at once. Ignored for the weighted
             objective.
-        effort_optimum: For the lexicographic objective: the proven effort optimum (the hint
-            reaches it). The effort phase is skipped; only the makespan is minimised among the
-            plans of that effort.
     """
 
     name: ClassVar[str] = "cpsat"
 
-    def __init__(
-        self,
-        hint: Plan | None = None,
-        lower_bound: float | None = None,
-        effort_optimum: float | None = None,
-    ) -> None:
+    def __init__(self, hint: Plan | None = None, lower_bound: float | None = None) -> None:
         self.hint = hint
         self.lower_bound = lower_bound
-        self.effort_optimum = effort_optimum
         self._stopped = threading.Event()
         self._lock = threading.Lock()
         self._running: cp_model.CpSolver | None = None
@@ -375,9 +365,6 @@ class CpSatSolver(Solver):
         objective = options.objective
         if c.n == 0:
             return make_plan(c, [], [], objective, ProofStatus.OPTIMAL, None, {})
-        if objective.kind is ObjectiveKind.LEXICOGRAPHIC and self.effort_optimum is not None:
-            # options that cannot be in a plan of that effort leave the model
-            c = within_effort(c, self.effort_optimum)
         start = self._hint_order(c)
         if start is None:
             rules_until = time.perf_counter() + _HINT_SHARE * options.time_limit
@@ -401,15 +388,7 @@ class CpSatSolver(Solver):
             "circuits": sorted(a.value for a in mdl.arcs),
             "workers": max(1, options.threads or 1),
         }
-        if kind is ObjectiveKind.LEXICOGRAPHIC and self.effort_optimum is not None:
-            # the effort is proven elsewhere: the makespan among plans of that effort
-            best = round(self.effort_optimum * es)
-            mdl.model.add(mdl.effort <= best)
-            solver, status = self._run(mdl, mdl.makespan, options, deadline, "makespan", 1.0 / ts)
-            if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-                return self._fallback(c, start, objective, info, solver, status)
-            bound = best / es
-        elif kind is ObjectiveKind.LEXICOGRAPHIC:
+        if kind is ObjectiveKind.LEXICOGRAPHIC:
             solver, status = self._run(mdl, mdl.effort, options, deadline, "effort", 1.0 / es)
             if status not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 return self._fallback(c, start, objective, info, solver, status)

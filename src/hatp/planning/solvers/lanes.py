@@ -46,7 +46,7 @@ import itertools
 import math
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -124,15 +124,9 @@ def solve_lanes(
     c: Compiled,
     objective: Objective,
     deadline: float,
-    start: tuple[Sequence[int], Sequence[int]] | None = None,
-    effort_optimum: float | None = None,
     cancel: threading.Event | None = None,
 ) -> Plan:
-    """The exact search for any crew (see the module docstring); ``start``: an (order, mode
-    codes) pair to begin from when it beats the priority rules (another solver's plan);
-    ``effort_optimum``: for the lexicographic objective, the effort optimum when it is already
-    proven (its first phase is then skipped). A plan cut short by the deadline after that
-    phase says the optimum in its ``info["effort_optimum"]``. ``cancel``: set by another
+    """The exact search for any crew (see the module docstring); ``cancel``: set by another
     thread to stop the search as at its deadline.
 
     The lexicographic objective is searched in two phases, as :mod:`.exact` does: the effort
@@ -141,24 +135,16 @@ def solve_lanes(
     """
     key, order, modes, rule = greedy_schedule(c, objective, deadline)
     best: _Best = (key, tuple(order), tuple(modes))
-    if start is not None:
-        given = objective_key(objective, *evaluate(c, start[0], start[1]))
-        if better(given, key):
-            best, rule = (given, tuple(start[0]), tuple(start[1])), "given"
     stats = [0, 0]
-    e_star = effort_optimum
     try:
         if objective.kind is ObjectiveKind.LEXICOGRAPHIC:
-            if e_star is None:
-                effort = Objective(ObjectiveKind.EFFORT)
-                incumbent: _Best = ((best[0][0], 0.0), best[1], best[2])
-                _, eo, em = _search(
-                    _Space(c, effort, -math.inf), deadline, incumbent, stats, cancel
-                )
-                e_star, mk = evaluate(c, eo, em)
-                first: _Best = ((e_star, mk), eo, em)
-                if better(first[0], best[0]):
-                    best = first
+            effort = Objective(ObjectiveKind.EFFORT)
+            incumbent: _Best = ((best[0][0], 0.0), best[1], best[2])
+            _, eo, em = _search(_Space(c, effort, -math.inf), deadline, incumbent, stats, cancel)
+            e_star, mk = evaluate(c, eo, em)
+            first: _Best = ((e_star, mk), eo, em)
+            if better(first[0], best[0]):
+                best = first
             # no plan is below the proven optimum: the bound's effort (without transitions)
             # would stay below the incumbent's, and the makespans would never be compared
             c = within_effort(c, e_star)
@@ -166,11 +152,13 @@ def solve_lanes(
         else:
             best = _search(_Space(c, objective, -math.inf), deadline, best, stats, cancel)
     except _OutOfTime as out:
-        plan = _plan(c, objective, best, ProofStatus.FEASIBLE, out.bound, stats, rule)
-        if e_star is not None and objective.kind is ObjectiveKind.LEXICOGRAPHIC:
-            plan.info["effort_optimum"] = e_star
-        return plan
+        return _plan(c, objective, best, ProofStatus.FEASIBLE, out.bound, stats, rule)
     return _plan(c, objective, best, ProofStatus.OPTIMAL, None, stats, rule)
+
+
+_Ideal = tuple[list[tuple[int, tuple[int, ...]]], list[int], list[int]]
+"""Of an ideal: each task not done with a predecessor done, with those predecessors; the ready
+tasks; the lanes some task not yet ready may use."""
 
 
 class _Space:
@@ -193,7 +181,7 @@ class _Space:
         self.lanes = len(c.ready)
         self.full = (1 << c.n) - 1
         self.twins = _twins(c)
-        # the classes of interchangeable agents (lanes), and each lane set's mode code
+        # the classes of interchangeable agents (lanes)
         self.alike = interchangeable(c)
         # per task: the shortest time it keeps lanes busy (duration x agents), the lanes
         # every option of it uses, and its options' mode codes
@@ -208,7 +196,7 @@ class _Space:
         self.usable = [
             sorted({lane for o in opts for lane in c.lanes_of[o[0]]}) for opts in c.options
         ]
-        self.ideals: dict[int, tuple[list[tuple[int, tuple[int, ...]]], list[int], list[int]]] = {}
+        self.ideals: dict[int, _Ideal] = {}
 
     def root(self) -> _State:
         c = self.c
@@ -312,9 +300,8 @@ class _Space:
         s.modes = tuple(relabelled(self.c, relabel, s.modes))
         return s
 
-    def _ideal(self, done: int) -> tuple[list[tuple[int, tuple[int, ...]]], list[int], list[int]]:
-        """Of the ideal ``done``: each task not done with a predecessor done, with those
-        predecessors; the ready tasks; the lanes some task not yet ready may use."""
+    def _ideal(self, done: int) -> _Ideal:
+        """The :data:`_Ideal` of ``done``."""
         c = self.c
         rest = [k for k in range(c.n) if not done >> k & 1]
         waits = [
