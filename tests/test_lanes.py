@@ -274,3 +274,14 @@ def test_with_interchangeable_robots_both_symmetry_breaks_keep_the_optimum(
         get_solver("cpsat").solve(problem, SolveOptions(objective, 30.0, threads=1)),
     ):
         _assert_proven_optimum(problem, plan, reference)
+
+
+def test_auto_proves_a_crew_of_identical_robots_by_cpsat_beside_the_search() -> None:
+    # 18 tasks, most of which any of three identical robots may do: the crews' search needs
+    # a minute for its proof, CP-SAT (started beside it in auto's portfolio) a tenth of a second
+    problem = _robots_problem(2, 18)
+    objective = Objective(ObjectiveKind.MAKESPAN)
+    plan = get_solver("auto").solve(problem, SolveOptions(objective, 20.0))
+    assert plan.status is ProofStatus.OPTIMAL
+    assert plan.info["auto"] == ["exact", "cpsat"] and plan.info["cpsat"] == "optimal"
+    check_schedule(problem, plan)
