@@ -13,6 +13,7 @@ import pytest
 from hatp.bench.recognition import (
     STREAM_CONFIG,
     STREAM_TARGETS,
+    detection_windows,
     format_mean_sd,
     leave_one_subject_out,
     mean_sd,
@@ -109,6 +110,19 @@ def test_stream_benchmark_runs_every_seed_on_a_few_streams(tmp_path: Path) -> No
     md = path.with_suffix(".md").read_text()
     assert "seeds 0, 1" in md and "event F1" in md and "±" in md and "Machine load" in md
     assert "never on the held-out subjects" in md
+
+
+@needs("msrc12")
+def test_the_detector_learns_per_action_windows_as_train_streams_does() -> None:
+    from hatp.recognition.events import msrc12_streams
+    from hatp.recognition.train import PER_ACTION
+
+    streams = msrc12_streams()[:2]
+    ds = detection_windows(streams, seed=0)
+    gestures = int((ds.labels != ds.class_names.index("unknown")).sum())
+    actions = sum(len(s.actions) for s in streams)
+    # A window whose joints are mostly untracked is left out, so a few may be missing.
+    assert PER_ACTION > 1 and actions * (PER_ACTION - 1) < gestures <= actions * PER_ACTION
 
 
 @needs("msrc12")

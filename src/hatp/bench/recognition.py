@@ -183,7 +183,7 @@ STREAM_TARGETS = {"f1": 0.90, "median_latency_s": 0.5, "false_per_minute": 1.0}
 """Issue 14's targets for MSRC-12 continuous detection on held-out subjects."""
 STREAM_WINDOW_S = 2.0
 """Seconds the MSRC-12 detector classifies at once (the dataset's usual 60-frame window)."""
-# Short enough to train in a few minutes on one thread: a shorter input and few epochs.
+# Short enough to train in about 12 minutes on one thread: a shorter input and few epochs.
 STREAM_RECIPE = TrainConfig(
     epochs=6, batch_size=64, preprocess=PreprocessConfig(length=32), patience=3
 )
@@ -194,26 +194,28 @@ STREAM_BACKGROUND_MARGIN_S = 0.0
 # Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of 4 training subjects,
 # classified by a model trained on the other 16, the rule with the best event F1 among those
 # with at most 1 false event a minute (coordinate ascent from the recogniser's defaults over
-# DEFAULT_GRID). Validation F1 0.933 and 0.78 false events a minute, against 0.918 and 0.86 for
-# the rule before it, from a grid search not kept in the repository (smoothing 3, threshold
-# 0.6, release 0.4, refractory 0.6 s, margin 0, re-arm on a 0.1 dip or after 1.6 s).
+# DEFAULT_GRID). Validation F1 0.952 and 0.88 false events a minute, against 0.936 and 1.22 for
+# the rule tuned for the detector of one window per action (threshold 0.4, release 0.5,
+# margin 0.1, re-arm after 3 s; the other settings as now).
 STREAM_CONFIG = StreamConfig(
     smoothing=5,
-    threshold=0.4,
-    release=0.5,
+    threshold=0.5,
+    release=0.3,
     refractory_s=1.5,
-    margin=0.1,
+    margin=0.0,
     rearm_drop=0.1,
-    repeat_s=3.0,
+    repeat_s=1.6,
 )
 
 
 def detection_windows(streams: Sequence[LabelledStream], seed: int) -> SkeletonDataset:
-    """The MSRC-12 detector's training windows of ``streams``: one per action point of the 12
-    gestures, and ``unknown`` windows from their unlabelled time
+    """The MSRC-12 detector's training windows of ``streams``: :data:`~hatp.recognition.train.
+    PER_ACTION` per action point of the 12 gestures (as ``hatp train --streams`` cuts them), and
+    ``unknown`` windows from their unlabelled time
     (:func:`~hatp.recognition.events.training_windows` with the benchmarks' settings)."""
     from hatp.recognition.data import MSRC12_CLASSES
     from hatp.recognition.events import training_windows
+    from hatp.recognition.train import PER_ACTION
 
     windows: SkeletonDataset = training_windows(
         streams,
@@ -223,6 +225,7 @@ def detection_windows(streams: Sequence[LabelledStream], seed: int) -> SkeletonD
         seed=seed,
         background_every_s=STREAM_BACKGROUND_EVERY_S,
         margin_s=STREAM_BACKGROUND_MARGIN_S,
+        per_action=PER_ACTION,
     )
     return windows
 
@@ -264,7 +267,8 @@ def msrc12_detection(
 ) -> dict[str, Any]:
     """MSRC-12 continuous detection: train on two thirds of the subjects, detect on the rest.
 
-    The model learns the 12 gestures from one window per action point of the training streams
+    The model learns the 12 gestures from :data:`~hatp.recognition.train.PER_ACTION` windows per
+    action point of the training streams
     and an ``unknown`` class from their unlabelled time
     (:func:`~hatp.recognition.events.training_windows`); the streaming recogniser then runs over
     every stream of the held-out subjects (every third, as ``--split subject``), and its events
