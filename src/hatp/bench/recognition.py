@@ -209,9 +209,9 @@ STREAM_CONFIG = StreamConfig(
 
 
 def detection_windows(streams: Sequence[LabelledStream], seed: int) -> SkeletonDataset:
-    """The MSRC-12 detector's training windows of ``streams``: :data:`~hatp.recognition.train.
-    PER_ACTION` per action point of the 12 gestures (as ``hatp train --streams`` cuts them), and
-    ``unknown`` windows from their unlabelled time
+    """The MSRC-12 detector's training windows of ``streams``:
+    :data:`~hatp.recognition.train.PER_ACTION` per action point of the 12 gestures (as ``hatp
+    train --streams`` cuts them), and ``unknown`` windows from their unlabelled time
     (:func:`~hatp.recognition.events.training_windows` with the benchmarks' settings)."""
     from hatp.recognition.data import MSRC12_CLASSES
     from hatp.recognition.events import training_windows
@@ -268,8 +268,7 @@ def msrc12_detection(
     """MSRC-12 continuous detection: train on two thirds of the subjects, detect on the rest.
 
     The model learns the 12 gestures from :data:`~hatp.recognition.train.PER_ACTION` windows per
-    action point of the training streams
-    and an ``unknown`` class from their unlabelled time
+    action point of the training streams and an ``unknown`` class from their unlabelled time
     (:func:`~hatp.recognition.events.training_windows`); the streaming recogniser then runs over
     every stream of the held-out subjects (every third, as ``--split subject``), and its events
     are matched to the action points (:mod:`hatp.recognition.events`: within 1 s before to 1 s

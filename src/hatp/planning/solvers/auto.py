@@ -81,9 +81,9 @@ PORTFOLIO_DELAY = 0.05
 
 EXACT_SHARE = 0.3
 """Share of the budget the exact search gets before CP-SAT takes over, up to
-:data:`SMALL_TASKS` tasks (0.5 left
-CP-SAT too little of a 1 s budget on the hard hrc_alb n=20 sets; cell-sized plans are proven by
-the exact search within milliseconds, far below either share)."""
+:data:`SMALL_TASKS` tasks (0.5 left CP-SAT too little of a 1 s budget on the hard hrc_alb n=20
+sets; cell-sized plans are proven by the exact search within milliseconds, far below either
+share)."""
 
 EXACT_PROBE_SHARE = 0.15
 """Share it gets above :data:`PORTFOLIO_MAX_TASKS` tasks: enough for a proof at the root (common
