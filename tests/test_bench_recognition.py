@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from hatp.bench.recognition import (
     tune_stream_rule,
 )
 from hatp.recognition.data import skeleton_root
+from hatp.recognition.stream import StreamConfig
 from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
 
 
@@ -125,9 +127,15 @@ def test_the_detector_learns_per_action_windows_as_train_streams_does() -> None:
     assert PER_ACTION > 1 and actions * (PER_ACTION - 1) < gestures <= actions * PER_ACTION
 
 
+@pytest.fixture(scope="module")
+def stream_tuning(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tuning run on a tiny budget (one per module: both tests read it)."""
+    return tune_stream_rule(tmp_path_factory.mktemp("tuning"), time_limit_s=1.0, max_streams=3)
+
+
 @needs("msrc12")
-def test_the_rule_is_tuned_on_training_subjects_only(tmp_path: Path) -> None:
-    path = tune_stream_rule(tmp_path, time_limit_s=1.0, max_streams=3)
+def test_the_rule_is_tuned_on_training_subjects_only(stream_tuning: Path) -> None:
+    path = stream_tuning
     data = json.loads(path.read_text())
     held = {3, 6, 9, 12, 15, 18, 21, 24, 27, 30}
     assert data["tuning_subjects"] == [1, 8, 16, 23]
@@ -139,3 +147,27 @@ def test_the_rule_is_tuned_on_training_subjects_only(tmp_path: Path) -> None:
     assert isinstance(data["is_stream_config"], bool)
     md = path.with_suffix(".md").read_text()
     assert "Chosen:" in md and "coordinate ascent" in md and "--tune-streams" in md
+
+
+@needs("msrc12")
+def test_the_tuned_rule_is_never_worse_than_the_benchmarks_own(stream_tuning: Path) -> None:
+    # One search from the recogniser's defaults can stop at a local best below the rule the
+    # benchmark already uses; the search from that rule keeps the tuning from proposing worse.
+    data = json.loads(stream_tuning.read_text())
+    searches = data["searches"]
+    assert searches["benchmark"]["start"] == asdict(STREAM_CONFIG)
+    assert searches["defaults"]["start"] == asdict(StreamConfig(hop_s=STREAM_CONFIG.hop_s))
+    assert data["config"] == searches[data["chosen_search"]]["end"]
+    assert data["tried"] == searches["benchmark"]["tried"] + searches["defaults"]["tried"]
+
+    def ranked(figures: dict[str, Any]) -> tuple[bool, float, float]:
+        fpm = figures["false_events_per_minute"]
+        return (fpm <= STREAM_TARGETS["false_per_minute"], figures["overall"]["f1"], -fpm)
+
+    assert ranked(data["after"]) >= ranked(data["stream_config_here"])
+    for search in searches.values():
+        fpm = search["false_per_minute"]
+        end = (fpm <= STREAM_TARGETS["false_per_minute"], search["f1"], -fpm)
+        assert ranked(data["after"]) >= end
+    md = stream_tuning.with_suffix(".md").read_text()
+    assert "from the benchmark's rule: steps" in md and "from the recogniser's defaults" in md

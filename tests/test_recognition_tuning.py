@@ -130,6 +130,14 @@ def test_the_benchmarks_rule_is_given_by_the_options_the_tuner_prints() -> None:
     assert parsed.config() == STREAM_CONFIG
 
 
+def test_the_readme_prints_the_benchmarks_rule_where_it_says_so() -> None:
+    from hatp.bench.recognition import STREAM_CONFIG
+
+    readme = " ".join((Path(__file__).resolve().parents[1] / "README.md").read_text().split())
+    printed = readme.split("(the MSRC-12 benchmark's)")[0].rsplit("`use: ", 1)[1]
+    assert printed.strip().rstrip("`") == flags(STREAM_CONFIG)
+
+
 def test_evaluate_tune_prints_the_options_to_use(tmp_path: Path) -> None:
     out = tmp_path / "tuned.json"
     args = ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), "--tune"]

@@ -183,9 +183,10 @@ STREAM_TARGETS = {"f1": 0.90, "median_latency_s": 0.5, "false_per_minute": 1.0}
 """Issue 14's targets for MSRC-12 continuous detection on held-out subjects."""
 STREAM_WINDOW_S = 2.0
 """Seconds the MSRC-12 detector classifies at once (the dataset's usual 60-frame window)."""
-# Short enough to train in about 12 minutes on one thread: a shorter input and few epochs.
+# About 25 minutes on one thread: a shorter input, and 12 epochs (on a validation fold of the
+# training subjects, 6 epochs gave event F1 0.904, 10 gave 0.911 and 12 gave 0.917).
 STREAM_RECIPE = TrainConfig(
-    epochs=6, batch_size=64, preprocess=PreprocessConfig(length=32), patience=3
+    epochs=12, batch_size=64, preprocess=PreprocessConfig(length=32), patience=3
 )
 # Unknown windows right up to the matching windows (no margin): "wind it up" repeats 1.6-2.4 s
 # apart, which leaves no unlabelled time 0.25 s clear of them.
@@ -193,17 +194,17 @@ STREAM_BACKGROUND_EVERY_S = 1.0
 STREAM_BACKGROUND_MARGIN_S = 0.0
 # Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of 4 training subjects,
 # classified by a model trained on the other 16, the rule with the best event F1 among those
-# with at most 1 false event a minute (coordinate ascent from the recogniser's defaults over
-# DEFAULT_GRID). Validation F1 0.952 and 0.88 false events a minute, against 0.936 and 1.22 for
-# the rule tuned for the detector of one window per action (threshold 0.4, release 0.5,
-# margin 0.1, re-arm after 3 s; the other settings as now).
+# with at most 1 false event a minute (coordinate ascent over DEFAULT_GRID from the previous
+# rule and from the recogniser's defaults). Validation F1 0.954 and 0.68 false events a minute,
+# against 0.951 and 0.70 for the previous rule (release 0.3, re-arm drop 0.1), and 0.948 and
+# 0.30 where the search from the defaults ends.
 STREAM_CONFIG = StreamConfig(
     smoothing=5,
     threshold=0.5,
-    release=0.3,
+    release=0.5,
     refractory_s=1.5,
     margin=0.0,
-    rearm_drop=0.1,
+    rearm_drop=0.2,
     repeat_s=1.6,
 )
 
@@ -474,9 +475,12 @@ def tune_stream_rule(
 
     A detection model (:data:`STREAM_RECIPE`) is trained on the training subjects less
     :data:`STREAM_TUNING_SUBJECTS`, their streams are classified once, and the decision rule is
-    searched over :data:`~hatp.recognition.tuning.DEFAULT_GRID` from the recogniser's defaults
-    (:func:`~hatp.recognition.tuning.tune`). The result says whether it is
-    :data:`STREAM_CONFIG`, the rule the detection benchmark uses.
+    searched over :data:`~hatp.recognition.tuning.DEFAULT_GRID`
+    (:func:`~hatp.recognition.tuning.tune`) twice: from :data:`STREAM_CONFIG`, the rule the
+    detection benchmark uses, and from the recogniser's defaults. Coordinate ascent stops at a
+    local best, so one start can end below the other; the better end is chosen (on a tie, the
+    search from :data:`STREAM_CONFIG`, so the rule only moves for a gain). The result says
+    whether it is :data:`STREAM_CONFIG`.
 
     Args:
         out_dir: Results folder.
@@ -490,8 +494,7 @@ def tune_stream_rule(
     """
     from hatp.recognition.events import msrc12_streams
     from hatp.recognition.model import torch_threads
-    from hatp.recognition.tuning import DEFAULT_GRID, trace, tune
-    from hatp.recognition.tuning import report as tuning_report
+    from hatp.recognition.tuning import DEFAULT_GRID, rank, trace, tune
 
     load_start = _load()
     streams = msrc12_streams(root)
@@ -507,16 +510,19 @@ def tune_stream_rule(
         traces = [trace(model, s, StreamConfig(hop_s=STREAM_CONFIG.hop_s)) for s in check]
     trace_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    result = tune(
-        traces,
-        model.class_names,
-        StreamConfig(hop_s=STREAM_CONFIG.hop_s),
-        DEFAULT_GRID,
-        max_false_per_minute=STREAM_TARGETS["false_per_minute"],
-    )
+    cap = STREAM_TARGETS["false_per_minute"]
+    starts = {"benchmark": STREAM_CONFIG, "defaults": StreamConfig(hop_s=STREAM_CONFIG.hop_s)}
+    start_names = {"benchmark": "the benchmark's rule", "defaults": "the recogniser's defaults"}
+    searches = {
+        name: tune(traces, model.class_names, start, DEFAULT_GRID, max_false_per_minute=cap)
+        for name, start in starts.items()
+    }
     search_s = time.perf_counter() - t0
+    # max keeps the first of equals: the benchmark's start.
+    picked = max(searches, key=lambda name: rank(searches[name].report, cap))
+    result = searches[picked]
     # The benchmark's rule on the same streams, for comparison.
-    current = tuning_report(traces, model.class_names, STREAM_CONFIG)
+    current = searches["benchmark"].before
     chosen = asdict(result.config)
     data = {
         "seed": seed,
@@ -525,7 +531,20 @@ def tune_stream_rule(
         "tuning_streams": len(check),
         "train_windows": len(ds),
         "grid": {k: list(v) for k, v in DEFAULT_GRID.items()},
-        "tried": result.tried,
+        "tried": sum(r.tried for r in searches.values()),
+        "searches": {
+            name: {
+                "start": asdict(r.start),
+                "changes": [list(c) for c in r.changes],
+                "tried": r.tried,
+                "end": asdict(r.config),
+                # Rounded as the reports' figures are.
+                "f1": round(r.report.overall.f1, 4),
+                "false_per_minute": round(r.report.false_per_minute, 3),
+            }
+            for name, r in searches.items()
+        },
+        "chosen_search": picked,
         "changes": [list(c) for c in result.changes],
         "config": chosen,
         "is_stream_config": result.config == STREAM_CONFIG,
@@ -550,17 +569,23 @@ def tune_stream_rule(
             f"Model: trained on subjects {data['train_subjects']} (seed {seed}, "
             f"{len(ds)} windows, {STREAM_RECIPE.epochs} epochs at most); tuned on the {len(check)} "
             f"streams of subjects {sorted(tuning)} ({result.report.minutes:.1f} min), "
-            f"classified once ({trace_s:.0f} s), {result.tried} rules replayed "
+            f"classified once ({trace_s:.0f} s), {data['tried']} rules replayed "
             f"({search_s:.0f} s). Load at the start {load_start}, at the end {data['load_end']}.",
             "",
             "Search: coordinate ascent on event F1, among rules with at most "
-            f"{STREAM_TARGETS['false_per_minute']:g} false events a minute where any, from the "
-            "recogniser's defaults over "
+            f"{cap:g} false events a minute where any, over "
             + "; ".join(f"{k} {list(v)}" for k, v in DEFAULT_GRID.items())
-            + ".",
+            + "; from the benchmark's rule and from the recogniser's defaults, the better end "
+            "kept (on a tie, the benchmark's).",
             "",
-            "Steps: "
-            + (", ".join(f"{k} {v!r} (F1 {f:.3f})" for k, v, f in result.changes) or "none"),
+            *(
+                f"- from {start_names[name]}: steps "
+                + (", ".join(f"{k} {v!r} (F1 {f:.3f})" for k, v, f in r.changes) or "none")
+                + f"; ends at F1 {r.report.overall.f1:.3f}, "
+                f"{r.report.false_per_minute:.2f} false events a minute"
+                + (" (chosen)" if name == picked else "")
+                for name, r in searches.items()
+            ),
             "",
             f"Chosen: {_rule(chosen)}: {same}. The benchmark's rule on the same streams: "
             f"F1 {current.overall.f1:.3f}, {current.false_per_minute:.2f} false events a "

@@ -289,7 +289,7 @@ def recognition(
         bool,
         typer.Option(
             help="Also choose the MSRC-12 decision rule on training subjects' streams "
-            "(recognition_stream_tuning.*, first seed, about 12 minutes on one thread)."
+            "(recognition_stream_tuning.*, first seed, about 25 minutes on one thread)."
         ),
     ] = False,
     stream_epochs: Annotated[

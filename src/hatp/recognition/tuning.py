@@ -182,7 +182,9 @@ class Tuning:
         )
 
 
-def _key(r: EventReport, max_false_per_minute: float | None) -> tuple[bool, float, float]:
+def rank(r: EventReport, max_false_per_minute: float | None = None) -> tuple[bool, float, float]:
+    """How :func:`tune` orders rules' figures (greater is better): within the false-event budget
+    first (when there is one), then event F1, then fewer false events."""
     within = max_false_per_minute is None or r.false_per_minute <= max_false_per_minute
     return (within, round(r.overall.f1, 6), -r.false_per_minute)
 
@@ -232,7 +234,7 @@ def tune(
                 seen.add(candidate)
                 tried += 1
                 r = report(traces, class_names, candidate, rule)
-                if _key(r, max_false_per_minute) > _key(best, max_false_per_minute):
+                if rank(r, max_false_per_minute) > rank(best, max_false_per_minute):
                     best_cfg, best, moved = candidate, r, True
                     changes.append((knob, value, r.overall.f1))
         if not moved:
