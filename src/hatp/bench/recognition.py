@@ -183,8 +183,9 @@ STREAM_TARGETS = {"f1": 0.90, "median_latency_s": 0.5, "false_per_minute": 1.0}
 """Issue 14's targets for MSRC-12 continuous detection on held-out subjects."""
 STREAM_WINDOW_S = 2.0
 """Seconds the MSRC-12 detector classifies at once (the dataset's usual 60-frame window)."""
-# About 25 minutes on one thread: a shorter input, and 12 epochs (on a validation fold of the
-# training subjects, 6 epochs gave event F1 0.904, 10 gave 0.911 and 12 gave 0.917).
+# About 25 minutes on one thread: a shorter input, and 12 epochs (on a validation fold of 5
+# training subjects, with the previous rule, 6 epochs gave event F1 0.907, 10 gave 0.911 and
+# 12 gave 0.917).
 STREAM_RECIPE = TrainConfig(
     epochs=12, batch_size=64, preprocess=PreprocessConfig(length=32), patience=3
 )
