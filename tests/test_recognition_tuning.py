@@ -24,6 +24,7 @@ from hatp.recognition.tuning import (
     report,
     trace,
     tune,
+    tune_from,
 )
 
 runner = CliRunner()
@@ -97,6 +98,22 @@ def test_a_false_event_budget_wins_over_f1(model: GestureModel, stream: Labelled
     )
     assert strict.report.false_per_minute == 0.0
     assert free.report.overall.f1 >= strict.report.overall.f1
+
+
+def test_searching_from_several_starts_keeps_the_best_end(
+    model: GestureModel, stream: LabelledStream
+) -> None:
+    traces = [trace(model, stream)]
+    poor, good = StreamConfig(threshold=0.99), StreamConfig()
+    # No step (0 rounds): each search ends where it starts, so the choice alone is tested.
+    picked, searches = tune_from(traces, model.class_names, {"poor": poor, "good": good}, rounds=0)
+    assert searches["poor"].report.overall.f1 == 0.0 < searches["good"].report.overall.f1
+    assert picked == "good" and searches[picked].config == good
+    # Of equal ends, the first start is kept (the rule in use, where a caller puts it first).
+    picked, _ = tune_from(traces, model.class_names, {"a": good, "b": good}, rounds=0)
+    assert picked == "a"
+    with pytest.raises(ModelError, match="no configuration to start"):
+        tune_from(traces, model.class_names, {})
 
 
 def test_only_decision_settings_are_tuned(model: GestureModel, stream: LabelledStream) -> None:

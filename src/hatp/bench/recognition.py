@@ -495,7 +495,7 @@ def tune_stream_rule(
     """
     from hatp.recognition.events import msrc12_streams
     from hatp.recognition.model import torch_threads
-    from hatp.recognition.tuning import DEFAULT_GRID, rank, trace, tune
+    from hatp.recognition.tuning import DEFAULT_GRID, trace, tune_from
 
     load_start = _load()
     streams = msrc12_streams(root)
@@ -514,13 +514,9 @@ def tune_stream_rule(
     cap = STREAM_TARGETS["false_per_minute"]
     starts = {"benchmark": STREAM_CONFIG, "defaults": StreamConfig(hop_s=STREAM_CONFIG.hop_s)}
     start_names = {"benchmark": "the benchmark's rule", "defaults": "the recogniser's defaults"}
-    searches = {
-        name: tune(traces, model.class_names, start, DEFAULT_GRID, max_false_per_minute=cap)
-        for name, start in starts.items()
-    }
+    # The benchmark's rule first: of equal ends, it is kept.
+    picked, searches = tune_from(traces, model.class_names, starts, DEFAULT_GRID, cap)
     search_s = time.perf_counter() - t0
-    # max keeps the first of equals: the benchmark's start.
-    picked = max(searches, key=lambda name: rank(searches[name].report, cap))
     result = searches[picked]
     # The benchmark's rule on the same streams, for comparison.
     current = searches["benchmark"].before

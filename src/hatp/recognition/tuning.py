@@ -242,6 +242,40 @@ def tune(
     return Tuning(best_cfg, best, origin, first, tried, tuple(changes))
 
 
+def tune_from(
+    traces: Sequence[WindowTrace],
+    class_names: Sequence[str],
+    starts: Mapping[str, StreamConfig],
+    grid: Mapping[str, Sequence[Any]] = DEFAULT_GRID,
+    max_false_per_minute: float | None = None,
+    rounds: int = 3,
+) -> tuple[str, dict[str, Tuning]]:
+    """:func:`tune` from each of ``starts`` (name -> configuration): the name of the best end
+    (:func:`rank`; of equals, the first in ``starts``) and every search by name.
+
+    Coordinate ascent stops at a local best, so a search from one start can end below another
+    start; searching from the rule in use as well means the result is never worse than it.
+
+    Raises:
+        ModelError: No start, or as :func:`tune`.
+    """
+    if not starts:
+        raise ModelError(Issue("no configuration to start the search from"))
+    searches = {
+        name: tune(
+            traces,
+            class_names,
+            start,
+            grid,
+            rounds=rounds,
+            max_false_per_minute=max_false_per_minute,
+        )
+        for name, start in starts.items()
+    }
+    picked = max(searches, key=lambda n: rank(searches[n].report, max_false_per_minute))
+    return picked, searches
+
+
 def flags(config: StreamConfig) -> str:
     """The options of ``hatp recognise`` (and ``hatp evaluate``, the recogniser node,
     ``hatp up``) that give ``config``'s decision settings."""
