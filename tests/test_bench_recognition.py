@@ -160,14 +160,15 @@ def test_the_tuned_rule_is_never_worse_than_the_benchmarks_own(stream_tuning: Pa
     assert data["config"] == searches[data["chosen_search"]]["end"]
     assert data["tried"] == searches["benchmark"]["tried"] + searches["defaults"]["tried"]
 
-    def ranked(figures: dict[str, Any]) -> tuple[bool, float, float]:
-        fpm = figures["false_events_per_minute"]
-        return (fpm <= STREAM_TARGETS["false_per_minute"], figures["overall"]["f1"], -fpm)
+    def ranked(f1: float, fpm: float) -> tuple[bool, float, float]:
+        # tuning.rank's order, on the JSON's figures.
+        return (fpm <= STREAM_TARGETS["false_per_minute"], f1, -fpm)
 
-    assert ranked(data["after"]) >= ranked(data["stream_config_here"])
+    def of(figures: dict[str, Any]) -> tuple[bool, float, float]:
+        return ranked(figures["overall"]["f1"], figures["false_events_per_minute"])
+
+    assert of(data["after"]) >= of(data["stream_config_here"])
     for search in searches.values():
-        fpm = search["false_per_minute"]
-        end = (fpm <= STREAM_TARGETS["false_per_minute"], search["f1"], -fpm)
-        assert ranked(data["after"]) >= end
+        assert of(data["after"]) >= ranked(search["f1"], search["false_per_minute"])
     md = stream_tuning.with_suffix(".md").read_text()
     assert "from the benchmark's rule: steps" in md and "from the recogniser's defaults" in md
