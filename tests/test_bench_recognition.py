@@ -22,7 +22,9 @@ from hatp.bench.recognition import (
     run_stream_benchmark,
     stream_summary,
     tune_stream_rule,
+    tuning_folds,
 )
+from hatp.errors import ModelError
 from hatp.recognition.data import skeleton_root
 from hatp.recognition.stream import StreamConfig
 from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
@@ -127,10 +129,22 @@ def test_the_detector_learns_per_action_windows_as_train_streams_does() -> None:
     assert PER_ACTION > 1 and actions * (PER_ACTION - 1) < gestures <= actions * PER_ACTION
 
 
+def test_the_tuning_folds_spread_over_the_subjects_and_cover_each_once() -> None:
+    training = [s for s in range(1, 31) if s % 3]
+    parts = tuning_folds(training, 4)
+    assert parts[0] == (1, 7, 13, 19, 25) and parts[3] == (5, 11, 17, 23, 29)
+    assert sorted(s for p in parts for s in p) == training
+    assert tuning_folds([4, 2, 9], 3) == [(2,), (4,), (9,)]
+    for bad in (1, 4):
+        with pytest.raises(ModelError, match="folds must be 2 to 3"):
+            tuning_folds([4, 2, 9], bad)
+
+
 @pytest.fixture(scope="module")
 def stream_tuning(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tuning run on a tiny budget (one per module: both tests read it)."""
-    return tune_stream_rule(tmp_path_factory.mktemp("tuning"), time_limit_s=1.0, max_streams=3)
+    """A tuning run on a tiny budget (one per module: both tests read it): the benchmark's four
+    parts, one stream each to train on and one to classify."""
+    return tune_stream_rule(tmp_path_factory.mktemp("tuning"), time_limit_s=1.0, max_streams=1)
 
 
 @needs("msrc12")
@@ -138,11 +152,15 @@ def test_the_rule_is_tuned_on_training_subjects_only(stream_tuning: Path) -> Non
     path = stream_tuning
     data = json.loads(path.read_text())
     held = {3, 6, 9, 12, 15, 18, 21, 24, 27, 30}
-    assert data["tuning_subjects"] == [1, 8, 16, 23]
-    assert not held & set(data["train_subjects"]) and not {1, 8, 16, 23} & set(
-        data["train_subjects"]
-    )
-    assert data["tuning_streams"] == 3 and data["tried"] > 1
+    training = sorted(set(range(1, 31)) - held)
+    assert data["held_out_subjects"] == sorted(held) and data["tuning_subjects"] == training
+    parts = data["folds"]
+    assert len(parts) == 4 and sorted(s for f in parts for s in f["subjects"]) == training
+    for f in parts:
+        # Each part is classified by a model that saw neither it nor a held-out subject.
+        assert f["train_subjects"] and set(f["train_subjects"]) <= set(training)
+        assert not set(f["train_subjects"]) & (held | set(f["subjects"]))
+    assert data["tuning_streams"] == sum(f["streams"] for f in parts) == 4 and data["tried"] > 1
     assert data["after"]["overall"]["f1"] >= data["before"]["overall"]["f1"]
     assert isinstance(data["is_stream_config"], bool)
     md = path.with_suffix(".md").read_text()

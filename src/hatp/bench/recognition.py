@@ -193,19 +193,20 @@ STREAM_RECIPE = TrainConfig(
 # apart, which leaves no unlabelled time 0.25 s clear of them.
 STREAM_BACKGROUND_EVERY_S = 1.0
 STREAM_BACKGROUND_MARGIN_S = 0.0
-# Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of 4 training subjects,
-# classified by a model trained on the other 16, the rule with the best event F1 among those
-# with at most 1 false event a minute (coordinate ascent over DEFAULT_GRID from the previous
-# rule and from the recogniser's defaults). Validation F1 0.954 and 0.68 false events a minute,
-# against 0.951 and 0.70 for the previous rule (release 0.3, re-arm drop 0.1), and 0.948 and
-# 0.30 where the search from the defaults ends.
+# Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of all 20 training
+# subjects, each classified by a model trained on the other 15 (4 parts), the rule with the best
+# event F1 among those with at most 1 false event a minute (coordinate ascent over DEFAULT_GRID
+# from the previous rule and from the recogniser's defaults). Validation F1 0.925 and 0.82
+# false events a minute, against 0.921 and 0.74 for the previous rule (threshold 0.5, release
+# 0.5, refractory 1.5 s, margin 0, re-arm drop 0.2, chosen on 4 subjects), and 0.919 and 0.73
+# where the search from the defaults ends.
 STREAM_CONFIG = StreamConfig(
     smoothing=5,
-    threshold=0.5,
-    release=0.5,
-    refractory_s=1.5,
-    margin=0.0,
-    rearm_drop=0.2,
+    threshold=0.4,
+    release=0.2,
+    refractory_s=0.3,
+    margin=0.1,
+    rearm_drop=0.1,
     repeat_s=1.6,
 )
 
@@ -449,19 +450,33 @@ def stream_markdown(r: dict[str, Any]) -> str:
 
 
 STREAM_TUNING = (
-    "chosen on the streams of 4 of the 20 training subjects (1, 8, 16, 23) with a model trained "
-    "on the other 16, never on the held-out subjects: the best event F1 with at most 1 false "
-    "event a minute (`hatp bench recognition --tune-streams`, recognition_stream_tuning.md). "
-    'Those 4 repeat "wind it up" 2.1-2.9 s apart (10th-90th percentile); 4 held-out subjects '
-    "(12, 18, 27, 30) repeat it 0.8-1.1 s apart (median per stream), faster than the rule "
-    "re-arms: most of its misses"
+    "chosen on the streams of the 20 training subjects, never on the held-out subjects: each of "
+    "4 parts classified by a model trained on the other 15, the best event F1 with at most 1 "
+    "false event a minute over all of them (`hatp bench recognition --tune-streams`, "
+    "recognition_stream_tuning.md)"
 )
 """How :data:`STREAM_CONFIG` was chosen, for the markdown."""
 
 
-STREAM_TUNING_SUBJECTS = (1, 8, 16, 23)
-"""Training subjects whose streams :func:`tune_stream_rule` tunes on (a model trained on the
-other training subjects classifies them)."""
+STREAM_TUNING_FOLDS = 4
+"""Parts of the training subjects (every fourth, in sorted order) that :func:`tune_stream_rule`
+classifies in turn, each with a model trained on the other training subjects: the rule is tuned
+on the streams of all of them, none classified by a model that saw its subject."""
+
+
+def tuning_folds(subjects: Sequence[int], folds: int) -> list[tuple[int, ...]]:
+    """``subjects`` in ``folds`` parts: every ``folds``-th in sorted order, so each part spreads
+    over the id range.
+
+    Raises:
+        ModelError: Fewer than two parts, or more parts than subjects.
+    """
+    ordered = sorted(subjects)
+    if not 2 <= folds <= len(ordered):
+        raise ModelError(
+            f"folds must be 2 to {len(ordered)} (one subject each at most), got {folds}"
+        )
+    return [tuple(ordered[k::folds]) for k in range(folds)]
 
 
 def tune_stream_rule(
@@ -470,13 +485,15 @@ def tune_stream_rule(
     time_limit_s: float | None = None,
     root: Path | None = None,
     max_streams: int | None = None,
+    folds: int = STREAM_TUNING_FOLDS,
 ) -> Path:
     """Choose the MSRC-12 decision rule without the held-out subjects; writes
     ``recognition_stream_tuning.{json,md}``.
 
-    A detection model (:data:`STREAM_RECIPE`) is trained on the training subjects less
-    :data:`STREAM_TUNING_SUBJECTS`, their streams are classified once, and the decision rule is
-    searched over :data:`~hatp.recognition.tuning.DEFAULT_GRID`
+    The training subjects are cut into ``folds`` parts (:func:`tuning_folds`). For each part a
+    detection model (:data:`STREAM_RECIPE`) is trained on the other training subjects and
+    classifies the part's streams once; the decision rule is then searched on all those streams
+    together over :data:`~hatp.recognition.tuning.DEFAULT_GRID`
     (:func:`~hatp.recognition.tuning.tune`) twice: from :data:`STREAM_CONFIG`, the rule the
     detection benchmark uses, and from the recogniser's defaults. Coordinate ascent stops at a
     local best, so one start can end below the other; the better end is chosen (on a tie, the
@@ -489,33 +506,51 @@ def tune_stream_rule(
         time_limit_s: Seconds the training may take.
         root: Skeleton dataset root (default the shared folder).
         max_streams: Train and tune on only the first this many streams of each part (tests).
+        folds: Parts of the training subjects (one model trained per part).
 
     Raises:
-        ModelError: The dataset is absent.
+        ModelError: The dataset is absent, or ``folds`` does not fit the subjects.
     """
     from hatp.recognition.events import msrc12_streams
     from hatp.recognition.model import torch_threads
-    from hatp.recognition.tuning import DEFAULT_GRID, trace, tune_from
+    from hatp.recognition.tuning import DEFAULT_GRID, WindowTrace, trace, tune_from
 
     load_start = _load()
     streams = msrc12_streams(root)
     subjects = sorted({s.subject for s in streams})
     held = set(subjects[2::3])
-    tuning = set(STREAM_TUNING_SUBJECTS) & set(subjects)
-    fit = [s for s in streams if s.subject not in held | tuning][:max_streams]
-    check = [s for s in streams if s.subject in tuning][:max_streams]
-    ds = detection_windows(fit, seed)
-    model = _train_detector(ds, seed, 1, None, time_limit_s).model
-    t0 = time.perf_counter()
-    with torch_threads(1):
-        traces = [trace(model, s, StreamConfig(hop_s=STREAM_CONFIG.hop_s)) for s in check]
-    trace_s = time.perf_counter() - t0
+    training = [s for s in subjects if s not in held]
+    traces: list[WindowTrace] = []
+    parts: list[dict[str, Any]] = []
+    class_names: tuple[str, ...] = ()
+    for part in tuning_folds(training, folds):
+        others = set(training) - set(part)
+        fit = [s for s in streams if s.subject in others][:max_streams]
+        check = [s for s in streams if s.subject in part][:max_streams]
+        ds = detection_windows(fit, seed)
+        t0 = time.perf_counter()
+        model = _train_detector(ds, seed, 1, None, time_limit_s).model
+        train_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        with torch_threads(1):
+            traces += [trace(model, s, StreamConfig(hop_s=STREAM_CONFIG.hop_s)) for s in check]
+        class_names = model.class_names
+        parts.append(
+            {
+                "subjects": list(part),
+                "train_subjects": sorted({s.subject for s in fit}),
+                "train_windows": len(ds),
+                "streams": len(check),
+                "train_seconds": round(train_s, 1),
+                "trace_seconds": round(time.perf_counter() - t0, 1),
+            }
+        )
     t0 = time.perf_counter()
     cap = STREAM_TARGETS["false_per_minute"]
     starts = {"benchmark": STREAM_CONFIG, "defaults": StreamConfig(hop_s=STREAM_CONFIG.hop_s)}
     start_names = {"benchmark": "the benchmark's rule", "defaults": "the recogniser's defaults"}
     # The benchmark's rule first: of equal ends, it is kept.
-    picked, searches = tune_from(traces, model.class_names, starts, DEFAULT_GRID, cap)
+    picked, searches = tune_from(traces, class_names, starts, DEFAULT_GRID, cap)
     search_s = time.perf_counter() - t0
     result = searches[picked]
     # The benchmark's rule on the same streams, for comparison.
@@ -523,10 +558,10 @@ def tune_stream_rule(
     chosen = asdict(result.config)
     data = {
         "seed": seed,
-        "train_subjects": sorted({s.subject for s in fit}),
-        "tuning_subjects": sorted(tuning),
-        "tuning_streams": len(check),
-        "train_windows": len(ds),
+        "held_out_subjects": sorted(held),
+        "tuning_subjects": training,
+        "tuning_streams": len(traces),
+        "folds": parts,
         "grid": {k: list(v) for k, v in DEFAULT_GRID.items()},
         "tried": sum(r.tried for r in searches.values()),
         "searches": {
@@ -549,7 +584,6 @@ def tune_stream_rule(
         "after": result.report.as_dict(),
         "max_false_per_minute": STREAM_TARGETS["false_per_minute"],
         "stream_config_here": current.as_dict(),
-        "trace_seconds": round(trace_s, 1),
         "search_seconds": round(search_s, 1),
         "load_start": load_start,
         "load_end": _load(),
@@ -563,11 +597,22 @@ def tune_stream_rule(
         [
             "# MSRC-12: choosing the streaming decision rule (no held-out subject)",
             "",
-            f"Model: trained on subjects {data['train_subjects']} (seed {seed}, "
-            f"{len(ds)} windows, {STREAM_RECIPE.epochs} epochs at most); tuned on the {len(check)} "
-            f"streams of subjects {sorted(tuning)} ({result.report.minutes:.1f} min), "
-            f"classified once ({trace_s:.0f} s), {data['tried']} rules replayed "
-            f"({search_s:.0f} s). Load at the start {load_start}, at the end {data['load_end']}.",
+            f"Tuned on the {len(traces)} streams of the {len(training)} training subjects "
+            f"({result.report.minutes:.1f} min; the held-out subjects {sorted(held)} are not "
+            f"used). They are cut into {folds} parts; each part's streams are classified once "
+            "by a model trained on the other training subjects "
+            f"(seed {seed}, {STREAM_RECIPE.epochs} epochs at most), so no stream is classified "
+            f"by a model that saw its subject. {data['tried']} rules replayed ({search_s:.0f} "
+            f"s). Load at the start {load_start}, at the end {data['load_end']}.",
+            "",
+            "| part | subjects | model trained on | windows | streams | train s | classify s |",
+            "|---|---|---|---|---|---|---|",
+            *(
+                f"| {k + 1} | {', '.join(map(str, f['subjects']))} | "
+                f"{len(f['train_subjects'])} subjects | {f['train_windows']} | {f['streams']} | "
+                f"{f['train_seconds']:.0f} | {f['trace_seconds']:.0f} |"
+                for k, f in enumerate(parts)
+            ),
             "",
             "Search: coordinate ascent on event F1, among rules with at most "
             f"{cap:g} false events a minute where any, over "

@@ -288,8 +288,9 @@ def recognition(
     tune_streams: Annotated[
         bool,
         typer.Option(
-            help="Also choose the MSRC-12 decision rule on training subjects' streams "
-            "(recognition_stream_tuning.*, first seed, about 25 minutes on one thread)."
+            help="Also choose the MSRC-12 decision rule on the training subjects' streams, "
+            "each part classified by a model trained on the others (recognition_stream_tuning.*, "
+            "first seed, four models: about 80 minutes on one thread)."
         ),
     ] = False,
     stream_epochs: Annotated[
