@@ -520,6 +520,9 @@ def tune_stream_rule(
     subjects = sorted({s.subject for s in streams})
     held = set(subjects[2::3])
     training = [s for s in subjects if s not in held]
+    # The recogniser's defaults at the benchmark's hop: how streams are classified (the window
+    # settings), and the second start of the search.
+    defaults = StreamConfig(hop_s=STREAM_CONFIG.hop_s)
     traces: list[WindowTrace] = []
     parts: list[dict[str, Any]] = []
     class_names: tuple[str, ...] = ()
@@ -533,7 +536,7 @@ def tune_stream_rule(
         train_s = time.perf_counter() - t0
         t0 = time.perf_counter()
         with torch_threads(1):
-            traces += [trace(model, s, StreamConfig(hop_s=STREAM_CONFIG.hop_s)) for s in check]
+            traces += [trace(model, s, defaults) for s in check]
         class_names = model.class_names
         parts.append(
             {
@@ -547,7 +550,7 @@ def tune_stream_rule(
         )
     t0 = time.perf_counter()
     cap = STREAM_TARGETS["false_per_minute"]
-    starts = {"benchmark": STREAM_CONFIG, "defaults": StreamConfig(hop_s=STREAM_CONFIG.hop_s)}
+    starts = {"benchmark": STREAM_CONFIG, "defaults": defaults}
     start_names = {"benchmark": "the benchmark's rule", "defaults": "the recogniser's defaults"}
     # The benchmark's rule first: of equal ends, it is kept.
     picked, searches = tune_from(traces, class_names, starts, DEFAULT_GRID, cap)
