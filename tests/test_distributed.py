@@ -296,12 +296,15 @@ def test_a_node_signalled_again_while_it_stops_still_exits_0() -> None:
 def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     tmp_path: Path,
 ) -> None:
-    from hatp.recognition.model import DRAPING_MODEL
+    from hatp.recognition.model import DRAPING_MODEL, GestureModel
 
     stream = DRAPING / "skeletons" / "synthetic_stream.npz"
-    # The user's model reaches the recogniser node (here a copy of the shipped one).
+    # The user's model reaches the recogniser node (here the shipped one), and so does the rule
+    # its file carries (as hatp evaluate --tune --out stores it), with no option given.
     model = tmp_path / "my-model.pt"
-    model.write_bytes(DRAPING_MODEL.read_bytes())
+    mine = GestureModel.load(DRAPING_MODEL)
+    mine.info["stream"] = {"threshold": 0.55, "refractory_s": 1.0}
+    mine.save(model)
     cmd = [sys.executable, "-m", "hatp.cli", "up", str(DRAPING), "--skeletons", str(stream)]
     cmd += ["--speed", str(SPEED), "--no-live", "--gantt", str(tmp_path / "gantt.png")]
     cmd += ["--model", str(model)]
@@ -316,6 +319,8 @@ def test_hatp_up_runs_the_cell_distributed_with_gestures_from_the_pose_stream(
     # Inference on one thread, as the node sets it.
     assert "(1 torch thread)" in recogniser
     assert f"model {model}" in recogniser
+    assert "decision rule: the model's rule: --threshold 0.55 --smoothing 3" in recogniser
+    assert "--refractory 1 " in recogniser
     assert "frames sent" in (logs / "pose.log").read_text()
     served = (logs / "sim-cell.log").read_text()
     assert "executions served" in served and " 0 executions" not in served

@@ -143,20 +143,21 @@ def test_recognise_options_reach_the_recogniser_and_a_hopeless_stream_is_explain
 def test_stream_option_defaults_are_the_recognisers() -> None:
     from dataclasses import fields
 
-    from hatp.cli.recognition import StreamOptions
-    from hatp.recognition.stream import StreamConfig
+    from hatp.cli.recognition import CONFIG_NAMES, STREAM_DEFAULTS, StreamOptions
+    from hatp.recognition.stream import SETTINGS, StreamConfig
 
     config, options = StreamConfig(), StreamOptions()
-    assert options.config() == config
-    names = {
-        "window": "window_s",
-        "hop": "hop_s",
-        "max_gap": "max_gap_s",
-        "repeat": "repeat_s",
-        "refractory": "refractory_s",
-    }
-    for f in fields(StreamOptions):
-        assert getattr(options, f.name) == getattr(config, names.get(f.name, f.name))
+    assert options.config() == config and options.given() == {} and options.args() == []
+    assert set(STREAM_DEFAULTS) == {f.name for f in fields(StreamOptions)}
+    assert {CONFIG_NAMES.get(n, n) for n in STREAM_DEFAULTS} == set(SETTINGS)
+    for name, value in STREAM_DEFAULTS.items():
+        assert value == getattr(config, CONFIG_NAMES.get(name, name))
+    # The help names the defaults, and 0 turns the optional re-arming rules off.
+    result = runner.invoke(app, ["recognise", "--help"], env={"COLUMNS": "400"})
+    assert "default: the model's, else 0.6)" in result.output
+    assert "0: never; default: the model's, else off" in result.output
+    off = StreamOptions(rearm_drop=0, repeat=0, threshold=0.7)
+    assert off.given() == {"rearm_drop": None, "repeat_s": None, "threshold": 0.7}
 
 
 def test_train_and_evaluate_print_the_per_class_table_and_confusion_matrix(

@@ -114,7 +114,8 @@ def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
     assert cmd[cmd.index("--threshold") + 1] == "0.8"
     # What the recogniser node is given, it takes (its options parse).
     default = node_command("recogniser", cell, "tcp/127.0.0.1:7447", UpOptions())
-    assert "--window" not in default and "--hop" in default
+    # Nothing given: the node takes the model's rule or the defaults itself.
+    assert not {"--window", "--hop", "--threshold"} & set(default)
     from typer.main import get_command
 
     recogniser = get_command(app).commands["node"].commands["recogniser"]  # type: ignore[attr-defined]
@@ -122,4 +123,4 @@ def test_hatp_up_gives_its_stream_options_to_the_recogniser_node() -> None:
     assert ctx.params["window"] == 3.0 and ctx.params["threshold"] == 0.8
     assert ctx.params["rearm_drop"] == 0.1 and ctx.params["repeat"] == 1.6
     assert ctx.params["smoothing"] == 5 and ctx.params["refractory"] == 0.6
-    assert ctx.params["margin"] == 0.1 and ctx.params["release"] == StreamOptions.release
+    assert ctx.params["margin"] == 0.1 and ctx.params["release"] is None

@@ -557,17 +557,17 @@ def recogniser(
         Path | None, typer.Option(help="Gesture model (default: the shipped one).")
     ] = None,
     threads: InferenceThreadsOpt = 1,
-    window: WindowOpt = StreamOptions.window,
-    hop: HopOpt = StreamOptions.hop,
-    threshold: ThresholdOpt = StreamOptions.threshold,
-    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
-    max_gap: MaxGapOpt = StreamOptions.max_gap,
-    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
-    repeat: RepeatOpt = StreamOptions.repeat,
-    smoothing: SmoothingOpt = StreamOptions.smoothing,
-    release: ReleaseOpt = StreamOptions.release,
-    refractory: RefractoryOpt = StreamOptions.refractory,
-    margin: MarginOpt = StreamOptions.margin,
+    window: WindowOpt = None,
+    hop: HopOpt = None,
+    threshold: ThresholdOpt = None,
+    min_coverage: MinCoverageOpt = None,
+    max_gap: MaxGapOpt = None,
+    rearm_drop: RearmDropOpt = None,
+    repeat: RepeatOpt = None,
+    smoothing: SmoothingOpt = None,
+    release: ReleaseOpt = None,
+    refractory: RefractoryOpt = None,
+    margin: MarginOpt = None,
     ros2_topic: Annotated[
         str | None,
         typer.Option(
@@ -628,7 +628,8 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     from hatp.model.cell import load_cell
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
-    from hatp.recognition.stream import StreamingRecogniser
+    from hatp.recognition.stream import StreamingRecogniser, rule_origin
+    from hatp.recognition.tuning import flags
     from hatp.transport.bus import Bus
 
     torch.set_num_threads(options.threads)
@@ -647,7 +648,15 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
         bus_config = options.endpoints.config("recogniser", keys)
     model_path = options.model or DRAPING_MODEL
     gesture_model = GestureModel.load(model_path)
-    stream_config = options.stream.config()
+    stream_config = options.stream.config(gesture_model)
+    origin = rule_origin(gesture_model)
+    if origin is not None:
+        # Which rule the node runs with is in its log (hatp up passes on only options given).
+        console.print(
+            f"recogniser: decision rule: {origin}: {flags(stream_config)}",
+            highlight=False,
+            soft_wrap=True,
+        )
     # A model without a window and no --window: refused here, before the node starts.
     StreamingRecogniser(gesture_model, stream_config)
 
@@ -1052,16 +1061,16 @@ def up(
     ] = None,
     threads: ThreadsOpt = DEFAULT_THREADS,
     window: WindowOpt = None,
-    hop: HopOpt = StreamOptions.hop,
-    threshold: ThresholdOpt = StreamOptions.threshold,
-    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
-    max_gap: MaxGapOpt = StreamOptions.max_gap,
-    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
-    repeat: RepeatOpt = StreamOptions.repeat,
-    smoothing: SmoothingOpt = StreamOptions.smoothing,
-    release: ReleaseOpt = StreamOptions.release,
-    refractory: RefractoryOpt = StreamOptions.refractory,
-    margin: MarginOpt = StreamOptions.margin,
+    hop: HopOpt = None,
+    threshold: ThresholdOpt = None,
+    min_coverage: MinCoverageOpt = None,
+    max_gap: MaxGapOpt = None,
+    rearm_drop: RearmDropOpt = None,
+    repeat: RepeatOpt = None,
+    smoothing: SmoothingOpt = None,
+    release: ReleaseOpt = None,
+    refractory: RefractoryOpt = None,
+    margin: MarginOpt = None,
     model: Annotated[
         Path | None, typer.Option(help="The recogniser's gesture model (default: the shipped one).")
     ] = None,

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -25,22 +25,51 @@ LONG_STREAM_FRAMES = 9_000
 """Progress is printed every this many frames (5 minutes at 30 fps)."""
 
 
+STREAM_DEFAULTS: dict[str, float | int | None] = {
+    "window": None,
+    "hop": 0.2,
+    "threshold": 0.6,
+    "min_coverage": 0.6,
+    "max_gap": 0.5,
+    "rearm_drop": None,
+    "repeat": None,
+    "smoothing": 3,
+    "release": 0.3,
+    "refractory": 1.5,
+    "margin": 0.0,
+}
+""":class:`hatp.recognition.stream.StreamConfig`'s defaults by option name, repeated here so that
+the commands' help needs no torch (a test holds them equal)."""
+
+CONFIG_NAMES = {
+    "window": "window_s",
+    "hop": "hop_s",
+    "max_gap": "max_gap_s",
+    "repeat": "repeat_s",
+    "refractory": "refractory_s",
+}
+"""Option names whose ``StreamConfig`` field is named otherwise."""
+
+_OFF_AT_ZERO = ("rearm_drop", "repeat")
+
+
 @dataclass(frozen=True)
 class StreamOptions:
-    """The streaming recogniser's settings a user gives (``hatp recognise``, ``hatp node
-    recogniser``); the defaults are :class:`hatp.recognition.stream.StreamConfig`'s, repeated
-    here so that the commands' help needs no torch (a test holds them equal).
+    """The streaming recogniser's settings a user gives (``hatp recognise``, ``hatp evaluate``,
+    ``hatp node recogniser``, ``hatp up``); ``None``: not given, so the model's own (a rule
+    stored in its file by ``hatp evaluate --tune --out``), else the default
+    (:data:`STREAM_DEFAULTS`).
 
     Attributes:
-        window: Seconds classified at once; ``None``: the model's training window.
+        window: Seconds classified at once (default: the model's training window).
         hop: Seconds between two classifications.
         threshold: Smoothed probability a gesture needs to fire.
         min_coverage: Share of a window its frames must cover.
         max_gap: Longest gap between two frames that still counts as covered, seconds.
         rearm_drop: A gesture that fired fires again after its probability dipped this far
-            (and rose again); ``None``: only after it fell below the release level.
+            (and rose again); 0: only after it fell below the release level.
         repeat: A gesture that fired may fire again this many seconds later (a cyclic gesture
-            repeated without a dip); ``None``: never while it stays high.
+            repeated without a dip); 0: never while it stays high.
         smoothing: Consecutive windows whose probabilities are averaged.
         release: A gesture that fired fires again once it fell below this.
         refractory: Seconds after an event during which no other event fires.
@@ -48,109 +77,137 @@ class StreamOptions:
     """
 
     window: float | None = None
-    hop: float = 0.2
-    threshold: float = 0.6
-    min_coverage: float = 0.6
-    max_gap: float = 0.5
+    hop: float | None = None
+    threshold: float | None = None
+    min_coverage: float | None = None
+    max_gap: float | None = None
     rearm_drop: float | None = None
     repeat: float | None = None
-    smoothing: int = 3
-    release: float = 0.3
-    refractory: float = 1.5
-    margin: float = 0.0
+    smoothing: int | None = None
+    release: float | None = None
+    refractory: float | None = None
+    margin: float | None = None
+
+    def given(self) -> dict[str, Any]:
+        """The settings given, by ``StreamConfig`` name (``rearm_drop`` or ``repeat`` 0: off)."""
+        out: dict[str, Any] = {}
+        for name in STREAM_DEFAULTS:
+            value = getattr(self, name)
+            if value is not None:
+                off = name in _OFF_AT_ZERO and value == 0
+                out[CONFIG_NAMES.get(name, name)] = None if off else value
+        return out
 
     def args(self) -> list[str]:
-        """These settings as ``hatp node recogniser`` options (what ``hatp up`` passes on)."""
-        optional = [
-            (flag, repr(value))
-            for flag, value in (
-                ("--window", self.window),
-                ("--rearm-drop", self.rearm_drop),
-                ("--repeat", self.repeat),
-            )
-            if value is not None
-        ]
+        """The settings given as ``hatp node recogniser`` options (what ``hatp up`` passes on;
+        the others the node takes from the model, as here)."""
         return [
-            *(part for pair in optional for part in pair),
-            "--hop", repr(self.hop),
-            "--threshold", repr(self.threshold),
-            "--min-coverage", repr(self.min_coverage),
-            "--max-gap", repr(self.max_gap),
-            "--smoothing", repr(self.smoothing),
-            "--release", repr(self.release),
-            "--refractory", repr(self.refractory),
-            "--margin", repr(self.margin),
-        ]  # fmt: skip
+            part
+            for name in STREAM_DEFAULTS
+            if getattr(self, name) is not None
+            for part in (f"--{name.replace('_', '-')}", repr(getattr(self, name)))
+        ]
 
-    def config(self) -> StreamConfig:
-        """The recogniser's configuration (imports torch)."""
-        from hatp.recognition.stream import StreamConfig
+    def config(self, model: GestureModel | None = None) -> StreamConfig:
+        """The recogniser's configuration: the settings given over ``model``'s own
+        (:func:`hatp.recognition.stream.configured`), or over the defaults (imports torch).
 
-        return StreamConfig(
-            window_s=self.window,
-            hop_s=self.hop,
-            threshold=self.threshold,
-            min_coverage=self.min_coverage,
-            max_gap_s=self.max_gap,
-            rearm_drop=self.rearm_drop,
-            repeat_s=self.repeat,
-            smoothing=self.smoothing,
-            release=self.release,
-            refractory_s=self.refractory,
-            margin=self.margin,
-        )
+        Raises:
+            ModelError: A value out of range.
+        """
+        from hatp.recognition.stream import StreamConfig, configured
+
+        if model is None:
+            return StreamConfig(**self.given())
+        return configured(model, self.given())
+
+
+def _default(name: str) -> str:
+    """How an option's help names its default."""
+    value = STREAM_DEFAULTS[name]
+    fallback = "off" if value is None else f"{value:g}"
+    return f"default: the model's, else {fallback}"
 
 
 WindowOpt = Annotated[
     float | None,
-    typer.Option(min=0.05, help="Seconds classified at once (default: the model's window)."),
-]
-HopOpt = Annotated[float, typer.Option(min=0.001, help="Seconds between two classifications.")]
-ThresholdOpt = Annotated[float, typer.Option(min=0.0, help="Confidence a gesture needs to fire.")]
-MinCoverageOpt = Annotated[
-    float,
     typer.Option(
-        min=0.0, max=1.0, help="Share of a window its frames must cover to be classified."
+        min=0.05,
+        help="Seconds classified at once (default: the model's rule, else its training window).",
+    ),
+]
+HopOpt = Annotated[
+    float | None,
+    typer.Option(min=0.001, help=f"Seconds between two classifications ({_default('hop')})."),
+]
+ThresholdOpt = Annotated[
+    float | None,
+    typer.Option(min=0.0, help=f"Confidence a gesture needs to fire ({_default('threshold')})."),
+]
+MinCoverageOpt = Annotated[
+    float | None,
+    typer.Option(
+        min=0.0,
+        max=1.0,
+        help="Share of a window its frames must cover to be classified "
+        f"({_default('min_coverage')}).",
     ),
 ]
 MaxGapOpt = Annotated[
-    float,
+    float | None,
     typer.Option(
-        min=0.001, help="Longest gap between two frames that still counts as covered, seconds."
+        min=0.001,
+        help="Longest gap between two frames that still counts as covered, seconds "
+        f"({_default('max_gap')}).",
     ),
 ]
 RearmDropOpt = Annotated[
     float | None,
     typer.Option(
-        min=0.001,
+        min=0.0,
         max=1.0,
         help="A gesture fires again after its probability dipped this far and rose again "
-        "(repetitions of one gesture; default: only after it fell below the release level).",
+        "(repetitions of one gesture; 0: only after it fell below the release level; "
+        f"{_default('rearm_drop')}).",
     ),
 ]
 RepeatOpt = Annotated[
     float | None,
     typer.Option(
-        min=0.001,
+        min=0.0,
         help="Seconds after which a gesture that fired may fire again while it stays high "
-        "(a cyclic gesture; default: never).",
+        f"(a cyclic gesture; 0: never; {_default('repeat')}).",
     ),
 ]
 SmoothingOpt = Annotated[
-    int, typer.Option(min=1, help="Consecutive windows whose probabilities are averaged.")
+    int | None,
+    typer.Option(
+        min=1,
+        help=f"Consecutive windows whose probabilities are averaged ({_default('smoothing')}).",
+    ),
 ]
 ReleaseOpt = Annotated[
-    float,
-    typer.Option(min=0.0, help="A gesture that fired fires again once it fell below this."),
+    float | None,
+    typer.Option(
+        min=0.0,
+        help=f"A gesture that fired fires again once it fell below this ({_default('release')}).",
+    ),
 ]
 RefractoryOpt = Annotated[
-    float,
-    typer.Option(min=0.0, help="Seconds after an event during which no other event fires."),
+    float | None,
+    typer.Option(
+        min=0.0,
+        help="Seconds after an event during which no other event fires "
+        f"({_default('refractory')}).",
+    ),
 ]
 MarginOpt = Annotated[
-    float,
+    float | None,
     typer.Option(
-        min=0.0, max=1.0, help="Lead over the runner-up's probability a gesture needs to fire."
+        min=0.0,
+        max=1.0,
+        help="Lead over the runner-up's probability a gesture needs to fire "
+        f"({_default('margin')}).",
     ),
 ]
 InferenceThreadsOpt = Annotated[
@@ -484,22 +541,24 @@ def evaluate(
     json_out: Annotated[
         Path | None, typer.Option("--json", help="With --streams: also write the figures here.")
     ] = None,
-    window: WindowOpt = StreamOptions.window,
-    hop: HopOpt = StreamOptions.hop,
-    threshold: ThresholdOpt = StreamOptions.threshold,
-    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
-    max_gap: MaxGapOpt = StreamOptions.max_gap,
-    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
-    repeat: RepeatOpt = StreamOptions.repeat,
-    smoothing: SmoothingOpt = StreamOptions.smoothing,
-    release: ReleaseOpt = StreamOptions.release,
-    refractory: RefractoryOpt = StreamOptions.refractory,
-    margin: MarginOpt = StreamOptions.margin,
+    window: WindowOpt = None,
+    hop: HopOpt = None,
+    threshold: ThresholdOpt = None,
+    min_coverage: MinCoverageOpt = None,
+    max_gap: MaxGapOpt = None,
+    rearm_drop: RearmDropOpt = None,
+    repeat: RepeatOpt = None,
+    smoothing: SmoothingOpt = None,
+    release: ReleaseOpt = None,
+    refractory: RefractoryOpt = None,
+    margin: MarginOpt = None,
     tune: Annotated[
         bool,
         typer.Option(
-            help="With --streams: search --threshold, --rearm-drop and --repeat for the best "
-            "event F1 on these streams (from the values given) and print the options to use."
+            help="With --streams: search the decision settings (--threshold, --smoothing, "
+            "--release, --refractory, --margin, --rearm-drop, --repeat) for the best event F1 on "
+            "these streams, from the rule in use and from the defaults, and print the options "
+            "to use (--out: store them in the model)."
         ),
     ] = False,
     max_false_rate: Annotated[
@@ -509,12 +568,22 @@ def evaluate(
             help="With --tune: prefer settings with at most this many false events a minute.",
         ),
     ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="With --tune: write the model here with the tuned rule in its file, which the "
+            "recogniser then uses by default (MODEL itself: update it).",
+        ),
+    ] = None,
 ) -> None:
     """Top-1, Top-3, per-class figures and confusion matrix of MODEL on the test part of a
     dataset, or with --streams its events' precision, recall, F1 and latency on labelled
     recorded streams, with the streaming recogniser's settings (as for ``hatp recognise``)."""
     if tune and streams is None:
         console.print("[red]--tune: give --streams (labelled streams to tune on)[/red]")
+        raise typer.Exit(2)
+    if out is not None and not tune:
+        console.print("[red]--out: give --tune (the model is written with the tuned rule)[/red]")
         raise typer.Exit(2)
     if streams is not None or data is None:
         options = StreamOptions(
@@ -533,12 +602,15 @@ def evaluate(
         if tune and streams is not None:
             from hatp.recognition.tuning import report_tuning
 
-            table = report_tuning(model, streams, options.config(), json_out, max_false_rate)
+            rule_out = output(out) if out is not None else None
+            table = report_tuning(
+                model, streams, options.given(), json_out, max_false_rate, rule_out
+            )
         else:
             from hatp.recognition.events import report_streams
 
-            table = report_streams(model, streams, json_out, options.config())
-        console.print(table, markup=False, highlight=False)
+            table = report_streams(model, streams, json_out, options.given())
+        console.print(table, markup=False, highlight=False, soft_wrap=True)
         return
     from hatp.recognition.evaluate import evaluate as evaluate_model
     from hatp.recognition.evaluate import save_confusion_png
@@ -553,6 +625,22 @@ def evaluate(
     if confusion is not None:
         save_confusion_png(e, output(confusion))
         console.print(f"confusion matrix -> {confusion}")
+
+
+def say_rule(model: GestureModel, options: StreamOptions, config: StreamConfig) -> None:
+    """Say on stderr that the recogniser runs with the rule stored in ``model``'s file, the rule
+    in effect (``config``) and which options given override it, where the file carries one."""
+    from hatp.recognition.stream import rule_origin
+    from hatp.recognition.tuning import flags
+
+    origin = rule_origin(model)
+    if origin is None:
+        return
+    given = [f"--{n.replace('_', '-')}" for n in STREAM_DEFAULTS if getattr(options, n) is not None]
+    over = f" (given: {' '.join(given)})" if given else ""
+    err_console.print(
+        f"decision rule: {origin}: {flags(config)}{over}", highlight=False, soft_wrap=True
+    )
 
 
 def print_evaluation(e: Evaluation) -> None:
@@ -606,17 +694,17 @@ def recognise(
         Path | None,
         typer.Option(help="Model file (default: the shipped synthetic draping model)."),
     ] = None,
-    window: WindowOpt = StreamOptions.window,
-    hop: HopOpt = StreamOptions.hop,
-    threshold: ThresholdOpt = StreamOptions.threshold,
-    min_coverage: MinCoverageOpt = StreamOptions.min_coverage,
-    max_gap: MaxGapOpt = StreamOptions.max_gap,
-    rearm_drop: RearmDropOpt = StreamOptions.rearm_drop,
-    repeat: RepeatOpt = StreamOptions.repeat,
-    smoothing: SmoothingOpt = StreamOptions.smoothing,
-    release: ReleaseOpt = StreamOptions.release,
-    refractory: RefractoryOpt = StreamOptions.refractory,
-    margin: MarginOpt = StreamOptions.margin,
+    window: WindowOpt = None,
+    hop: HopOpt = None,
+    threshold: ThresholdOpt = None,
+    min_coverage: MinCoverageOpt = None,
+    max_gap: MaxGapOpt = None,
+    rearm_drop: RearmDropOpt = None,
+    repeat: RepeatOpt = None,
+    smoothing: SmoothingOpt = None,
+    release: ReleaseOpt = None,
+    refractory: RefractoryOpt = None,
+    margin: MarginOpt = None,
     threads: InferenceThreadsOpt = 1,
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
@@ -640,7 +728,8 @@ def recognise(
         refractory=refractory,
         margin=margin,
     )
-    recogniser = StreamingRecogniser(gm, options.config())
+    recogniser = StreamingRecogniser(gm, options.config(gm))
+    say_rule(gm, options, recogniser.config)
     total = len(rec.times)
 
     def progress(done: int) -> None:

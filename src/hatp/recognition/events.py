@@ -33,7 +33,7 @@ import csv
 import io
 import lzma
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -768,10 +768,12 @@ def report_streams(
     model: Path,
     streams: Path | None,
     json_out: Path | None = None,
-    config: StreamConfig | None = None,
+    given: Mapping[str, Any] | None = None,
 ) -> str:
     """``hatp evaluate MODEL --streams PATH [--json OUT]``: the table (and the JSON file), with
-    the streaming recogniser's settings ``config`` (default :class:`StreamConfig`'s).
+    the streaming recogniser's settings ``given`` (``StreamConfig`` names) over the model's own
+    (:func:`~hatp.recognition.stream.configured`), and the rule's origin where the model's file
+    carries one.
 
     Raises:
         ModelError: Neither ``--streams`` nor ``--data`` given, or what :func:`evaluate_streams`
@@ -785,8 +787,12 @@ def report_streams(
         raise ModelError(
             Issue("give --data (a data set) or --streams (labelled streams)", field="--data")
         )
-    report = evaluate_streams(GestureModel.load(model), streams, config)
+    from hatp.recognition.stream import configured, rule_origin
+
+    gm = GestureModel.load(model)
+    report = evaluate_streams(gm, streams, configured(gm, given))
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(report.as_dict(), indent=2) + "\n")
-    return report.table()
+    origin = rule_origin(gm)
+    return report.table() + (f"\ndecision rule: {origin}" if origin else "")

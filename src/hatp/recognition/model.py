@@ -316,7 +316,8 @@ class GestureModel:
         """Read a model file written by :meth:`save`.
 
         Raises:
-            ModelError: Missing, unreadable or not a gesture model file.
+            ModelError: Missing, unreadable or not a gesture model file, or the recogniser
+                rule it carries is invalid.
         """
         path = Path(path)
         try:
@@ -331,10 +332,15 @@ class GestureModel:
         net = STGCN(layout, len(data["class_names"]), config_from_dict(data["model_config"]))
         net.load_state_dict(data["state_dict"])
         net.eval()
+        info = dict(data["info"])
+        # The recogniser rule a file carries is checked here, so that a bad one names the file.
+        from hatp.recognition.stream import stored_settings
+
+        stored_settings(info, path)
         return cls(
             net=net,
             layout=layout,
             class_names=tuple(data["class_names"]),
             preprocess=PreprocessConfig(**data["preprocess"]),
-            info=dict(data["info"]),
+            info=info,
         )

@@ -25,9 +25,10 @@ optionally the script that produced them
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -120,6 +121,93 @@ class StreamConfig:
                 raise ModelError(Issue(f"{getattr(self, name)!r}: must be {want}", field=name))
 
 
+SETTINGS = (
+    "window_s",
+    "hop_s",
+    "smoothing",
+    "threshold",
+    "release",
+    "refractory_s",
+    "margin",
+    "rearm_drop",
+    "repeat_s",
+    "min_coverage",
+    "max_gap_s",
+)
+"""The settings a model file may carry (``info["stream"]``): all but the rejection class's name,
+which is the model's."""
+
+_OPTIONAL = {"window_s", "rearm_drop", "repeat_s"}
+
+
+def settings(config: StreamConfig) -> dict[str, Any]:
+    """``config``'s :data:`SETTINGS` as plain data: what a model file stores as its rule."""
+    values = asdict(config)
+    return {k: values[k] for k in SETTINGS}
+
+
+def stored_settings(info: Mapping[str, Any], source: Path | str | None = None) -> dict[str, Any]:
+    """The recogniser settings a model's ``info`` carries (``info["stream"]``, written by
+    ``hatp evaluate --tune --out``), checked; empty where it carries none.
+
+    Raises:
+        ModelError: Not a mapping, an unknown setting, a value of the wrong type or out of
+            range (the file and ``stream.<setting>`` named).
+    """
+    raw = info.get("stream")
+    if raw is None:
+        return {}
+    if not isinstance(raw, Mapping):
+        raise ModelError(Issue("must be a mapping of settings", file=source, field="stream"))
+    for key, value in raw.items():
+        where = f"stream.{key}"
+        if key not in SETTINGS:
+            raise ModelError(
+                Issue(f"not a setting (settings: {', '.join(SETTINGS)})", file=source, field=where)
+            )
+        if value is None and key in _OPTIONAL:
+            continue
+        integer = key == "smoothing"
+        kinds: tuple[type, ...] = (int,) if integer else (int, float)
+        if isinstance(value, bool) or not isinstance(value, kinds):
+            want = "an integer" if integer else "a number"
+            none = " or null" if key in _OPTIONAL else ""
+            raise ModelError(Issue(f"{value!r}: must be {want}{none}", file=source, field=where))
+    try:
+        StreamConfig(**dict(raw))
+    except ModelError as exc:
+        issue = exc.issues[0]
+        raise ModelError(Issue(issue.message, file=source, field=f"stream.{issue.field}")) from None
+    return dict(raw)
+
+
+def configured(model: GestureModel, given: Mapping[str, Any] | None = None) -> StreamConfig:
+    """The recogniser settings for ``model``: each as given, else as the model's file carries it
+    (a rule tuned for it, :func:`stored_settings`), else :class:`StreamConfig`'s default.
+
+    Raises:
+        ModelError: A value given or stored is out of range.
+    """
+    return StreamConfig(**{**stored_settings(model.info), **(given or {})})
+
+
+def rule_origin(model: GestureModel) -> str | None:
+    """Where the rule a model's file carries comes from, in words; ``None``: it carries none."""
+    if not model.info.get("stream"):
+        return None
+    facts = model.info.get("stream_tuning")
+    if not isinstance(facts, dict):
+        return "the model's rule"
+    try:
+        return (
+            f"the model's rule, tuned on {int(facts['streams'])} streams of {facts['tuned_on']} "
+            f"(F1 {float(facts['f1']):.3f}, {float(facts['false_per_minute']):.2f} false "
+            "events a minute)"
+        )
+    except (KeyError, TypeError, ValueError):
+        return "the model's rule"
+
+
 def coverage(times: NDArray[np.float64], start: float, end: float, max_gap_s: float) -> float:
     """Share of ``[start, end]`` lying between consecutive ``times`` at most ``max_gap_s`` apart."""
     if len(times) < 2 or end <= start:
@@ -207,7 +295,8 @@ class StreamingRecogniser:
 
     Args:
         model: A trained gesture model.
-        config: Tuning; defaults suit the shipped draping model.
+        config: Tuning; by default the model's own (:func:`configured`): a rule stored in its
+            file, else the defaults, which suit the shipped draping model.
         on_event: Called with every event as it fires (besides being returned by :meth:`push`).
     """
 
@@ -218,7 +307,7 @@ class StreamingRecogniser:
         on_event: Callable[[RecognisedGesture], None] | None = None,
     ) -> None:
         self.model = model
-        self.config = config or StreamConfig()
+        self.config = config or configured(model)
         self.on_event = on_event
         window = self.config.window_s or model.window_s
         if window is None:

@@ -27,7 +27,14 @@ from hatp.recognition.events import (
     match_events,
     score,
 )
-from hatp.recognition.stream import Decider, RecognisedGesture, StreamConfig, StreamingRecogniser
+from hatp.recognition.stream import (
+    Decider,
+    RecognisedGesture,
+    StreamConfig,
+    StreamingRecogniser,
+    configured,
+    settings,
+)
 
 DECISION_KNOBS = (
     "smoothing",
@@ -99,7 +106,7 @@ def trace(model: Any, stream: LabelledStream, config: StreamConfig | None = None
 
     ``model`` is a :class:`~hatp.recognition.model.GestureModel`; the caller sets the threads.
     """
-    cfg = config or StreamConfig()
+    cfg = config or configured(model)
     recogniser = StreamingRecogniser(model, cfg)
     tracer = _Tracer(tuple(model.class_names), cfg)
     recogniser.decider = tracer
@@ -293,23 +300,58 @@ def flags(config: StreamConfig) -> str:
     return " ".join(parts)
 
 
+WINDOW_SETTINGS = ("window_s", "hop_s", "min_coverage", "max_gap_s")
+"""The settings that decide which windows are classified (a trace is made with them)."""
+
+
+def defaults_at(config: StreamConfig) -> StreamConfig:
+    """The default decision rule with ``config``'s window settings: the second start of
+    :func:`report_tuning`'s search."""
+    return replace(StreamConfig(), **{k: getattr(config, k) for k in WINDOW_SETTINGS})
+
+
+def with_rule(model: Any, tuning: Tuning, tuned_on: str, max_false_per_minute: float | None) -> Any:
+    """A copy of ``model`` (a :class:`~hatp.recognition.model.GestureModel`) carrying
+    ``tuning``'s rule in its file: the recogniser settings it is used with unless others are
+    given (:func:`~hatp.recognition.stream.configured`), and where they were tuned."""
+    from dataclasses import replace as copy
+
+    info = dict(model.info)
+    info["stream"] = settings(tuning.config)
+    info["stream_tuning"] = {
+        "streams": tuning.report.streams,
+        "minutes": round(tuning.report.minutes, 3),
+        "f1": round(tuning.report.overall.f1, 6),
+        "false_per_minute": round(tuning.report.false_per_minute, 6),
+        "max_false_per_minute": max_false_per_minute,
+        "tuned_on": tuned_on,
+    }
+    return copy(model, info=info)
+
+
 def report_tuning(
     model: Path,
     streams: Path,
-    config: StreamConfig | None = None,
+    given: Mapping[str, Any] | None = None,
     json_out: Path | None = None,
     max_false_per_minute: float | None = None,
+    out: Path | None = None,
 ) -> str:
     """``hatp evaluate MODEL --streams PATH --tune``: the decision settings (:data:`DEFAULT_GRID`)
-    that give the best event F1 on the streams, starting from ``config``; their table, what changed,
-    and the options that give them.
+    that give the best event F1 on the streams; their table, what changed, and the options that
+    give them. The search runs from the model's settings with those ``given`` over them
+    (:func:`~hatp.recognition.stream.configured`) and from the defaults (:func:`defaults_at`),
+    and keeps the better end (:func:`tune_from`).
 
     Args:
         model: Model file.
         streams: A folder of labelled ``.npz`` streams or one file.
-        config: The starting settings (also the window settings used).
+        given: Settings given on the command line (``StreamConfig`` names); the window settings
+            among them are also those the streams are classified with.
         json_out: Also write the tuned figures and settings here.
         max_false_per_minute: Prefer rules with at most this many false events a minute.
+        out: Also write the model here with the tuned rule in its file (the model itself may be
+            named: it is then updated).
 
     Raises:
         ModelError: Missing or invalid streams or labels, or no labelled action.
@@ -320,10 +362,29 @@ def report_tuning(
     from hatp.recognition.model import GestureModel, torch_threads
 
     gm = GestureModel.load(model)
-    cfg = config or StreamConfig()
+    cfg = configured(gm, given)
     with torch_threads(1):
         traces = [trace(gm, s, cfg) for s in labelled(streams, gm)]
-    result = tune(traces, gm.class_names, cfg, max_false_per_minute=max_false_per_minute)
+    starts = {"given": cfg}
+    if defaults_at(cfg) != cfg:
+        starts["defaults"] = defaults_at(cfg)
+    picked, searches = tune_from(
+        traces, gm.class_names, starts, max_false_per_minute=max_false_per_minute
+    )
+    result = searches[picked]
+    names = {"given": "from the rule in use", "defaults": "from the defaults"}
+    lines = [result.report.table()]
+    lines += [f"{names[n]}: {t.summary()}" for n, t in searches.items()]
+    if len(searches) > 1:
+        lines.append(f"kept: the search {names[picked]}")
+    lines.append(f"use: {flags(result.config)} (tuned on these streams: check on others)")
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with_rule(gm, result, str(streams), max_false_per_minute).save(out)
+        lines.append(
+            f"rule stored in {out}: the recogniser uses it with this model (hatp recognise, "
+            "evaluate, node recogniser, up, run --skeletons), options given override it"
+        )
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         data = {
@@ -331,12 +392,16 @@ def report_tuning(
             "before": result.before.as_dict(),
             **result.report.as_dict(),
             "tried": result.tried,
+            "start": picked,
+            "searches": {
+                n: {
+                    "config": asdict(t.config),
+                    "f1": t.report.overall.f1,
+                    "false_per_minute": t.report.false_per_minute,
+                    "tried": t.tried,
+                }
+                for n, t in searches.items()
+            },
         }
         json_out.write_text(json.dumps(data, indent=2) + "\n")
-    return "\n".join(
-        [
-            result.report.table(),
-            result.summary(),
-            f"use: {flags(result.config)} (tuned on these streams: check on others)",
-        ]
-    )
+    return "\n".join(lines)
