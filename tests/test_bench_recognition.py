@@ -22,12 +22,12 @@ from hatp.bench.recognition import (
     run_stream_benchmark,
     stream_summary,
     tune_stream_rule,
-    tuning_folds,
 )
 from hatp.errors import ModelError
 from hatp.recognition.data import skeleton_root
 from hatp.recognition.stream import StreamConfig
 from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
+from hatp.recognition.tuning import tuning_folds
 
 
 def needs(name: str) -> pytest.MarkDecorator:

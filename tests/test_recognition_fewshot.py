@@ -182,6 +182,40 @@ def test_train_from_streams_gives_a_model_whose_events_on_a_held_out_stream_are_
     assert report["overall"]["f1"] >= 0.8, report
 
 
+def test_train_tune_folds_stores_a_rule_tuned_on_the_training_streams_alone(
+    streams: Path, tmp_path: Path
+) -> None:
+    from hatp.recognition.stream import configured
+
+    model = tmp_path / "tuned.pt"
+    args = ["train", "--streams", str(streams / "train"), "--test-streams", str(streams / "test")]
+    args += ["--background", "walking", "--epochs", "4", "--threads", "1", "--out", str(model)]
+    result = runner.invoke(app, [*args, "--tune-folds", "3", "--max-false-rate", "2"])
+    assert result.exit_code == 0, result.output
+    # Each training stream is classified by a model trained on the other two.
+    for k, name in enumerate(("op1", "op2", "op3"), 1):
+        assert f"rule tuning, part {k} of 3 (stream {name}.npz): a model trained on the " in (
+            result.output
+        )
+    assert "other 2 streams classifies its 1" in result.output
+    gm = GestureModel.load(model)
+    facts = gm.info["stream_tuning"]
+    # The held-out stream (op4) is not tuned on.
+    assert facts["streams"] == 3 and facts["max_false_per_minute"] == 2
+    assert facts["tuned_on"].startswith("3 parts of the training streams")
+    assert "decision rule (3 parts, " in result.output
+    assert "s): tuned on 3 streams" in result.output
+    assert "events on the held-out streams (streaming recogniser, the tuned rule)" in result.output
+    # What train reported on the held-out stream is what the stored rule gives there.
+    out = tmp_path / "events.json"
+    evaluate = ["evaluate", str(model), "--streams", str(streams / "test"), "--json", str(out)]
+    check = runner.invoke(app, evaluate)
+    assert check.exit_code == 0 and "decision rule: the model's rule, tuned on 3" in check.output
+    table = check.output.split("decision rule:")[0].strip()
+    assert table in result.output
+    assert configured(gm).threshold == gm.info["stream"]["threshold"]
+
+
 def test_init_fine_tunes_the_shipped_model_on_a_new_class_list(
     streams: Path, tmp_path: Path
 ) -> None:
@@ -289,6 +323,9 @@ def test_train_streams_user_errors_are_one_line_and_exit_2(streams: Path, tmp_pa
     fails(["--data", "synthetic", "--classes", "a,b"], "--classes: only with --streams")
     fails(["--streams", str(streams / "train"), "--init", str(tmp_path / "none.pt")], "none.pt")
     fails(["--streams", str(mixed / "b.npz"), "--init", str(DRAPING_MODEL)], "b.npz")
+    # 3 streams, one held out: 2 to tune on.
+    fails(["--streams", str(streams / "train"), "--tune-folds", "3"], "--tune-folds", "2 to 2")
+    fails(["--data", "synthetic", "--tune-folds", "2"], "--tune-folds: only with --streams")
 
 
 def test_init_with_data_fine_tunes_on_k_shots_of_a_dataset(tmp_path: Path) -> None:

@@ -464,21 +464,6 @@ classifies in turn, each with a model trained on the other training subjects: th
 on the streams of all of them, none classified by a model that saw its subject."""
 
 
-def tuning_folds(subjects: Sequence[int], folds: int) -> list[tuple[int, ...]]:
-    """``subjects`` in ``folds`` parts: every ``folds``-th in sorted order, so each part spreads
-    over the id range.
-
-    Raises:
-        ModelError: Fewer than two parts, or more parts than subjects.
-    """
-    ordered = sorted(subjects)
-    if not 2 <= folds <= len(ordered):
-        raise ModelError(
-            f"folds must be 2 to {len(ordered)} (one subject each at most), got {folds}"
-        )
-    return [tuple(ordered[k::folds]) for k in range(folds)]
-
-
 def tune_stream_rule(
     out_dir: Path,
     seed: int = 0,
@@ -490,7 +475,8 @@ def tune_stream_rule(
     """Choose the MSRC-12 decision rule without the held-out subjects; writes
     ``recognition_stream_tuning.{json,md}``.
 
-    The training subjects are cut into ``folds`` parts (:func:`tuning_folds`). For each part a
+    The training subjects are cut into ``folds`` parts
+    (:func:`~hatp.recognition.tuning.tuning_folds`). For each part a
     detection model (:data:`STREAM_RECIPE`) is trained on the other training subjects and
     classifies the part's streams once; the decision rule is then searched on all those streams
     together over :data:`~hatp.recognition.tuning.DEFAULT_GRID`
@@ -513,7 +499,7 @@ def tune_stream_rule(
     """
     from hatp.recognition.events import msrc12_streams
     from hatp.recognition.model import torch_threads
-    from hatp.recognition.tuning import DEFAULT_GRID, WindowTrace, trace, tune_from
+    from hatp.recognition.tuning import DEFAULT_GRID, WindowTrace, trace, tune_from, tuning_folds
 
     load_start = _load()
     streams = msrc12_streams(root)

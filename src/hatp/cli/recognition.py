@@ -351,6 +351,22 @@ def train(
             "median segment, else 2).",
         ),
     ] = None,
+    tune_folds: Annotated[
+        int | None,
+        typer.Option(
+            min=2,
+            help="With --streams: also tune the decision rule on the training streams and store "
+            "it in the model: cut them into this many parts (by subject, else by stream), each "
+            "classified by a model trained on the others (this many more trainings).",
+        ),
+    ] = None,
+    max_false_rate: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0,
+            help="With --tune-folds: prefer rules with at most this many false events a minute.",
+        ),
+    ] = None,
 ) -> None:
     """Train an ST-GCN gesture model (from a dataset, or from labelled streams), report its test
     accuracy and save one model file; --init fine-tunes an existing model on new classes."""
@@ -370,6 +386,8 @@ def train(
             "--classes": classes,
             "--background": background,
             "--window": window,
+            "--tune-folds": tune_folds,
+            "--max-false-rate": max_false_rate,
         }
     )
     for option, value in only.items():
@@ -401,6 +419,8 @@ def train(
             unknown,
             window,
             _subjects(test_subjects),
+            tune_folds,
+            max_false_rate,
         )
         return
     assert data is not None
@@ -466,8 +486,11 @@ def _train_streams(
     unknown: bool,
     window: float | None,
     test_subjects: tuple[int, ...] | None,
+    tune_folds: int | None,
+    max_false_rate: float | None,
 ) -> None:
-    """``hatp train --streams``: train, save, and print the held-out figures."""
+    """``hatp train --streams``: train (and with ``tune_folds`` tune the decision rule), save,
+    and print the held-out figures."""
     from hatp.recognition.train import StreamData, run_stream_experiment
 
     data = StreamData(
@@ -489,6 +512,9 @@ def _train_streams(
         seed=seed,
         threads=threads,
         time_limit_s=time_limit,
+        tune_folds=tune_folds,
+        max_false_per_minute=max_false_rate,
+        on_part=lambda text: err_console.print(text, highlight=False, soft_wrap=True),
     )
     path = output(out or Path("out") / f"{streams.stem}.pt")
     result.model.save(path)
@@ -509,6 +535,16 @@ def _train_streams(
         soft_wrap=True,
     )
     _print_window(result.model.window_s, result.model.fps)
+    if result.tuning is not None:
+        from hatp.recognition.tuning import flags
+
+        console.print(
+            f"decision rule ({len(result.tuning_parts)} parts, {result.tuning_seconds:.0f} s): "
+            f"{result.tuning.summary()}; stored in the model: {flags(result.tuning.config)}",
+            markup=False,
+            highlight=False,
+            soft_wrap=True,
+        )
     e = result.evaluation
     if e is None or result.events is None:
         console.print("held out: none (no figures; give --test-streams)", highlight=False)
@@ -518,7 +554,8 @@ def _train_streams(
     )
     console.print(f"held-out windows: {e.count}, Top-1 [bold]{e.top1:.3f}[/bold]")
     print_evaluation(e)
-    console.print("events on the held-out streams (streaming recogniser):")
+    rule = ", the tuned rule" if result.tuning is not None else ""
+    console.print(f"events on the held-out streams (streaming recogniser{rule}):")
     console.print(result.events.table(), markup=False, highlight=False)
     if confusion is not None:
         from hatp.recognition.evaluate import save_confusion_png

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
@@ -40,6 +40,7 @@ from hatp.recognition.synthetic import SyntheticConfig
 if TYPE_CHECKING:
     from hatp.recognition.events import EventReport, LabelledStream
     from hatp.recognition.stream import StreamConfig
+    from hatp.recognition.tuning import Tuning
 
 
 @dataclass(frozen=True)
@@ -650,6 +651,10 @@ class StreamExperiment:
         seconds: Training time.
         epochs_run: Epochs trained.
         best_epoch: The epoch whose weights were kept.
+        tuning: The decision rule's tuning on the training streams (``tune_folds``), stored in
+            the model and used for ``events``; ``None``: not tuned.
+        tuning_parts: The training streams' names in each part of the tuning.
+        tuning_seconds: Time the tuning took (its models' training included).
     """
 
     model: GestureModel
@@ -664,6 +669,9 @@ class StreamExperiment:
     seconds: float
     epochs_run: int
     best_epoch: int
+    tuning: Tuning | None = None
+    tuning_parts: tuple[tuple[str, ...], ...] = ()
+    tuning_seconds: float = 0.0
 
 
 def _frame_rate(streams: Sequence[LabelledStream]) -> float:
@@ -757,6 +765,9 @@ def run_stream_experiment(
     time_limit_s: float | None = None,
     progress: bool = True,
     stream_config: StreamConfig | None = None,
+    tune_folds: int | None = None,
+    max_false_per_minute: float | None = None,
+    on_part: Callable[[str], None] | None = None,
 ) -> StreamExperiment:
     """Train (or, with ``init``, fine-tune) a model from labelled streams and test it on the
     held-out ones: per-class figures on their windows, and the streaming recogniser's events
@@ -776,13 +787,24 @@ def run_stream_experiment(
         epochs: Overrides the settings' epochs.
         seed: Seeds the held-out draw, the windows, the shots and training.
         threads: torch threads for training (detection runs on one).
-        time_limit_s: Seconds training may take.
+        time_limit_s: Seconds training may take (each training, with ``tune_folds``).
         progress: Show the progress bar.
-        stream_config: The streaming recogniser's settings for the event figures.
+        stream_config: The streaming recogniser's settings for the event figures (default: the
+            model's, so the tuned rule with ``tune_folds``).
+        tune_folds: Also tune the decision rule on the training streams: cut them into this
+            many parts (by subject where they carry subjects, else by stream;
+            :func:`~hatp.recognition.tuning.tuning_folds`), train a model on the others for each
+            part and classify its streams, search the rule on them all
+            (:func:`~hatp.recognition.tuning.tune_from`, from ``stream_config``'s settings, else
+            the defaults) and store it in the model (:func:`~hatp.recognition.tuning.rule_info`).
+            No held-out stream is used.
+        max_false_per_minute: With ``tune_folds``: prefer rules with at most this many false
+            events a minute.
+        on_part: Told, in words, each part of the tuning as it starts.
 
     Raises:
         ModelError: No labelled streams, streams of different layouts, an unknown label, a
-            class without examples, no window.
+            class without examples (also outside a part of the tuning), no window.
     """
     from hatp.recognition.events import (
         detect,
@@ -846,10 +868,31 @@ def run_stream_experiment(
     }
     if shots is not None:
         info["shots"] = shots
-    if init is not None:
-        result = fine_tune(init, ds, cfg, progress=progress, info=info)
-    else:
-        result = train(ds, layout, cfg, progress=progress, info=info)
+
+    def fit_model(ds: SkeletonDataset, extra: dict[str, object]) -> TrainResult:
+        facts = {**info, **extra}
+        if init is not None:
+            return fine_tune(init, ds, cfg, progress=progress, info=facts)
+        return train(ds, layout, cfg, progress=progress, info=facts)
+
+    tuning: Tuning | None = None
+    parts: list[list[LabelledStream]] = []
+    tuning_s = 0.0
+    if tune_folds is not None:
+        t0 = time.perf_counter()
+        tuning, parts = _tune_on_parts(
+            fit, tune_folds, lambda kept: windows(kept, seed, shots), fit_model,
+            stream_config, max_false_per_minute, on_part,
+        )  # fmt: skip
+        tuning_s = time.perf_counter() - t0
+    result = fit_model(ds, {})
+    if tuning is not None:
+        from hatp.recognition.tuning import rule_info
+
+        where = f"{len(parts)} parts of the training streams, each classified by a model "
+        result.model.info.update(
+            rule_info(tuning, where + "trained on the others", max_false_per_minute)
+        )
     evaluation, events = None, None
     if test:
         with torch_threads(threads):
@@ -873,4 +916,65 @@ def run_stream_experiment(
         result.seconds,
         len(result.history),
         result.best_epoch,
+        tuning,
+        tuple(tuple(s.name for s in part) for part in parts),
+        tuning_s,
     )
+
+
+def _tune_on_parts(
+    fit: Sequence[LabelledStream],
+    folds: int,
+    windows: Callable[[Sequence[LabelledStream]], SkeletonDataset],
+    fit_model: Callable[[SkeletonDataset, dict[str, object]], TrainResult],
+    start: StreamConfig | None,
+    max_false_per_minute: float | None,
+    on_part: Callable[[str], None] | None,
+) -> tuple[Tuning, list[list[LabelledStream]]]:
+    """The decision rule tuned on ``fit``'s streams in ``folds`` parts, each classified by a
+    model trained on the other parts (:func:`run_stream_experiment`'s ``tune_folds``)."""
+    from hatp.recognition.stream import StreamConfig
+    from hatp.recognition.tuning import WindowTrace, trace, tune_from, tuning_folds
+
+    by_subject = all(s.subject >= 0 for s in fit) and len({s.subject for s in fit}) >= folds
+    what = "subject" if by_subject else "stream"
+    keys: Sequence[object] = (
+        sorted({s.subject for s in fit}) if by_subject else [s.name for s in fit]
+    )
+    try:
+        groups = tuning_folds(keys, folds, what)
+    except ModelError as exc:
+        raise ModelError(Issue(exc.issues[0].message, field="--tune-folds")) from None
+    cfg = start or StreamConfig()
+    traces: list[WindowTrace] = []
+    parts: list[list[LabelledStream]] = []
+    class_names: tuple[str, ...] = ()
+    for k, group in enumerate(groups, 1):
+        part = [s for s in fit if (s.subject if by_subject else s.name) in group]
+        others = [s for s in fit if s not in part]
+        ds = windows(others)
+        counts = np.bincount(ds.labels, minlength=len(ds.class_names))
+        missing = [n for n, c in zip(ds.class_names, counts, strict=True) if c == 0]
+        if missing:
+            raise ModelError(
+                Issue(
+                    f"part {k} of {folds}: no example of {', '.join(missing)} in the other "
+                    "parts' streams (give fewer parts)",
+                    field="--tune-folds",
+                )
+            )
+        if on_part is not None:
+            names = ", ".join(map(str, group))
+            on_part(
+                f"rule tuning, part {k} of {folds} ({what} {names}): a model trained on the "
+                f"other {len(others)} streams classifies its {len(part)}"
+            )
+        model = fit_model(ds, {"tuning_part": k}).model
+        with torch_threads(1):
+            traces += [trace(model, s, cfg) for s in part]
+        parts.append(part)
+        class_names = model.class_names
+    _, searches = tune_from(
+        traces, class_names, {"start": cfg}, max_false_per_minute=max_false_per_minute
+    )
+    return searches["start"], parts

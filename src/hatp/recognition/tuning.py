@@ -283,6 +283,26 @@ def tune_from(
     return picked, searches
 
 
+def tuning_folds(groups: Sequence[Any], folds: int, what: str = "subject") -> list[tuple[Any, ...]]:
+    """``groups`` (subject ids, stream names) in ``folds`` parts: every ``folds``-th in sorted
+    order, so that each part spreads over the ids. Tuning on the streams of every part, each
+    classified by a model trained on the other parts, uses every stream without a model
+    classifying a ``what`` it saw.
+
+    Raises:
+        ModelError: Fewer than two parts, or more parts than groups.
+    """
+    ordered = sorted(groups)
+    if not 2 <= folds <= len(ordered):
+        raise ModelError(
+            Issue(
+                f"folds must be 2 to {len(ordered)} (one {what} each at most), got {folds}",
+                field="folds",
+            )
+        )
+    return [tuple(ordered[k::folds]) for k in range(folds)]
+
+
 def flags(config: StreamConfig) -> str:
     """The options of ``hatp recognise`` (and ``hatp evaluate``, the recogniser node,
     ``hatp up``) that give ``config``'s decision settings."""
@@ -310,23 +330,21 @@ def defaults_at(config: StreamConfig) -> StreamConfig:
     return replace(StreamConfig(), **{k: getattr(config, k) for k in WINDOW_SETTINGS})
 
 
-def with_rule(model: Any, tuning: Tuning, tuned_on: str, max_false_per_minute: float | None) -> Any:
-    """A copy of ``model`` (a :class:`~hatp.recognition.model.GestureModel`) carrying
-    ``tuning``'s rule in its file: the recogniser settings it is used with unless others are
-    given (:func:`~hatp.recognition.stream.configured`), and where they were tuned."""
-    from dataclasses import replace as copy
-
-    info = dict(model.info)
-    info["stream"] = settings(tuning.config)
-    info["stream_tuning"] = {
-        "streams": tuning.report.streams,
-        "minutes": round(tuning.report.minutes, 3),
-        "f1": round(tuning.report.overall.f1, 6),
-        "false_per_minute": round(tuning.report.false_per_minute, 6),
-        "max_false_per_minute": max_false_per_minute,
-        "tuned_on": tuned_on,
+def rule_info(tuning: Tuning, tuned_on: str, max_false_per_minute: float | None) -> dict[str, Any]:
+    """What a model file stores of ``tuning``: ``stream``, the rule the recogniser then uses with
+    the model unless other settings are given (:func:`~hatp.recognition.stream.configured`), and
+    ``stream_tuning``, where and how well it was tuned (``tuned_on`` in words)."""
+    return {
+        "stream": settings(tuning.config),
+        "stream_tuning": {
+            "streams": tuning.report.streams,
+            "minutes": round(tuning.report.minutes, 3),
+            "f1": round(tuning.report.overall.f1, 6),
+            "false_per_minute": round(tuning.report.false_per_minute, 6),
+            "max_false_per_minute": max_false_per_minute,
+            "tuned_on": tuned_on,
+        },
     }
-    return copy(model, info=info)
 
 
 def report_tuning(
@@ -380,7 +398,8 @@ def report_tuning(
     lines.append(f"use: {flags(result.config)} (tuned on these streams: check on others)")
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
-        with_rule(gm, result, str(streams), max_false_per_minute).save(out)
+        gm.info.update(rule_info(result, str(streams), max_false_per_minute))
+        gm.save(out)
         lines.append(
             f"rule stored in {out}: the recogniser uses it with this model (hatp recognise, "
             "evaluate, node recogniser, up, run --skeletons), options given override it"
