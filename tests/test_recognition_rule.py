@@ -118,6 +118,13 @@ def test_hatp_run_skeletons_and_the_recogniser_node_use_the_models_rule(tmp_path
     never = with_stream(tmp_path, "never.pt", {"threshold": 1.5})
     assert gestures_from_skeletons(STREAM, None, known)
     assert gestures_from_skeletons(STREAM, never, known) == ()
+    # The command says whose rule it runs with.
+    args = ["run", str(cell), "--skeletons", str(STREAM), "--model", str(never)]
+    wide = {"COLUMNS": "400"}
+    result = runner.invoke(app, [*args, "--gantt", str(tmp_path / "gantt.png")], env=wide)
+    assert result.exit_code == 0, result.output
+    assert "decision rule: the model's rule: --threshold 1.5 " in result.output
+    assert f"0 gestures recognised in {STREAM}" in result.output
     # hatp up passes on no setting it was not given, so the node takes the model's.
     cmd = node_command("recogniser", cell, "tcp/127.0.0.1:7447", UpOptions(model=never))
     assert "--threshold" not in cmd and cmd[cmd.index("--model") + 1] == str(never)

@@ -250,6 +250,8 @@ class GestureModel:
         class_names: Output classes.
         preprocess: How raw sequences become inputs.
         info: Plain-data facts about training (dataset, split, figures), stored in the file.
+        source: The file it was loaded from (``None``: made here), named by errors in what the
+            file carries.
     """
 
     net: STGCN
@@ -257,6 +259,7 @@ class GestureModel:
     class_names: tuple[str, ...]
     preprocess: PreprocessConfig
     info: dict[str, Any] = field(default_factory=dict)
+    source: Path | None = field(default=None, compare=False)
 
     @property
     def window_s(self) -> float | None:
@@ -316,8 +319,7 @@ class GestureModel:
         """Read a model file written by :meth:`save`.
 
         Raises:
-            ModelError: Missing, unreadable or not a gesture model file, or the recogniser
-                rule it carries is invalid.
+            ModelError: Missing, unreadable or not a gesture model file.
         """
         path = Path(path)
         try:
@@ -332,15 +334,11 @@ class GestureModel:
         net = STGCN(layout, len(data["class_names"]), config_from_dict(data["model_config"]))
         net.load_state_dict(data["state_dict"])
         net.eval()
-        info = dict(data["info"])
-        # The recogniser rule a file carries is checked here, so that a bad one names the file.
-        from hatp.recognition.stream import stored_settings
-
-        stored_settings(info, path)
         return cls(
             net=net,
             layout=layout,
             class_names=tuple(data["class_names"]),
             preprocess=PreprocessConfig(**data["preprocess"]),
-            info=info,
+            info=dict(data["info"]),
+            source=path,
         )

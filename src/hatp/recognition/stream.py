@@ -186,9 +186,10 @@ def configured(model: GestureModel, given: Mapping[str, Any] | None = None) -> S
     (a rule tuned for it, :func:`stored_settings`), else :class:`StreamConfig`'s default.
 
     Raises:
-        ModelError: A value given or stored is out of range.
+        ModelError: A value given is out of range, or the rule stored is invalid (the model's
+            file named).
     """
-    return StreamConfig(**{**stored_settings(model.info), **(given or {})})
+    return StreamConfig(**{**stored_settings(model.info, model.source), **(given or {})})
 
 
 def rule_origin(model: GestureModel) -> str | None:
