@@ -81,6 +81,28 @@ class _Probe:
         with self._plan:
             return self._plan.wait_for(lambda: len(self.plans) >= count, timeout)
 
+    def settle(self, quiet: float = 0.5, timeout: float = 10.0) -> None:
+        """Wait until no plan came for ``quiet`` seconds: a warm-up press answered late would
+        otherwise be taken for the next sample's answer (a round trip shorter than its own
+        planning)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            n = len(self.plans)
+            if not self.wait_plans(n + 1, quiet):
+                return
+
+    def _answer(self, start: int, timeout: float) -> PlanMessage | None:
+        """The first plan from index ``start`` on that a press of :data:`GESTURE` made (its
+        reason names the gesture), within ``timeout`` seconds."""
+
+        def found() -> PlanMessage | None:
+            tag = f"{GESTURE}:"
+            return next((p for p in self.plans[start:] if p.reason.startswith(tag)), None)
+
+        with self._plan:
+            self._plan.wait_for(lambda: found() is not None, timeout)
+            return found()
+
     def latencies(self, samples: int) -> tuple[list[float], list[float], int]:
         """Gesture -> replan round trips (ms), the node's planning times (ms), misses."""
         out: list[float] = []
@@ -90,9 +112,10 @@ class _Probe:
             n = len(self.plans)
             t0 = time.perf_counter()
             self.bus.publish(self.keys.gesture, GestureEvent(time.time(), GESTURE, 1.0, "bench"))
-            if self.wait_plans(n + 1, 2.0):
+            answer = self._answer(n, 2.0)
+            if answer is not None:
                 out.append((time.perf_counter() - t0) * 1e3)
-                planning.append(self.plans[n].planning_ms)
+                planning.append(answer.planning_ms)
             else:
                 missed += 1
             # Lets the cell go on between presses, as an operator's gestures would.
@@ -129,6 +152,7 @@ def _stats(samples: list[float]) -> dict[str, float] | None:
 
 
 def _measure(probe: _Probe, samples: int, messages: int) -> dict[str, Any]:
+    probe.settle()
     lat, planning, missed = probe.latencies(samples)
     rate, lost = probe.throughput(messages)
     return {
