@@ -189,7 +189,7 @@ def test_train_tune_folds_stores_a_rule_tuned_on_the_training_streams_alone(
 
     model = tmp_path / "tuned.pt"
     args = ["train", "--streams", str(streams / "train"), "--test-streams", str(streams / "test")]
-    args += ["--background", "walking", "--epochs", "2", "--threads", "1", "--out", str(model)]
+    args += ["--background", "walking", "--epochs", "1", "--threads", "1", "--out", str(model)]
     result = runner.invoke(app, [*args, "--tune-folds", "3", "--max-false-rate", "2"])
     assert result.exit_code == 0, result.output
     # Each training stream is classified by a model trained on the other two.

@@ -110,15 +110,11 @@ def test_options_given_override_the_models_rule_and_0_turns_a_re_arming_rule_off
 
 def test_hatp_run_skeletons_and_the_recogniser_node_use_the_models_rule(tmp_path: Path) -> None:
     from hatp.cli.nodes import UpOptions, node_command
-    from hatp.cli.run import gestures_from_skeletons
-    from hatp.model.cell import load_cell
 
     cell = ROOT / "examples" / "draping"
-    known = set(load_cell(cell).gestures)
     never = with_stream(tmp_path, "never.pt", {"threshold": 1.5})
-    assert gestures_from_skeletons(STREAM, None, known)
-    assert gestures_from_skeletons(STREAM, never, known) == ()
-    # The command says whose rule it runs with.
+    # hatp run --skeletons recognises nothing with it (the shipped model's 4 gestures drive the
+    # same run: test_skeletons_to_cell), and says whose rule it ran with.
     args = ["run", str(cell), "--skeletons", str(STREAM), "--model", str(never)]
     wide = {"COLUMNS": "400"}
     result = runner.invoke(app, [*args, "--gantt", str(tmp_path / "gantt.png")], env=wide)

@@ -58,6 +58,15 @@ def test_tiny_training_run_learns_a_separable_toy_set() -> None:
     assert result.history[-1].train_loss < result.history[0].train_loss
 
 
+def test_any_number_of_steps_trains() -> None:
+    # One epoch of 10 batches (75 sequences, 8 a batch) once made torch's one-cycle schedule
+    # divide by zero (a warm-up of 10 % = 1 step); 1, 9 and 11 batches beside it.
+    for n_per_class in (1, 24, 25, 27):
+        ds = toy_set(n_per_class, seed=3)
+        cfg = TrainConfig(**{**TINY.__dict__, "epochs": 1})
+        assert len(train(ds, COCO19, cfg, progress=False).history) == 1
+
+
 def test_early_stopping_keeps_the_best_epoch() -> None:
     cfg = TrainConfig(**{**TINY.__dict__, "epochs": 30, "patience": 2, "val_fraction": 0.25})
     result = train(toy_set(16, seed=2), COCO19, cfg, progress=False)

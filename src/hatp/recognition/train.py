@@ -199,8 +199,12 @@ def _fit(
     steps_per_epoch = max(1, -(-len(fit) // config.batch_size))
 
     def one_cycle(epochs: int) -> torch.optim.lr_scheduler.OneCycleLR:
+        total = epochs * steps_per_epoch
+        # torch divides by the warm-up's length in steps, pct_start * total - 1: zero at exactly
+        # 10 steps (one epoch of 10 batches) for the usual 10 %.
+        pct = 0.15 if math.isclose(0.1 * total, 1.0) else 0.1
         return torch.optim.lr_scheduler.OneCycleLR(
-            opt, max_lr=config.lr, total_steps=epochs * steps_per_epoch, pct_start=0.1
+            opt, max_lr=config.lr, total_steps=total, pct_start=pct
         )
 
     schedule = one_cycle(config.epochs)

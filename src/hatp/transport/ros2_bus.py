@@ -41,7 +41,11 @@ Request/reply (the planner service): a pair of topics, ``<topic>/request`` and
 ``<topic>/reply``, each message's ``data`` a correlation id, one space, and hatp's JSON. No
 installed service type has a string request and a string reply (``std_srvs`` has none;
 ``test_msgs`` is a test package), so a pair of topics it is; a client takes from the reply topic
-only the ids it sent.
+only the ids it sent. Discovery matches each end of a topic on its own: a new client can see the
+service's reply publisher before that publisher has matched the client's reader, and a reply
+published then is lost (the topics are volatile). So a service holds a reply (at most
+:data:`REPLY_MATCH_WAIT` seconds) until its reply topic has as many readers as its request topic
+has writers: one of each per client.
 
 Callbacks run on the :class:`~hatp.transport.ros2.RosNode`'s threads (one by default: the
 fastest), each subscription in a callback group of its own: on a multi-threaded node one topic's
@@ -83,6 +87,9 @@ the ROS graph)."""
 
 GRAPH_PERIOD = 0.5
 """Seconds between two looks at the ROS graph for new topics matching a wildcard."""
+REPLY_MATCH_WAIT = 1.0
+"""Most seconds a service holds a reply for a client's reply reader to be matched (discovery on
+loopback takes milliseconds; a loaded machine, up to a few hundred)."""
 
 
 def _rclpy(module: str) -> Any:
@@ -423,6 +430,14 @@ class Ros2Bus(Bus):
             except Exception:
                 log.exception("the service on %s failed", key)
                 return
+            # Every client that can ask can hear the answer (the module docstring), or the wait
+            # is over: a foreign node may ask without listening.
+            deadline = time.monotonic() + REPLY_MATCH_WAIT
+            while (
+                reply_pub.get_subscription_count() < request_sub.get_publisher_count()
+                and time.monotonic() < deadline
+            ):
+                time.sleep(0.005)
             reply_pub.publish(self._string(data=f"{rid} {out.decode()}"))
 
         request_sub = self.ros.node.create_subscription(
