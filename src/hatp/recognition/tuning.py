@@ -28,6 +28,7 @@ from hatp.recognition.events import (
     score,
 )
 from hatp.recognition.stream import (
+    SETTINGS,
     Decider,
     RecognisedGesture,
     StreamConfig,
@@ -36,16 +37,12 @@ from hatp.recognition.stream import (
     settings,
 )
 
-DECISION_KNOBS = (
-    "smoothing",
-    "threshold",
-    "release",
-    "refractory_s",
-    "margin",
-    "rearm_drop",
-    "repeat_s",
-)
-"""The settings that act on the probabilities alone (the others change the windows)."""
+WINDOW_SETTINGS = ("window_s", "hop_s", "min_coverage", "max_gap_s")
+"""The settings that decide which windows are classified (a trace is made with them)."""
+
+DECISION_KNOBS = tuple(k for k in SETTINGS if k not in WINDOW_SETTINGS)
+"""The settings that act on the probabilities alone: smoothing, threshold, release,
+refractory_s, margin, rearm_drop, repeat_s."""
 
 DEFAULT_GRID: Mapping[str, tuple[Any, ...]] = {
     "threshold": (0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
@@ -318,10 +315,6 @@ def flags(config: StreamConfig) -> str:
     if config.repeat_s is not None:
         parts.append(f"--repeat {config.repeat_s:g}")
     return " ".join(parts)
-
-
-WINDOW_SETTINGS = ("window_s", "hop_s", "min_coverage", "max_gap_s")
-"""The settings that decide which windows are classified (a trace is made with them)."""
 
 
 def defaults_at(config: StreamConfig) -> StreamConfig:
