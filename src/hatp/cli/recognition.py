@@ -556,7 +556,7 @@ def _train_streams(
     print_evaluation(e)
     rule = ", the tuned rule" if result.tuning is not None else ""
     console.print(f"events on the held-out streams (streaming recogniser{rule}):")
-    console.print(result.events.table(), markup=False, highlight=False)
+    console.print(result.events.table(), markup=False, highlight=False, soft_wrap=True)
     if confusion is not None:
         from hatp.recognition.evaluate import save_confusion_png
 
