@@ -628,8 +628,8 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     from hatp.model.cell import load_cell
     from hatp.nodes.recogniser import RecogniserNode, run_recogniser
     from hatp.recognition.model import DRAPING_MODEL, GestureModel
-    from hatp.recognition.stream import StreamingRecogniser, rule_origin
-    from hatp.recognition.tuning import flags
+    from hatp.recognition.stream import StreamingRecogniser
+    from hatp.recognition.tuning import rule_line
     from hatp.transport.bus import Bus
 
     torch.set_num_threads(options.threads)
@@ -649,14 +649,10 @@ def run_recogniser_node(console: Console, cell_dir: Path, options: RecogniserOpt
     model_path = options.model or DRAPING_MODEL
     gesture_model = GestureModel.load(model_path)
     stream_config = options.stream.config(gesture_model)
-    origin = rule_origin(gesture_model)
-    if origin is not None:
+    line = rule_line(gesture_model, stream_config)
+    if line is not None:
         # Which rule the node runs with is in its log (hatp up passes on only options given).
-        console.print(
-            f"recogniser: decision rule: {origin}: {flags(stream_config)}",
-            highlight=False,
-            soft_wrap=True,
-        )
+        console.print(f"recogniser: {line}", highlight=False, soft_wrap=True)
     # A model without a window and no --window: refused here, before the node starts.
     StreamingRecogniser(gesture_model, stream_config)
 

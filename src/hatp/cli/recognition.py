@@ -667,17 +667,14 @@ def evaluate(
 def say_rule(model: GestureModel, options: StreamOptions, config: StreamConfig) -> None:
     """Say on stderr that the recogniser runs with the rule stored in ``model``'s file, the rule
     in effect (``config``) and which options given override it, where the file carries one."""
-    from hatp.recognition.stream import rule_origin
-    from hatp.recognition.tuning import flags
+    from hatp.recognition.tuning import rule_line
 
-    origin = rule_origin(model)
-    if origin is None:
+    line = rule_line(model, config)
+    if line is None:
         return
     given = [f"--{n.replace('_', '-')}" for n in STREAM_DEFAULTS if getattr(options, n) is not None]
     over = f" (given: {' '.join(given)})" if given else ""
-    err_console.print(
-        f"decision rule: {origin}: {flags(config)}{over}", highlight=False, soft_wrap=True
-    )
+    err_console.print(line + over, highlight=False, soft_wrap=True)
 
 
 def print_evaluation(e: Evaluation) -> None:

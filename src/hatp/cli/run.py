@@ -207,18 +207,16 @@ def gestures_from_skeletons(
     whose label the cell's ``gestures.yaml`` knows (the stream's clock is the cell's)."""
     from hatp.recognition.model import DRAPING_MODEL, GestureModel, torch_threads
     from hatp.recognition.retarget import retarget_recording
-    from hatp.recognition.stream import StreamingRecogniser, load_recording, rule_origin
-    from hatp.recognition.tuning import flags
+    from hatp.recognition.stream import StreamingRecogniser, load_recording
+    from hatp.recognition.tuning import rule_line
 
     gesture_model = GestureModel.load(model_path or DRAPING_MODEL)
     # A stream in another layout than the model's is retargeted to it.
     recording = retarget_recording(load_recording(path), gesture_model.layout)
     recogniser = StreamingRecogniser(gesture_model)
-    origin = rule_origin(gesture_model)
-    if origin is not None:
-        err_console.print(
-            f"decision rule: {origin}: {flags(recogniser.config)}", highlight=False, soft_wrap=True
-        )
+    line = rule_line(gesture_model, recogniser.config)
+    if line is not None:
+        err_console.print(line, highlight=False, soft_wrap=True)
     # One thread, as in the recogniser node: more made inference slower on a small machine.
     with torch_threads(1):
         events = list(recogniser.run(recording.frames()))

@@ -317,6 +317,17 @@ def flags(config: StreamConfig) -> str:
     return " ".join(parts)
 
 
+def rule_line(model: Any, config: StreamConfig) -> str | None:
+    """``decision rule: <origin>: <options>``, what a command running ``model`` (a
+    :class:`~hatp.recognition.model.GestureModel`) with ``config`` says where the model's file
+    carries a rule (:func:`~hatp.recognition.stream.rule_origin`); ``None`` where it carries
+    none."""
+    from hatp.recognition.stream import rule_origin
+
+    origin = rule_origin(model)
+    return None if origin is None else f"decision rule: {origin}: {flags(config)}"
+
+
 def defaults_at(config: StreamConfig) -> StreamConfig:
     """The default decision rule with ``config``'s window settings: the second start of
     :func:`report_tuning`'s search."""
@@ -377,8 +388,9 @@ def report_tuning(
     with torch_threads(1):
         traces = [trace(gm, s, cfg) for s in labelled(streams, gm)]
     starts = {"given": cfg}
-    if defaults_at(cfg) != cfg:
-        starts["defaults"] = defaults_at(cfg)
+    second = defaults_at(cfg)
+    if second != cfg:
+        starts["defaults"] = second
     picked, searches = tune_from(
         traces, gm.class_names, starts, max_false_per_minute=max_false_per_minute
     )
