@@ -203,6 +203,40 @@ def test_a_labels_file_beside_the_stream_replaces_its_segments(tmp_path: Path) -
     assert data["overall"]["events"] >= 1
 
 
+def test_evaluate_streams_gives_a_row_per_performer(tmp_path: Path) -> None:
+    # Three copies of the shipped stream: performer 7's as recorded, performer 9's labelled at
+    # the wrong time (one miss, one false event), and one with no performer (in no row).
+    with np.load(STREAM, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    np.savez(tmp_path / "a.npz", **arrays, subject=np.array(7))
+    np.savez(tmp_path / "b.npz", **arrays, subject=np.array(9))
+    (tmp_path / "b.labels.csv").write_text("label,time\nDrapeNext,40.0\n")
+    np.savez(tmp_path / "c.npz", **arrays)
+    out = tmp_path / "e.json"
+    args = ["evaluate", str(DRAPING_MODEL), "--streams", str(tmp_path), "--json", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    rows = data["per_subject"]
+    assert sorted(rows) == ["7", "9"] and data["streams"] == 3
+    assert rows["7"]["actions"] == 4 and rows["7"]["f1"] >= 0.75
+    assert rows["9"]["actions"] == 1 and rows["9"]["hits"] == 0 and rows["9"]["events"] >= 1
+    assert rows["9"]["false_events_per_minute"] > rows["7"]["false_events_per_minute"]
+    assert data["overall"]["actions"] == 4 + 1 + 4
+    assert "per performer" in result.output
+    # A performer's row is the overall figures of their streams alone.
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(tmp_path / "a.npz", alone / "a.npz")
+    args = ["evaluate", str(DRAPING_MODEL), "--streams", str(alone), "--json", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    one = json.loads(out.read_text())
+    assert {k: one["overall"][k] for k in ("actions", "events", "hits")} == {
+        k: rows["7"][k] for k in ("actions", "events", "hits")
+    }
+    assert list(one["per_subject"]) == ["7"]
+
+
 def test_evaluate_streams_user_errors(tmp_path: Path) -> None:
     rec = load_recording(STREAM)
     bare = tmp_path / "bare.npz"

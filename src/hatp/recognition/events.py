@@ -189,6 +189,38 @@ class ClassScore:
 
 
 @dataclass(frozen=True)
+class PerformerScore:
+    """All classes together on the streams of one performer (a stream's ``subject``).
+
+    Attributes:
+        subject: The performer's id.
+        streams: Their streams.
+        minutes: Their streams' total duration.
+        overall: Their actions, events and hits, all classes together.
+    """
+
+    subject: int
+    streams: int
+    minutes: float
+    overall: ClassScore
+
+    @property
+    def false_per_minute(self) -> float:
+        """False events per minute of the performer's streams."""
+        false = self.overall.events - self.overall.hits
+        return false / self.minutes if self.minutes else math.nan
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain data for JSON."""
+        return {
+            "streams": self.streams,
+            "minutes": round(self.minutes, 2),
+            **self.overall.as_dict(),
+            "false_events_per_minute": round(self.false_per_minute, 3),
+        }
+
+
+@dataclass(frozen=True)
 class EventReport:
     """Event-level figures over a set of streams.
 
@@ -200,6 +232,8 @@ class EventReport:
         rule: The matching rule used.
         background: Labels of the streams that are not classes of the model, taken as
             unlabelled time.
+        per_subject: One score per performer, by id, where streams carry their performer's
+            id (streams without one are in no row); empty where none does.
     """
 
     per_class: tuple[ClassScore, ...]
@@ -208,6 +242,7 @@ class EventReport:
     minutes: float
     rule: MatchRule
     background: tuple[str, ...] = ()
+    per_subject: tuple[PerformerScore, ...] = ()
 
     @property
     def false_per_minute(self) -> float:
@@ -229,6 +264,7 @@ class EventReport:
             "false_events_per_minute": round(self.false_per_minute, 3),
             "background_labels": list(self.background),
             "per_class": {c.label: c.as_dict() for c in self.per_class},
+            "per_subject": {str(p.subject): p.as_dict() for p in self.per_subject},
         }
 
     def table(self) -> str:
@@ -250,6 +286,16 @@ class EventReport:
             lines.append(
                 "not classes of the model, taken as unlabelled time: " + ", ".join(self.background)
             )
+        if len(self.per_subject) > 1:
+            # Operators differ more than classes do: the one the model fails is named here.
+            lines.append("per performer (the streams' subject):")
+            lines.append("subject  streams    min  actions  events  hits     F1  false/min")
+            for p in self.per_subject:
+                c = p.overall
+                lines.append(
+                    f"{p.subject:7d}  {p.streams:7d}  {p.minutes:5.1f}  {c.actions:7d}  "
+                    f"{c.events:6d}  {c.hits:4d}  {c.f1:5.3f}  {p.false_per_minute:9.2f}"
+                )
         return "\n".join(lines)
 
 
@@ -259,12 +305,22 @@ def score(
     class_names: Sequence[str] = (),
     rule: MatchRule | None = None,
     background: tuple[str, ...] = (),
+    performers: Sequence[tuple[int, float]] = (),
 ) -> EventReport:
     """Per-class and overall figures of ``matchings`` over ``seconds`` of stream.
 
     Classes are ``class_names`` (the model's, less its ``unknown`` class) and any other label
-    that occurs; ``background`` names the labels taken as unlabelled time.
+    that occurs; ``background`` names the labels taken as unlabelled time. ``performers``, where
+    given, has one ``(subject, seconds)`` per matching, its stream's performer (-1: unknown)
+    and duration, for the per-performer rows.
     """
+    if performers and len(performers) != len(matchings):
+        raise ValueError("one (subject, seconds) per matching")
+    per_subject = []
+    for subject in sorted({p for p, _ in performers if p >= 0}):
+        mine = [(m, t) for m, (p, t) in zip(matchings, performers, strict=True) if p == subject]
+        own = score([m for m, _ in mine], sum(t for _, t in mine), class_names, rule)
+        per_subject.append(PerformerScore(subject, len(mine), own.minutes, own.overall))
     hits = [h for m in matchings for h in m.hits]
     false = [e for m in matchings for e in m.false_events]
     missed = [a for m in matchings for a in m.misses]
@@ -294,6 +350,7 @@ def score(
         seconds / 60.0,
         rule or MatchRule(),
         background,
+        tuple(per_subject),
     )
 
 
@@ -463,15 +520,16 @@ def detect(
 
     rule = rule or MatchRule()
     classes = set(model.class_names) - {(config or StreamConfig()).unknown_label}
-    matchings, seconds, background = [], 0.0, set()
+    matchings, performers, background = [], [], set()
     with torch_threads(1):
         for s in streams:
             events = StreamingRecogniser(model, config).run(s.recording.frames())
             actions = [a for a in s.actions if a.label in classes]
             background |= {a.label for a in s.actions} - classes
             matchings.append(match_events(events, actions, rule))
-            seconds += s.seconds
-    return score(matchings, seconds, model.class_names, rule, tuple(sorted(background)))
+            performers.append((s.subject, s.seconds))
+    seconds = sum(t for _, t in performers)
+    return score(matchings, seconds, model.class_names, rule, tuple(sorted(background)), performers)
 
 
 def labelled(path: Path, model: Any) -> Iterator[LabelledStream]:
@@ -482,7 +540,7 @@ def labelled(path: Path, model: Any) -> Iterator[LabelledStream]:
 
     for file in stream_files(path):
         rec = retarget_recording(load_recording(file), model.layout)
-        yield LabelledStream(file.name, rec, stream_actions(file, rec))
+        yield LabelledStream(file.name, rec, stream_actions(file, rec), _subject(file))
 
 
 def _subject(file: Path) -> int:
