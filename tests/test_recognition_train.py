@@ -5,12 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
+from hypothesis import given
+from hypothesis import strategies as st
 
 from hatp.recognition.data import AugmentConfig, PreprocessConfig, SkeletonDataset
 from hatp.recognition.evaluate import evaluate, save_confusion_png, scores
 from hatp.recognition.layouts import COCO19
 from hatp.recognition.model import BlockConfig, STGCNConfig
-from hatp.recognition.train import TrainConfig, train
+from hatp.recognition.train import TrainConfig, batches, train
 
 TINY = TrainConfig(
     epochs=15,
@@ -65,6 +68,17 @@ def test_any_number_of_steps_trains() -> None:
         ds = toy_set(n_per_class, seed=3)
         cfg = TrainConfig(**{**TINY.__dict__, "epochs": 1})
         assert len(train(ds, COCO19, cfg, progress=False).history) == 1
+
+
+@given(st.integers(0, 300), st.integers(1, 64))
+def test_batches_are_equal_and_none_is_a_short_remainder(n: int, batch_size: int) -> None:
+    order = torch.randperm(n)
+    parts = batches(order, batch_size)
+    sizes = [len(p) for p in parts]
+    assert torch.equal(torch.cat(parts), order)  # every sequence once, in the shuffled order
+    assert max(sizes) - min(sizes) <= 1 and max(sizes) <= max(batch_size, n == 0)
+    assert min(sizes) > batch_size / 2 - 1 or len(parts) == 1  # no short remainder
+    assert len(parts) == max(1, -(-n // batch_size))  # the steps of batch_size and a remainder
 
 
 def test_early_stopping_keeps_the_best_epoch() -> None:

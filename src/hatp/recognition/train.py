@@ -182,6 +182,17 @@ def _finished(
     return TrainResult(model, tuple(history), best_epoch, seconds)
 
 
+def batches(order: torch.Tensor, batch_size: int) -> tuple[torch.Tensor, ...]:
+    """``order`` cut into as many batches as ``batch_size`` gives, of equal size (within one):
+    at most ``batch_size`` sequences each, and more than half of it where there are more.
+
+    Not ``batch_size`` then a remainder: a remainder of 3 sequences (227 with batches of 32)
+    gave batch norm the statistics of 3 sequences at the end of every epoch, and the trained
+    network kept them. The number of steps is the same.
+    """
+    return torch.tensor_split(order, max(1, -(-len(order) // batch_size)))
+
+
 def _fit(
     model: GestureModel,
     inputs: torch.Tensor,
@@ -240,8 +251,7 @@ def _fit(
                     module.eval()
             order = fit_t[torch.randperm(len(fit_t), generator=generator)]
             total, count = 0.0, 0
-            for i in range(0, len(order), config.batch_size):
-                idx = order[i : i + config.batch_size]
+            for idx in batches(order, config.batch_size):
                 if len(idx) < 2:  # batch norm needs two samples
                     continue
                 if time.perf_counter() - start > limit:
