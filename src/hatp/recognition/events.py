@@ -188,6 +188,11 @@ class ClassScore:
         }
 
 
+def false_rate(score: ClassScore, minutes: float) -> float:
+    """False events (events that matched no action) of ``score`` per minute of ``minutes``."""
+    return (score.events - score.hits) / minutes if minutes else math.nan
+
+
 @dataclass(frozen=True)
 class PerformerScore:
     """All classes together on the streams of one performer (a stream's ``subject``).
@@ -207,8 +212,7 @@ class PerformerScore:
     @property
     def false_per_minute(self) -> float:
         """False events per minute of the performer's streams."""
-        false = self.overall.events - self.overall.hits
-        return false / self.minutes if self.minutes else math.nan
+        return false_rate(self.overall, self.minutes)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data for JSON."""
@@ -247,8 +251,7 @@ class EventReport:
     @property
     def false_per_minute(self) -> float:
         """False events per minute of stream."""
-        false = self.overall.events - self.overall.hits
-        return false / self.minutes if self.minutes else math.nan
+        return false_rate(self.overall, self.minutes)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain data for JSON."""
