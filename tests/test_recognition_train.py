@@ -77,7 +77,7 @@ def test_batches_are_equal_and_none_is_a_short_remainder(n: int, batch_size: int
     sizes = [len(p) for p in parts]
     assert torch.equal(torch.cat(parts), order)  # every sequence once, in the shuffled order
     assert max(sizes) - min(sizes) <= 1 and max(sizes) <= max(batch_size, n == 0)
-    assert min(sizes) > batch_size / 2 - 1 or len(parts) == 1  # no short remainder
+    assert min(sizes) >= batch_size // 2 or len(parts) == 1  # no short remainder
     assert len(parts) == max(1, -(-n // batch_size))  # the steps of batch_size and a remainder
 
 

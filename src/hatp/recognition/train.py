@@ -184,7 +184,8 @@ def _finished(
 
 def batches(order: torch.Tensor, batch_size: int) -> tuple[torch.Tensor, ...]:
     """``order`` cut into as many batches as ``batch_size`` gives, of equal size (within one):
-    at most ``batch_size`` sequences each, and more than half of it where there are more.
+    at most ``batch_size`` sequences each, and at least half of it (rounded down) where there
+    are more.
 
     Not ``batch_size`` then a remainder: a remainder of 3 sequences (227 with batches of 32)
     gave batch norm the statistics of 3 sequences at the end of every epoch, and the trained
