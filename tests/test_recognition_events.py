@@ -250,6 +250,17 @@ def test_evaluate_streams_user_errors(tmp_path: Path) -> None:
     empty.mkdir()
     result = runner.invoke(app, ["evaluate", str(DRAPING_MODEL), "--streams", str(empty)])
     assert result.exit_code == 2 and "no .npz streams" in result.output
+    # A performer's id that is not one integer: one line naming the file and the field.
+    with np.load(STREAM, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    for bad in (np.array([1, 2]), np.array("op3"), np.array(1.5)):
+        np.savez(tmp_path / "who.npz", **arrays, subject=bad)
+        result = runner.invoke(
+            app, ["evaluate", str(DRAPING_MODEL), "--streams", str(tmp_path / "who.npz")]
+        )
+        assert result.exit_code == 2, result.output
+        assert "who.npz" in result.output and "subject" in result.output
+        assert "Traceback" not in result.output and len(result.output.strip().splitlines()) == 1
 
 
 def test_training_windows_teach_gestures_and_unknown() -> None:
