@@ -322,38 +322,38 @@ def score(
     per_subject = []
     for subject in sorted({p for p, _ in performers if p >= 0}):
         mine = [(m, t) for m, (p, t) in zip(matchings, performers, strict=True) if p == subject]
-        own = score([m for m, _ in mine], sum(t for _, t in mine), class_names, rule)
-        per_subject.append(PerformerScore(subject, len(mine), own.minutes, own.overall))
-    hits = [h for m in matchings for h in m.hits]
-    false = [e for m in matchings for e in m.false_events]
-    missed = [a for m in matchings for a in m.misses]
+        minutes = sum(t for _, t in mine) / 60.0
+        per_subject.append(PerformerScore(subject, len(mine), minutes, tally(m for m, _ in mine)))
     labels = [c for c in class_names if c != StreamConfig().unknown_label]
-    for name in sorted(
-        {a.label for _, a in hits} | {e.label for e in false} | {a.label for a in missed}
-    ):
-        if name not in labels:
-            labels.append(name)
-
-    def of(label: str | None) -> ClassScore:
-        mine = [(e, a) for e, a in hits if label is None or a.label == label]
-        n_false = sum(1 for e in false if label is None or e.label == label)
-        n_missed = sum(1 for a in missed if label is None or a.label == label)
-        return ClassScore(
-            label or "all",
-            actions=len(mine) + n_missed,
-            events=len(mine) + n_false,
-            hits=len(mine),
-            latencies=tuple(latency(e, a) for e, a in mine),
-        )
-
+    seen = {a.label for m in matchings for _, a in m.hits}
+    seen |= {e.label for m in matchings for e in m.false_events}
+    seen |= {a.label for m in matchings for a in m.misses}
+    labels += [name for name in sorted(seen) if name not in labels]
     return EventReport(
-        tuple(of(c) for c in labels),
-        of(None),
+        tuple(tally(matchings, c) for c in labels),
+        tally(matchings),
         len(matchings),
         seconds / 60.0,
         rule or MatchRule(),
         background,
         tuple(per_subject),
+    )
+
+
+def tally(matchings: Iterable[Matching], label: str | None = None) -> ClassScore:
+    """The actions, events, hits and latencies of ``matchings`` of class ``label`` (all
+    classes together, named ``all``, where ``None``)."""
+    hits, n_false, n_missed = [], 0, 0
+    for m in matchings:
+        hits += [(e, a) for e, a in m.hits if label is None or a.label == label]
+        n_false += sum(1 for e in m.false_events if label is None or e.label == label)
+        n_missed += sum(1 for a in m.misses if label is None or a.label == label)
+    return ClassScore(
+        label or "all",
+        actions=len(hits) + n_missed,
+        events=len(hits) + n_false,
+        hits=len(hits),
+        latencies=tuple(latency(e, a) for e, a in hits),
     )
 
 
