@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +24,7 @@ from hatp.bench.recognition import (
 )
 from hatp.errors import ModelError
 from hatp.recognition.data import skeleton_root
-from hatp.recognition.stream import StreamConfig
+from hatp.recognition.stream import StreamConfig, plain
 from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
 from hatp.recognition.tuning import tuning_folds
 
@@ -173,8 +172,8 @@ def test_the_tuned_rule_is_never_worse_than_the_benchmarks_own(stream_tuning: Pa
     # benchmark already uses; the search from that rule keeps the tuning from proposing worse.
     data = json.loads(stream_tuning.read_text())
     searches = data["searches"]
-    assert searches["benchmark"]["start"] == asdict(STREAM_CONFIG)
-    assert searches["defaults"]["start"] == asdict(StreamConfig(hop_s=STREAM_CONFIG.hop_s))
+    assert searches["benchmark"]["start"] == plain(STREAM_CONFIG)
+    assert searches["defaults"]["start"] == plain(StreamConfig(hop_s=STREAM_CONFIG.hop_s))
     assert data["config"] == searches[data["chosen_search"]]["end"]
     assert data["tried"] == searches["benchmark"]["tried"] + searches["defaults"]["tried"]
 

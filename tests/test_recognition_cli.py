@@ -148,8 +148,9 @@ def test_stream_option_defaults_are_the_recognisers() -> None:
 
     config, options = StreamConfig(), StreamOptions()
     assert options.config() == config and options.given() == {} and options.args() == []
-    assert set(STREAM_DEFAULTS) == {f.name for f in fields(StreamOptions)}
-    assert {CONFIG_NAMES.get(n, n) for n in STREAM_DEFAULTS} == set(SETTINGS)
+    # Every setting is an option; a class's own threshold is the one that takes a list.
+    assert {*STREAM_DEFAULTS, "class_threshold"} == {f.name for f in fields(StreamOptions)}
+    assert {CONFIG_NAMES.get(n, n) for n in STREAM_DEFAULTS} | {"class_thresholds"} == set(SETTINGS)
     for name, value in STREAM_DEFAULTS.items():
         assert value == getattr(config, CONFIG_NAMES.get(name, name))
     # The help names the defaults, and 0 turns the optional re-arming rules off.

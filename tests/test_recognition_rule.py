@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import re
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ from hatp.cli import app
 from hatp.cli.recognition import StreamOptions
 from hatp.errors import ModelError
 from hatp.recognition.model import DRAPING_MODEL, GestureModel
-from hatp.recognition.stream import SETTINGS, StreamConfig, configured, stored_settings
+from hatp.recognition.stream import SETTINGS, config_from, configured, stored_settings
 from hatp.recognition.tuning import flags
 
 runner = CliRunner()
@@ -56,7 +57,7 @@ def test_evaluate_tune_out_stores_the_rule_and_the_model_then_runs_with_it(
     assert "from the rule in use: " in result.output and "from the defaults: " in result.output
     data = json.loads(figures.read_text())
     assert set(data["searches"]) == {"given", "defaults"}
-    chosen = StreamConfig(**data["config"])
+    chosen = config_from(data["config"])
     assert chosen.threshold < 0.99
     model = GestureModel.load(tuned)
     assert configured(model) == chosen
@@ -77,7 +78,7 @@ def test_evaluate_tune_out_stores_the_rule_and_the_model_then_runs_with_it(
     # hatp recognise: the same events as the shipped model with the printed options.
     mine = runner.invoke(app, ["recognise", str(STREAM), "--model", str(tuned)])
     shipped = runner.invoke(
-        app, ["recognise", str(STREAM), "--model", str(DRAPING_MODEL), *flags(chosen).split()]
+        app, ["recognise", str(STREAM), "--model", str(DRAPING_MODEL), *shlex.split(flags(chosen))]
     )
     assert mine.exit_code == 0 and shipped.exit_code == 0, mine.output + shipped.output
     assert events(mine) and events(mine) == events(shipped)
@@ -124,6 +125,10 @@ def test_hatp_run_skeletons_and_the_recogniser_node_use_the_models_rule(tmp_path
     # hatp up passes on no setting it was not given, so the node takes the model's.
     cmd = node_command("recogniser", cell, "tcp/127.0.0.1:7447", UpOptions(model=never))
     assert "--threshold" not in cmd and cmd[cmd.index("--model") + 1] == str(never)
+    # A class's own threshold given to hatp up reaches the node's command line.
+    own = UpOptions(model=never, stream=StreamOptions(class_threshold=("beat both=0.8",)))
+    cmd = node_command("recogniser", cell, "tcp/127.0.0.1:7447", own)
+    assert cmd[cmd.index("--class-threshold") + 1] == "beat both=0.8"
 
 
 @pytest.mark.parametrize(
@@ -137,6 +142,10 @@ def test_hatp_run_skeletons_and_the_recogniser_node_use_the_models_rule(tmp_path
         ({"colour": 1}, "stream.colour", "not a setting"),
         ({"unknown_label": "x"}, "stream.unknown_label", "not a setting"),
         ([0.5], "stream", "must be a mapping"),
+        ({"class_thresholds": {"jump": 0.5}}, "stream.class_thresholds", "'jump': not a class"),
+        ({"class_thresholds": [0.5]}, "stream.class_thresholds", "must be a mapping"),
+        ({"class_thresholds": {"Detection": "x"}}, "stream.class_thresholds.Detection", "number"),
+        ({"class_thresholds": {"Detection": -1}}, "stream.class_thresholds.Detection", "least 0"),
     ],
 )
 def test_a_bad_stored_rule_is_one_line_naming_the_file_and_setting(
@@ -165,6 +174,11 @@ def test_a_bad_stored_rule_is_one_line_naming_the_file_and_setting(
             st.floats(allow_nan=True, allow_infinity=True),
             st.text(max_size=4),
             st.lists(st.integers(), max_size=2),
+            st.dictionaries(
+                st.one_of(st.text(max_size=4), st.integers()),
+                st.one_of(st.floats(), st.booleans(), st.text(max_size=2)),
+                max_size=3,
+            ),
         ),
         max_size=6,
     )
@@ -175,4 +189,38 @@ def test_a_stored_rule_is_settings_or_a_model_error(stream: dict[str, Any]) -> N
     except ModelError as exc:
         assert len(exc.issues) == 1 and str(exc).startswith("m.pt: stream")
     else:
-        assert StreamConfig(**checked) is not None
+        assert config_from(checked) is not None
+
+
+def test_a_class_threshold_given_or_stored_acts_and_a_bad_one_is_one_line(tmp_path: Path) -> None:
+    def run(*args: str) -> Any:
+        return runner.invoke(app, ["recognise", str(STREAM), *args])
+
+    shipped = events(run())
+    assert [e.split()[2] for e in shipped][:1] == ["Detection"]
+    # Detection alone out of reach: the other gestures still fire.
+    given = run("--class-threshold", "Detection=1.5")
+    assert given.exit_code == 0, given.output
+    assert events(given) == [e for e in shipped if "Detection" not in e]
+    # Stored in the model, the same; an option given overrides the stored one for its class.
+    stored = with_stream(tmp_path, "own.pt", {"class_thresholds": {"Detection": 1.5}})
+    mine = run("--model", str(stored))
+    assert events(mine) == events(given)
+    assert "--class-threshold Detection=1.5" in mine.output
+    again = run("--model", str(stored), "--class-threshold", "Detection=0.6")
+    assert events(again) == shipped and "(given: --class-threshold)" in again.output
+    # hatp up passes it on to the recogniser node.
+    options = StreamOptions(class_threshold=("Detection=1.5",))
+    assert options.args() == ["--class-threshold", "Detection=1.5"]
+    for bad, says in (
+        ("Detection", "expected LABEL=P"),
+        ("=0.5", "expected LABEL=P"),
+        ("Detection=-1", "expected LABEL=P"),
+        ("Detection=high", "expected LABEL=P"),
+        ("jump=0.5", "'jump': not a class of the model"),
+    ):
+        result = run("--class-threshold", bad)
+        assert result.exit_code == 2, result.output
+        line = result.output.strip()
+        assert "\n" not in line and "Traceback" not in line
+        assert "--class-threshold: " in line and says in line, line

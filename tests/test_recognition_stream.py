@@ -253,3 +253,27 @@ def test_the_rearm_rules_keep_the_shipped_example_streams_events(model: GestureM
     rec = load_recording(EXAMPLE)
     gestures = [name for name, _, _ in rec.segments if name[0].isupper()]
     assert [e.label for e in events(model, rec, rearm_drop=0.2, margin=0.2)] == gestures
+
+
+def test_a_class_threshold_replaces_the_threshold_for_that_class_only() -> None:
+    wave, point = np.array([0.55, 0.0, 0.45], np.float32), np.array([0.0, 0.55, 0.45], np.float32)
+    shared = StreamConfig(smoothing=1, threshold=0.6)
+    own = StreamConfig(smoothing=1, threshold=0.6, class_thresholds=(("wave", 0.5),))
+    assert Decider(CLASSES, shared).update(wave, 0.0) is None
+    fired = Decider(CLASSES, own).update(wave, 0.0)
+    assert fired is not None and fired.label == "wave"
+    # point keeps the shared threshold
+    assert Decider(CLASSES, own).update(point, 0.0) is None
+    assert own.threshold_of("wave") == 0.5 and own.threshold_of("point") == 0.6
+    # a stricter class threshold silences a class the shared one lets fire
+    strict = StreamConfig(smoothing=1, threshold=0.5, class_thresholds=(("wave", 0.9),))
+    assert Decider(CLASSES, strict).update(wave, 0.0) is None
+
+
+def test_class_thresholds_out_of_range_or_of_no_class_are_refused() -> None:
+    with pytest.raises(ModelError, match=r"class_thresholds\.wave"):
+        StreamConfig(class_thresholds=(("wave", -0.1),))
+    with pytest.raises(ModelError, match="sorted and unique"):
+        StreamConfig(class_thresholds=(("wave", 0.5), ("point", 0.5)))
+    with pytest.raises(ModelError, match="'jump': not a class of the model"):
+        Decider(CLASSES, StreamConfig(class_thresholds=(("jump", 0.5),)))

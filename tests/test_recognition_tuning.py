@@ -5,6 +5,7 @@ live recogniser fires, the search improves event F1 from a poor start, and ``hat
 from __future__ import annotations
 
 import json
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -12,10 +13,17 @@ import pytest
 from typer.testing import CliRunner
 
 from hatp.cli import app
+from hatp.cli.recognition import StreamOptions
 from hatp.errors import ModelError
 from hatp.recognition.events import Action, LabelledStream, stream_actions
 from hatp.recognition.model import DRAPING_MODEL, GestureModel
-from hatp.recognition.stream import StreamConfig, StreamingRecogniser, load_recording
+from hatp.recognition.stream import (
+    StreamConfig,
+    StreamingRecogniser,
+    config_from,
+    configured,
+    load_recording,
+)
 from hatp.recognition.tuning import (
     DEFAULT_GRID,
     WindowTrace,
@@ -131,9 +139,8 @@ def test_flags_name_the_options_of_the_commands() -> None:
 
 def test_the_benchmarks_rule_is_given_by_the_options_the_tuner_prints() -> None:
     from hatp.bench.recognition import STREAM_CONFIG
-    from hatp.cli.recognition import StreamOptions
 
-    options = flags(STREAM_CONFIG).split()
+    options = shlex.split(flags(STREAM_CONFIG))
     given = dict(zip(options[::2], options[1::2], strict=True))
     parsed = StreamOptions(
         threshold=float(given["--threshold"]),
@@ -167,7 +174,7 @@ def test_evaluate_tune_prints_the_options_to_use(tmp_path: Path) -> None:
     # What it says to use gives what it reports.
     used = data["config"]
     check = tmp_path / "check.json"
-    options = flags(StreamConfig(**{**used, "window_s": None})).split()
+    options = shlex.split(flags(config_from({**used, "window_s": None})))
     result = runner.invoke(
         app,
         ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), *options, "--json", str(check)],
@@ -208,3 +215,22 @@ def test_a_false_event_budget_gives_up_f1_for_no_false_event() -> None:
     strict = tune([window_trace], classes, start, grid, max_false_per_minute=0.0)
     assert strict.config.threshold == 0.7 and strict.report.false_per_minute == 0.0
     assert strict.report.overall.f1 == pytest.approx(2 / 3)
+
+
+def test_tune_keeps_a_classs_own_threshold_and_prints_it(tmp_path: Path) -> None:
+    # The user's: the search tunes the shared settings around it, from both starts.
+    out, tuned = tmp_path / "tuned.json", tmp_path / "tuned.pt"
+    args = ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), "--tune"]
+    own = ["--class-threshold", "Detection=0.9", "--threshold", "0.99"]
+    result = runner.invoke(app, [*args, *own, "--json", str(out), "--out", str(tuned)])
+    assert result.exit_code == 0, result.output
+    data = json.loads(out.read_text())
+    assert {n: s["config"]["class_thresholds"] for n, s in data["searches"].items()} == {
+        "given": {"Detection": 0.9},
+        "defaults": {"Detection": 0.9},
+    }
+    assert "--class-threshold Detection=0.9 (tuned on these streams" in result.output
+    assert configured(GestureModel.load(tuned)).class_thresholds == (("Detection", 0.9),)
+    spaced = StreamConfig(class_thresholds=(("beat both", 0.8),))
+    assert flags(spaced).endswith("--class-threshold 'beat both=0.8'")
+    assert StreamOptions(class_threshold=("beat both=0.8",)).config() == spaced

@@ -18,7 +18,7 @@ import os
 import tempfile
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -27,7 +27,7 @@ import numpy as np
 from hatp.bench.common import markdown_table, repeat, write_results
 from hatp.errors import ModelError
 from hatp.recognition.data import PreprocessConfig, SplitName
-from hatp.recognition.stream import StreamConfig
+from hatp.recognition.stream import StreamConfig, config_from, plain
 from hatp.recognition.train import TrainConfig
 
 if TYPE_CHECKING:
@@ -320,7 +320,7 @@ def msrc12_detection(
         "epochs_run": len(result.history),
         "detect_seconds": round(detect_s, 1),
         "seed": seed,
-        "stream_config": asdict(config),
+        "stream_config": plain(config),
         "background_every_s": STREAM_BACKGROUND_EVERY_S,
         "background_margin_s": STREAM_BACKGROUND_MARGIN_S,
         **report.as_dict(),
@@ -544,7 +544,7 @@ def tune_stream_rule(
     result = searches[picked]
     # The benchmark's rule on the same streams, for comparison.
     current = searches["benchmark"].before
-    chosen = asdict(result.config)
+    chosen = plain(result.config)
     data = {
         "seed": seed,
         "held_out_subjects": sorted(held),
@@ -555,10 +555,10 @@ def tune_stream_rule(
         "tried": sum(r.tried for r in searches.values()),
         "searches": {
             name: {
-                "start": asdict(r.start),
+                "start": plain(r.start),
                 "changes": [list(c) for c in r.changes],
                 "tried": r.tried,
-                "end": asdict(r.config),
+                "end": plain(r.config),
                 # Rounded as the reports' figures are.
                 "f1": round(r.report.overall.f1, 4),
                 "false_per_minute": round(r.report.false_per_minute, 3),
@@ -580,7 +580,7 @@ def tune_stream_rule(
     same = (
         "the benchmark's rule"
         if data["is_stream_config"]
-        else (f"not the benchmark's rule ({_rule(asdict(STREAM_CONFIG))})")
+        else (f"not the benchmark's rule ({_rule(plain(STREAM_CONFIG))})")
     )
     md = "\n".join(
         [
@@ -636,9 +636,11 @@ def tune_stream_rule(
 
 
 def _rule(cfg: dict[str, Any]) -> str:
-    from hatp.recognition.tuning import DECISION_KNOBS
+    """A rule's decision settings and hop in words (``cfg``: :func:`plain`'s form)."""
+    from hatp.recognition.tuning import DECISION_KNOBS, describe
 
-    return ", ".join(f"{k} {cfg[k]}" for k in (*DECISION_KNOBS, "hop_s"))
+    config = config_from(cfg)
+    return ", ".join(describe(k, getattr(config, k)) for k in (*DECISION_KNOBS, "hop_s"))
 
 
 def run_stream_benchmark(
@@ -688,7 +690,7 @@ def run_stream_benchmark(
             "time_limit_s": time_limit_s,
             "load_start": load_start,
             "load_end": _load(),
-            "stream_config": asdict(STREAM_CONFIG),
+            "stream_config": plain(STREAM_CONFIG),
             "tuning": STREAM_TUNING,
             "targets": STREAM_TARGETS,
             **stream_summary(runs),

@@ -32,6 +32,7 @@ from hatp.cli.common import (
     console,
 )
 from hatp.cli.recognition import (
+    ClassThresholdOpt,
     HopOpt,
     InferenceThreadsOpt,
     MarginOpt,
@@ -568,6 +569,7 @@ def recogniser(
     release: ReleaseOpt = None,
     refractory: RefractoryOpt = None,
     margin: MarginOpt = None,
+    class_threshold: ClassThresholdOpt = None,
     ros2_topic: Annotated[
         str | None,
         typer.Option(
@@ -607,6 +609,7 @@ def recogniser(
             release=release,
             refractory=refractory,
             margin=margin,
+            class_threshold=tuple(class_threshold or ()),
         ),
     )
     _exit(run_recogniser_node(console, cell, options))
@@ -1067,6 +1070,7 @@ def up(
     release: ReleaseOpt = None,
     refractory: RefractoryOpt = None,
     margin: MarginOpt = None,
+    class_threshold: ClassThresholdOpt = None,
     model: Annotated[
         Path | None, typer.Option(help="The recogniser's gesture model (default: the shipped one).")
     ] = None,
@@ -1108,6 +1112,7 @@ def up(
             release=release,
             refractory=refractory,
             margin=margin,
+            class_threshold=tuple(class_threshold or ()),
         ),
         model=model,
     )

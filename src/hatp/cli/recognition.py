@@ -74,6 +74,8 @@ class StreamOptions:
         release: A gesture that fired fires again once it fell below this.
         refractory: Seconds after an event during which no other event fires.
         margin: The lead over the runner-up a gesture needs to fire.
+        class_threshold: ``LABEL=P`` texts: a class's own threshold, over the model's own per-class
+            thresholds (the other classes keep theirs).
     """
 
     window: float | None = None
@@ -87,15 +89,23 @@ class StreamOptions:
     release: float | None = None
     refractory: float | None = None
     margin: float | None = None
+    class_threshold: tuple[str, ...] = ()
 
     def given(self) -> dict[str, Any]:
-        """The settings given, by ``StreamConfig`` name (``rearm_drop`` or ``repeat`` 0: off)."""
+        """The settings given, by ``StreamConfig`` name (``rearm_drop`` or ``repeat`` 0: off;
+        ``class_thresholds`` a label -> threshold mapping).
+
+        Raises:
+            ModelError: A ``--class-threshold`` that is not ``LABEL=P`` with ``P`` >= 0.
+        """
         out: dict[str, Any] = {}
         for name in STREAM_DEFAULTS:
             value = getattr(self, name)
             if value is not None:
                 off = name in _OFF_AT_ZERO and value == 0
                 out[CONFIG_NAMES.get(name, name)] = None if off else value
+        if self.class_threshold:
+            out["class_thresholds"] = dict(_class_threshold(t) for t in self.class_threshold)
         return out
 
     def args(self) -> list[str]:
@@ -106,7 +116,7 @@ class StreamOptions:
             for name in STREAM_DEFAULTS
             if getattr(self, name) is not None
             for part in (f"--{name.replace('_', '-')}", repr(getattr(self, name)))
-        ]
+        ] + [part for text in self.class_threshold for part in ("--class-threshold", text)]
 
     def config(self, model: GestureModel | None = None) -> StreamConfig:
         """The recogniser's configuration: the settings given over ``model``'s own
@@ -115,11 +125,34 @@ class StreamOptions:
         Raises:
             ModelError: A value out of range.
         """
-        from hatp.recognition.stream import StreamConfig, configured
+        from hatp.recognition.stream import config_from, configured
 
         if model is None:
-            return StreamConfig(**self.given())
+            return config_from(self.given())
         return configured(model, self.given())
+
+
+def _class_threshold(text: str) -> tuple[str, float]:
+    """``LABEL=P`` (the label may hold spaces and ``=``: the last ``=`` splits) -> ``(LABEL, P)``.
+
+    Raises:
+        ModelError: No ``=``, no label, or ``P`` not a number >= 0 (the option named).
+    """
+    from hatp.errors import Issue, ModelError
+
+    label, sep, value = text.rpartition("=")
+    try:
+        threshold = float(value)
+    except ValueError:
+        threshold = -1.0
+    if not sep or not label.strip() or not threshold >= 0:
+        raise ModelError(
+            Issue(
+                f"{text!r}: expected LABEL=P, a class and its threshold (a number >= 0)",
+                field="--class-threshold",
+            )
+        )
+    return label.strip(), threshold
 
 
 def _default(name: str) -> str:
@@ -208,6 +241,14 @@ MarginOpt = Annotated[
         max=1.0,
         help="Lead over the runner-up's probability a gesture needs to fire "
         f"({_default('margin')}).",
+    ),
+]
+ClassThresholdOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        metavar="LABEL=P",
+        help="One class's own threshold, instead of --threshold (repeat for more classes; "
+        "default: the model's own, else none).",
     ),
 ]
 InferenceThreadsOpt = Annotated[
@@ -589,11 +630,13 @@ def evaluate(
     release: ReleaseOpt = None,
     refractory: RefractoryOpt = None,
     margin: MarginOpt = None,
+    class_threshold: ClassThresholdOpt = None,
     tune: Annotated[
         bool,
         typer.Option(
             help="With --streams: search the decision settings (--threshold, --smoothing, "
-            "--release, --refractory, --margin, --rearm-drop, --repeat) for the best event F1 on "
+            "--release, --refractory, --margin, --rearm-drop, --repeat; each --class-threshold "
+            "given is kept) for the best event F1 on "
             "these streams, from the rule in use and from the defaults, and print the options "
             "to use (--out: store them in the model)."
         ),
@@ -635,6 +678,7 @@ def evaluate(
             release=release,
             refractory=refractory,
             margin=margin,
+            class_threshold=tuple(class_threshold or ()),
         )
         if tune and streams is not None:
             from hatp.recognition.tuning import report_tuning
@@ -673,6 +717,7 @@ def say_rule(model: GestureModel, options: StreamOptions, config: StreamConfig) 
     if line is None:
         return
     given = [f"--{n.replace('_', '-')}" for n in STREAM_DEFAULTS if getattr(options, n) is not None]
+    given += ["--class-threshold"] if options.class_threshold else []
     over = f" (given: {' '.join(given)})" if given else ""
     err_console.print(line + over, highlight=False, soft_wrap=True)
 
@@ -739,6 +784,7 @@ def recognise(
     release: ReleaseOpt = None,
     refractory: RefractoryOpt = None,
     margin: MarginOpt = None,
+    class_threshold: ClassThresholdOpt = None,
     threads: InferenceThreadsOpt = 1,
 ) -> None:
     """Run the streaming recogniser over a recorded stream and print the gesture events."""
@@ -761,6 +807,7 @@ def recognise(
         release=release,
         refractory=refractory,
         margin=margin,
+        class_threshold=tuple(class_threshold or ()),
     )
     recogniser = StreamingRecogniser(gm, options.config(gm))
     say_rule(gm, options, recogniser.config)

@@ -14,7 +14,9 @@ low confidence emit nothing, a fired class must fall below ``release`` before it
 and no event follows another within ``refractory_s``. Two optional rules sharpen them for real
 performers: a class must lead the runner-up by ``margin``, and a gesture repeated back to back
 (MSRC-12's "wind it up", 1.6 s apart), whose probability never falls to ``release`` between two
-repetitions, re-arms when it falls ``rearm_drop`` below its peak since it fired.
+repetitions, re-arms when it falls ``rearm_drop`` below its peak since it fired. A class may
+have a threshold of its own (``class_thresholds``): one that fires on the background needs more
+confidence, one the model rarely grows sure of needs less.
 
 Recorded streams (``.npz``): ``times`` (F,) float64 seconds, ``joints`` (F, V, 3) float32 with NaN
 for missing joints, ``layout`` (str: a built-in name, or a YAML path relative to the file), and
@@ -86,6 +88,11 @@ class StreamConfig:
         min_coverage: Share of the window's time its frames must cover (module docstring).
         max_gap_s: Longest gap between two frames that still counts as covered (interpolated).
         unknown_label: The rejection class, which never fires.
+        class_thresholds: ``(label, threshold)`` pairs, sorted by label: these classes need
+            their own smoothed probability to fire instead of ``threshold`` (a gesture the model
+            confuses with others, or one that fires on the background, may need more; one it
+            rarely reaches, less). Labels that are not the model's classes are refused when the
+            rule is put to a model (:class:`Decider`).
 
     Raises:
         ModelError: A value out of range (the field named).
@@ -103,6 +110,7 @@ class StreamConfig:
     min_coverage: float = 0.6
     max_gap_s: float = 0.5
     unknown_label: str = "unknown"
+    class_thresholds: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         checks = (
@@ -119,6 +127,21 @@ class StreamConfig:
         for name, ok, want in checks:
             if not ok:
                 raise ModelError(Issue(f"{getattr(self, name)!r}: must be {want}", field=name))
+        labels = [label for label, _ in self.class_thresholds]
+        if labels != sorted(set(labels)):
+            raise ModelError(
+                Issue(f"{labels!r}: labels must be sorted and unique", field="class_thresholds")
+            )
+        for label, value in self.class_thresholds:
+            if not value >= 0:
+                raise ModelError(
+                    Issue(f"{value!r}: must be at least 0", field=f"class_thresholds.{label}")
+                )
+
+    def threshold_of(self, label: str) -> float:
+        """The smoothed probability ``label`` needs to fire: its own threshold, else
+        ``threshold``."""
+        return dict(self.class_thresholds).get(label, self.threshold)
 
 
 SETTINGS = (
@@ -133,6 +156,7 @@ SETTINGS = (
     "repeat_s",
     "min_coverage",
     "max_gap_s",
+    "class_thresholds",
 )
 """The settings a model file may carry (``info["stream"]``): all but the rejection class's name,
 which is the model's."""
@@ -140,10 +164,35 @@ which is the model's."""
 _OPTIONAL = {"window_s", "rearm_drop", "repeat_s"}
 
 
+def class_thresholds(values: Mapping[str, float]) -> tuple[tuple[str, float], ...]:
+    """Per-class thresholds (label -> threshold) as :class:`StreamConfig` holds them."""
+    return tuple(sorted((str(k), float(v)) for k, v in values.items()))
+
+
+def plain(config: StreamConfig) -> dict[str, Any]:
+    """``config`` as plain data (JSON), ``class_thresholds`` as a label -> threshold mapping:
+    the form :func:`config_from` reads."""
+    return {**asdict(config), "class_thresholds": dict(config.class_thresholds)}
+
+
 def settings(config: StreamConfig) -> dict[str, Any]:
-    """``config``'s :data:`SETTINGS` as plain data: what a model file stores as its rule."""
-    values = asdict(config)
+    """``config``'s :data:`SETTINGS` as plain data (:func:`plain`): what a model file stores as
+    its rule."""
+    values = plain(config)
     return {k: values[k] for k in SETTINGS}
+
+
+def config_from(values: Mapping[str, Any]) -> StreamConfig:
+    """A :class:`StreamConfig` from plain settings (:func:`settings`' form: ``class_thresholds``
+    a label -> threshold mapping, or absent).
+
+    Raises:
+        ModelError: A value out of range (the field named).
+    """
+    fields = dict(values)
+    if "class_thresholds" in fields:
+        fields["class_thresholds"] = class_thresholds(fields["class_thresholds"])
+    return StreamConfig(**fields)
 
 
 def stored_settings(info: Mapping[str, Any], source: Path | str | None = None) -> dict[str, Any]:
@@ -167,6 +216,9 @@ def stored_settings(info: Mapping[str, Any], source: Path | str | None = None) -
             )
         if value is None and key in _OPTIONAL:
             continue
+        if key == "class_thresholds":
+            _check_class_thresholds(value, source, where)
+            continue
         integer = key == "smoothing"
         kinds: tuple[type, ...] = (int,) if integer else (int, float)
         if isinstance(value, bool) or not isinstance(value, kinds):
@@ -174,22 +226,52 @@ def stored_settings(info: Mapping[str, Any], source: Path | str | None = None) -
             none = " or null" if key in _OPTIONAL else ""
             raise ModelError(Issue(f"{value!r}: must be {want}{none}", file=source, field=where))
     try:
-        StreamConfig(**dict(raw))
+        config_from(raw)
     except ModelError as exc:
         issue = exc.issues[0]
         raise ModelError(Issue(issue.message, file=source, field=f"stream.{issue.field}")) from None
     return dict(raw)
 
 
+def _check_class_thresholds(value: object, source: Path | str | None, where: str) -> None:
+    if not isinstance(value, Mapping):
+        raise ModelError(
+            Issue(f"{value!r}: must be a mapping of class -> threshold", file=source, field=where)
+        )
+    for label, threshold in value.items():
+        if not isinstance(label, str):
+            raise ModelError(Issue(f"{label!r}: must be a class name", file=source, field=where))
+        if isinstance(threshold, bool) or not isinstance(threshold, int | float):
+            raise ModelError(
+                Issue(f"{threshold!r}: must be a number", file=source, field=f"{where}.{label}")
+            )
+
+
 def configured(model: GestureModel, given: Mapping[str, Any] | None = None) -> StreamConfig:
     """The recogniser settings for ``model``: each as given, else as the model's file carries it
     (a rule tuned for it, :func:`stored_settings`), else :class:`StreamConfig`'s default.
+    ``class_thresholds`` given (a label -> threshold mapping) set those classes' thresholds over
+    the stored ones; the other classes keep theirs.
 
     Raises:
         ModelError: A value given is out of range, or the rule stored is invalid (the model's
             file named).
     """
-    return StreamConfig(**{**stored_settings(model.info, model.source), **(given or {})})
+    stored = stored_settings(model.info, model.source)
+    values = {**stored, **(given or {})}
+    own = dict(stored.get("class_thresholds", {}))
+    if given and "class_thresholds" in given:
+        values["class_thresholds"] = {**own, **dict(given["class_thresholds"])}
+    for label in values.get("class_thresholds", {}):
+        if label not in model.class_names:
+            raise ModelError(
+                Issue(
+                    f"{label!r}: not a class of the model ({', '.join(model.class_names)})",
+                    file=model.source if label in own else None,
+                    field="stream.class_thresholds" if label in own else "--class-threshold",
+                )
+            )
+    return config_from(values)
 
 
 def rule_origin(model: GestureModel) -> str | None:
@@ -234,6 +316,15 @@ class Decider:
     def __init__(self, class_names: tuple[str, ...] | list[str], config: StreamConfig) -> None:
         self.class_names = tuple(class_names)
         self.config = config
+        for label, _ in config.class_thresholds:
+            if label not in self.class_names:
+                raise ModelError(
+                    Issue(
+                        f"{label!r}: not a class of the model ({', '.join(self.class_names)})",
+                        field="class_thresholds",
+                    )
+                )
+        self._threshold = np.array([config.threshold_of(c) for c in self.class_names])
         self._unknown = (
             self.class_names.index(config.unknown_label)
             if config.unknown_label in self.class_names
@@ -276,7 +367,7 @@ class Decider:
         runner_up = float(smoothed[order[-2]]) if len(order) > 1 else 0.0
         if (
             best == self._unknown
-            or confidence < cfg.threshold
+            or confidence < self._threshold[best]
             or confidence - runner_up < cfg.margin
             or not self._armed[best]
             or not rise_ok[best]

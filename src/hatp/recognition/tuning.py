@@ -10,6 +10,7 @@ single change improves it. Tune on streams the model was not trained on, and rep
 
 from __future__ import annotations
 
+import shlex
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -34,6 +35,7 @@ from hatp.recognition.stream import (
     StreamConfig,
     StreamingRecogniser,
     configured,
+    plain,
     settings,
 )
 
@@ -42,7 +44,7 @@ WINDOW_SETTINGS = ("window_s", "hop_s", "min_coverage", "max_gap_s")
 
 DECISION_KNOBS = tuple(k for k in SETTINGS if k not in WINDOW_SETTINGS)
 """The settings that act on the probabilities alone: smoothing, threshold, release,
-refractory_s, margin, rearm_drop, repeat_s."""
+refractory_s, margin, rearm_drop, repeat_s, class_thresholds."""
 
 DEFAULT_GRID: Mapping[str, tuple[Any, ...]] = {
     "threshold": (0.4, 0.5, 0.6, 0.7, 0.8, 0.9),
@@ -53,8 +55,10 @@ DEFAULT_GRID: Mapping[str, tuple[Any, ...]] = {
     "refractory_s": (0.3, 0.6, 1.0, 1.5),
     "margin": (0.0, 0.1, 0.2),
 }
-"""What :func:`tune` searches by default (``hatp evaluate --tune``, the benchmark): every
-decision setting, each an option of the commands (:func:`flags`)."""
+"""What :func:`tune` searches by default (``hatp evaluate --tune``, ``hatp train
+--tune-folds``, the benchmark): every decision setting shared by all classes, each an option
+of the commands (:func:`flags`). Classes' own thresholds are not searched: they are the user's
+(``--class-threshold``), and the search keeps them (:func:`defaults_at`)."""
 
 
 @dataclass(frozen=True)
@@ -173,7 +177,7 @@ class Tuning:
     def summary(self) -> str:
         """Before and after, and the settings that changed."""
         moved = [
-            f"{k} {getattr(self.config, k)!r}"
+            describe(k, getattr(self.config, k))
             for k in DECISION_KNOBS
             if getattr(self.config, k) != getattr(self.start, k)
         ]
@@ -184,6 +188,15 @@ class Tuning:
             f"{self.before.false_per_minute:.2f} -> {self.report.false_per_minute:.2f}"
             + (f"; changed: {', '.join(moved)}" if moved else "; no change improved it")
         )
+
+
+def describe(setting: str, value: Any) -> str:
+    """A decision setting and its value in words (``class_thresholds`` as ``label=value``
+    pairs; none: ``class_thresholds none``)."""
+    if setting == "class_thresholds":
+        pairs = ", ".join(f"{label}={v:g}" for label, v in value)
+        return f"{setting} {pairs or 'none'}"
+    return f"{setting} {value!r}"
 
 
 def rank(r: EventReport, max_false_per_minute: float | None = None) -> tuple[bool, float, float]:
@@ -314,6 +327,10 @@ def flags(config: StreamConfig) -> str:
         parts.append(f"--rearm-drop {config.rearm_drop:g}")
     if config.repeat_s is not None:
         parts.append(f"--repeat {config.repeat_s:g}")
+    parts += [
+        f"--class-threshold {shlex.quote(f'{label}={value:g}')}"
+        for label, value in config.class_thresholds
+    ]
     return " ".join(parts)
 
 
@@ -329,9 +346,11 @@ def rule_line(model: Any, config: StreamConfig) -> str | None:
 
 
 def defaults_at(config: StreamConfig) -> StreamConfig:
-    """The default decision rule with ``config``'s window settings: the second start of
+    """The default decision rule with ``config``'s window settings and classes' own thresholds
+    (a user's choice, which the search does not tune): the second start of
     :func:`report_tuning`'s search."""
-    return replace(StreamConfig(), **{k: getattr(config, k) for k in WINDOW_SETTINGS})
+    kept = (*WINDOW_SETTINGS, "class_thresholds")
+    return replace(StreamConfig(), **{k: getattr(config, k) for k in kept})
 
 
 def rule_info(tuning: Tuning, tuned_on: str, max_false_per_minute: float | None) -> dict[str, Any]:
@@ -379,7 +398,6 @@ def report_tuning(
         ModelError: Missing or invalid streams or labels, or no labelled action.
     """
     import json
-    from dataclasses import asdict
 
     from hatp.recognition.model import GestureModel, torch_threads
 
@@ -412,14 +430,14 @@ def report_tuning(
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         data = {
-            "config": asdict(result.config),
+            "config": plain(result.config),
             "before": result.before.as_dict(),
             **result.report.as_dict(),
             "tried": result.tried,
             "start": picked,
             "searches": {
                 n: {
-                    "config": asdict(t.config),
+                    "config": plain(t.config),
                     "f1": t.report.overall.f1,
                     "false_per_minute": t.report.false_per_minute,
                     "tried": t.tried,
