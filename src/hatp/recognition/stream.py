@@ -27,7 +27,7 @@ optionally the script that produced them
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -263,15 +263,25 @@ def configured(model: GestureModel, given: Mapping[str, Any] | None = None) -> S
     if given and "class_thresholds" in given:
         values["class_thresholds"] = {**own, **dict(given["class_thresholds"])}
     for label in values.get("class_thresholds", {}):
-        if label not in model.class_names:
-            raise ModelError(
-                Issue(
-                    f"{label!r}: not a class of the model ({', '.join(model.class_names)})",
-                    file=model.source if label in own else None,
-                    field="stream.class_thresholds" if label in own else "--class-threshold",
-                )
-            )
+        if label in own:
+            _check_class(label, model.class_names, model.source, "stream.class_thresholds")
+        else:
+            _check_class(label, model.class_names, None, "--class-threshold")
     return config_from(values)
+
+
+def _check_class(
+    label: str, class_names: Sequence[str], source: Path | str | None, field: str
+) -> None:
+    """Refuse a class threshold for a class the model does not have."""
+    if label not in class_names:
+        raise ModelError(
+            Issue(
+                f"{label!r}: not a class of the model ({', '.join(class_names)})",
+                file=source,
+                field=field,
+            )
+        )
 
 
 def rule_origin(model: GestureModel) -> str | None:
@@ -317,13 +327,7 @@ class Decider:
         self.class_names = tuple(class_names)
         self.config = config
         for label, _ in config.class_thresholds:
-            if label not in self.class_names:
-                raise ModelError(
-                    Issue(
-                        f"{label!r}: not a class of the model ({', '.join(self.class_names)})",
-                        field="class_thresholds",
-                    )
-                )
+            _check_class(label, self.class_names, None, "class_thresholds")
         self._threshold = np.array([config.threshold_of(c) for c in self.class_names])
         self._unknown = (
             self.class_names.index(config.unknown_label)
