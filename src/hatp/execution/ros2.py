@@ -681,7 +681,10 @@ def open_ros2_run(
     if bindings.liveness is not None:
         live = bindings.liveness
         config = replace(config, deadlines={**config.deadlines, live.role: live.deadline})
-    ros = RosNode(node_name)
+    # One callback thread: every callback here only hands its data to the loop. With rclpy's
+    # multi-threaded executor the fake robot's results, feedback and sensor messages reached
+    # the central node up to 2 s late (goals timed out and the story changed, every run).
+    ros = RosNode(node_name, threads=1)
     try:
         executor = Ros2Executor(bindings, cell, simulated_cell(config, cell.crew), ros)
         absent = executor.wait_for_servers(bindings.connect_timeout)

@@ -82,7 +82,7 @@ class RosNode:
     """
 
     def __init__(
-        self, name: str, namespace: str = "", *, domain_id: int | None = None, threads: int = 2
+        self, name: str, namespace: str = "", *, domain_id: int | None = None, threads: int = 1
     ) -> None:
         """Start the node.
 
@@ -90,9 +90,11 @@ class RosNode:
             name: The node's name on the ROS graph.
             namespace: Its namespace (``/hatp``).
             domain_id: The DDS domain (None: ``ROS_DOMAIN_ID`` or 0).
-            threads: Callback threads (more than one: a multi-threaded executor, where an action
-                client's result can arrive while another callback waits; one: a single-threaded
-                executor, the fastest).
+            threads: Callback threads. One (a single-threaded executor) is the fastest, and
+                right wherever callbacks only hand their data over. More (a multi-threaded
+                executor) only where a callback blocks, as an action server's goals do. Beside
+                a robot's 100 Hz feedback, two threads delivered its action results and topic
+                messages up to 2 s late.
         """
         rclpy = _rclpy()
         from rclpy.context import Context
