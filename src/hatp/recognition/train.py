@@ -447,8 +447,10 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
             epochs=30,
             augment=AugmentConfig(occlusion=OcclusionConfig.for_layout(COCO19, 0.4, 2)),
         ),
-        # 180 training sequences: a 10 % validation part is too noisy to stop on.
-        "natops": TrainConfig(epochs=60, val_fraction=0.0),
+        # 180 training sequences: a 10 % validation part is too noisy to stop on. Batches of
+        # 16 give 12 steps an epoch, not 6: 5-fold cross-validation on the training part,
+        # 5 seeds, 0.978 ± 0.013 against 0.970 ± 0.005 with 32 (the test part unseen).
+        "natops": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
         "msrc12": TrainConfig(epochs=20, batch_size=64),
         # Small enough (284 sequences) to afford a deeper network.
         "msr_action3d": TrainConfig(epochs=60, model=DEEPER),
