@@ -681,10 +681,7 @@ def open_ros2_run(
     if bindings.liveness is not None:
         live = bindings.liveness
         config = replace(config, deadlines={**config.deadlines, live.role: live.deadline})
-    # One callback thread: every callback here only hands its data to the loop. With rclpy's
-    # multi-threaded executor the fake robot's results, feedback and sensor messages reached
-    # the central node up to 2 s late (goals timed out and the story changed, every run).
-    ros = RosNode(node_name, threads=1)
+    ros = RosNode(node_name)  # one callback thread: every callback here only hands over
     try:
         executor = Ros2Executor(bindings, cell, simulated_cell(config, cell.crew), ros)
         absent = executor.wait_for_servers(bindings.connect_timeout)
