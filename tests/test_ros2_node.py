@@ -362,16 +362,21 @@ def test_an_executor_factory_runs_the_primitives_and_its_sensor_events_land(
 
 @pytest.mark.ros2
 def test_the_transport_bench_times_gestures_over_ros2_and_a_goal_round_trip() -> None:
-    from hatp.bench.transport import goal_round_trip, over_ros2
+    from hatp.bench.transport import executor_round_trip, goal_round_trip, over_ros2
     from hatp.model.cell import load_cell
 
-    r = over_ros2(load_cell(EXAMPLES / "draping"), "greedy", 5, 50)
+    cell = load_cell(EXAMPLES / "draping")
+    r = over_ros2(cell, "greedy", 5, 50)
     # Every press caused a replan over ROS 2, and the burst was taken whole.
     assert r["missed"] == 0 and r["latency_ms"]["n"] == 5
     assert r["latency_ms"]["min"] >= r["planning_ms"]["min"] > 0
     assert r["messages_lost"] == 0 and r["messages_per_s"] > 0
     goals = goal_round_trip(5)
     assert goals is not None and goals["n"] == 5 and goals["min"] > 0
+    # Through the executor to the fake robot: each primitive succeeded (or it raises), per kind.
+    primitives = executor_round_trip(cell, 5)
+    assert sorted(primitives) == ["action", "service"]
+    assert all(st is not None and st["n"] == 5 and st["min"] > 0 for st in primitives.values())
 
 
 def test_a_run_being_set_up_counts_as_going() -> None:

@@ -393,6 +393,62 @@ def goal_round_trip(samples: int) -> dict[str, float] | None:
         stop_process(proc)
 
 
+EXECUTOR_PRIMITIVES = {"action": "move(ply1, home, table)", "service": "gripper-activation(ply1)"}
+"""A bound primitive of each kind in the draping cell's ``ros2.yaml``: an action goal (motion)
+and a service call (gripper)."""
+
+
+def executor_round_trip(cell: Cell, samples: int) -> dict[str, dict[str, float] | None]:
+    """A bound primitive's round trip (ms) through the ROS 2 executor to ``hatp node
+    fake-robot`` in a second process, its durations scaled to 0, per kind of binding
+    (:data:`EXECUTOR_PRIMITIVES`): the goal or request built from the cell's ``ros2.yaml``,
+    sent, answered, and its result read back on the asyncio loop, which is what each robot
+    primitive of a run costs beyond its own duration."""
+    from hatp.execution.executor import ExecutionRequest, ExecutionStatus
+    from hatp.execution.ros2 import Ros2Executor
+    from hatp.execution.sim import SimulatedCell
+    from hatp.model.bindings import load_bindings
+    from hatp.model.refs import parse_ref
+    from hatp.planning.problem import Mode
+    from hatp.transport.ros2 import RosNode
+
+    bindings = load_bindings(cell.path / "ros2.yaml", cell)
+    requests = {}
+    for kind, name in EXECUTOR_PRIMITIVES.items():
+        ref = parse_ref(name)
+        assert ref is not None
+        primitive = cell.ground_primitive(ref)
+        binding = cell.library.primitives[primitive.action].executor
+        requests[kind] = ExecutionRequest("bench", primitive, Mode.ROBOT, binding, 1.0)
+    cmd = [sys.executable, "-m", "hatp", "node", "fake-robot", str(cell.path)]
+    proc = subprocess.Popen([*cmd, "--durations-scale", "0"], stdout=subprocess.DEVNULL)
+    try:
+        with RosNode("hatp_bench_executor") as ros:
+            executor = Ros2Executor(bindings, cell, SimulatedCell(), ros)
+            absent = executor.wait_for_servers(60.0)
+            if absent:
+                raise RuntimeError(f"the fake robot's servers did not start: {absent}")
+
+            async def once(request: ExecutionRequest) -> float:
+                t0 = time.perf_counter()
+                result = await executor.result(await executor.start(request))
+                if result.status is not ExecutionStatus.SUCCEEDED:
+                    raise RuntimeError(f"{request.primitive.name}: {result.message}")
+                return (time.perf_counter() - t0) * 1e3
+
+            async def main() -> dict[str, dict[str, float] | None]:
+                out = {}
+                for kind, request in requests.items():
+                    for _ in range(10):  # the first goals open the routes
+                        await once(request)
+                    out[kind] = _stats([await once(request) for _ in range(samples)])
+                return out
+
+            return asyncio.run(main())
+    finally:
+        stop_process(proc)
+
+
 def ros2_here() -> str | None:
     """Why the ROS 2 rows do not run here by default (None: they do): DDS multicasts
     discovery, so only inside ``scripts/loopback-only`` unless asked for."""
@@ -541,9 +597,13 @@ def bench_transport(
     ]
     table = markdown_table(headers, rows)
     goals = None
+    primitives: dict[str, dict[str, float] | None] = {}
     if ros2:
         console.print(f"ROS 2 goal round trip: {samples} goals ...")
         goals = goal_round_trip(samples)
+        if (cell.path / "ros2.yaml").is_file():
+            console.print(f"ROS 2 executor to the fake robot: {samples} primitives a kind ...")
+            primitives = executor_round_trip(cell, samples)
     paths: dict[str, dict[str, Any]] = {}
     for solver in solvers:
         console.print(f"plan paths, solver {solver}: {samples} replans each ...")
@@ -582,6 +642,25 @@ def bench_transport(
             " request and the result, as the ROS 2 executor does for each primitive; rclpy on"
             " both sides, Fast DDS on loopback.\n"
         )
+    if primitives:
+        primitive_rows = [
+            [kind, EXECUTOR_PRIMITIVES[kind], st["median"], st["p99"], st["min"], st["n"]]
+            for kind, st in primitives.items()
+            if st is not None
+        ]
+        primitive_table = markdown_table(
+            ["binding", "primitive", "round trip median (ms)", "p99 (ms)", "min (ms)", "runs"],
+            primitive_rows,
+        )
+        md += (
+            f"\n## ROS 2: a bound primitive through the executor to the fake robot\n\n"
+            f"{primitive_table}\n"
+            "\nFrom the ROS 2 executor's start of a robot primitive to its result on the"
+            " asyncio loop, against `hatp node fake-robot` in a second process with its"
+            " durations scaled to 0: the goal or request built from the cell's `ros2.yaml`,"
+            " sent, answered (an action's acceptance and result; a service's reply) and read"
+            " back. What each robot primitive of a run costs beyond its own duration.\n"
+        )
     ros2_note = (
         "ROS 2: the central node as `hatp node ros2`, the sender a ROS 2 node of the bench"
         " process, hatp's JSON in std_msgs/String on /hatp/<cell>/ topics (Fast DDS, loopback);"
@@ -589,10 +668,17 @@ def bench_transport(
         " holds the last 1000 gestures not yet taken; older ones are overwritten).\n"
     )
     md = md.replace("\n## Plan paths", f"\n{ros2_note}\n## Plan paths", 1) if ros2 else md
-    data = {"results": results, "plan_paths": paths, "goal_round_trip_ms": goals}
+    data = {
+        "results": results,
+        "plan_paths": paths,
+        "goal_round_trip_ms": goals,
+        "executor_round_trip_ms": primitives or None,
+    }
     path = write_results(out, "transport", data, md)
     console.print(table)
     console.print(path_table)
     if goals is not None:
         console.print(goal_table)
+    if primitives:
+        console.print(primitive_table)
     console.print(f"results: {path}")

@@ -41,14 +41,16 @@ def transport(
     ros2: Annotated[
         bool | None,
         typer.Option(
-            help="Also over ROS 2, two processes, and a goal's round trip (default: inside "
-            "scripts/loopback-only only: DDS multicasts discovery).",
+            help="Also over ROS 2, two processes, a goal's round trip, and a primitive's "
+            "through the ROS 2 executor to the fake robot where the cell has a ros2.yaml "
+            "(default: inside scripts/loopback-only only: DDS multicasts discovery).",
             show_default=False,
         ),
     ] = None,
 ) -> None:
     """Gesture -> new plan latency in-process, over Zenoh and over ROS 2; messages/s the
-    central node takes; a ROS 2 goal's round trip."""
+    central node takes; a ROS 2 goal's round trip, and a bound primitive's through the ROS 2
+    executor to the fake robot."""
     from hatp.bench.transport import bench_transport
 
     bench_transport(console, cell, out, samples, solver or ["auto", "greedy"], zenoh, ros2)
