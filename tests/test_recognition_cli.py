@@ -203,3 +203,30 @@ def test_train_takes_fps_and_a_time_limit_and_the_node_takes_the_stream_options(
     result = runner.invoke(app, ["node", "recogniser", "--help"], env={"COLUMNS": "200"})
     for option in ("--window", "--hop", "--threshold", "--min-coverage", "--max-gap", "--threads"):
         assert option in result.output
+
+
+def test_train_cv_reports_folds_and_writes_no_model(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    monkeypatch.chdir(tmp_path)
+    png = tmp_path / "cv.png"
+    args = ["train", "--data", str(data), "--cv", "2", "--epochs", "1", "--threads", "1"]
+    result = runner.invoke(app, [*args, "--confusion", str(png)])
+    assert result.exit_code == 0, result.output
+    # Subjects 3 and 6 are the test part; 1, 2, 4, 5 are cut in two folds of 16 sequences.
+    assert "fold 1/2: held out 1, 4 (16 sequences)" in result.output
+    assert "fold 2/2: held out 2, 5 (16 sequences)" in result.output
+    assert "cross-validated Top-1" in result.output and "/32;" in result.output
+    assert "confusion (rows true" in result.output
+    assert "no model written" in result.output
+    assert png.exists() and not (tmp_path / "out").exists()
+    for bad, message in (
+        (["--out", "m.pt"], "--out: not with --cv"),
+        (["--shots", "2"], "--shots: not with --cv"),
+    ):
+        result = runner.invoke(app, [*args, *bad])
+        assert result.exit_code == 2, result.output
+        assert message in result.output and "Traceback" not in result.output
+    result = runner.invoke(app, ["train", "--streams", str(tmp_path), "--cv", "2"])
+    assert result.exit_code == 2 and "only with --data" in result.output

@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from hypothesis import given
 from hypothesis import strategies as st
 
+from hatp.errors import ModelError
 from hatp.recognition.data import AugmentConfig, PreprocessConfig, SkeletonDataset
 from hatp.recognition.evaluate import evaluate, save_confusion_png, scores
 from hatp.recognition.layouts import COCO19
 from hatp.recognition.model import BlockConfig, STGCNConfig
-from hatp.recognition.train import TrainConfig, batches, train
+from hatp.recognition.train import TrainConfig, batches, cross_validate, train
 
 TINY = TrainConfig(
     epochs=15,
@@ -140,3 +143,47 @@ def test_the_model_stores_the_datas_frame_rate_and_window(tmp_path: Path) -> Non
     from hatp.recognition.model import GestureModel
 
     assert GestureModel.load(tmp_path / "m.pt").window_s == 1.0
+
+
+def test_cross_validation_holds_whole_training_subjects_out_and_never_the_test_part(
+    tmp_path: Path,
+) -> None:
+    ds = toy_set(8, seed=0)  # 24 sequences, subjects 1-6 (each class 4 times each)
+    path = tmp_path / "toy.npz"
+    replace(ds, subjects=np.arange(len(ds.X)) % 6 + 1).save(path)
+    cv = cross_validate(str(path), "subject", 2, config=TINY, threads=1)
+    # The test part is every third subject (3, 6); subjects 1, 2, 4, 5 are cut in two folds.
+    assert cv.by == "subject"
+    assert [f.held_out for f in cv.folds] == [(1, 4), (2, 5)]
+    assert [(f.train_count, f.evaluation.count) for f in cv.folds] == [(8, 8), (8, 8)]
+    # Each training sequence is scored once, by the model that did not train on it.
+    assert cv.pooled.count == 16
+    np.testing.assert_array_equal(
+        cv.pooled.confusion, sum(f.evaluation.confusion for f in cv.folds)
+    )
+    mean, sd = cv.mean_sd
+    assert mean == pytest.approx(cv.pooled.top1)  # folds of equal size
+    assert sd >= 0.0
+
+
+def test_cross_validation_deals_each_class_evenly_without_subjects(tmp_path: Path) -> None:
+    ds = toy_set(10, seed=0)  # 30 sequences, one subject: no subject folds
+    split = np.array(["train", "train", "test"] * 10)
+    path = tmp_path / "toy.npz"
+    replace(ds, split=split).save(path)
+    seen: list[int] = []
+    cv = cross_validate(
+        str(path), "given", 4, config=TINY, threads=1, on_fold=lambda k, _f: seen.append(k)
+    )
+    assert cv.by == "stratified" and seen == [1, 2, 3, 4]
+    assert cv.pooled.count == 20  # the 20 training sequences, each once
+    for fold in cv.folds:
+        assert fold.held_out == ()
+        assert fold.train_count == 20 - fold.evaluation.count
+        per_class = fold.evaluation.confusion.sum(axis=1)
+        assert per_class.max() - per_class.min() <= 1
+    again = cross_validate(str(path), "given", 4, config=TINY, threads=1)
+    assert [f.evaluation.count for f in again.folds] == [f.evaluation.count for f in cv.folds]
+    np.testing.assert_array_equal(again.pooled.confusion, cv.pooled.confusion)
+    with pytest.raises(ModelError, match="fewer than 7 folds"):
+        cross_validate(str(path), "given", 7, config=TINY, threads=1)

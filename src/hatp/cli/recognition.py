@@ -408,9 +408,19 @@ def train(
             help="With --tune-folds: prefer rules with at most this many false events a minute.",
         ),
     ] = None,
+    cv: Annotated[
+        int | None,
+        typer.Option(
+            min=2,
+            help="With --data: cross-validate the recipe in this many folds of the training part "
+            "instead (by subject where it has enough, else by class; the test part unused); "
+            "writes no model.",
+        ),
+    ] = None,
 ) -> None:
     """Train an ST-GCN gesture model (from a dataset, or from labelled streams), report its test
-    accuracy and save one model file; --init fine-tunes an existing model on new classes."""
+    accuracy and save one model file; --init fine-tunes an existing model on new classes; --cv
+    compares settings on the training part alone."""
     from dataclasses import replace
 
     from hatp.errors import Issue, ModelError
@@ -431,10 +441,31 @@ def train(
             "--max-false-rate": max_false_rate,
         }
     )
+    if streams is not None:
+        only["--cv"] = cv
     for option, value in only.items():
         if value is not None:
             other = "--data" if streams is not None else "--streams"
             raise ModelError(Issue(f"only with {other}", field=option))
+    if cv is not None:
+        for option, given in {"--init": init, "--shots": shots, "--out": out}.items():
+            if given is not None:
+                raise ModelError(Issue("not with --cv (it writes no model)", field=option))
+        assert data is not None
+        _cross_validate(
+            data,
+            split,
+            cv,
+            layout,
+            epochs,
+            seed,
+            threads,
+            _subjects(test_subjects),
+            fps,
+            time_limit,
+            confusion,
+        )
+        return
     base = GestureModel.load(init) if init is not None else None
     config = None
     if freeze_epochs is not None:
@@ -497,6 +528,67 @@ def train(
         from hatp.recognition.evaluate import save_confusion_png
 
         save_confusion_png(e, output(confusion), title=f"{result.dataset} ({split.value} split)")
+
+
+def _cross_validate(
+    data: str,
+    split: Split,
+    folds: int,
+    layout: str | None,
+    epochs: int | None,
+    seed: int,
+    threads: int,
+    test_subjects: tuple[int, ...] | None,
+    fps: float | None,
+    time_limit: float | None,
+    confusion: Path | None,
+) -> None:
+    """``hatp train --cv``: each fold's figures as it ends, then the pooled ones."""
+    from hatp.recognition.train import Fold, cross_validate
+
+    console.print(
+        f"{folds}-fold cross-validation on the training part of the {split.value} split "
+        "(the test part unused)",
+        highlight=False,
+    )
+
+    def report(k: int, fold: Fold) -> None:
+        held = ", ".join(map(str, fold.held_out)) if fold.held_out else "a share of each class"
+        console.print(
+            f"fold {k}/{folds}: held out {held} ({fold.evaluation.count} sequences): Top-1 "
+            f"{fold.evaluation.top1:.3f}, trained on {fold.train_count} in "
+            f"{fold.seconds:.0f} s ({fold.epochs_run} epochs)",
+            highlight=False,
+        )
+
+    result = cross_validate(
+        data,
+        split.value,
+        folds,
+        layout=layout,
+        epochs=epochs,
+        seed=seed,
+        threads=threads,
+        test_subjects=test_subjects,
+        fps=fps,
+        time_limit_s=time_limit,
+        on_fold=report,
+    )
+    mean, sd = result.mean_sd
+    e = result.pooled
+    right = int(e.confusion.trace())
+    how = "whole subjects held out" if result.by == "subject" else "each class dealt evenly"
+    console.print(
+        f"{result.dataset}: cross-validated Top-1 [bold]{e.top1:.3f}[/bold] ({right}/{e.count}; "
+        f"{how}; over the folds {mean:.3f} ± {sd:.3f})  Top-3 {e.top3:.3f}"
+    )
+    print_evaluation(e)
+    if confusion is not None:
+        from hatp.recognition.evaluate import save_confusion_png
+
+        title = f"{result.dataset}, {folds}-fold cross-validation"
+        save_confusion_png(e, output(confusion), title=title)
+    console.print("no model written (train without --cv for one)", highlight=False)
 
 
 def _print_window(window: float | None, fps: float | None) -> None:

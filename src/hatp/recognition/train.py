@@ -448,8 +448,9 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
             augment=AugmentConfig(occlusion=OcclusionConfig.for_layout(COCO19, 0.4, 2)),
         ),
         # 180 training sequences: a 10 % validation part is too noisy to stop on. Batches of
-        # 16 give 12 steps an epoch, not 6: 5-fold cross-validation on the training part,
-        # 5 seeds, 0.978 ± 0.013 against 0.970 ± 0.005 with 32 (the test part unseen).
+        # 16 give 12 steps an epoch, not 6: 5-fold cross-validation on the training part
+        # (`hatp train --data natops --split given --cv 5 --seed S --threads 1`), seeds 0-4,
+        # 0.978 ± 0.013 against 0.970 ± 0.005 with 32 (the test part unseen).
         "natops": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
         "msrc12": TrainConfig(epochs=20, batch_size=64),
         # Small enough (284 sequences) to afford a deeper network.
@@ -581,6 +582,137 @@ def run_experiment(
         len(result.history),
         result.best_epoch,
     )
+
+
+FOLD_SEED_OFFSET = 100
+"""Stratified folds are drawn with ``seed + FOLD_SEED_OFFSET``: their own stream, not the one a
+training with ``seed`` draws its validation part from."""
+
+
+@dataclass(frozen=True)
+class Fold:
+    """One fold of a cross-validation: what was held out and how the model trained without it
+    did on it."""
+
+    held_out: tuple[int, ...]
+    """The held-out subjects (empty for a stratified fold)."""
+    train_count: int
+    evaluation: Evaluation
+    seconds: float
+    epochs_run: int
+
+
+@dataclass(frozen=True)
+class CrossValidation:
+    """A split's training part in folds, each held out of a model trained on the others
+    (:func:`cross_validate`); the test part is not used."""
+
+    dataset: str
+    by: str
+    """``subject`` (whole subjects held out) or ``stratified`` (each class dealt evenly)."""
+    folds: tuple[Fold, ...]
+    pooled: Evaluation
+    """Every training sequence, scored by the model of the fold that held it out."""
+
+    @property
+    def mean_sd(self) -> tuple[float, float]:
+        """Mean and sample standard deviation of the folds' Top-1."""
+        top1 = [f.evaluation.top1 for f in self.folds]
+        return float(np.mean(top1)), float(np.std(top1, ddof=1)) if len(top1) > 1 else 0.0
+
+
+def cross_validate(
+    data: str,
+    split: SplitName,
+    folds: int,
+    layout: str | None = None,
+    epochs: int | None = None,
+    seed: int = 0,
+    threads: int = 2,
+    test_subjects: tuple[int, ...] | None = None,
+    progress: bool = False,
+    config: TrainConfig | None = None,
+    fps: float | None = None,
+    time_limit_s: float | None = None,
+    on_fold: Callable[[int, Fold], None] | None = None,
+) -> CrossValidation:
+    """``folds``-fold cross-validation of a training recipe on the training part of ``split``:
+    what to compare settings on without looking at the test part.
+
+    The folds hold out whole subjects where every training sequence has one and there are at
+    least ``folds`` of them (every ``folds``-th subject in sorted order; as many folds as
+    subjects is leave-one-subject-out), else each class's sequences are dealt evenly over the
+    folds in a seeded order (:data:`FOLD_SEED_OFFSET`). Each fold trains as
+    :func:`run_experiment` would (the dataset's recipe, or ``config``) on the other folds.
+
+    Args:
+        data: A dataset name or a ``.npz`` file.
+        split: ``subject`` or ``given``; its test part is left out.
+        folds: Number of folds, 2 or more.
+        layout, epochs, seed, threads, test_subjects, progress, config, fps, time_limit_s: As
+            for :func:`run_experiment`; the time limit is per fold.
+        on_fold: Called with each fold's number (from 1) and figures as it ends.
+
+    Raises:
+        ModelError: As :func:`run_experiment`; fewer than two folds, or more folds than a class
+            has training sequences (stratified).
+    """
+    from hatp.recognition.evaluate import scores
+    from hatp.recognition.tuning import tuning_folds
+
+    name, ds, facts = _open(data, fps)
+    lay = get_layout(layout or ds.layout)
+    cfg = _for_run(config or RECIPES.get(name, TrainConfig()), seed, threads, epochs, time_limit_s)
+    train_idx, _test_idx, _held = split_indices(ds, split, test_subjects)
+    if folds < 2:
+        raise ModelError(Issue(f"must be 2 or more, not {folds}", field="folds"))
+    subjects = ds.subjects[train_idx]
+    known = sorted(set(subjects.tolist()))
+    by_subject = bool((subjects >= 0).all()) and len(known) >= folds
+    assignment = np.zeros(len(train_idx), dtype=np.int64)
+    groups: list[tuple[int, ...]] = [() for _ in range(folds)]
+    if by_subject:
+        groups = [tuple(int(g) for g in group) for group in tuning_folds(known, folds)]
+        for k, group in enumerate(groups):
+            assignment[np.isin(subjects, group)] = k
+    else:
+        labels = ds.labels[train_idx]
+        fewest = int(np.bincount(labels)[np.unique(labels)].min()) if len(labels) else 0
+        if fewest < folds:
+            raise ModelError(
+                Issue(
+                    f"a class has {fewest} training sequences, fewer than {folds} folds",
+                    field="folds",
+                )
+            )
+        rng = np.random.default_rng(seed + FOLD_SEED_OFFSET)
+        for c in np.unique(labels):
+            members = rng.permutation(np.flatnonzero(labels == c))
+            assignment[members] = np.arange(len(members)) % folds
+    done: list[Fold] = []
+    probabilities: list[NDArray[np.float32]] = []
+    truth: list[NDArray[np.int64]] = []
+    for k in range(folds):
+        fit, held = train_idx[assignment != k], train_idx[assignment == k]
+        info = {"dataset": name, "split": split, "seed": seed, "cv_fold": k + 1, **facts}
+        result = train(ds.subset(fit), lay, cfg, progress=progress, info=info)
+        part = ds.subset(held)
+        with torch_threads(threads):
+            probs = result.model.probabilities(result.model.inputs(part.X, part.mask)).numpy()
+        fold = Fold(
+            groups[k],
+            len(fit),
+            scores(probs, part.labels, result.model.class_names),
+            result.seconds,
+            len(result.history),
+        )
+        done.append(fold)
+        probabilities.append(probs)
+        truth.append(part.labels)
+        if on_fold is not None:
+            on_fold(k + 1, fold)
+    pooled = scores(np.concatenate(probabilities), np.concatenate(truth), tuple(ds.class_names))
+    return CrossValidation(name, "subject" if by_subject else "stratified", tuple(done), pooled)
 
 
 def test_part(data: str, model: GestureModel, split: str | None = None) -> SkeletonDataset:
