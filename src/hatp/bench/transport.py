@@ -10,6 +10,11 @@ Plan-path latency is timed at the central node's side of its plan service: from 
 snapshot (a third of the first plan done, the next inspection requested) to a validated plan,
 with the local planner, and with the planner node on the in-process bus and as a second process
 over Zenoh (request, planning, reply, and the central node's check of the plan).
+
+ROS 2 also has two round trips of a robot's work: a goal to a trivial action server, and a bound
+primitive through the ROS 2 executor to ``hatp node fake-robot`` (an action goal and a service
+call, the robot's durations scaled to 0), which is what a primitive costs a run beyond its own
+duration.
 """
 
 from __future__ import annotations
