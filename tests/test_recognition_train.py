@@ -164,6 +164,9 @@ def test_cross_validation_holds_whole_training_subjects_out_and_never_the_test_p
     mean, sd = cv.mean_sd
     assert mean == pytest.approx(cv.pooled.top1)  # folds of equal size
     assert sd >= 0.0
+    # More folds than subjects would split a subject's sequences over folds: refused.
+    with pytest.raises(ModelError, match="4 subjects: at most 4 folds"):
+        cross_validate(str(path), "subject", 5, config=TINY, threads=1)
 
 
 def test_cross_validation_deals_each_class_evenly_without_subjects(tmp_path: Path) -> None:

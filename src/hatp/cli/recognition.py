@@ -413,8 +413,8 @@ def train(
         typer.Option(
             min=2,
             help="With --data: cross-validate the recipe in this many folds of the training part "
-            "instead (by subject where it has enough, else by class; the test part unused); "
-            "writes no model.",
+            "instead (whole subjects held out where the sequences have subjects, else each class "
+            "dealt evenly; the test part unused); writes no model.",
         ),
     ] = None,
 ) -> None:

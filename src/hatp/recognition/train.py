@@ -639,10 +639,10 @@ def cross_validate(
     """``folds``-fold cross-validation of a training recipe on the training part of ``split``:
     what to compare settings on without looking at the test part.
 
-    The folds hold out whole subjects where every training sequence has one and there are at
-    least ``folds`` of them (every ``folds``-th subject in sorted order; as many folds as
-    subjects is leave-one-subject-out), else each class's sequences are dealt evenly over the
-    folds in a seeded order (:data:`FOLD_SEED_OFFSET`). Each fold trains as
+    The folds hold out whole subjects where every training sequence has one and there are two
+    or more (every ``folds``-th subject in sorted order; as many folds as subjects is
+    leave-one-subject-out), else each class's sequences are dealt evenly over the folds in a
+    seeded order (:data:`FOLD_SEED_OFFSET`). Each fold trains as
     :func:`run_experiment` would (the dataset's recipe, or ``config``) on the other folds.
 
     Args:
@@ -654,8 +654,8 @@ def cross_validate(
         on_fold: Called with each fold's number (from 1) and figures as it ends.
 
     Raises:
-        ModelError: As :func:`run_experiment`; fewer than two folds, or more folds than a class
-            has training sequences (stratified).
+        ModelError: As :func:`run_experiment`; fewer than two folds, more folds than subjects,
+            or (without subjects) more folds than a class has training sequences.
     """
     from hatp.recognition.evaluate import scores
     from hatp.recognition.tuning import tuning_folds
@@ -668,7 +668,16 @@ def cross_validate(
         raise ModelError(Issue(f"must be 2 or more, not {folds}", field="folds"))
     subjects = ds.subjects[train_idx]
     known = sorted(set(subjects.tolist()))
-    by_subject = bool((subjects >= 0).all()) and len(known) >= folds
+    by_subject = bool((subjects >= 0).all()) and len(known) >= 2
+    if by_subject and len(known) < folds:
+        # Folds that split a subject's sequences would score people the model has seen.
+        raise ModelError(
+            Issue(
+                f"the training part has {len(known)} subjects: at most {len(known)} folds "
+                "(each holds out whole subjects)",
+                field="folds",
+            )
+        )
     assignment = np.zeros(len(train_idx), dtype=np.int64)
     groups: list[tuple[int, ...]] = [() for _ in range(folds)]
     if by_subject:
