@@ -215,6 +215,7 @@ def test_train_cv_reports_folds_and_writes_no_model(
     result = runner.invoke(app, [*args, "--confusion", str(png)])
     assert result.exit_code == 0, result.output
     # Subjects 3 and 6 are the test part; 1, 2, 4, 5 are cut in two folds of 16 sequences.
+    assert "training part, the test part unused: 2 folds of the 32 training" in result.output
     assert "fold 1/2: held out 1, 4 (16 sequences)" in result.output
     assert "fold 2/2: held out 2, 5 (16 sequences)" in result.output
     assert "cross-validated Top-1" in result.output and "/32;" in result.output
@@ -228,5 +229,11 @@ def test_train_cv_reports_folds_and_writes_no_model(
         result = runner.invoke(app, [*args, *bad])
         assert result.exit_code == 2, result.output
         assert message in result.output and "Traceback" not in result.output
+    result = runner.invoke(app, ["train", "--data", str(data), "--cv", "5"])  # 4 subjects
+    assert result.exit_code == 2, result.output
+    assert result.output.strip().splitlines() == [
+        "error: --cv: the training part has 4 subjects: at most 4 folds (each holds out whole "
+        "subjects)"
+    ]
     result = runner.invoke(app, ["train", "--streams", str(tmp_path), "--cv", "2"])
     assert result.exit_code == 2 and "only with --data" in result.output

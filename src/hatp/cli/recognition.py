@@ -544,13 +544,18 @@ def _cross_validate(
     confusion: Path | None,
 ) -> None:
     """``hatp train --cv``: each fold's figures as it ends, then the pooled ones."""
+    from dataclasses import replace
+
+    from hatp.errors import ModelError
     from hatp.recognition.train import Fold, cross_validate
 
-    console.print(
-        f"{folds}-fold cross-validation on the training part of the {split.value} split "
-        "(the test part unused)",
-        highlight=False,
-    )
+    def start(what: str) -> None:
+        console.print(
+            f"cross-validation on the {split.value} split's training part, the test part "
+            f"unused: {what}",
+            highlight=False,
+            soft_wrap=True,
+        )
 
     def report(k: int, fold: Fold) -> None:
         held = ", ".join(map(str, fold.held_out)) if fold.held_out else "a share of each class"
@@ -559,28 +564,35 @@ def _cross_validate(
             f"{fold.evaluation.top1:.3f}, trained on {fold.train_count} in "
             f"{fold.seconds:.0f} s ({fold.epochs_run} epochs)",
             highlight=False,
+            soft_wrap=True,
         )
 
-    result = cross_validate(
-        data,
-        split.value,
-        folds,
-        layout=layout,
-        epochs=epochs,
-        seed=seed,
-        threads=threads,
-        test_subjects=test_subjects,
-        fps=fps,
-        time_limit_s=time_limit,
-        on_fold=report,
-    )
+    try:
+        result = cross_validate(
+            data,
+            split.value,
+            folds,
+            layout=layout,
+            epochs=epochs,
+            seed=seed,
+            threads=threads,
+            test_subjects=test_subjects,
+            fps=fps,
+            time_limit_s=time_limit,
+            on_fold=report,
+            on_start=start,
+        )
+    except ModelError as exc:
+        issues = [replace(i, field="--cv") if i.field == "folds" else i for i in exc.issues]
+        raise ModelError(issues) from None
     mean, sd = result.mean_sd
     e = result.pooled
     right = int(e.confusion.trace())
     how = "whole subjects held out" if result.by == "subject" else "each class dealt evenly"
     console.print(
         f"{result.dataset}: cross-validated Top-1 [bold]{e.top1:.3f}[/bold] ({right}/{e.count}; "
-        f"{how}; over the folds {mean:.3f} ± {sd:.3f})  Top-3 {e.top3:.3f}"
+        f"{how}; over the folds {mean:.3f} ± {sd:.3f})  Top-3 {e.top3:.3f}",
+        soft_wrap=True,
     )
     print_evaluation(e)
     if confusion is not None:

@@ -635,6 +635,7 @@ def cross_validate(
     fps: float | None = None,
     time_limit_s: float | None = None,
     on_fold: Callable[[int, Fold], None] | None = None,
+    on_start: Callable[[str], None] | None = None,
 ) -> CrossValidation:
     """``folds``-fold cross-validation of a training recipe on the training part of ``split``:
     what to compare settings on without looking at the test part.
@@ -652,6 +653,8 @@ def cross_validate(
         layout, epochs, seed, threads, test_subjects, progress, config, fps, time_limit_s: As
             for :func:`run_experiment`; the time limit is per fold.
         on_fold: Called with each fold's number (from 1) and figures as it ends.
+        on_start: Called once the folds are made, before the first training, with what they
+            are in words.
 
     Raises:
         ModelError: As :func:`run_experiment`; fewer than two folds, more folds than subjects,
@@ -698,6 +701,9 @@ def cross_validate(
         for c in np.unique(labels):
             members = rng.permutation(np.flatnonzero(labels == c))
             assignment[members] = np.arange(len(members)) % folds
+    if on_start is not None:
+        how = "whole subjects held out" if by_subject else "each class dealt evenly"
+        on_start(f"{folds} folds of the {len(train_idx)} training sequences ({how})")
     done: list[Fold] = []
     probabilities: list[NDArray[np.float32]] = []
     truth: list[NDArray[np.int64]] = []
