@@ -579,6 +579,7 @@ def _cross_validate(
             test_subjects=test_subjects,
             fps=fps,
             time_limit_s=time_limit,
+            progress=True,
             on_fold=report,
             on_start=start,
         )

@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import torch
@@ -608,7 +608,7 @@ class CrossValidation:
     (:func:`cross_validate`); the test part is not used."""
 
     dataset: str
-    by: str
+    by: Literal["subject", "stratified"]
     """``subject`` (whole subjects held out) or ``stratified`` (each class dealt evenly)."""
     folds: tuple[Fold, ...]
     pooled: Evaluation
@@ -618,7 +618,8 @@ class CrossValidation:
     def mean_sd(self) -> tuple[float, float]:
         """Mean and sample standard deviation of the folds' Top-1."""
         top1 = [f.evaluation.top1 for f in self.folds]
-        return float(np.mean(top1)), float(np.std(top1, ddof=1)) if len(top1) > 1 else 0.0
+        sd = float(np.std(top1, ddof=1)) if len(top1) > 1 else 0.0
+        return float(np.mean(top1)), sd
 
 
 def cross_validate(
