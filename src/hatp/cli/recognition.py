@@ -430,7 +430,7 @@ def train(
     if (data is None) == (streams is None):
         raise ModelError(Issue("give either --data or --streams", field="--data"))
     only = (
-        {"--fps": fps, "--layout": layout}
+        {"--fps": fps, "--layout": layout, "--cv": cv}
         if streams is not None
         else {
             "--test-streams": test_streams,
@@ -441,8 +441,6 @@ def train(
             "--max-false-rate": max_false_rate,
         }
     )
-    if streams is not None:
-        only["--cv"] = cv
     for option, value in only.items():
         if value is not None:
             other = "--data" if streams is not None else "--streams"
