@@ -164,6 +164,9 @@ def test_the_rule_is_tuned_on_training_subjects_only(stream_tuning: Path) -> Non
     assert isinstance(data["is_stream_config"], bool)
     md = path.with_suffix(".md").read_text()
     assert "Chosen:" in md and "coordinate ascent" in md and "--tune-streams" in md
+    # Each gesture's own threshold is searched too, and said so.
+    assert data["class_threshold_grid"] == [0.4, 0.5, 0.6, 0.7, 0.8, 0.9]
+    assert "settings tried (each gesture's own threshold too)" in md
 
 
 @needs("msrc12")

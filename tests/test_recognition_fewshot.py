@@ -190,8 +190,10 @@ def test_train_tune_folds_stores_a_rule_tuned_on_the_training_streams_alone(
     model = tmp_path / "tuned.pt"
     args = ["train", "--streams", str(streams / "train"), "--test-streams", str(streams / "test")]
     args += ["--background", "walking", "--epochs", "1", "--threads", "1", "--out", str(model)]
-    result = runner.invoke(app, [*args, "--tune-folds", "3", "--max-false-rate", "2"])
+    tuning = ["--tune-folds", "3", "--max-false-rate", "2", "--tune-classes"]
+    result = runner.invoke(app, [*args, *tuning])
     assert result.exit_code == 0, result.output
+    assert "settings tried (each gesture's own threshold too)" in result.output
     # Each training stream is classified by a model trained on the other two.
     for k, name in enumerate(("op1", "op2", "op3"), 1):
         assert f"rule tuning, part {k} of 3 (stream {name}.npz): a model trained on the " in (
@@ -326,6 +328,8 @@ def test_train_streams_user_errors_are_one_line_and_exit_2(streams: Path, tmp_pa
     # 3 streams, one held out: 2 to tune on.
     fails(["--streams", str(streams / "train"), "--tune-folds", "3"], "--tune-folds", "2 to 2")
     fails(["--data", "synthetic", "--tune-folds", "2"], "--tune-folds: only with --streams")
+    fails(["--data", "synthetic", "--tune-classes"], "--tune-classes: only with --streams")
+    fails(["--streams", str(streams / "train"), "--tune-classes"], "--tune-classes", "--tune-folds")
 
 
 def test_init_with_data_fine_tunes_on_k_shots_of_a_dataset(tmp_path: Path) -> None:

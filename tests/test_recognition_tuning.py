@@ -141,7 +141,10 @@ def test_the_benchmarks_rule_is_given_by_the_options_the_tuner_prints() -> None:
     from hatp.bench.recognition import STREAM_CONFIG
 
     options = shlex.split(flags(STREAM_CONFIG))
-    given = dict(zip(options[::2], options[1::2], strict=True))
+    pairs = list(zip(options[::2], options[1::2], strict=True))
+    given = dict(pairs)
+    own = tuple(value for option, value in pairs if option == "--class-threshold")
+    assert own, "the benchmark's rule has gestures' own thresholds"
     parsed = StreamOptions(
         threshold=float(given["--threshold"]),
         smoothing=int(given["--smoothing"]),
@@ -150,6 +153,7 @@ def test_the_benchmarks_rule_is_given_by_the_options_the_tuner_prints() -> None:
         margin=float(given["--margin"]),
         rearm_drop=float(given["--rearm-drop"]),
         repeat=float(given["--repeat"]),
+        class_threshold=own,
     )
     assert parsed.config() == STREAM_CONFIG
 
@@ -234,3 +238,55 @@ def test_tune_keeps_a_classs_own_threshold_and_prints_it(tmp_path: Path) -> None
     spaced = StreamConfig(class_thresholds=(("beat both", 0.8),))
     assert flags(spaced).endswith("--class-threshold 'beat both=0.8'")
     assert StreamOptions(class_threshold=("beat both=0.8",)).config() == spaced
+
+
+def test_a_classs_own_threshold_is_searched_where_the_shared_one_cannot_serve_both() -> None:
+    # "a" performed at 1 s and 13 s, the second time only reaching 0.55; "b" performed at 5 s
+    # (0.8) and, on the background at 9 s, a spurious 0.6. A shared 0.5 catches all three with
+    # the false "b" (F1 0.86), a shared 0.7 loses the second "a" (F1 0.8); "b" alone at 0.7
+    # catches all three with no false event.
+    times = np.arange(1.0, 14.0, 2.0)
+    probs = np.array(
+        [
+            [0.9, 0.05, 0.05],
+            [0, 0, 1],
+            [0.05, 0.8, 0.15],
+            [0, 0, 1],
+            [0.05, 0.6, 0.35],
+            [0, 0, 1],
+            [0.55, 0.05, 0.4],
+        ],
+        dtype=np.float32,
+    )
+    actions = (Action.point("a", 1.0), Action.point("b", 5.0), Action.point("a", 13.0))
+    window_trace = WindowTrace(times, probs, np.zeros(len(times), dtype=bool), actions, 60.0)
+    classes = ("a", "b", "unknown")
+    start = StreamConfig(smoothing=1, threshold=0.5, refractory_s=0.3)
+    grid = {"threshold": (0.5, 0.7)}
+    shared = tune([window_trace], classes, start, grid)
+    assert shared.config.threshold == 0.5 and shared.report.overall.f1 == pytest.approx(6 / 7)
+    own = tune([window_trace], classes, start, grid, class_values=(0.5, 0.7))
+    assert own.config.class_thresholds == (("b", 0.7),)
+    assert own.report.overall.f1 == 1.0 and own.report.false_per_minute == 0.0
+    assert own.changes == (("class_thresholds", (("b", 0.7),), 1.0),)
+    # The rejection class is never given a threshold of its own.
+    assert all(label != "unknown" for label, _ in own.config.class_thresholds)
+
+
+def test_tune_classes_searches_a_gestures_own_threshold_too(tmp_path: Path) -> None:
+    # A start where "Detection" can never fire: only a search of its own threshold frees it.
+    out = tmp_path / "tuned.json"
+    args = ["evaluate", str(DRAPING_MODEL), "--streams", str(STREAM), "--tune", "--json", str(out)]
+    own = ["--class-threshold", "Detection=2"]
+    result = runner.invoke(app, [*args, *own, "--tune-classes"])
+    assert result.exit_code == 0, result.output
+    assert "settings tried (each gesture's own threshold too)" in result.output
+    searched = json.loads(out.read_text())["searches"]["given"]["config"]["class_thresholds"]
+    assert searched.get("Detection", 0.0) <= 1.0, searched
+    kept = runner.invoke(app, [*args, *own])
+    assert kept.exit_code == 0 and "own threshold too" not in kept.output
+    assert json.loads(out.read_text())["searches"]["given"]["config"]["class_thresholds"] == {
+        "Detection": 2.0
+    }
+    alone = runner.invoke(app, ["evaluate", str(DRAPING_MODEL), "--tune-classes"])
+    assert alone.exit_code == 2 and "--tune-classes: give --tune" in alone.output

@@ -196,10 +196,12 @@ STREAM_BACKGROUND_MARGIN_S = 0.0
 # Chosen by tune_stream_rule (recognition_stream_tuning.md): on the streams of all 20 training
 # subjects, each classified by a model trained on the other 15 (4 parts), the rule with the best
 # event F1 among those with at most 1 false event a minute (coordinate ascent over DEFAULT_GRID
-# from the previous rule and from the recogniser's defaults). Validation F1 0.925 and 0.82
-# false events a minute, against 0.921 and 0.74 for the previous rule (threshold 0.5, release
-# 0.5, refractory 1.5 s, margin 0, re-arm drop 0.2, chosen on 4 subjects), and 0.919 and 0.73
-# where the search from the defaults ends.
+# and each gesture's own threshold over CLASS_THRESHOLD_GRID, from the previous rule and from
+# the recogniser's defaults). The shared settings were chosen first (validation F1 0.925 and
+# 0.82 false events a minute, against 0.921 and 0.74 for the rule before, chosen on 4
+# subjects); searching the gestures' own thresholds from them then lowered "goggles" and "had
+# enough" to 0.5 (their false events are mostly confusions between the two: validation F1 0.922
+# -> 0.924, false events 0.83 -> 0.74 a minute on the detectors of commit d7de736).
 STREAM_CONFIG = StreamConfig(
     smoothing=5,
     threshold=0.4,
@@ -208,6 +210,7 @@ STREAM_CONFIG = StreamConfig(
     margin=0.1,
     rearm_drop=0.1,
     repeat_s=1.6,
+    class_thresholds=(("goggles", 0.5), ("had enough", 0.5)),
 )
 
 
@@ -499,7 +502,15 @@ def tune_stream_rule(
     """
     from hatp.recognition.events import msrc12_streams
     from hatp.recognition.model import torch_threads
-    from hatp.recognition.tuning import DEFAULT_GRID, WindowTrace, trace, tune_from, tuning_folds
+    from hatp.recognition.tuning import (
+        CLASS_THRESHOLD_GRID,
+        DEFAULT_GRID,
+        WindowTrace,
+        describe,
+        trace,
+        tune_from,
+        tuning_folds,
+    )
 
     load_start = _load()
     streams = msrc12_streams(root)
@@ -539,7 +550,9 @@ def tune_stream_rule(
     starts = {"benchmark": STREAM_CONFIG, "defaults": defaults}
     start_names = {"benchmark": "the benchmark's rule", "defaults": "the recogniser's defaults"}
     # The benchmark's rule first: of equal ends, it is kept.
-    picked, searches = tune_from(traces, class_names, starts, DEFAULT_GRID, cap)
+    picked, searches = tune_from(
+        traces, class_names, starts, DEFAULT_GRID, cap, class_values=CLASS_THRESHOLD_GRID
+    )
     search_s = time.perf_counter() - t0
     result = searches[picked]
     # The benchmark's rule on the same streams, for comparison.
@@ -552,6 +565,7 @@ def tune_stream_rule(
         "tuning_streams": len(traces),
         "folds": parts,
         "grid": {k: list(v) for k, v in DEFAULT_GRID.items()},
+        "class_threshold_grid": list(CLASS_THRESHOLD_GRID),
         "tried": sum(r.tried for r in searches.values()),
         "searches": {
             name: {
@@ -606,12 +620,13 @@ def tune_stream_rule(
             "Search: coordinate ascent on event F1, among rules with at most "
             f"{cap:g} false events a minute where any, over "
             + "; ".join(f"{k} {list(v)}" for k, v in DEFAULT_GRID.items())
-            + "; from the benchmark's rule and from the recogniser's defaults, the better end "
-            "kept (on a tie, the benchmark's).",
+            + f"; then each gesture's own threshold over {list(CLASS_THRESHOLD_GRID)}, one "
+            "gesture at a time, in every round; from the benchmark's rule and from the "
+            "recogniser's defaults, the better end kept (on a tie, the benchmark's).",
             "",
             *(
                 f"- from {start_names[name]}: steps "
-                + (", ".join(f"{k} {v!r} (F1 {f:.3f})" for k, v, f in r.changes) or "none")
+                + (", ".join(f"{describe(k, v)} (F1 {f:.3f})" for k, v, f in r.changes) or "none")
                 + f"; ends at F1 {r.report.overall.f1:.3f}, "
                 f"{r.report.false_per_minute:.2f} false events a minute"
                 + (" (chosen)" if name == picked else "")

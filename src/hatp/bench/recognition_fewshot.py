@@ -180,7 +180,9 @@ def few_shot(
             probs = model.probabilities(x)
         among = probs[:, :unknown].argmax(1).numpy()
         strict = probs.argmax(1).numpy()
-        report = detect(model, chosen, STREAM_CONFIG)
+        # The 12-gesture detector's own thresholds were chosen for it, and "had enough" is not
+        # one of these classes: the shared settings alone.
+        report = detect(model, chosen, replace(STREAM_CONFIG, class_thresholds=()))
         return {
             "top1": float((among == test_labels).mean()),
             "top1_with_unknown": float((strict == test_labels).mean()),

@@ -408,6 +408,13 @@ def train(
             help="With --tune-folds: prefer rules with at most this many false events a minute.",
         ),
     ] = None,
+    tune_classes: Annotated[
+        bool,
+        typer.Option(
+            help="With --tune-folds: also search each gesture's own threshold "
+            "(--class-threshold), one gesture at a time, over the shared threshold's values.",
+        ),
+    ] = False,
     cv: Annotated[
         int | None,
         typer.Option(
@@ -439,6 +446,7 @@ def train(
             "--window": window,
             "--tune-folds": tune_folds,
             "--max-false-rate": max_false_rate,
+            "--tune-classes": tune_classes or None,
         }
     )
     for option, value in only.items():
@@ -491,6 +499,7 @@ def train(
             _subjects(test_subjects),
             tune_folds,
             max_false_rate,
+            tune_classes,
         )
         return
     assert data is not None
@@ -632,10 +641,18 @@ def _train_streams(
     test_subjects: tuple[int, ...] | None,
     tune_folds: int | None,
     max_false_rate: float | None,
+    tune_classes: bool,
 ) -> None:
     """``hatp train --streams``: train (and with ``tune_folds`` tune the decision rule), save,
     and print the held-out figures."""
+    from hatp.errors import Issue, ModelError
     from hatp.recognition.train import StreamData, run_stream_experiment
+    from hatp.recognition.tuning import CLASS_THRESHOLD_GRID
+
+    if tune_classes and tune_folds is None:
+        raise ModelError(
+            Issue("give --tune-folds (the rule is tuned there)", field="--tune-classes")
+        )
 
     data = StreamData(
         streams,
@@ -659,6 +676,7 @@ def _train_streams(
         tune_folds=tune_folds,
         max_false_per_minute=max_false_rate,
         on_part=lambda text: err_console.print(text, highlight=False, soft_wrap=True),
+        class_values=CLASS_THRESHOLD_GRID if tune_classes else (),
     )
     path = output(out or Path("out") / f"{streams.stem}.pt")
     result.model.save(path)
@@ -739,7 +757,7 @@ def evaluate(
         typer.Option(
             help="With --streams: search the decision settings (--threshold, --smoothing, "
             "--release, --refractory, --margin, --rearm-drop, --repeat; each --class-threshold "
-            "given is kept) for the best event F1 on "
+            "given is kept, unless --tune-classes) for the best event F1 on "
             "these streams, from the rule in use and from the defaults, and print the options "
             "to use (--out: store them in the model)."
         ),
@@ -751,6 +769,13 @@ def evaluate(
             help="With --tune: prefer settings with at most this many false events a minute.",
         ),
     ] = None,
+    tune_classes: Annotated[
+        bool,
+        typer.Option(
+            help="With --tune: also search each gesture's own threshold (--class-threshold), "
+            "one gesture at a time, over the shared threshold's values.",
+        ),
+    ] = False,
     out: Annotated[
         Path | None,
         typer.Option(
@@ -768,6 +793,9 @@ def evaluate(
     if out is not None and not tune:
         console.print("[red]--out: give --tune (the model is written with the tuned rule)[/red]")
         raise typer.Exit(2)
+    if tune_classes and not tune:
+        console.print("[red]--tune-classes: give --tune (the search it widens)[/red]")
+        raise typer.Exit(2)
     if streams is not None or data is None:
         options = StreamOptions(
             window=window,
@@ -784,11 +812,12 @@ def evaluate(
             class_threshold=tuple(class_threshold or ()),
         )
         if tune and streams is not None:
-            from hatp.recognition.tuning import report_tuning
+            from hatp.recognition.tuning import CLASS_THRESHOLD_GRID, report_tuning
 
             rule_out = output(out) if out is not None else None
+            grid = CLASS_THRESHOLD_GRID if tune_classes else ()
             table = report_tuning(
-                model, streams, options.given(), json_out, max_false_rate, rule_out
+                model, streams, options.given(), json_out, max_false_rate, rule_out, grid
             )
         else:
             from hatp.recognition.events import report_streams

@@ -933,6 +933,7 @@ def run_stream_experiment(
     tune_folds: int | None = None,
     max_false_per_minute: float | None = None,
     on_part: Callable[[str], None] | None = None,
+    class_values: Sequence[float] = (),
 ) -> StreamExperiment:
     """Train (or, with ``init``, fine-tune) a model from labelled streams and test it on the
     held-out ones: per-class figures on their windows, and the streaming recogniser's events
@@ -966,6 +967,8 @@ def run_stream_experiment(
         max_false_per_minute: With ``tune_folds``: prefer rules with at most this many false
             events a minute.
         on_part: Told, in words, each part of the tuning as it starts.
+        class_values: With ``tune_folds``: also search each gesture's own threshold over
+            these values (:func:`~hatp.recognition.tuning.tune`).
 
     Raises:
         ModelError: No labelled streams, streams of different layouts, an unknown label, a
@@ -1047,7 +1050,7 @@ def run_stream_experiment(
         t0 = time.perf_counter()
         tuning, parts = _tune_on_parts(
             fit, tune_folds, lambda kept: windows(kept, seed, shots), fit_model,
-            stream_config, max_false_per_minute, on_part,
+            stream_config, max_false_per_minute, on_part, class_values,
         )  # fmt: skip
         tuning_s = time.perf_counter() - t0
     result = fit_model(ds, {})
@@ -1095,6 +1098,7 @@ def _tune_on_parts(
     start: StreamConfig | None,
     max_false_per_minute: float | None,
     on_part: Callable[[str], None] | None,
+    class_values: Sequence[float],
 ) -> tuple[Tuning, list[list[LabelledStream]]]:
     """The decision rule tuned on ``fit``'s streams in ``folds`` parts, each classified by a
     model trained on the other parts (:func:`run_stream_experiment`'s ``tune_folds``)."""
@@ -1140,6 +1144,10 @@ def _tune_on_parts(
         parts.append(part)
         class_names = model.class_names
     _, searches = tune_from(
-        traces, class_names, {"start": cfg}, max_false_per_minute=max_false_per_minute
+        traces,
+        class_names,
+        {"start": cfg},
+        max_false_per_minute=max_false_per_minute,
+        class_values=class_values,
     )
     return searches["start"], parts

@@ -34,6 +34,7 @@ from hatp.recognition.stream import (
     RecognisedGesture,
     StreamConfig,
     StreamingRecogniser,
+    class_thresholds,
     configured,
     plain,
     settings,
@@ -57,8 +58,13 @@ DEFAULT_GRID: Mapping[str, tuple[Any, ...]] = {
 }
 """What :func:`tune` searches by default (``hatp evaluate --tune``, ``hatp train
 --tune-folds``, the benchmark): every decision setting shared by all classes, each an option
-of the commands (:func:`flags`). Classes' own thresholds are not searched: they are the user's
+of the commands (:func:`flags`). Classes' own thresholds are searched only when asked
+(:data:`CLASS_THRESHOLD_GRID`, ``--tune-classes``); otherwise they are the user's
 (``--class-threshold``), and the search keeps them (:func:`defaults_at`)."""
+
+CLASS_THRESHOLD_GRID: tuple[float, ...] = DEFAULT_GRID["threshold"]
+"""The values :func:`tune` tries as each gesture's own threshold when asked to (``--tune-classes``,
+the MSRC-12 benchmark's rule): those of the shared threshold."""
 
 
 @dataclass(frozen=True)
@@ -165,6 +171,7 @@ class Tuning:
         before: The starting configuration's figures on the same streams.
         tried: Configurations evaluated.
         changes: ``(setting, value, F1)`` of each step that improved the result, in order.
+        class_values: The values tried as each gesture's own threshold (none: not searched).
     """
 
     config: StreamConfig
@@ -173,6 +180,7 @@ class Tuning:
     before: EventReport
     tried: int
     changes: tuple[tuple[str, Any, float], ...]
+    class_values: tuple[float, ...] = ()
 
     def summary(self) -> str:
         """Before and after, and the settings that changed."""
@@ -183,7 +191,9 @@ class Tuning:
         ]
         return (
             f"tuned on {self.report.streams} streams ({self.report.minutes:.1f} min), "
-            f"{self.tried} settings tried: F1 {self.before.overall.f1:.3f} -> "
+            f"{self.tried} settings tried"
+            + (" (each gesture's own threshold too)" if self.class_values else "")
+            + f": F1 {self.before.overall.f1:.3f} -> "
             f"{self.report.overall.f1:.3f}, false events per minute "
             f"{self.before.false_per_minute:.2f} -> {self.report.false_per_minute:.2f}"
             + (f"; changed: {', '.join(moved)}" if moved else "; no change improved it")
@@ -214,13 +224,17 @@ def tune(
     rule: MatchRule | None = None,
     rounds: int = 3,
     max_false_per_minute: float | None = None,
+    class_values: Sequence[float] = (),
 ) -> Tuning:
     """Coordinate ascent on event F1 over ``grid`` (setting -> values), from ``start``.
 
     Each round tries every value of every setting with the others held, keeping a change when
     it raises F1 (or keeps F1 and lowers false events); it stops after a round with no change,
     or after ``rounds``. With ``max_false_per_minute``, a rule within that rate of false events
-    beats any rule above it (and among those above it, F1 still decides).
+    beats any rule above it (and among those above it, F1 still decides). With
+    ``class_values``, each round then tries each of them as each gesture's own threshold
+    (``class_thresholds``), one class at a time: a class that fires on the background or on
+    another gesture can need more than the shared threshold without the others paying for it.
 
     Raises:
         ModelError: A setting of the grid is not a decision setting, a value is out of range,
@@ -254,9 +268,27 @@ def tune(
                 if rank(r, max_false_per_minute) > rank(best, max_false_per_minute):
                     best_cfg, best, moved = candidate, r, True
                     changes.append((knob, value, r.overall.f1))
+        for label in class_names:
+            if label == best_cfg.unknown_label:
+                continue
+            for value in class_values:
+                own = dict(best_cfg.class_thresholds)
+                own[label] = value
+                if value == best_cfg.threshold:
+                    # The shared threshold already: the same rule, said once.
+                    del own[label]
+                candidate = replace(best_cfg, class_thresholds=class_thresholds(own))
+                if candidate in seen:
+                    continue
+                seen.add(candidate)
+                tried += 1
+                r = report(traces, class_names, candidate, rule)
+                if rank(r, max_false_per_minute) > rank(best, max_false_per_minute):
+                    best_cfg, best, moved = candidate, r, True
+                    changes.append(("class_thresholds", ((label, value),), r.overall.f1))
         if not moved:
             break
-    return Tuning(best_cfg, best, origin, first, tried, tuple(changes))
+    return Tuning(best_cfg, best, origin, first, tried, tuple(changes), tuple(class_values))
 
 
 def tune_from(
@@ -266,6 +298,7 @@ def tune_from(
     grid: Mapping[str, Sequence[Any]] = DEFAULT_GRID,
     max_false_per_minute: float | None = None,
     rounds: int = 3,
+    class_values: Sequence[float] = (),
 ) -> tuple[str, dict[str, Tuning]]:
     """:func:`tune` from each of ``starts`` (name -> configuration): the name of the best end
     (:func:`rank`; of equals, the first in ``starts``) and every search by name.
@@ -286,6 +319,7 @@ def tune_from(
             grid,
             rounds=rounds,
             max_false_per_minute=max_false_per_minute,
+            class_values=class_values,
         )
         for name, start in starts.items()
     }
@@ -377,6 +411,7 @@ def report_tuning(
     json_out: Path | None = None,
     max_false_per_minute: float | None = None,
     out: Path | None = None,
+    class_values: Sequence[float] = (),
 ) -> str:
     """``hatp evaluate MODEL --streams PATH --tune``: the decision settings (:data:`DEFAULT_GRID`)
     that give the best event F1 on the streams; their table, what changed, and the options that
@@ -393,6 +428,8 @@ def report_tuning(
         max_false_per_minute: Prefer rules with at most this many false events a minute.
         out: Also write the model here with the tuned rule in its file (the model itself may be
             named: it is then updated).
+        class_values: Also search each gesture's own threshold over these values
+            (``--tune-classes``: :data:`CLASS_THRESHOLD_GRID`).
 
     Raises:
         ModelError: Missing or invalid streams or labels, or no labelled action.
@@ -410,7 +447,11 @@ def report_tuning(
     if second != cfg:
         starts["defaults"] = second
     picked, searches = tune_from(
-        traces, gm.class_names, starts, max_false_per_minute=max_false_per_minute
+        traces,
+        gm.class_names,
+        starts,
+        max_false_per_minute=max_false_per_minute,
+        class_values=class_values,
     )
     result = searches[picked]
     names = {"given": "from the rule in use", "defaults": "from the defaults"}
