@@ -11,8 +11,9 @@ single change improves it. Tune on streams the model was not trained on, and rep
 from __future__ import annotations
 
 import shlex
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -255,40 +256,48 @@ def tune(
     first = best = report(traces, class_names, best_cfg, rule)
     tried, changes = 1, []
     seen = {best_cfg}
+    # Each step is applied to the best rule so far when its turn comes, not when the round
+    # began: a step kept a moment earlier stays under the next.
+    steps: list[tuple[str, Any, Callable[[StreamConfig], StreamConfig]]] = [
+        (knob, value, partial(_set, knob, value))
+        for knob, values in grid.items()
+        for value in values
+    ]
+    steps += [
+        ("class_thresholds", ((label, value),), partial(_own_threshold, label, value))
+        for label in class_names
+        if label != origin.unknown_label
+        for value in class_values
+    ]
     for _ in range(rounds):
         moved = False
-        for knob, values in grid.items():
-            for value in values:
-                candidate = replace(best_cfg, **{knob: value})
-                if candidate in seen:
-                    continue
-                seen.add(candidate)
-                tried += 1
-                r = report(traces, class_names, candidate, rule)
-                if rank(r, max_false_per_minute) > rank(best, max_false_per_minute):
-                    best_cfg, best, moved = candidate, r, True
-                    changes.append((knob, value, r.overall.f1))
-        for label in class_names:
-            if label == best_cfg.unknown_label:
+        for knob, value, step in steps:
+            candidate = step(best_cfg)
+            if candidate in seen:
                 continue
-            for value in class_values:
-                own = dict(best_cfg.class_thresholds)
-                own[label] = value
-                if value == best_cfg.threshold:
-                    # The shared threshold already: the same rule, said once.
-                    del own[label]
-                candidate = replace(best_cfg, class_thresholds=class_thresholds(own))
-                if candidate in seen:
-                    continue
-                seen.add(candidate)
-                tried += 1
-                r = report(traces, class_names, candidate, rule)
-                if rank(r, max_false_per_minute) > rank(best, max_false_per_minute):
-                    best_cfg, best, moved = candidate, r, True
-                    changes.append(("class_thresholds", ((label, value),), r.overall.f1))
+            seen.add(candidate)
+            tried += 1
+            r = report(traces, class_names, candidate, rule)
+            if rank(r, max_false_per_minute) > rank(best, max_false_per_minute):
+                best_cfg, best, moved = candidate, r, True
+                changes.append((knob, value, r.overall.f1))
         if not moved:
             break
     return Tuning(best_cfg, best, origin, first, tried, tuple(changes), tuple(class_values))
+
+
+def _set(knob: str, value: Any, config: StreamConfig) -> StreamConfig:
+    return replace(config, **{knob: value})
+
+
+def _own_threshold(label: str, value: float, config: StreamConfig) -> StreamConfig:
+    """``config`` with ``label``'s own threshold at ``value`` (none where that is the shared
+    one: the same rule, said once)."""
+    own = dict(config.class_thresholds)
+    own[label] = value
+    if value == config.threshold:
+        del own[label]
+    return replace(config, class_thresholds=class_thresholds(own))
 
 
 def tune_from(
