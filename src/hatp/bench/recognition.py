@@ -199,9 +199,10 @@ STREAM_BACKGROUND_MARGIN_S = 0.0
 # and each gesture's own threshold over CLASS_THRESHOLD_GRID, from the previous rule and from
 # the recogniser's defaults). The shared settings were chosen first (validation F1 0.925 and
 # 0.82 false events a minute, against 0.921 and 0.74 for the rule before, chosen on 4
-# subjects); searching the gestures' own thresholds from them then lowered "goggles" and "had
-# enough" to 0.5 (their false events are mostly confusions between the two: validation F1 0.922
-# -> 0.924, false events 0.83 -> 0.74 a minute on the detectors of commit d7de736).
+# subjects); searching the gestures' own thresholds from them then raised "goggles" and "had
+# enough" from 0.4 to 0.5 (gestures confused with each other and with "lift outstretched arms":
+# validation F1 0.922 -> 0.924, false events 0.83 -> 0.74 a minute on the detectors of commit
+# d7de736). Tuned on 5 or 10 subjects the same search overfits (README, --tune-classes).
 STREAM_CONFIG = StreamConfig(
     smoothing=5,
     threshold=0.4,
