@@ -237,3 +237,34 @@ def test_train_cv_reports_folds_and_writes_no_model(
     ]
     result = runner.invoke(app, ["train", "--streams", str(tmp_path), "--cv", "2"])
     assert result.exit_code == 2 and "only with --data" in result.output
+
+
+def test_train_members_writes_an_ensemble_the_other_commands_use(tmp_path: Path) -> None:
+    data = toy_npz(tmp_path / "toy.npz")
+    model = tmp_path / "two.pt"
+    args = ["train", "--data", str(data), "--epochs", "2", "--threads", "1", "--members", "2"]
+    result = runner.invoke(app, [*args, "--out", str(model)])
+    assert result.exit_code == 0, result.output
+    assert "(2 networks: 2/2 epochs, best" in result.output, result.output
+    gm = GestureModel.load(model)
+    assert gm.members == 2 and gm.info["member_seeds"] == [0, 1000]
+    # evaluate and recognise take it as any model.
+    result = runner.invoke(app, ["evaluate", str(model), "--data", str(data)])
+    assert result.exit_code == 0 and "16 sequences" in result.output, result.output
+    result = runner.invoke(app, [*args[:-2], "--cv", "2", "--members", "2"])
+    assert result.exit_code == 0, result.output
+    assert "fold 1/2" in result.output and "(4 epochs)" in result.output  # 2 networks x 2
+    for bad, message in (
+        (["--init", str(model)], "--init: it averages 2 networks; fine-tuning starts from one"),
+        (["--members", "0"], "--members"),
+    ):
+        result = runner.invoke(app, ["train", "--data", str(data), "--epochs", "1", *bad])
+        assert result.exit_code == 2, result.output
+        assert message in result.output and "Traceback" not in result.output
+    one = tmp_path / "one.pt"
+    assert runner.invoke(app, [*args[:-2], "--out", str(one)]).exit_code == 0
+    result = runner.invoke(app, [*args, "--init", str(one)])
+    assert result.exit_code == 2
+    assert "--members: not with --init" in result.output
+    result = runner.invoke(app, ["train", "--streams", str(tmp_path), "--members", "2"])
+    assert result.exit_code == 2 and "--members: only with --data" in result.output

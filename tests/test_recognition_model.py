@@ -11,7 +11,7 @@ import torch
 from hatp.errors import ModelError
 from hatp.recognition.data import PreprocessConfig
 from hatp.recognition.layouts import BUILTIN_LAYOUTS, COCO19
-from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
+from hatp.recognition.model import STGCN, BlockConfig, Ensemble, GestureModel, STGCNConfig
 
 SMALL = STGCNConfig(blocks=(BlockConfig(8), BlockConfig(16, stride=2)), temporal_kernel=3)
 
@@ -90,3 +90,44 @@ def test_foreign_file_is_a_model_error(tmp_path: Path) -> None:
         GestureModel.load(path)
     with pytest.raises(ModelError):
         GestureModel.load(tmp_path / "missing.pt")
+
+
+def test_an_ensemble_averages_its_members_probabilities_and_round_trips(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    nets = [STGCN(COCO19, 3, SMALL).eval() for _ in range(3)]
+    ensemble = Ensemble(nets).eval()
+    x = torch.from_numpy(np.random.default_rng(1).normal(size=(4, 12, 19, 3)).astype(np.float32))
+    with torch.no_grad():
+        mean = torch.stack([n(x).softmax(-1) for n in nets]).mean(0)
+        # Its output is logits whose softmax is the members' mean probability.
+        torch.testing.assert_close(ensemble(x).softmax(-1), mean)
+    model = GestureModel(ensemble, COCO19, ("a", "b", "c"), PreprocessConfig(length=12))
+    assert model.members == 3
+    path = tmp_path / "e.pt"
+    model.save(path)
+    back = GestureModel.load(path)
+    assert back.members == 3 and isinstance(back.net, Ensemble)
+    raw = np.random.default_rng(2).normal(size=(2, 20, 19, 3)).astype(np.float32)
+    torch.testing.assert_close(
+        back.probabilities(back.inputs(raw)), model.probabilities(model.inputs(raw))
+    )
+    with pytest.raises(ValueError):
+        Ensemble([])
+
+
+@pytest.mark.parametrize("members", [2, 0, -1, "3", True, 10**9])
+def test_a_file_whose_network_count_disagrees_with_its_weights_is_refused(
+    tmp_path: Path, members: object
+) -> None:
+    # One network's weights: only members 1 (or none, as files from before ensembles) is right.
+    model = GestureModel(STGCN(COCO19, 3, SMALL), COCO19, ("a", "b", "c"), PreprocessConfig())
+    path = tmp_path / "m.pt"
+    model.save(path)
+    data = torch.load(path, weights_only=True)
+    del data["members"]
+    torch.save(data, path)
+    assert GestureModel.load(path).members == 1
+    data["members"] = members
+    torch.save(data, path)
+    with pytest.raises(ModelError, match=r"m\.pt: members: .* holds 1 network"):
+        GestureModel.load(path)

@@ -6,6 +6,7 @@ unknown movements and missing joints give none.
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 from hatp.errors import ModelError
-from hatp.recognition.model import DRAPING_MODEL, GestureModel
+from hatp.recognition.model import DRAPING_MODEL, STGCN, Ensemble, GestureModel
 from hatp.recognition.stream import (
     Decider,
     RecognisedGesture,
@@ -277,3 +278,20 @@ def test_class_thresholds_out_of_range_or_of_no_class_are_refused() -> None:
         StreamConfig(class_thresholds=(("wave", 0.5), ("point", 0.5)))
     with pytest.raises(ModelError, match="'jump': not a class of the model"):
         Decider(CLASSES, StreamConfig(class_thresholds=(("jump", 0.5),)))
+
+
+def test_an_ensemble_streams_its_members_mean(model: GestureModel) -> None:
+    # Two copies of one network average to that network: the same events, the same confidences.
+    assert isinstance(model.net, STGCN)
+    twice = GestureModel(
+        Ensemble([model.net, copy.deepcopy(model.net)]),
+        model.layout,
+        model.class_names,
+        model.preprocess,
+        dict(model.info),
+    )
+    rec = perform(["DrapeNext", "Inspection", "TakePicture"], seed=2)
+    alone, both = events(model, rec), events(twice, rec)
+    assert [e.label for e in alone] == ["DrapeNext", "Inspection", "TakePicture"]
+    assert [(e.label, e.time) for e in both] == [(e.label, e.time) for e in alone]
+    assert [e.confidence for e in both] == pytest.approx([e.confidence for e in alone], abs=1e-5)

@@ -15,8 +15,15 @@ from hatp.errors import ModelError
 from hatp.recognition.data import AugmentConfig, PreprocessConfig, SkeletonDataset
 from hatp.recognition.evaluate import evaluate, save_confusion_png, scores
 from hatp.recognition.layouts import COCO19
-from hatp.recognition.model import BlockConfig, STGCNConfig
-from hatp.recognition.train import TrainConfig, batches, cross_validate, train
+from hatp.recognition.model import BlockConfig, Ensemble, GestureModel, STGCNConfig
+from hatp.recognition.train import (
+    MEMBER_SEED_STRIDE,
+    TrainConfig,
+    batches,
+    cross_validate,
+    fine_tune,
+    train,
+)
 
 TINY = TrainConfig(
     epochs=15,
@@ -190,3 +197,41 @@ def test_cross_validation_deals_each_class_evenly_without_subjects(tmp_path: Pat
     np.testing.assert_array_equal(again.pooled.confusion, cv.pooled.confusion)
     with pytest.raises(ModelError, match="fewer than 7 folds"):
         cross_validate(str(path), "given", 7, config=TINY, threads=1)
+
+
+def test_members_train_with_their_own_seeds_and_the_model_averages_them(tmp_path: Path) -> None:
+    ds = toy_set(8, seed=0)
+    one = train(ds, COCO19, replace(TINY, epochs=3), progress=False)
+    result = train(ds, COCO19, replace(TINY, epochs=3, members=2), progress=False)
+    model = result.model
+    assert isinstance(model.net, Ensemble) and model.members == 2
+    # Member 0 is the network the seed gives alone; member 1 trained with its own seed.
+    first, second = model.net.members
+    for key, value in one.model.net.state_dict().items():
+        torch.testing.assert_close(first.state_dict()[key], value)
+    assert not torch.equal(first.state_dict()["head.weight"], second.state_dict()["head.weight"])
+    assert model.info["member_seeds"] == [0, MEMBER_SEED_STRIDE]
+    assert model.info["members"] == 2 and model.info["epochs_run"] == 6
+    assert result.member_epochs == ((3, 3), (3, 3))
+    assert result.epochs_text == "2 networks: 3/3 epochs, best 3/3"
+    raw = toy_set(2, seed=5).X
+    inputs = model.inputs(raw)
+    with torch.no_grad():
+        mean = torch.stack([m(inputs).softmax(-1) for m in (first, second)]).mean(0)
+    torch.testing.assert_close(model.probabilities(inputs), mean)
+    path = tmp_path / "e.pt"
+    model.save(path)
+    torch.testing.assert_close(GestureModel.load(path).probabilities(inputs), mean)
+    # Fine-tuning starts from one network.
+    with pytest.raises(ModelError, match="--init: it averages 2 networks"):
+        fine_tune(model, ds, replace(TINY, epochs=1), progress=False)
+    with pytest.raises(ModelError, match="members: must be 1 or more"):
+        replace(TINY, members=0)
+
+
+def test_members_share_the_time_limit() -> None:
+    cfg = replace(TINY, epochs=100_000, time_limit_s=1.0, members=2)
+    result = train(toy_set(8, seed=3), COCO19, cfg, progress=False)
+    # Each member is cut to its half of the limit, not the first taking it all.
+    assert [1 <= run < 100_000 for run, _ in result.member_epochs] == [True, True]
+    assert result.model.info["time_limit_s"] == 1.0

@@ -725,17 +725,25 @@ def _experiment(
     threads: int,
     time_limit_s: float | None,
     test_subjects: tuple[int, ...] | None = None,
+    members: int | None = None,
 ) -> tuple[dict[str, Any], Any]:
     """Train ``ds``'s training part with ``name``'s recipe and test on the rest, as
     :func:`~hatp.recognition.train.run_experiment` does on a dataset already loaded (seeds and
-    folds read it once). Returns the figures and the model."""
+    folds read it once), with ``members`` networks where given. Returns the figures and the
+    model."""
     from hatp.recognition.data import split_indices
     from hatp.recognition.evaluate import evaluate
     from hatp.recognition.layouts import get_layout
     from hatp.recognition.train import RECIPES, torch_threads, train
 
     base = RECIPES.get(name, TrainConfig())
-    cfg = replace(base, seed=seed, threads=threads, time_limit_s=time_limit_s)
+    cfg = replace(
+        base,
+        seed=seed,
+        threads=threads,
+        time_limit_s=time_limit_s,
+        members=members or base.members,
+    )
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(f"{name}: the split leaves no test sequences")
@@ -755,9 +763,15 @@ def _experiment(
         "train_seconds": round(result.seconds, 1),
         "epochs_run": len(result.history),
         "best_epoch": result.best_epoch,
+        "networks": result.model.members,
         "per_class": e.as_dict()["per_class"],
     }
     return figures, result.model
+
+
+def _networks(count: int) -> str:
+    """A row's protocol addendum for an ensemble: its training time and epochs are the sum."""
+    return "" if count == 1 else f"; {count} networks averaged (train s and epochs: all of them)"
 
 
 def _spread(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -774,11 +788,14 @@ def run_benchmark(
     loso_time_limit_s: float | None = LOSO_TIME_LIMIT_S,
     loso_folds: int | None = None,
     time_limits: Mapping[str, float] | None = None,
+    members: int | None = None,
 ) -> Path:
     """Train and test on every dataset in ``datasets`` once per seed; with ``loso`` (and msrc12
     among them) also MSRC-12 leave-one-subject-out, seed ``seeds[0]``, the first ``loso_folds``
     subjects (all by default); write ``recognition.{json,md}``. Each training run may take
-    ``time_limit_s``, or ``time_limits[dataset]`` where given.
+    ``time_limit_s``, or ``time_limits[dataset]`` where given. Each per-dataset run trains
+    ``members`` networks and averages them, where given (default: the recipe's; the
+    leave-one-subject-out folds keep the recipe's).
 
     A dataset whose files are absent is reported as skipped, not failed.
 
@@ -817,13 +834,16 @@ def run_benchmark(
         runs, model = [], None
         limit = (time_limits or {}).get(name, time_limit_s)
         for seed in seeds:
-            figures, trained = _experiment(ds, name, SPLITS[name], seed, threads, limit)
+            figures, trained = _experiment(
+                ds, name, SPLITS[name], seed, threads, limit, members=members
+            )
             runs.append(figures)
             model = model or trained
         spread = _spread(runs)
         results[name] = {
             "split": SPLITS[name],
             "protocol": PROTOCOL[name],
+            "networks": runs[0]["networks"],
             "classes": len(ds.class_names),
             "train": runs[0]["train"],
             "test": runs[0]["test"],
@@ -902,7 +922,7 @@ def _markdown(data: dict[str, Any]) -> str:
         rows.append(
             [
                 name,
-                r["protocol"],
+                r["protocol"] + _networks(r.get("networks", 1)),
                 f"{folds} folds" if folds else ", ".join(str(x) for x in r["seeds"]),
                 f"{r['train']}/{r['test']}" + (" per fold" if folds else ""),
                 format_mean_sd(r["top1"]),

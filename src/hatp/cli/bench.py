@@ -332,6 +332,14 @@ def recognition(
         int | None,
         typer.Option(help="Leave out only the first this many subjects (default: all).", min=1),
     ] = None,
+    members: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Networks each per-dataset run trains and averages, as hatp train --members "
+            "(default: each recipe's).",
+        ),
+    ] = None,
 ) -> None:
     """Train and test on each dataset once per seed; accuracy vs published figures, latency,
     size, time; event F1, latency and false events of the streaming recogniser on MSRC-12's
@@ -365,6 +373,7 @@ def recognition(
                     loso_time_limit,
                     loso_folds,
                     time_limits=per_dataset,
+                    members=members,
                 )
             ]
             if names

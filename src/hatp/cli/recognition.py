@@ -415,6 +415,14 @@ def train(
             "(--class-threshold), one gesture at a time, over the shared threshold's values.",
         ),
     ] = False,
+    members: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="With --data: train this many networks, each with its own seed, and average "
+            "their probabilities (default: the recipe's; each window costs as many networks).",
+        ),
+    ] = None,
     cv: Annotated[
         int | None,
         typer.Option(
@@ -437,7 +445,7 @@ def train(
     if (data is None) == (streams is None):
         raise ModelError(Issue("give either --data or --streams", field="--data"))
     only = (
-        {"--fps": fps, "--layout": layout, "--cv": cv}
+        {"--fps": fps, "--layout": layout, "--cv": cv, "--members": members}
         if streams is not None
         else {
             "--test-streams": test_streams,
@@ -470,6 +478,7 @@ def train(
             fps,
             time_limit,
             confusion,
+            members,
         )
         return
     base = GestureModel.load(init) if init is not None else None
@@ -519,6 +528,7 @@ def train(
         init=base,
         shots=shots,
         config=config,
+        members=members,
     )
     path = output(out or Path("out") / f"{Path(data).stem}.pt")
     result.model.save(path)
@@ -526,7 +536,8 @@ def train(
     console.print(
         f"{result.dataset}: {result.train_count} train / {e.count} test sequences, "
         f"{result.seconds:.0f} s training "
-        f"({result.epochs_run} epochs, best {result.best_epoch})"
+        f"({result.epochs_text})",
+        soft_wrap=True,
     )
     console.print(f"test Top-1 [bold]{e.top1:.3f}[/bold]  Top-3 {e.top3:.3f}  -> {path}")
     _print_window(result.model.window_s, result.model.fps)
@@ -549,6 +560,7 @@ def _cross_validate(
     fps: float | None,
     time_limit: float | None,
     confusion: Path | None,
+    members: int | None,
 ) -> None:
     """``hatp train --cv``: each fold's figures as it ends, then the pooled ones."""
     from dataclasses import replace
@@ -589,6 +601,7 @@ def _cross_validate(
             progress=True,
             on_fold=report,
             on_start=start,
+            members=members,
         )
     except ModelError as exc:
         issues = [replace(i, field="--cv") if i.field == "folds" else i for i in exc.issues]

@@ -7,7 +7,7 @@ visibility channel, so occluded joints are an input the network learns about, no
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -197,6 +197,30 @@ class STGCN(nn.Module):
         return logits
 
 
+class Ensemble(nn.Module):
+    """Networks of one shape, trained with their own seeds, whose class probabilities are
+    averaged.
+
+    :meth:`forward` gives the log of the mean probability: its softmax is that mean, so whatever
+    takes a network's logits takes an ensemble's.
+
+    Args:
+        members: The networks (one or more, of one shape and class count).
+    """
+
+    def __init__(self, members: Sequence[STGCN]) -> None:
+        super().__init__()
+        if not members:
+            raise ValueError("an ensemble needs at least one network")
+        self.config = members[0].config
+        self.members = nn.ModuleList(members)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Log of the members' mean class probabilities ``(N, num_classes)``."""
+        p = torch.stack([member(x).softmax(-1) for member in self.members]).mean(0)
+        return p.clamp_min(torch.finfo(p.dtype).tiny).log()
+
+
 def config_to_dict(config: STGCNConfig) -> dict[str, object]:
     """Plain-data form for the model file (``torch.load(weights_only=True)`` can read it)."""
     return {
@@ -235,6 +259,18 @@ def torch_threads(n: int) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+def _stored_members(state: object) -> int:
+    """Networks a model file's weights hold: the ensemble's ``members.K.`` prefixes, else 1."""
+    if not isinstance(state, Mapping):
+        return 1
+    found = {
+        key.split(".", 2)[1]
+        for key in state
+        if isinstance(key, str) and key.startswith("members.") and key.count(".") >= 2
+    }
+    return len(found) if found else 1
+
+
 MODEL_FORMAT = "hatp-gesture-model/1"
 # The shipped model (synthetic draping gestures, coco19); `make model` rebuilds it.
 DRAPING_MODEL = Path(__file__).parent / "models" / "draping_synthetic.pt"
@@ -245,7 +281,7 @@ class GestureModel:
     """A trained classifier with everything needed to use it on new data.
 
     Attributes:
-        net: The network (in eval mode after loading).
+        net: The network, or an ensemble of networks (in eval mode after loading).
         layout: Skeleton layout the network expects.
         class_names: Output classes.
         preprocess: How raw sequences become inputs.
@@ -254,7 +290,7 @@ class GestureModel:
             file carries.
     """
 
-    net: STGCN
+    net: STGCN | Ensemble
     layout: Layout
     class_names: tuple[str, ...]
     preprocess: PreprocessConfig
@@ -271,6 +307,11 @@ class GestureModel:
     def fps(self) -> float | None:
         """Frame rate of the training data (``info["fps"]``); ``None`` where unknown."""
         return _positive(self.info.get("fps"))
+
+    @property
+    def members(self) -> int:
+        """Networks whose probabilities are averaged (1: a single network)."""
+        return len(self.net.members) if isinstance(self.net, Ensemble) else 1
 
     def inputs(self, sequences: FloatArray, mask: NDArray[np.bool_] | None = None) -> torch.Tensor:
         """Raw sequences ``(N, T, V, 3)`` (NaN = missing) to network inputs."""
@@ -306,6 +347,7 @@ class GestureModel:
                 "format": MODEL_FORMAT,
                 "state_dict": self.net.state_dict(),
                 "model_config": config_to_dict(self.net.config),
+                "members": self.members,
                 "layout": self.layout.to_dict(),
                 "class_names": list(self.class_names),
                 "preprocess": asdict(self.preprocess),
@@ -331,7 +373,22 @@ class GestureModel:
         if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
             raise ModelError(Issue(f"not a {MODEL_FORMAT} file", file=path))
         layout = layout_from_dict(data["layout"], source=path)
-        net = STGCN(layout, len(data["class_names"]), config_from_dict(data["model_config"]))
+        # Files from before ensembles say nothing: one network.
+        members = data.get("members", 1)
+        stored = _stored_members(data.get("state_dict"))
+        if isinstance(members, bool) or not isinstance(members, int) or members != stored:
+            # Checked against the weights before any network is built: a file cannot make
+            # this build more networks than it holds.
+            raise ModelError(
+                Issue(
+                    f"{members!r}, but the file holds {stored} network(s)",
+                    file=path,
+                    field="members",
+                )
+            )
+        shape = config_from_dict(data["model_config"])
+        nets = [STGCN(layout, len(data["class_names"]), shape) for _ in range(members)]
+        net = nets[0] if members == 1 else Ensemble(nets)
         net.load_state_dict(data["state_dict"])
         net.eval()
         return cls(

@@ -32,7 +32,7 @@ from hatp.recognition.data import (
 from hatp.recognition.datasets import load_dataset
 from hatp.recognition.evaluate import Evaluation, evaluate
 from hatp.recognition.layouts import COCO19, Layout, get_layout
-from hatp.recognition.model import STGCN, BlockConfig, GestureModel, STGCNConfig
+from hatp.recognition.model import STGCN, BlockConfig, Ensemble, GestureModel, STGCNConfig
 from hatp.recognition.model import torch_threads as torch_threads  # its former home
 from hatp.recognition.occlusion import OcclusionConfig
 from hatp.recognition.synthetic import SyntheticConfig
@@ -66,6 +66,9 @@ class TrainConfig:
         augment: Training augmentation; ``None`` for none.
         freeze_epochs: Train only the classifier head for this many first epochs (fine-tuning:
             a new head learns on the kept backbone before the backbone moves).
+        members: Networks to train, each as a run of its own with seed ``seed + i *``
+            :data:`MEMBER_SEED_STRIDE` (member 0 is the single network ``seed`` gives), whose
+            probabilities the model averages; the time limit is shared equally among them.
     """
 
     epochs: int = 60
@@ -82,6 +85,16 @@ class TrainConfig:
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     augment: AugmentConfig | None = field(default_factory=AugmentConfig)
     freeze_epochs: int = 0
+    members: int = 1
+
+    def __post_init__(self) -> None:
+        if self.members < 1:
+            raise ModelError(Issue(f"must be 1 or more, not {self.members}", field="members"))
+
+
+MEMBER_SEED_STRIDE = 1000
+"""Member ``i`` of an ensemble trains with ``seed + i * MEMBER_SEED_STRIDE``: runs with seeds 0, 1,
+2 share no member."""
 
 
 @dataclass(frozen=True)
@@ -100,8 +113,21 @@ class TrainResult:
 
     model: GestureModel
     history: tuple[EpochLog, ...]
+    """Every epoch run (an ensemble's members one after the other)."""
     best_epoch: int
+    """The epoch whose weights were kept (an ensemble: its first member's)."""
     seconds: float
+    member_epochs: tuple[tuple[int, int], ...] = ()
+    """An ensemble's epochs run and best epoch, member by member (empty: one network)."""
+
+    @property
+    def epochs_text(self) -> str:
+        """Epochs in words: ``47 epochs, best 32``, or an ensemble's member by member."""
+        if not self.member_epochs:
+            return f"{len(self.history)} epochs, best {self.best_epoch}"
+        run = "/".join(str(r) for r, _ in self.member_epochs)
+        best = "/".join(str(b) for _, b in self.member_epochs)
+        return f"{len(self.member_epochs)} networks: {run} epochs, best {best}"
 
 
 def _stratified_holdout(
@@ -141,18 +167,43 @@ def train(
         raise ModelError(
             f"data has {ds.X.shape[2]} joints, layout {layout.name!r} has {layout.num_joints}"
         )
-    rng = np.random.default_rng(config.seed)
-    generator = torch.Generator().manual_seed(config.seed)
-    torch.manual_seed(config.seed)
     start = time.perf_counter()
+    runs: list[tuple[STGCN, list[EpochLog], int]] = []
     with torch_threads(config.threads):
         inputs = torch.from_numpy(preprocess(ds, layout, config.preprocess))
         labels = torch.from_numpy(ds.labels)
-        fit, val = _stratified_holdout(ds.labels, config.val_fraction, rng)
-        net = STGCN(layout, len(ds.class_names), config.model)
+        share = None if config.time_limit_s is None else config.time_limit_s / config.members
+        seeds = [config.seed + i * MEMBER_SEED_STRIDE for i in range(config.members)]
+        for i, seed in enumerate(seeds):
+            member = replace(config, seed=seed, time_limit_s=share)
+            rng = np.random.default_rng(seed)
+            generator = torch.Generator().manual_seed(seed)
+            torch.manual_seed(seed)
+            fit, val = _stratified_holdout(ds.labels, config.val_fraction, rng)
+            net = STGCN(layout, len(ds.class_names), config.model)
+            one = GestureModel(net, layout, ds.class_names, config.preprocess)
+            label = "training" if config.members == 1 else f"network {i + 1}/{config.members}"
+            history, best = _fit(one, inputs, labels, fit, val, member, generator, progress, label)
+            runs.append((net, history, best))
+    if config.members == 1:
+        net, history, best_epoch = runs[0]
         model = GestureModel(net, layout, ds.class_names, config.preprocess, dict(info or {}))
-        history, best_epoch = _fit(model, inputs, labels, fit, val, config, generator, progress)
-    return _finished(model, history, best_epoch, start, len(ds), config)
+        return _finished(model, history, best_epoch, start, len(ds), config)
+    ensemble = Ensemble([net for net, _, _ in runs])
+    model = GestureModel(ensemble, layout, ds.class_names, config.preprocess, dict(info or {}))
+    per_member = tuple((len(history), best) for _, history, best in runs)
+    done = _finished(
+        model,
+        [log for _, history, _ in runs for log in history],
+        runs[0][2],
+        start,
+        len(ds),
+        config,
+        members=config.members,
+        member_seeds=seeds,
+        member_epochs=[list(run) for run in per_member],
+    )
+    return replace(done, member_epochs=per_member)
 
 
 def _finished(
@@ -203,8 +254,11 @@ def _fit(
     config: TrainConfig,
     generator: torch.Generator,
     progress: bool,
+    label: str = "training",
 ) -> tuple[list[EpochLog], int]:
     net = model.net
+    if not isinstance(net, STGCN):
+        raise TypeError("trains one network at a time")
     # Fixed edge weights (no edge importance) stay fixed when the backbone thaws.
     trainable = {name: param.requires_grad for name, param in net.named_parameters()}
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -230,7 +284,7 @@ def _fit(
     best_state = {k: v.clone() for k, v in net.state_dict().items()}
     best_epoch, stale = 0, 0
     bar = Progress(
-        TextColumn("[bold]training[/bold]"),
+        TextColumn(f"[bold]{label}[/bold]"),
         BarColumn(),
         TextColumn("{task.completed}/{task.total}"),
         TextColumn("{task.fields[status]}"),
@@ -390,6 +444,14 @@ def fine_tune(
     """
     if len(ds) == 0:
         raise ModelError("no training sequences")
+    if not isinstance(base.net, STGCN):
+        raise ModelError(
+            Issue(
+                f"it averages {base.members} networks; fine-tuning starts from one "
+                "(train it with --members 1)",
+                field="--init",
+            )
+        )
     layout = base.layout
     if ds.X.shape[2] != layout.num_joints or get_layout(ds.layout).joints != layout.joints:
         raise ModelError(
@@ -453,22 +515,32 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         # 0.978 ± 0.013 against 0.970 ± 0.005 with 32 (the test part unseen).
         "natops": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
         "msrc12": TrainConfig(epochs=20, batch_size=64),
-        # Small enough (284 sequences) to afford a deeper network.
+        # Small enough (284 sequences) to afford a deeper network. Two averaged (--members 2)
+        # score higher, but a window would cost 6.9-7.6 ms (median, one thread) against 3.9,
+        # over the 5 ms it may take: 5-fold cross-validation of the training part, seed 0,
+        # 0.891 against 0.873; the test part, seeds 0-2, 0.861 ± 0.006 against 0.850 ± 0.007.
         "msr_action3d": TrainConfig(epochs=60, model=DEEPER),
     }
 )
 
 
 def _for_run(
-    base: TrainConfig, seed: int, threads: int, epochs: int | None, time_limit_s: float | None
+    base: TrainConfig,
+    seed: int,
+    threads: int,
+    epochs: int | None,
+    time_limit_s: float | None,
+    members: int | None = None,
 ) -> TrainConfig:
-    """``base`` with a command's seed and threads, and its epochs and time limit where given."""
+    """``base`` with a command's seed and threads, and its epochs, time limit and networks
+    where given."""
     return replace(
         base,
         seed=seed,
         threads=threads,
         epochs=epochs or base.epochs,
         time_limit_s=time_limit_s if time_limit_s is not None else base.time_limit_s,
+        members=members or base.members,
     )
 
 
@@ -484,6 +556,8 @@ class Experiment:
     seconds: float
     epochs_run: int
     best_epoch: int
+    epochs_text: str
+    """How many epochs, in words (:attr:`TrainResult.epochs_text`)."""
 
 
 def _open(data: str, fps: float | None = None) -> tuple[str, SkeletonDataset, dict[str, object]]:
@@ -514,6 +588,7 @@ def run_experiment(
     time_limit_s: float | None = None,
     init: GestureModel | None = None,
     shots: int | None = None,
+    members: int | None = None,
 ) -> Experiment:
     """Load ``data``, split it, train with the dataset's recipe, and test on the held-out part.
 
@@ -535,11 +610,16 @@ def run_experiment(
         time_limit_s: Seconds training may take (:class:`TrainConfig`).
         init: A model to fine-tune instead of training from scratch.
         shots: Training examples per class.
+        members: Networks to train and average (:class:`TrainConfig`); default the recipe's.
 
     Raises:
         ModelError: Unknown data or layout, impossible split, a layout that cannot be
-            retargeted to ``init``'s.
+            retargeted to ``init``'s, ``members`` with ``init``.
     """
+    if init is not None and members is not None:
+        raise ModelError(
+            Issue("not with --init (fine-tuning gives one network)", field="--members")
+        )
     name, ds, facts = _open(data, fps)
     if init is not None:
         if layout is not None and get_layout(layout).joints != init.layout.joints:
@@ -552,7 +632,7 @@ def run_experiment(
         ds = retarget_dataset(ds, init.layout)
     lay = init.layout if init is not None else get_layout(layout or ds.layout)
     base = config or (FINE_TUNE if init is not None else RECIPES.get(name, TrainConfig()))
-    cfg = _for_run(base, seed, threads, epochs, time_limit_s)
+    cfg = _for_run(base, seed, threads, epochs, time_limit_s, members)
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(Issue("the split leaves no test sequences", field="split"))
@@ -581,6 +661,7 @@ def run_experiment(
         result.seconds,
         len(result.history),
         result.best_epoch,
+        result.epochs_text,
     )
 
 
@@ -637,6 +718,7 @@ def cross_validate(
     time_limit_s: float | None = None,
     on_fold: Callable[[int, Fold], None] | None = None,
     on_start: Callable[[str], None] | None = None,
+    members: int | None = None,
 ) -> CrossValidation:
     """``folds``-fold cross-validation of a training recipe on the training part of ``split``:
     what to compare settings on without looking at the test part.
@@ -656,6 +738,7 @@ def cross_validate(
         on_fold: Called with each fold's number (from 1) and figures as it ends.
         on_start: Called once the folds are made, before the first training, with what they
             are in words.
+        members: Networks each fold trains and averages; default the recipe's.
 
     Raises:
         ModelError: As :func:`run_experiment`; fewer than two folds, more folds than subjects,
@@ -666,7 +749,8 @@ def cross_validate(
 
     name, ds, facts = _open(data, fps)
     lay = get_layout(layout or ds.layout)
-    cfg = _for_run(config or RECIPES.get(name, TrainConfig()), seed, threads, epochs, time_limit_s)
+    base = config or RECIPES.get(name, TrainConfig())
+    cfg = _for_run(base, seed, threads, epochs, time_limit_s, members)
     train_idx, _test_idx, _held = split_indices(ds, split, test_subjects)
     if folds < 2:
         raise ModelError(Issue(f"must be 2 or more, not {folds}", field="folds"))
@@ -700,8 +784,8 @@ def cross_validate(
             )
         rng = np.random.default_rng(seed + FOLD_SEED_OFFSET)
         for c in np.unique(labels):
-            members = rng.permutation(np.flatnonzero(labels == c))
-            assignment[members] = np.arange(len(members)) % folds
+            dealt = rng.permutation(np.flatnonzero(labels == c))
+            assignment[dealt] = np.arange(len(dealt)) % folds
     if on_start is not None:
         how = "whole subjects held out" if by_subject else "each class dealt evenly"
         on_start(f"{folds} folds of the {len(train_idx)} training sequences ({how})")
