@@ -517,8 +517,9 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         "msrc12": TrainConfig(epochs=20, batch_size=64),
         # Small enough (284 sequences) to afford a deeper network. Two averaged (--members 2)
         # score higher, but a window would cost 6.9-7.6 ms (median, one thread) against 3.9,
-        # over the 5 ms it may take: 5-fold cross-validation of the training part, seed 0,
-        # 0.891 against 0.873; the test part, seeds 0-2, 0.861 ± 0.006 against 0.850 ± 0.007.
+        # over the 5 ms it may take: 5-fold cross-validation of the training part, 0.891
+        # against 0.873 (seed 0) and 0.891 both (seed 1); the test part, seeds 0-2, 0.861 ±
+        # 0.006 against 0.850 ± 0.007.
         "msr_action3d": TrainConfig(epochs=60, model=DEEPER),
     }
 )
