@@ -24,6 +24,8 @@ from hatp.bench.recognition import (
 )
 from hatp.errors import ModelError
 from hatp.recognition.data import skeleton_root
+from hatp.recognition.layouts import get_layout
+from hatp.recognition.model import STGCN, STGCNConfig
 from hatp.recognition.stream import StreamConfig, plain
 from hatp.recognition.synthetic import SyntheticConfig, synthetic_dataset
 from hatp.recognition.tuning import tuning_folds
@@ -98,6 +100,21 @@ def test_benchmark_runs_every_seed_and_reports_mean_sd(tmp_path: Path) -> None:
     assert "| 0, 1 |" in row and "±" in row and "UEA train/test" in row and "(limit 1)" in row
     assert "Machine load" in md and "at most 1 s of training per run" in md
     assert data["latency"]["natops"]["window_median_ms"] > 0
+    assert natops["networks"] == 1 and "networks averaged" not in row
+
+
+@needs("natops")
+def test_benchmark_members_trains_and_times_that_many_networks(tmp_path: Path) -> None:
+    path = run_benchmark(["natops"], tmp_path, threads=1, seeds=(0,), time_limit_s=1.0, members=2)
+    data = json.loads(path.read_text())
+    natops = data["datasets"]["natops"]
+    assert natops["networks"] == 2 and natops["runs"][0]["networks"] == 2
+    md = path.with_suffix(".md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| natops"))
+    assert "2 networks averaged" in row
+    # The latency is the ensemble's: twice the weights of one network of the recipe's shape.
+    one = STGCN(get_layout("natops8"), len(natops["runs"][0]["per_class"]), STGCNConfig())
+    assert data["latency"]["natops"]["parameters"] == 2 * sum(p.numel() for p in one.parameters())
 
 
 @needs("msrc12")
