@@ -734,16 +734,9 @@ def _experiment(
     from hatp.recognition.data import split_indices
     from hatp.recognition.evaluate import evaluate
     from hatp.recognition.layouts import get_layout
-    from hatp.recognition.train import RECIPES, torch_threads, train
+    from hatp.recognition.train import RECIPES, for_run, torch_threads, train
 
-    base = RECIPES.get(name, TrainConfig())
-    cfg = replace(
-        base,
-        seed=seed,
-        threads=threads,
-        time_limit_s=time_limit_s,
-        members=members or base.members,
-    )
+    cfg = for_run(RECIPES.get(name, TrainConfig()), seed, threads, None, time_limit_s, members)
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(f"{name}: the split leaves no test sequences")

@@ -525,7 +525,7 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
 )
 
 
-def _for_run(
+def for_run(
     base: TrainConfig,
     seed: int,
     threads: int,
@@ -633,7 +633,7 @@ def run_experiment(
         ds = retarget_dataset(ds, init.layout)
     lay = init.layout if init is not None else get_layout(layout or ds.layout)
     base = config or (FINE_TUNE if init is not None else RECIPES.get(name, TrainConfig()))
-    cfg = _for_run(base, seed, threads, epochs, time_limit_s, members)
+    cfg = for_run(base, seed, threads, epochs, time_limit_s, members)
     train_idx, test_idx, held = split_indices(ds, split, test_subjects)
     if len(test_idx) == 0:
         raise ModelError(Issue("the split leaves no test sequences", field="split"))
@@ -751,7 +751,7 @@ def cross_validate(
     name, ds, facts = _open(data, fps)
     lay = get_layout(layout or ds.layout)
     base = config or RECIPES.get(name, TrainConfig())
-    cfg = _for_run(base, seed, threads, epochs, time_limit_s, members)
+    cfg = for_run(base, seed, threads, epochs, time_limit_s, members)
     train_idx, _test_idx, _held = split_indices(ds, split, test_subjects)
     if folds < 2:
         raise ModelError(Issue(f"must be 2 or more, not {folds}", field="folds"))
@@ -1088,7 +1088,7 @@ def run_stream_experiment(
     fps = _frame_rate(fit)
     layout = target or get_layout(found.layout)
     base = config or (FINE_TUNE if init is not None else STREAM_TRAIN)
-    cfg = _for_run(base, seed, threads, epochs, time_limit_s)
+    cfg = for_run(base, seed, threads, epochs, time_limit_s)
     frames = (init.preprocess if init is not None else cfg.preprocess).length
 
     def windows(
