@@ -28,9 +28,12 @@ browser:
 		|| echo "chromium not installed: the browser test will skip"; }
 
 # Inside a network namespace with only loopback: DDS discovery (the ROS 2 tests) and every other
-# test can reach nothing but this machine.
+# test can reach nothing but this machine. Two pytest-xdist workers, a test file each at a time:
+# about half the suite's wall time is spent waiting on other processes (nodes, a browser, ROS 2
+# goals), which the other worker fills; each worker has a DDS domain of its own (conftest.py).
 test: $(STAMP) browser
-	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST scripts/loopback-only $(BIN)/python -m pytest -q
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST scripts/loopback-only $(BIN)/python -m pytest -q \
+		-n 2 --dist loadfile
 
 # The shipped synthetic draping-gesture model and the recorded example stream, from scratch.
 model: $(STAMP)
