@@ -19,11 +19,12 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 # Under pytest-xdist (``make test`` runs two workers) each worker talks DDS on a domain of its
 # own, so that two ROS 2 tests running at once never see each other's nodes, topics or actions.
 # Domains 10 and up: their DDS ports (7400 + 250 d + ...) lie below the ephemeral range, where
-# a test's own sockets could take them. Set before any test starts a node; the processes the
-# tests start inherit it.
+# a test's own sockets could take them. Set over any ROS_DOMAIN_ID of the caller's (which both
+# workers would share; inside scripts/loopback-only no other domain can be reached anyway),
+# before any test starts a node; the processes the tests start inherit it.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 if _WORKER.startswith("gw") and _WORKER[2:].isdigit():
-    os.environ.setdefault("ROS_DOMAIN_ID", str(10 + int(_WORKER[2:])))
+    os.environ["ROS_DOMAIN_ID"] = str(10 + int(_WORKER[2:]))
     # A worker starts with COLUMNS=80 and LINES=24 in its environment, which rich takes as a
     # fixed console width, so a test's own COLUMNS (a wide terminal) would be ignored; without
     # them the worker's console is sized as under plain pytest.
