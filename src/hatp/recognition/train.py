@@ -32,7 +32,7 @@ from hatp.recognition.data import (
 from hatp.recognition.datasets import load_dataset
 from hatp.recognition.evaluate import Evaluation, evaluate
 from hatp.recognition.layouts import COCO19, Layout, get_layout
-from hatp.recognition.model import STGCN, BlockConfig, Ensemble, GestureModel, STGCNConfig
+from hatp.recognition.model import STGCN, Ensemble, GestureModel, STGCNConfig
 from hatp.recognition.model import torch_threads as torch_threads  # its former home
 from hatp.recognition.occlusion import OcclusionConfig
 from hatp.recognition.synthetic import SyntheticConfig
@@ -494,11 +494,6 @@ def fine_tune(
     )
 
 
-DEEPER = STGCNConfig(
-    blocks=(BlockConfig(32), BlockConfig(32), BlockConfig(64, stride=2), BlockConfig(64)),
-    dropout=0.1,
-)
-
 # Per-dataset settings used by ``hatp train --data NAME`` and the benchmark. The network is the
 # same everywhere; what differs is how long to train and what the data needs.
 RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
@@ -517,12 +512,13 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         # nothing measurable on the test part, seeds 0-2: 0.957 ± 0.006 against 0.956 ± 0.011.
         "natops": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
         "msrc12": TrainConfig(epochs=20, batch_size=64),
-        # Small enough (284 sequences) to afford a deeper network. Two averaged (--members 2)
-        # score higher, but a window would cost 6.9-7.6 ms (median, one thread) against 3.9,
-        # over the 5 ms it may take: 5-fold cross-validation of the training part, 0.891
-        # against 0.873 (seed 0) and 0.891 both (seed 1); the test part, seeds 0-2, 0.861 ±
-        # 0.006 against 0.850 ± 0.007.
-        "msr_action3d": TrainConfig(epochs=60, model=DEEPER),
+        # NATOPS's settings. 5-fold cross-validation of the training part (`hatp train --data
+        # msr_action3d --split given --cv 5 --seed S --threads 1`: subjects 1, 3, 5, 7 and 9
+        # held out in turn), seeds 0 and 1: 0.919 and 0.912, against 0.873 and 0.891 with the
+        # earlier recipe (four blocks, batches of 32, a 10 % validation part); the test part,
+        # seeds 0-2, 0.892 ± 0.006 against 0.850 ± 0.007. Two networks (--members 2) would take
+        # 5.3-5.4 ms a window (median, one thread), over the 5 ms budget.
+        "msr_action3d": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
     }
 )
 
