@@ -515,8 +515,9 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         # NATOPS's settings. 5-fold cross-validation of the training part (`hatp train --data
         # msr_action3d --split given --cv 5 --seed S --threads 1`: subjects 1, 3, 5, 7 and 9
         # held out in turn), seeds 0 and 1: 0.919 and 0.912, against 0.873 and 0.891 with the
-        # earlier recipe (four blocks, batches of 32, a 10 % validation part); the test part,
-        # seeds 0-2, 0.892 ± 0.006 against 0.850 ± 0.007. Two networks (--members 2) would take
+        # earlier recipe (four blocks, batches of 32, a 10 % validation part; with seed 0, three
+        # blocks alone give 0.909, batches of 16 and no validation part alone 0.901); the test
+        # part, seeds 0-2, 0.892 ± 0.006 against 0.850 ± 0.007. Two networks (--members 2) take
         # 5.3-5.4 ms a window (median, one thread), over the 5 ms budget.
         "msr_action3d": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
     }
