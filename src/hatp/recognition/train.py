@@ -496,6 +496,10 @@ def fine_tune(
 
 # Per-dataset settings used by ``hatp train --data NAME`` and the benchmark. The network is the
 # same everywhere; what differs is how long to train and what the data needs.
+SMALL_SET = TrainConfig(epochs=60, batch_size=16, val_fraction=0.0)
+"""A few hundred training sequences: every one trained on, in batches of 16 (NATOPS, MSR
+Action3D)."""
+
 RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
     {
         # The shipped model feeds on the pose node, which publishes unseen joints as missing:
@@ -510,16 +514,16 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         # 0.978 ± 0.013 against 0.970 ± 0.005 with 32 (the test part unseen). Two networks
         # (--members 2) fit the 5 ms a window may take (3.4-4.1 ms against 1.8-1.9) but gained
         # nothing measurable on the test part, seeds 0-2: 0.957 ± 0.006 against 0.956 ± 0.011.
-        "natops": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
+        "natops": SMALL_SET,
         "msrc12": TrainConfig(epochs=20, batch_size=64),
-        # NATOPS's settings. 5-fold cross-validation of the training part (`hatp train --data
+        # Like NATOPS. 5-fold cross-validation of the training part (`hatp train --data
         # msr_action3d --split given --cv 5 --seed S --threads 1`: subjects 1, 3, 5, 7 and 9
         # held out in turn), seeds 0 and 1: 0.919 and 0.912, against 0.873 and 0.891 with the
         # earlier recipe (four blocks, batches of 32, a 10 % validation part; with seed 0, three
         # blocks alone give 0.909, batches of 16 and no validation part alone 0.901); the test
         # part, seeds 0-2, 0.892 ± 0.006 against 0.850 ± 0.007. Two networks (--members 2) take
         # 5.3-5.4 ms a window (median, one thread), over the 5 ms budget.
-        "msr_action3d": TrainConfig(epochs=60, batch_size=16, val_fraction=0.0),
+        "msr_action3d": SMALL_SET,
     }
 )
 
