@@ -516,14 +516,15 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         # nothing measurable on the test part, seeds 0-2: 0.957 ± 0.006 against 0.956 ± 0.011.
         "natops": SMALL_SET,
         "msrc12": TrainConfig(epochs=20, batch_size=64),
-        # Like NATOPS. 5-fold cross-validation of the training part (`hatp train --data
-        # msr_action3d --split given --cv 5 --seed S --threads 1`: subjects 1, 3, 5, 7 and 9
-        # held out in turn), seeds 0 and 1: 0.919 and 0.912, against 0.873 and 0.891 with the
-        # earlier recipe (four blocks, batches of 32, a 10 % validation part; with seed 0, three
-        # blocks alone give 0.909, batches of 16 and no validation part alone 0.901); the test
-        # part, seeds 0-2, 0.892 ± 0.006 against 0.850 ± 0.007. Two networks (--members 2) take
-        # 5.3-5.4 ms a window (median, one thread), over the 5 ms budget.
-        "msr_action3d": SMALL_SET,
+        # Like NATOPS, for 100 epochs. 5-fold cross-validation of the training part (`hatp
+        # train --data msr_action3d --split given --cv 5 --seed S --threads 1`: subjects 1, 3,
+        # 5, 7 and 9 held out in turn), seeds 0 and 1: 0.937 and 0.933; NATOPS's 60 epochs
+        # 0.919 and 0.912; dropout 0.2, 0.930 and 0.877 (with 100 epochs 0.954 and 0.905); the
+        # earlier recipe (four blocks, batches of 32, a 10 % validation part) 0.873 and 0.891
+        # (with seed 0, three blocks alone give 0.909, batches of 16 and no validation part
+        # alone 0.901). Two networks (--members 2) take 5.3-5.4 ms a window (median, one
+        # thread), over the 5 ms budget.
+        "msr_action3d": replace(SMALL_SET, epochs=100),
     }
 )
 
