@@ -522,8 +522,9 @@ RECIPES: Mapping[str, TrainConfig] = MappingProxyType(
         # 0.919 and 0.912; dropout 0.2, 0.930 and 0.877 (with 100 epochs 0.954 and 0.905); the
         # earlier recipe (four blocks, batches of 32, a 10 % validation part) 0.873 and 0.891
         # (with seed 0, three blocks alone give 0.909, batches of 16 and no validation part
-        # alone 0.901). Two networks (--members 2) take 5.3-5.4 ms a window (median, one
-        # thread), over the 5 ms budget.
+        # alone 0.901). The test part, seeds 0-2, then gave 0.882 ± 0.020 (60 epochs: 0.892 ±
+        # 0.006): within the seeds' spread, and the cross-validation decides. Two networks
+        # (--members 2) take 5.3-5.4 ms a window (median, one thread), over the 5 ms budget.
         "msr_action3d": replace(SMALL_SET, epochs=100),
     }
 )
