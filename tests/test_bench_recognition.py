@@ -85,6 +85,30 @@ def test_leave_one_subject_out_tests_each_subject_alone() -> None:
     assert leave_one_subject_out(ds, "synthetic", time_limit_s=1.0, folds=1)["folds"] == 1
 
 
+def test_leave_one_subject_out_in_parallel_gives_the_folds_one_at_a_time_give() -> None:
+    # No time limit: a fold's figures then depend on its seed alone, not on the wall clock.
+    ds = synthetic_dataset(SyntheticConfig(subjects=2, repetitions=1, unknown_repetitions=0))
+    rows: list[dict[str, Any]] = []
+    alone = leave_one_subject_out(ds, "synthetic", seed=0, threads=1, time_limit_s=None)
+    together = leave_one_subject_out(
+        ds, "synthetic", seed=0, threads=1, time_limit_s=None, jobs=2, on_fold=rows.append
+    )
+    keys = ("test_subjects", "train", "test", "top1", "top3", "epochs_run", "best_epoch")
+    assert [[f[k] for k in keys] for f in together["runs"]] == [
+        [f[k] for k in keys] for f in alone["runs"]
+    ]
+    assert together["top1"] == alone["top1"] and together["jobs"] == 2
+    assert "2 folds at a time" in together["protocol"]
+    # Each fold's end hands over the row so far, its folds in subject order.
+    assert [r["folds"] for r in rows] == [1, 2]
+    assert all(
+        [f["test_subjects"] for f in r["runs"]] == sorted(f["test_subjects"] for f in r["runs"])
+        for r in rows
+    )
+    with pytest.raises(ModelError, match="jobs"):
+        leave_one_subject_out(ds, "synthetic", jobs=0)
+
+
 @needs("natops")
 def test_benchmark_runs_every_seed_and_reports_mean_sd(tmp_path: Path) -> None:
     path = run_benchmark(["natops"], tmp_path, threads=1, seeds=(0, 1), time_limit_s=1.0)
@@ -115,6 +139,24 @@ def test_benchmark_members_trains_and_times_that_many_networks(tmp_path: Path) -
     # The latency is the ensemble's: twice the weights of one network of the recipe's shape.
     one = STGCN(get_layout("natops8"), len(natops["runs"][0]["per_class"]), STGCNConfig())
     assert data["latency"]["natops"]["parameters"] == 2 * sum(p.numel() for p in one.parameters())
+
+
+@needs("msrc12")
+def test_bench_recognition_trains_leave_one_subject_out_folds_at_once(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from hatp.cli import app
+
+    args = "--datasets msrc12 --seeds 0 --threads 1 --time-limit 1 --loso-folds 2 --loso-jobs 2"
+    args += " --loso-time-limit 1 --no-streams --no-few-shot --no-occlusion --out"
+    result = CliRunner().invoke(app, ["bench", "recognition", *args.split(), str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "msrc12 leave-one-subject-out: 2 of 2 folds done" in result.output
+    loso = json.loads((tmp_path / "recognition.json").read_text())["datasets"]["msrc12 loso"]
+    assert loso["jobs"] == 2 and [f["test_subjects"] for f in loso["runs"]] == [[1], [2]]
+    md = (tmp_path / "recognition.md").read_text()
+    assert "leave-one-subject-out, 2 folds (mean ± sd over folds), seed 0" in md
+    assert "2 folds at a time" in md
 
 
 @needs("msrc12")

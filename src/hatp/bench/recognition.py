@@ -17,7 +17,7 @@ import math
 import os
 import tempfile
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -782,10 +782,14 @@ def run_benchmark(
     loso_folds: int | None = None,
     time_limits: Mapping[str, float] | None = None,
     members: int | None = None,
+    loso_jobs: int = 1,
+    report: Callable[[str], None] | None = None,
 ) -> Path:
     """Train and test on every dataset in ``datasets`` once per seed; with ``loso`` (and msrc12
     among them) also MSRC-12 leave-one-subject-out, seed ``seeds[0]``, the first ``loso_folds``
-    subjects (all by default); write ``recognition.{json,md}``. Each training run may take
+    subjects (all by default), ``loso_jobs`` folds at a time (:func:`leave_one_subject_out`);
+    write ``recognition.{json,md}``, again as each dataset and each fold ends, and tell
+    ``report`` a line as each does. Each training run may take
     ``time_limit_s``, or ``time_limits[dataset]`` where given. Each per-dataset run trains
     ``members`` networks and averages them, where given (default: the recipe's; the
     leave-one-subject-out folds keep the recipe's).
@@ -802,6 +806,7 @@ def run_benchmark(
     load_start = _load()
     results: dict[str, Any] = {}
     latency: dict[str, Any] = {}
+    tell = report or (lambda line: None)
 
     def write(stream: dict[str, Any] | None) -> Path:
         data = {
@@ -852,9 +857,20 @@ def run_benchmark(
         latency[name] = {**_latency(model), **_size(model)}
         # What is done is written at once: a run cut short (a budget) keeps it.
         write(None)
+        tell(f"{name}: Top-1 {format_mean_sd(results[name]['top1'])} over seeds {list(seeds)}")
         if name == "msrc12" and loso:
+            total = len(np.unique(ds.subjects)[:loso_folds])
+
+            def fold_done(row: dict[str, Any], total: int = total) -> None:
+                results["msrc12 loso"] = row
+                write(None)
+                tell(
+                    f"msrc12 leave-one-subject-out: {row['folds']} of {total} folds done, "
+                    f"Top-1 {format_mean_sd(row['top1'])} so far"
+                )
+
             results["msrc12 loso"] = leave_one_subject_out(
-                ds, name, seeds[0], threads, loso_time_limit_s, loso_folds
+                ds, name, seeds[0], threads, loso_time_limit_s, loso_folds, loso_jobs, fold_done
             )
             write(None)
     return write(_stream_cost())
@@ -867,28 +883,84 @@ def leave_one_subject_out(
     threads: int = 1,
     time_limit_s: float | None = LOSO_TIME_LIMIT_S,
     folds: int | None = None,
+    jobs: int = 1,
+    on_fold: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Leave-one-subject-out: one model per subject (``name``'s recipe), tested on that subject
     alone; the first ``folds`` subjects (all by default). Mean ± sd over the folds, and each
     fold's figures.
 
+    Args:
+        ds, name, seed, threads, time_limit_s, folds: As above; ``threads`` is each fold's.
+        jobs: Folds trained at once, each in a process of its own with ``threads`` threads
+            (30 folds of 600 s take 5 hours one at a time; ``jobs=2`` on two cores, half).
+            A fold's figures do not depend on ``jobs`` (only on wall clock, through the limit).
+        on_fold: Called with the result so far (the folds done, in subject order) as each
+            fold ends, so a run cut short keeps them.
+
     Raises:
-        ModelError: The dataset has fewer than two subjects.
+        ModelError: The dataset has fewer than two subjects, or ``jobs`` under 1.
     """
     subjects = sorted(int(x) for x in np.unique(ds.subjects))
     if len(subjects) < 2:
         raise ModelError(f"{name}: {len(subjects)} subject(s), no leave-one-subject-out")
-    runs = [
-        _experiment(ds, name, "subject", seed, threads, time_limit_s, (s,))[0]
-        for s in subjects[:folds]
-    ]
-    for r in runs:
-        del r["per_class"]  # one subject's test set: too few sequences per class to tell
+    if jobs < 1:
+        raise ModelError(f"jobs: must be 1 or more, not {jobs}")
+    chosen = subjects[:folds]
+    done: dict[int, dict[str, Any]] = {}
+
+    def finished(subject: int, figures: dict[str, Any]) -> None:
+        del figures["per_class"]  # one subject's test set: too few sequences per class to tell
+        done[subject] = figures
+        if on_fold is not None:
+            on_fold(_loso_row(ds, name, seed, threads, time_limit_s, done, jobs))
+
+    if jobs == 1:
+        for s in chosen:
+            finished(s, _loso_fold(ds, name, seed, threads, time_limit_s, s))
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # Spawned, not forked: torch's thread pools do not survive a fork.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(min(jobs, len(chosen)), mp_context=context) as pool:
+            pending = {
+                pool.submit(_loso_fold, ds, name, seed, threads, time_limit_s, s): s for s in chosen
+            }
+            for future in as_completed(pending):
+                finished(pending[future], future.result())
+    return _loso_row(ds, name, seed, threads, time_limit_s, done, jobs)
+
+
+def _loso_fold(
+    ds: SkeletonDataset,
+    name: str,
+    seed: int,
+    threads: int,
+    time_limit_s: float | None,
+    subject: int,
+) -> dict[str, Any]:
+    """One leave-one-subject-out fold's figures (a process pool's task: no model back)."""
+    return _experiment(ds, name, "subject", seed, threads, time_limit_s, (subject,))[0]
+
+
+def _loso_row(
+    ds: SkeletonDataset,
+    name: str,
+    seed: int,
+    threads: int,
+    time_limit_s: float | None,
+    done: Mapping[int, dict[str, Any]],
+    jobs: int,
+) -> dict[str, Any]:
+    runs = [done[s] for s in sorted(done)]
     spread = _spread(runs)
+    at_once = f", {jobs} folds at a time" if jobs > 1 else ""
     return {
         "split": "subject",
         "protocol": f"leave-one-subject-out, {len(runs)} folds (mean ± sd over folds), seed "
-        f"{seed}, {_limit(time_limit_s)}; 2 s windows at action points",
+        f"{seed}, {_limit(time_limit_s)}{at_once}; 2 s windows at action points",
         "classes": len(ds.class_names),
         "train": round(float(np.mean([r["train"] for r in runs]))),
         "test": round(float(np.mean([r["test"] for r in runs]))),
@@ -900,6 +972,7 @@ def leave_one_subject_out(
         "meets_target": spread["top1"]["mean"] >= LOSO_TARGET,
         "published": PUBLISHED.get(name, []),
         "train_threads": threads,
+        "jobs": jobs,
         "runs": runs,
     }
 

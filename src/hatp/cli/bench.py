@@ -332,6 +332,14 @@ def recognition(
         int | None,
         typer.Option(help="Leave out only the first this many subjects (default: all).", min=1),
     ] = None,
+    loso_jobs: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Leave-one-subject-out folds trained at once, each in its own process with "
+            "--threads threads (2 on two cores halves the time).",
+        ),
+    ] = 1,
     members: Annotated[
         int | None,
         typer.Option(
@@ -374,6 +382,8 @@ def recognition(
                     loso_folds,
                     time_limits=per_dataset,
                     members=members,
+                    loso_jobs=loso_jobs,
+                    report=console.print,
                 )
             ]
             if names
