@@ -9,12 +9,15 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hatp.bench.recognition import (
     STREAM_CONFIG,
     STREAM_TARGETS,
     detection_windows,
     format_mean_sd,
+    kept_folds,
     leave_one_subject_out,
     mean_sd,
     run_benchmark,
@@ -109,6 +112,92 @@ def test_leave_one_subject_out_in_parallel_gives_the_folds_one_at_a_time_give() 
         leave_one_subject_out(ds, "synthetic", jobs=0)
 
 
+def test_leave_one_subject_out_keeps_the_folds_it_is_given_and_trains_the_rest() -> None:
+    ds = synthetic_dataset(SyntheticConfig(subjects=3, repetitions=1, unknown_repetitions=0))
+    first = leave_one_subject_out(ds, "synthetic", seed=0, threads=1, time_limit_s=1.0, folds=1)
+    rows: list[dict[str, Any]] = []
+    rest = leave_one_subject_out(
+        ds,
+        "synthetic",
+        seed=0,
+        threads=1,
+        time_limit_s=1.0,
+        on_fold=rows.append,
+        kept=first["runs"],
+    )
+    # Subject 1 is not trained again: its figures, training time included, are the kept ones.
+    assert rest["runs"][0] == first["runs"][0] and rest["folds"] == 3
+    assert [r["folds"] for r in rows] == [2, 3]
+    assert [f["test_subjects"] for f in rest["runs"]] == [[1], [2], [3]]
+    # A kept fold outside the subjects asked for is left out.
+    assert leave_one_subject_out(ds, "synthetic", folds=1, kept=rest["runs"])["runs"] == [
+        first["runs"][0]
+    ]
+
+
+def loso_file(tmp_path: Path, row: Any) -> Path:
+    path = tmp_path / "recognition.json"
+    path.write_text(json.dumps({"datasets": {"msrc12 loso": row}}))
+    return path
+
+
+FOLD = {"test_subjects": [4], "train": 10, "test": 2, "top1": 0.5, "top3": 1.0}
+FOLD |= {"train_seconds": 3.5, "epochs_run": 2}
+ROW = {"seeds": [0], "time_limit_s": 600.0, "train_threads": 1, "runs": [FOLD]}
+
+
+def test_kept_folds_are_read_only_from_a_run_with_the_same_settings(tmp_path: Path) -> None:
+    assert kept_folds(tmp_path / "absent.json", 0, 600.0, 1) == []
+    assert kept_folds(loso_file(tmp_path, ROW), 0, 600.0, 1) == [FOLD]
+    with pytest.raises(ModelError, match=r"msrc12 loso.time_limit_s: the folds were trained"):
+        kept_folds(loso_file(tmp_path, ROW), 0, 60.0, 1)
+    with pytest.raises(ModelError, match=r"msrc12 loso.seeds"):
+        kept_folds(loso_file(tmp_path, ROW), 1, 600.0, 1)
+    twice = {**ROW, "runs": [FOLD, FOLD]}
+    with pytest.raises(ModelError, match=r"runs\[1\]: test_subjects"):
+        kept_folds(loso_file(tmp_path, twice), 0, 600.0, 1)
+    bad = {**ROW, "runs": [{**FOLD, "top1": "0.5"}]}
+    with pytest.raises(ModelError, match=r"runs\[0\]: top1: not a finite number"):
+        kept_folds(loso_file(tmp_path, bad), 0, 600.0, 1)
+    (tmp_path / "cut.json").write_text('{"datasets": {"msrc12 lo')
+    with pytest.raises(ModelError, match=r"cut\.json: cannot be read to resume"):
+        kept_folds(tmp_path / "cut.json", 0, 600.0, 1)
+
+
+JSONISH = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=5), inner, max_size=3)
+    ),
+    max_leaves=10,
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    row=st.fixed_dictionaries(
+        {},
+        optional={k: JSONISH for k in ROW}
+        | {
+            "runs": st.lists(
+                st.fixed_dictionaries({}, optional={k: JSONISH for k in FOLD}) | JSONISH, max_size=3
+            )
+        },
+    )
+    | JSONISH
+)
+def test_kept_folds_reader_gives_checked_folds_or_a_model_error(row: Any) -> None:
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as folder:
+        try:
+            runs = kept_folds(loso_file(Path(folder), row), 0, 600.0, 1)
+        except ModelError:
+            return
+    assert all(type(f["test_subjects"][0]) is int for f in runs)
+    assert all(math.isfinite(f[k]) for f in runs for k in ("top1", "train_seconds"))
+
+
 @needs("natops")
 def test_benchmark_runs_every_seed_and_reports_mean_sd(tmp_path: Path) -> None:
     path = run_benchmark(["natops"], tmp_path, threads=1, seeds=(0, 1), time_limit_s=1.0)
@@ -142,14 +231,20 @@ def test_benchmark_members_trains_and_times_that_many_networks(tmp_path: Path) -
 
 
 @needs("msrc12")
-def test_bench_recognition_trains_leave_one_subject_out_folds_at_once(tmp_path: Path) -> None:
+def test_bench_recognition_trains_leave_one_subject_out_folds_at_once_and_resumes(
+    tmp_path: Path,
+) -> None:
     from typer.testing import CliRunner
 
     from hatp.cli import app
 
-    args = "--datasets msrc12 --seeds 0 --threads 1 --time-limit 1 --loso-folds 2 --loso-jobs 2"
-    args += " --loso-time-limit 1 --no-streams --no-few-shot --no-occlusion --out"
-    result = CliRunner().invoke(app, ["bench", "recognition", *args.split(), str(tmp_path)])
+    def bench(folds: int, *more: str) -> Any:
+        args = f"--datasets msrc12 --seeds 0 --threads 1 --time-limit 1 --loso-folds {folds}"
+        args += " --loso-jobs 2 --loso-time-limit 1 --no-streams --no-few-shot --no-occlusion"
+        cli = ["bench", "recognition", *args.split(), *more, "--out", str(tmp_path)]
+        return CliRunner().invoke(app, cli)
+
+    result = bench(2)
     assert result.exit_code == 0, result.output
     assert "msrc12 leave-one-subject-out: 2 of 2 folds done" in result.output
     loso = json.loads((tmp_path / "recognition.json").read_text())["datasets"]["msrc12 loso"]
@@ -157,6 +252,17 @@ def test_bench_recognition_trains_leave_one_subject_out_folds_at_once(tmp_path: 
     md = (tmp_path / "recognition.md").read_text()
     assert "leave-one-subject-out, 2 folds (mean ± sd over folds), seed 0" in md
     assert "2 folds at a time" in md
+    # Resumed with one more fold: the two done are kept (their training times are the same),
+    # subject 3 alone is trained.
+    result = bench(3, "--loso-resume")
+    assert result.exit_code == 0, result.output
+    assert "2 folds kept" in result.output and "3 of 3 folds done" in result.output
+    again = json.loads((tmp_path / "recognition.json").read_text())["datasets"]["msrc12 loso"]
+    assert again["runs"][:2] == loso["runs"] and again["runs"][2]["test_subjects"] == [3]
+    # Other settings do not mix with the folds kept: one line, exit 2.
+    result = bench(3, "--loso-resume", "--loso-time-limit", "2")
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "msrc12 loso.time_limit_s: the folds were trained with 1.0" in result.output
 
 
 @needs("msrc12")

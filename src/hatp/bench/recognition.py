@@ -13,6 +13,7 @@ stream.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import tempfile
@@ -25,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from hatp.bench.common import markdown_table, repeat, write_results
-from hatp.errors import ModelError
+from hatp.errors import Issue, ModelError
 from hatp.recognition.data import PreprocessConfig, SplitName
 from hatp.recognition.stream import StreamConfig, config_from, plain
 from hatp.recognition.train import TrainConfig
@@ -784,12 +785,15 @@ def run_benchmark(
     members: int | None = None,
     loso_jobs: int = 1,
     report: Callable[[str], None] | None = None,
+    loso_resume: bool = False,
 ) -> Path:
     """Train and test on every dataset in ``datasets`` once per seed; with ``loso`` (and msrc12
     among them) also MSRC-12 leave-one-subject-out, seed ``seeds[0]``, the first ``loso_folds``
     subjects (all by default), ``loso_jobs`` folds at a time (:func:`leave_one_subject_out`);
     write ``recognition.{json,md}``, again as each dataset and each fold ends, and tell
-    ``report`` a line as each does. Each training run may take
+    ``report`` a line as each does. With ``loso_resume``, the leave-one-subject-out folds that
+    ``out_dir/recognition.json`` already holds (a run cut short, with the same seed, time limit
+    and threads) are kept, not trained again. Each training run may take
     ``time_limit_s``, or ``time_limits[dataset]`` where given. Each per-dataset run trains
     ``members`` networks and averages them, where given (default: the recipe's; the
     leave-one-subject-out folds keep the recipe's).
@@ -797,12 +801,19 @@ def run_benchmark(
     A dataset whose files are absent is reported as skipped, not failed.
 
     Raises:
-        ModelError: An unknown dataset name, or no seed.
+        ModelError: An unknown dataset name, no seed, or (``loso_resume``) an earlier
+            ``recognition.json`` that cannot be read or whose folds had other settings.
     """
     from hatp.recognition.datasets import load_dataset
 
     if not seeds:
         raise ModelError("give at least one seed")
+    # Read before the first write replaces the file.
+    kept = (
+        kept_folds(out_dir / "recognition.json", seeds[0], loso_time_limit_s, threads)
+        if loso_resume and loso and "msrc12" in datasets
+        else []
+    )
     load_start = _load()
     results: dict[str, Any] = {}
     latency: dict[str, Any] = {}
@@ -869,11 +880,82 @@ def run_benchmark(
                     f"Top-1 {format_mean_sd(row['top1'])} so far"
                 )
 
+            if loso_resume:
+                tell(f"msrc12 leave-one-subject-out: {len(kept)} folds kept from {out_dir}")
             results["msrc12 loso"] = leave_one_subject_out(
-                ds, name, seeds[0], threads, loso_time_limit_s, loso_folds, loso_jobs, fold_done
+                ds,
+                name,
+                seeds[0],
+                threads,
+                loso_time_limit_s,
+                loso_folds,
+                loso_jobs,
+                fold_done,
+                kept,
             )
             write(None)
     return write(_stream_cost())
+
+
+FOLD_FIGURES = ("train", "test", "top1", "top3", "train_seconds", "epochs_run")
+"""The numbers every kept leave-one-subject-out fold must have."""
+
+
+def kept_folds(
+    path: Path, seed: int, time_limit_s: float | None, threads: int
+) -> list[dict[str, Any]]:
+    """The leave-one-subject-out folds of an earlier run's ``path`` (none where it or its row
+    is absent), checked: trained with ``seed``, ``time_limit_s`` and ``threads``, and each
+    with one test subject and its figures.
+
+    Raises:
+        ModelError: ``path`` cannot be read, or its folds are not what this run would train.
+    """
+    if not path.is_file():
+        return []
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ModelError(Issue(f"cannot be read to resume: {exc}", file=path)) from None
+    datasets = data.get("datasets") if isinstance(data, dict) else None
+    row = datasets.get("msrc12 loso") if isinstance(datasets, dict) else None
+    if row is None:
+        return []
+    if not isinstance(row, dict):
+        raise ModelError(Issue("not an object", file=path, field="datasets.msrc12 loso"))
+    wanted = {"seeds": [seed], "time_limit_s": time_limit_s, "train_threads": threads}
+    for key, value in wanted.items():
+        if row.get(key) != value:
+            raise ModelError(
+                Issue(
+                    f"the folds were trained with {row.get(key)!r}, this run's is {value!r}: "
+                    "give the same settings to resume, or another --out",
+                    file=path,
+                    field=f"datasets.msrc12 loso.{key}",
+                )
+            )
+    runs = row.get("runs")
+    if not isinstance(runs, list):
+        raise ModelError(Issue("not a list", file=path, field="datasets.msrc12 loso.runs"))
+    seen: set[int] = set()
+    for i, fold in enumerate(runs):
+        where = f"datasets.msrc12 loso.runs[{i}]"
+        subjects = fold.get("test_subjects") if isinstance(fold, dict) else None
+        if (
+            not isinstance(subjects, list)
+            or len(subjects) != 1
+            or type(subjects[0]) is not int
+            or subjects[0] in seen
+        ):
+            raise ModelError(
+                Issue("test_subjects: not one subject of its own", file=path, field=where)
+            )
+        seen.add(subjects[0])
+        for key in FOLD_FIGURES:
+            value = fold.get(key)
+            if type(value) not in (int, float) or not math.isfinite(value):
+                raise ModelError(Issue(f"{key}: not a finite number", file=path, field=where))
+    return runs
 
 
 def leave_one_subject_out(
@@ -885,6 +967,7 @@ def leave_one_subject_out(
     folds: int | None = None,
     jobs: int = 1,
     on_fold: Callable[[dict[str, Any]], None] | None = None,
+    kept: Sequence[dict[str, Any]] = (),
 ) -> dict[str, Any]:
     """Leave-one-subject-out: one model per subject (``name``'s recipe), tested on that subject
     alone; the first ``folds`` subjects (all by default). Mean ± sd over the folds, and each
@@ -897,6 +980,8 @@ def leave_one_subject_out(
             A fold's figures do not depend on ``jobs`` (only on wall clock, through the limit).
         on_fold: Called with the result so far (the folds done, in subject order) as each
             fold ends, so a run cut short keeps them.
+        kept: Folds already done (a cut run's ``runs``, trained with the same settings): their
+            subjects are not trained again, and their figures join the result.
 
     Raises:
         ModelError: The dataset has fewer than two subjects, or ``jobs`` under 1.
@@ -906,8 +991,9 @@ def leave_one_subject_out(
         raise ModelError(f"{name}: {len(subjects)} subject(s), no leave-one-subject-out")
     if jobs < 1:
         raise ModelError(f"jobs: must be 1 or more, not {jobs}")
-    chosen = subjects[:folds]
-    done: dict[int, dict[str, Any]] = {}
+    asked = subjects[:folds]
+    done = {int(f["test_subjects"][0]): f for f in kept if int(f["test_subjects"][0]) in asked}
+    chosen = [s for s in asked if s not in done]
 
     def finished(subject: int, figures: dict[str, Any]) -> None:
         del figures["per_class"]  # one subject's test set: too few sequences per class to tell
@@ -915,7 +1001,7 @@ def leave_one_subject_out(
         if on_fold is not None:
             on_fold(_loso_row(ds, name, seed, threads, time_limit_s, done, jobs))
 
-    if jobs == 1:
+    if jobs == 1 or len(chosen) < 2:
         for s in chosen:
             finished(s, _loso_fold(ds, name, seed, threads, time_limit_s, s))
     else:

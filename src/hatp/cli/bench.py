@@ -340,6 +340,13 @@ def recognition(
             "--threads threads (2 on two cores halves the time).",
         ),
     ] = 1,
+    loso_resume: Annotated[
+        bool,
+        typer.Option(
+            help="Keep the leave-one-subject-out folds that --out's recognition.json holds "
+            "(a run cut short, same seed, time limit and threads); train the rest."
+        ),
+    ] = False,
     members: Annotated[
         int | None,
         typer.Option(
@@ -384,6 +391,7 @@ def recognition(
                     members=members,
                     loso_jobs=loso_jobs,
                     report=console.print,
+                    loso_resume=loso_resume,
                 )
             ]
             if names
