@@ -159,6 +159,9 @@ def test_kept_folds_are_read_only_from_a_run_with_the_same_settings(tmp_path: Pa
     bad = {**ROW, "runs": [{**FOLD, "top1": "0.5"}]}
     with pytest.raises(ModelError, match=r"runs\[0\]: top1: not a finite number"):
         kept_folds(loso_file(tmp_path, bad), 0, 600.0, 1)
+    (tmp_path / "deep.json").write_text("[" * 100_000)
+    with pytest.raises(ModelError, match=r"deep\.json: cannot be read to resume"):
+        kept_folds(tmp_path / "deep.json", 0, 600.0, 1)
     (tmp_path / "cut.json").write_text('{"datasets": {"msrc12 lo')
     with pytest.raises(ModelError, match=r"cut\.json: cannot be read to resume"):
         kept_folds(tmp_path / "cut.json", 0, 600.0, 1)

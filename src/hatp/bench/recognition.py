@@ -899,6 +899,8 @@ def run_benchmark(
 
 FOLD_FIGURES = ("train", "test", "top1", "top3", "train_seconds", "epochs_run")
 """The numbers every kept leave-one-subject-out fold must have."""
+RESULTS_MAX_BYTES = 16 << 20
+"""A results file to resume from is read only up to this size (a 30-fold one is about 20 KB)."""
 
 
 def kept_folds(
@@ -913,9 +915,13 @@ def kept_folds(
     """
     if not path.is_file():
         return []
+    if path.stat().st_size > RESULTS_MAX_BYTES:
+        raise ModelError(
+            Issue(f"over {RESULTS_MAX_BYTES >> 20} MiB: not a results file", file=path)
+        )
     try:
         data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
         raise ModelError(Issue(f"cannot be read to resume: {exc}", file=path)) from None
     datasets = data.get("datasets") if isinstance(data, dict) else None
     row = datasets.get("msrc12 loso") if isinstance(datasets, dict) else None
